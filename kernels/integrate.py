@@ -371,8 +371,17 @@ def _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g):
 
 
 @njit(cache=True)
-def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tolerance, max_iter):
-    """Solve delta = delta_free - S p(delta) for the k contacts; p, delta, active in/out.
+def contact_workspace(k):
+    """Scratch arrays of :func:`solve_contact` for k contacts, allocated once per run:
+    (matrices (2, k, k), vectors (5, k), indices (k,))."""
+    return np.empty((2, k, k)), np.empty((5, k)), np.empty(k, np.int64)
+
+
+@njit(cache=True)
+def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tolerance, max_iter,
+                  work):
+    """Solve delta = delta_free - S p(delta) for the k contacts; p, delta, active in/out;
+    ``work`` from :func:`contact_workspace` (no allocation per step).
 
     linear: (I + S k_H) delta = delta_free; hertz / adaptive: Newton on g(delta) = delta +
     S p(delta) - delta_free with a backtracking line search; rigid: principal pivoting (Murty)
@@ -380,10 +389,11 @@ def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tole
     Returns a status code.
     """
     k = delta_free.size
-    a = np.empty((k, k))
-    rhs = np.empty(k)
-    step = np.empty(k)
-    dp = np.empty(k)
+    matrices, vectors, idx = work
+    a = matrices[0]
+    rhs = vectors[0]
+    step = vectors[1]
+    dp = vectors[2]
     scale = 1e-12
     for i in range(k):
         scale = max(scale, abs(delta_free[i]))
@@ -404,9 +414,8 @@ def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tole
             p[i] = wheels.param[i, 0] * delta[i]
         return OK
     if law == RIGID:
-        sub = np.empty((k, k))
+        sub = matrices[1]
         for it in range(max_iter * (k + 1)):
-            idx = np.empty(k, np.int64)
             m = 0
             for i in range(k):
                 if active[i]:
@@ -439,8 +448,8 @@ def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tole
             active[flip] = not active[flip]
         return COMPLEMENTARITY_FAILED
     # nonlinear scalar laws: Newton in delta
-    g = np.empty(k)
-    trial = np.empty(k)
+    g = vectors[3]
+    trial = vectors[4]
     norm = _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g)
     for it in range(max_iter):
         if norm <= tolerance * scale:
@@ -553,6 +562,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
         _wheel_elements(track, wheels, ctrl, 0.0, shape_old, dofs_old)
     slots = -np.ones((n_w, 4), np.int64)
     s_mat = np.empty((n_w, n_w))
+    work = contact_workspace(n_w)
+    tmp4 = np.empty(4)
     delta_free = np.empty(n_w)
     rolled = np.empty(n_w)
     irr = np.empty(n_w)
@@ -565,7 +576,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     slot_range = np.zeros((pool.shape[0], 4), np.int64)
     dof_slot = -np.ones(n_t, np.int64)
 
-    _record(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, u_v, p, record, time_out, True)
+    _record(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, u_v, p, record, time_out, True,
+            tmp4)
     for n in range(ctrl.n_steps):
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
@@ -634,7 +646,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                             acc += shape[i, m] * shape[j, q] * pool[slots[j, q], dofs[i, m]]
                 s_mat[i, j] = one_a * acc
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
-                               ctrl.tolerance, ctrl.max_iter)
+                               ctrl.tolerance, ctrl.max_iter, work)
         if status != OK:
             return status
         # --- u1 = y - (1 + alpha) Z p ---------------------------------------------------------
@@ -679,7 +691,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                 return ENERGY_GROWTH
         write = (n + 1) % ctrl.record_every == 0
         _record((n + 1) // ctrl.record_every, t1, track, wheels, supports, ctrl, u_t, v_t, u_v,
-                p, record, time_out, write)
+                p, record, time_out, write, tmp4)
     return OK
 
 
@@ -750,8 +762,7 @@ def _rail_at(track, u_t, x, tmp4):
 
 
 @njit(cache=True)
-def _record(row, t, track, wheels, supports, ctrl, u_t, v_t, u_v, p, rec, time_out, write):
-    tmp4 = np.empty(4)
+def _record(row, t, track, wheels, supports, ctrl, u_t, v_t, u_v, p, rec, time_out, write, tmp4):
     n_w = p.size
     for i in range(n_w):
         x = wheels.x_start[i] + ctrl.speed * t

@@ -71,7 +71,6 @@ from typing import Callable
 
 import numpy as np
 import scipy.integrate
-import scipy.signal
 
 from .track import SUPPORT_LAYERS, Track
 
@@ -597,6 +596,8 @@ def welch_check(profiles, dx: float, psd: PSD, band=BAND_D1, nperseg: int | None
     n = min(record.size for record in records)
     if n < 8:
         raise ValueError(f"welch_check needs records of at least 8 samples, got {n}")
+    import scipy.signal   # here, not at the top: ~0.5 s to import, and only this check uses it
+
     stacked = np.stack([record[:n] for record in records])
     if nperseg is None:
         nperseg = min(n, 2 ** int(math.ceil(math.log2(8 * band[1] / dx))))

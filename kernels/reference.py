@@ -47,8 +47,9 @@ def run_reference(setup) -> SimulationResult:
     p_old = p.copy()
     active = p > 0.0
     track_view = _track_view(setup)
+    tmp4 = np.empty(4)
     _integrate._record(0, 0.0, track_view, wheels, supports, ctrl, u[:n_t], v[:n_t], u[n_t:], p,
-                       record, time, True)
+                       record, time, True, tmp4)
     status = _integrate.OK
     for n in range(setup.n_steps):
         t1 = (n + 1) * dt
@@ -88,7 +89,7 @@ def run_reference(setup) -> SimulationResult:
                 break
         write = (n + 1) % setup.record_every == 0
         _integrate._record((n + 1) // setup.record_every, t1, track_view, wheels, supports, ctrl,
-                           u[:n_t], v[:n_t], u[n_t:], p, record, time, write)
+                           u[:n_t], v[:n_t], u[n_t:], p, record, time, write, tmp4)
     return SimulationResult(setup, int(status), time, record, static_rail, "reference")
 
 
