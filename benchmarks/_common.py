@@ -33,34 +33,11 @@ SEED = 20240501
 # --- the standard case ----------------------------------------------------------------------------
 
 def irregularity_profile(length: float, seed: int = SEED, realisation: int = 0):
-    """(RailProfile, note): German low-disturbance 3-25 m profile of ``length`` metres.
-
-    Uses ``irregularity.sample(irregularity.psd("german_low"), ...)``; if that API is not
-    importable, a sum of 20 sinusoids over 3-25 m with the same spectrum and a note saying so.
-    """
+    """(RailProfile, note): German low-disturbance 3-25 m profile of ``length`` metres."""
     from railsweep.kernels import irregularity
-    sample = getattr(irregularity, "sample", None)
-    psd = getattr(irregularity, "psd", None)
-    if sample is not None and psd is not None:
-        try:
-            return sample(psd(PSD_NAME), length, seed, realisation, band=BAND), \
-                "irregularity.sample(psd('german_low'), band=(3, 25))"
-        except (ValueError, KeyError):
-            pass
-    # fallback: spectral representation with 20 log-spaced lines and the German low formula
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(realisation,)))
-    omega_c, omega_r, a_v = 0.8246, 0.0206, 4.032e-7
-    edges = np.geomspace(2 * np.pi / BAND[1], 2 * np.pi / BAND[0], 21)
-    omega = np.sqrt(edges[1:] * edges[:-1])
-    density = a_v * omega_c**2 / ((omega**2 + omega_r**2) * (omega**2 + omega_c**2))
-    amplitude = np.sqrt(2 * density * np.diff(edges))
-    phase = rng.uniform(0, 2 * np.pi, omega.size)
-    dx = 0.05
-    x = np.arange(int(np.ceil(length / dx)) + 1) * dx
-    values = (amplitude[:, None] * np.cos(omega[:, None] * x + phase[:, None])).sum(0)
-    note = "FALLBACK: irregularity.sample not importable; sum of 20 German-low sinusoids"
-    print(f"note: {note}")
-    return irregularity.RailProfile(0.0, dx, values), note
+    profile = irregularity.sample(irregularity.psd(PSD_NAME), length, seed, realisation,
+                                  band=BAND)
+    return profile, "irregularity.sample(psd('german_low'), band=(3, 25))"
 
 
 def standard_case(evaluation_length: float = EVALUATION_LENGTH, run_in: float = 20.0,

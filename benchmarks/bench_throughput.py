@@ -3,9 +3,11 @@ a fraction of kernel time, and peak memory per worker.
 
     python benchmarks/bench_throughput.py [--quick]
 
-A temporary study (full_car_hs on ballasted_uic60, hertz, German low 3-25 m, dt = 1e-4 s,
-10 m evaluation window; 10 speeds x 20 realisations = 200 runs, or 4 x 8 = 32 with --quick) is
-written to a temp directory and run four ways:
+A temporary study of the standard case (full_car_hs on ballasted_uic60, hertz, German low
+3-25 m, 300 km/h, dt = 5e-5 s, 60 m evaluation window, 20 m run-in) with 200 irregularity
+realisations in batches of 10 is written to a temp directory and run four ways (--quick: a
+light smoke version, 4 speeds x 8 realisations of dt = 1e-4 s over a 10 m window, whose
+~0.2 s runs make the command's fixed start-up cost dominate the speed-up):
 
 1. serially in this process: ``railsweep.pipeline.run.run_batch`` for every batch (the exact
    Dask task body: ``simulate`` per run, summaries, store writes), timing the kernel
@@ -66,10 +68,10 @@ description = "railsweep benchmark: study throughput"
 [model]
 contact = "hertz"
 integrator = "newmark"
-dt = 1e-4
-evaluation_length = 10.0
-run_in = 5.0
-boundary = 5.0
+dt = {dt}
+evaluation_length = {evaluation_length}
+run_in = {run_in}
+boundary = {boundary}
 
 [model.track]
 preset = "ballasted_uic60"
@@ -82,9 +84,9 @@ speed_kmh = {speeds}
 
 [monte_carlo]
 realisations = {realisations}
-seed = 20240501
-psd = "german_low"
-band_m = [3.0, 25.0]
+seed = {seed}
+psd = "{psd}"
+band_m = [{band[0]}, {band[1]}]
 dx_m = 0.05
 
 [outputs]
@@ -169,11 +171,20 @@ def find_pipeline() -> Path:
     return exe
 
 
-def write_study(directory: Path, name: str, speeds, realisations: int, batch_size: int) -> Path:
+# the standard case of benchmarks/README.md as a study, and the light --quick version
+FULL_CASE = dict(speeds=[common.SPEED_KMH], realisations=200, batch_size=10, dt=common.DT,
+                 evaluation_length=common.EVALUATION_LENGTH, run_in=20.0, boundary=10.0)
+QUICK_CASE = dict(speeds=[240, 280, 320, 360], realisations=8, batch_size=4, dt=1e-4,
+                  evaluation_length=10.0, run_in=5.0, boundary=5.0)
+
+
+def write_study(directory: Path, name: str, case: dict, **changes) -> Path:
+    """The study file of ``case`` (FULL_CASE / QUICK_CASE) with ``changes`` applied."""
+    case = {**case, **changes}
     path = directory / f"{name}.toml"
     store = (directory / f"{name}.zarr").as_posix()
-    path.write_text(STUDY.format(name=name, speeds=list(speeds), realisations=realisations,
-                                 store=store, batch_size=batch_size))
+    path.write_text(STUDY.format(name=name, store=store, seed=common.SEED, psd=common.PSD_NAME,
+                                 band=common.BAND, **case))
     return path
 
 
@@ -466,19 +477,19 @@ def main(argv=None) -> dict:
               file=sys.stderr)
         raise SystemExit(2) from None
 
-    if quick:
-        speeds, realisations, batch_size = [240, 280, 320, 360], 8, 4
-    else:
-        speeds, realisations, batch_size = list(range(200, 400, 20)), 20, 10
-    n_runs = len(speeds) * realisations
-    out = {"environment": common.environment(), "quick": quick, "runs": n_runs,
-           "speeds_kmh": speeds, "realisations": realisations, "batch_size": batch_size}
+    case = QUICK_CASE if quick else FULL_CASE
+    speeds = case["speeds"]
+    n_runs = len(speeds) * case["realisations"]
+    out = {"environment": common.environment(), "quick": quick, "runs": n_runs, "case": case}
     with tempfile.TemporaryDirectory(prefix="railsweep-bench-") as tmp:
         tmp = Path(tmp)
-        toml = write_study(tmp, "bench_throughput", speeds, realisations, batch_size)
-        one = write_study(tmp, "bench_one_run", [300], 1, 1)
-        print(f"study: {n_runs} runs (speeds {speeds[0]}-{speeds[-1]} km/h x {realisations} "
-              f"realisations), batch size {batch_size}; full_car_hs, hertz, dt 1e-4 s, 10 m window")
+        toml = write_study(tmp, "bench_throughput", case)
+        one = write_study(tmp, "bench_one_run", case, speeds=[common.SPEED_KMH], realisations=1,
+                          batch_size=1)
+        print(f"study: {n_runs} runs ({len(speeds)} speeds {speeds[0]:g}-{speeds[-1]:g} km/h x "
+              f"{case['realisations']} realisations), batch size {case['batch_size']}; "
+              f"full_car_hs on ballasted_uic60, hertz, dt {case['dt']:g} s, "
+              f"{case['evaluation_length']:g} m window, {case['run_in']:g} m run-in")
         sys.stdout.flush()
 
         # --quick repeats nothing unless asked to wait for a quiet machine
