@@ -222,7 +222,7 @@ def environment() -> dict:
     import scipy
     commit = "unknown"
     with contextlib.suppress(Exception):
-        commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
+        commit = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"],
                                 capture_output=True, text=True, check=True).stdout.strip()
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError):

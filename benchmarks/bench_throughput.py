@@ -13,16 +13,22 @@ light smoke version, 4 speeds x 8 realisations of dt = 1e-4 s over a 10 m window
    Dask task body: ``simulate`` per run, summaries, store writes), timing the kernel
    (``integrate.run_smw``), ``simulate`` and each batch;
 2. ``railsweep run STUDY.toml --workers 1 --fresh --no-progress`` in a subprocess;
-3. the same with ``--workers 2``;
+3. the same with ``--workers 2`` (2 and 3 alternate over the rounds below);
 4. a 1-run copy of the study with 1 and 2 workers: the fixed cost of the command (interpreter,
    imports, Numba cache warm-up, LocalCluster start, worker imports, store creation).
 
 While a CLI runs, the RSS and CPU time of every process of its tree are sampled every 0.2 s.
-Every measurement prints how many cores other processes kept busy meanwhile; one with more than
-0.15 such cores is repeated while the script's extra-time budget lasts, and the cleanest is kept.
+Every measurement prints how many cores other processes kept busy meanwhile; a serial or 1-run
+measurement with more than 0.15 such cores is repeated while the script's extra-time budget
+lasts, and the cleanest is kept.
 
 Derived (targets in brackets):
 
+* the 1- and 2-worker commands run in 3 rounds (1 with --quick), the order flipped every round
+  so each round's two runs are adjacent in time (this machine's speed drifts by 10-30 % within
+  minutes); the median round's speed-up decides and its runs fill the tables;
+* machine ceiling: the standard-case kernel alone and as two processes at once, alternated
+  (3 rounds, 1 with --quick): 2 / (pair time / lone time) is the most 2 workers can give here;
 * throughput = runs / CLI wall time; speed-up 2 vs 1 worker [>= 1.85], also with the fixed
   cost removed (steady state);
 * Dask overhead (1 worker) = (CLI wall - fixed cost - serial task time) / serial kernel time
@@ -56,6 +62,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as common  # noqa: E402
 
 TARGET_SPEEDUP = 1.85
+ROUNDS = 3            # alternating (1 worker, 2 workers) rounds of the full study; 1 with --quick
 TARGET_OVERHEAD = 0.03
 MEMORY_GROWTH_MB = 20.0
 MEMORY_GROWTH_FRACTION = 0.05
@@ -424,6 +431,76 @@ def bounded(growth_mb: float, peak_mb: float) -> bool:
     return growth_mb < max(MEMORY_GROWTH_MB, MEMORY_GROWTH_FRACTION * peak_mb)
 
 
+def alternate_cli(exe: Path, toml: Path, tmp: Path, rounds: int):
+    """``rounds`` rounds of the study with 1 and with 2 workers, the order flipped every round
+    (1, 2 | 2, 1 | ...) so the two runs of a round are adjacent in time: this machine's speed
+    drifts by 10-30 % within minutes, and a ratio of runs made far apart would carry the drift.
+    Returns {workers: [run_cli results]}, {workers: [LoadMonitor]}."""
+    runs, loads = {1: [], 2: []}, {1: [], 2: []}
+    for r in range(rounds):
+        for w in ((1, 2) if r % 2 == 0 else (2, 1)):
+            with common.LoadMonitor() as load:
+                value = run_cli(exe, toml, w, tmp)
+            load.foreign_cores, load.own_cores = value["foreign_cores"], value["own_cores"]
+            runs[w].append(value)
+            loads[w].append(load)
+            print(f"  round {r + 1}: railsweep run --workers {w}: {value['wall_s']:.1f} s "
+                  f"(other processes kept {load.foreign_cores:.2f} cores busy)", flush=True)
+    return runs, loads
+
+
+# One standard-case kernel in a fresh process: set up and warm, wait for the start signal (a
+# file), then print the best per-step kernel time of two runs [s].
+PROBE = """
+import os, sys, time
+sys.path.insert(0, {bench!r})
+import _common as common
+from railsweep.kernels import prepare
+track, vehicle, options, _ = common.standard_case()
+setup = prepare(track, vehicle, common.SPEED, **options)
+common.time_fast(setup, repeats=1)
+print("ready", flush=True)
+while not os.path.exists({go!r}):
+    time.sleep(0.005)
+_, kernel, _ = common.time_fast(setup, repeats=2)
+print(kernel / setup.n_steps, flush=True)
+"""
+
+
+def _probe_kernels(count: int, tmp: Path) -> list:
+    """Per-step kernel time [s] of ``count`` standard-case kernels started together."""
+    go = tmp / "probe-go"
+    go.unlink(missing_ok=True)
+    code = PROBE.format(bench=str(Path(__file__).resolve().parent), go=str(go))
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+             for _ in range(count)]
+    for proc in procs:
+        if proc.stdout.readline().strip() != "ready":
+            raise RuntimeError("kernel probe failed to start")
+    go.touch()
+    times = [float(proc.stdout.readline()) for proc in procs]
+    for proc in procs:
+        proc.wait()
+    return times
+
+
+def concurrency_ceiling(rounds: int, tmp: Path) -> dict:
+    """What two workers can give on this machine at best: the standard-case kernel run alone
+    and as two processes at once, alternated ``rounds`` times (order flipped every round);
+    slowdown = mean per-step time of the pair / the adjacent lone run, ceiling = 2 / slowdown
+    (median over the rounds)."""
+    alone, pairs, slowdowns = [], [], []
+    for r in range(rounds):
+        for count in ((1, 2) if r % 2 == 0 else (2, 1)):
+            times = _probe_kernels(count, tmp)
+            (alone if count == 1 else pairs).append(times)
+        slowdowns.append(float(np.mean(pairs[-1])) / alone[-1][0])
+    slowdown = float(np.median(slowdowns))
+    return {"alone_us_per_step": [t[0] * 1e6 for t in alone],
+            "pair_us_per_step": [[x * 1e6 for x in t] for t in pairs],
+            "slowdowns": slowdowns, "slowdown": slowdown, "ceiling": 2.0 / slowdown}
+
+
 class Clean:
     """Measure with as little foreign CPU load as the time allows: repeat a measurement during
     which other processes kept more than ``limit`` cores busy (after waiting up to ``wait`` s
@@ -486,8 +563,10 @@ def main(argv=None) -> dict:
         toml = write_study(tmp, "bench_throughput", case)
         one = write_study(tmp, "bench_one_run", case, speeds=[common.SPEED_KMH], realisations=1,
                           batch_size=1)
-        print(f"study: {n_runs} runs ({len(speeds)} speeds {speeds[0]:g}-{speeds[-1]:g} km/h x "
-              f"{case['realisations']} realisations), batch size {case['batch_size']}; "
+        speed_text = (f"{speeds[0]:g} km/h" if len(speeds) == 1 else
+                      f"{len(speeds)} speeds {speeds[0]:g}-{speeds[-1]:g} km/h")
+        print(f"study: {n_runs} runs ({speed_text} x {case['realisations']} realisations), "
+              f"batch size {case['batch_size']}; "
               f"full_car_hs on ballasted_uic60, hertz, dt {case['dt']:g} s, "
               f"{case['evaluation_length']:g} m window, {case['run_in']:g} m run-in")
         sys.stdout.flush()
@@ -498,20 +577,26 @@ def main(argv=None) -> dict:
         serial, serial_load = clean.measure("serial in-process",
                                             lambda: run_serial(toml, tmp / "serial.zarr"))
         one_serial = run_serial(one, tmp / "serial_one.zarr")
-        cli, cli_one, loads = {}, {}, {}
-        for w in (1, 2):
-            cli[w], loads[w] = clean.measure(f"railsweep run --workers {w}",
-                                             lambda w=w: run_cli(exe, toml, w, tmp))
+        rounds = 1 if quick else ROUNDS
+        runs, run_loads = alternate_cli(exe, toml, tmp, rounds)
+        ceiling = concurrency_ceiling(1 if quick else ROUNDS, tmp)
+        cli_one = {}
         for w in (1, 2):
             cli_one[w], _ = clean.measure(f"1-run study --workers {w}",
                                           lambda w=w: run_cli(exe, one, w, tmp),
                                           at_least=1 if quick else 2)
 
     # --- derived numbers -------------------------------------------------------------------
+    # the speed-up of each round (its two runs adjacent in time); the median decides, and the
+    # detailed tables below describe the round that gave it
+    round_speedups = [runs[1][r]["wall_s"] / runs[2][r]["wall_s"] for r in range(rounds)]
+    middle = int(np.argsort(round_speedups)[(rounds - 1) // 2])
+    cli = {w: runs[w][middle] for w in (1, 2)}
+    loads = {w: run_loads[w][middle] for w in (1, 2)}
     fixed = {w: cli_one[w]["wall_s"] - one_serial["tasks_s"] for w in (1, 2)}
     rate = {w: n_runs / cli[w]["wall_s"] for w in (1, 2)}
     busy = {w: cli[w]["wall_s"] - fixed[w] for w in (1, 2)}
-    speedup = rate[2] / rate[1]
+    speedup = round_speedups[middle]
     steady_speedup = busy[1] / busy[2]
     wall_overhead = (busy[1] - serial["tasks_s"]) / serial["kernel_s"]
     pipeline_work = (serial["tasks_s"] - serial["kernel_s"]) / serial["kernel_s"]
@@ -581,11 +666,20 @@ def main(argv=None) -> dict:
             print(f"{w} worker(s): first task per worker {', '.join(f'{x:+.2f}' for x in c['first_task_extra_s'])} s "
                   f"longer than the same batch in-process (worker imports + Numba cache load); "
                   f"later tasks in the worker / in-process = {c['later_tasks_ratio']:.3f}")
-    print(f"\nspeed-up 2 vs 1 worker: {speedup:.2f}x (wall); {steady_speedup:.2f}x (fixed cost "
-          f"removed)" + (f"; {working_speedup:.2f}x (working time)" if logged else "")
+    print(f"\nspeed-up 2 vs 1 worker per round (1- and 2-worker runs adjacent in time): "
+          + ", ".join(f"{x:.2f}x" for x in round_speedups)
+          + (f"; the tables above are round {middle + 1}" if rounds > 1 else ""))
+    print(f"speed-up 2 vs 1 worker: {speedup:.2f}x (wall{', median round' if rounds > 1 else ''}); "
+          f"{steady_speedup:.2f}x (fixed cost removed)"
+          + (f"; {working_speedup:.2f}x (working time)" if logged else "")
           + f"; target >= {TARGET_SPEEDUP} -> {common.verdict(speedup >= TARGET_SPEEDUP)} (wall)"
           + (f", {common.verdict(working_speedup >= TARGET_SPEEDUP)} (working time)"
              if logged else ""))
+    print(f"machine ceiling: two standard-case kernels at once run "
+          f"{ceiling['slowdown']:.2f}x slower each than one alone (rounds: "
+          + ", ".join(f"{x:.2f}" for x in ceiling["slowdowns"])
+          + f") -> at most {ceiling['ceiling']:.2f}x from 2 workers on this machine; the study "
+          f"reaches {speedup / ceiling['ceiling']:.0%} of it")
     if logged:
         print(f"Dask overhead (gaps between tasks / kernel time in the workers): "
               f"{dask_overhead[1]:.2%} (1 worker), {dask_overhead[2]:.2%} (2 workers); target <= "
@@ -629,6 +723,9 @@ def main(argv=None) -> dict:
         "runs_per_s": {str(w): rate[w] for w in (1, 2)},
         "steady_runs_per_s": {str(w): n_runs / busy[w] for w in (1, 2)},
         "speedup_2_vs_1": speedup, "steady_speedup_2_vs_1": steady_speedup,
+        "round_speedups_2_vs_1": round_speedups, "rounds": rounds,
+        "round_walls_s": {str(w): [x["wall_s"] for x in runs[w]] for w in (1, 2)},
+        "concurrency_ceiling": ceiling,
         "dask_overhead_gaps": ({str(w): dask_overhead[w] for w in (1, 2)} if logged else None),
         "working_speedup_2_vs_1": working_speedup if logged else None,
         "in_worker_over_in_process": ({str(w): in_worker[w] for w in (1, 2)} if logged else None),
