@@ -222,8 +222,14 @@ def environment() -> dict:
     import scipy
     commit = "unknown"
     with contextlib.suppress(Exception):
-        commit = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"],
+        commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"],
                                 capture_output=True, text=True, check=True).stdout.strip()
+        # "-dirty": tracked files differ from the commit (results.json itself does not count)
+        changed = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain",
+                                  "--untracked-files=no", "--", ".",
+                                  ":!benchmarks/results.json"],
+                                 capture_output=True, text=True, check=True).stdout.strip()
+        commit += "-dirty" if changed else ""
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
