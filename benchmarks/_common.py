@@ -94,21 +94,10 @@ def time_fast(setup, repeats: int = 3):
 
 
 def step_factor(setup):
-    """The banded Cholesky factor of the track step matrix K0 exactly as ``run_fast`` builds it:
-    K0 = c0 M + (1 + alpha) c3 C + (1 + alpha) K, c0 = 1 / (beta dt^2), c3 = gamma / (beta dt)."""
-    from railsweep.kernels import integrate
-    from railsweep.kernels.track import lower_band
-    model = setup.model
-    beta, gamma = setup.beta_gamma
-    c0, c3 = 1.0 / (beta * setup.dt**2), gamma / (beta * setup.dt)
-    one_a = 1.0 + setup.alpha
-    k_hat = (c0 * model.mass + one_a * c3 * model.damping + one_a * model.stiffness).tocsr()
-    coo = k_hat.tocoo()
-    bandwidth = max(int(np.abs(coo.row - coo.col).max()), 1)
-    factor, ok = integrate.band_factor(lower_band(k_hat, bandwidth))
-    if not ok:
-        raise RuntimeError("K0 is not positive definite")
-    return factor, bandwidth
+    """The banded Cholesky factor of the track step matrix K0 and its half bandwidth, exactly as
+    ``run_fast`` builds it (``simulation.track_step_factor``)."""
+    from railsweep.kernels.simulation import track_step_factor
+    return track_step_factor(setup)
 
 
 def machine_load() -> str:

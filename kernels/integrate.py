@@ -56,8 +56,8 @@ LINEAR, HERTZ, RIGID, FORCE, ADAPTIVE = 0, 1, 2, 3, 4
 
 TrackArrays = namedtuple(
     "TrackArrays",
-    "factor mass mass_diagonals stiffness damping damping_rows damping_cols damping_values gravity node_w_dof "
-    "node_theta_dof dof_x h phi",
+    "factor mass mass_diagonals stiffness damping_rows damping_cols damping_values gravity "
+    "node_w_dof node_theta_dof dof_x h phi",
 )
 VehicleArrays = namedtuple("VehicleArrays", "inverse mass stiffness damping gravity")
 WheelArrays = namedtuple(

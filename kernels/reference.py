@@ -99,7 +99,7 @@ def _track_view(setup):
     empty = np.zeros((1, 1))
     none = np.zeros(0, np.int64)
     return _integrate.TrackArrays(
-        factor=empty, mass=empty, mass_diagonals=empty, stiffness=empty, damping=empty, damping_rows=none,
+        factor=empty, mass=empty, mass_diagonals=empty, stiffness=empty, damping_rows=none,
         damping_cols=none, damping_values=np.zeros(0), gravity=np.zeros(1),
         node_w_dof=model.node_w_dof.astype(np.int64),
         node_theta_dof=model.node_theta_dof.astype(np.int64), dof_x=np.zeros(1),

@@ -34,7 +34,7 @@ from scipy.optimize import brentq
 from . import contact as _contact
 from . import integrate as _integrate
 from .irregularity import RailProfile, WheelDefect
-from .track import GRAVITY, Track, TrackModel, assemble, lower_band
+from .track import GRAVITY, Track, TrackModel, assemble, half_bandwidth, lower_band
 from .vehicle import Vehicle
 
 INTEGRATORS = ("newmark", "hht")
@@ -596,6 +596,22 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     return run_fast(setup)
 
 
+def track_step_factor(setup: RunSetup) -> tuple[np.ndarray, int]:
+    """(banded Cholesky factor, half bandwidth) of the constant track step matrix
+    K0 = c0 M + (1 + alpha) c3 C + (1 + alpha) K, c0 = 1 / (beta dt^2), c3 = gamma / (beta dt),
+    in the layout of ``integrate.band_factor`` (reciprocal pivots on the diagonal)."""
+    model = setup.model
+    beta, gamma = setup.beta_gamma
+    c0, c3 = 1.0 / (beta * setup.dt**2), gamma / (beta * setup.dt)
+    one_a = 1.0 + setup.alpha
+    k_hat = (c0 * model.mass + one_a * c3 * model.damping + one_a * model.stiffness).tocsr()
+    bandwidth = max(half_bandwidth(k_hat), 1)
+    factor, ok = _integrate.band_factor(lower_band(k_hat, bandwidth))
+    if not ok:
+        raise RuntimeError("the track step matrix is not positive definite")
+    return factor, bandwidth
+
+
 def run_fast(setup: RunSetup) -> SimulationResult:
     """The SMW Numba kernel on a prepared run."""
     try:
@@ -607,17 +623,13 @@ def run_fast(setup: RunSetup) -> SimulationResult:
     beta, gamma = setup.beta_gamma
     c0, c3 = 1.0 / (beta * setup.dt**2), gamma / (beta * setup.dt)
     one_a = 1.0 + setup.alpha
-    k_hat_t = (c0 * model.mass + one_a * c3 * model.damping + one_a * model.stiffness).tocsr()
-    bandwidth = max(int(np.abs(k_hat_t.tocoo().row - k_hat_t.tocoo().col).max()), 1)
-    factor, ok = _integrate.band_factor(lower_band(k_hat_t, bandwidth))
-    if not ok:
-        raise RuntimeError("the track step matrix is not positive definite")
+    factor, bandwidth = track_step_factor(setup)
+    mass_band = lower_band(model.mass, bandwidth)
     track_arrays = _integrate.TrackArrays(
         factor=factor,
-        mass=lower_band(model.mass, bandwidth),
-        mass_diagonals=np.ascontiguousarray(lower_band(model.mass, bandwidth).T),
+        mass=mass_band,
+        mass_diagonals=np.ascontiguousarray(mass_band.T),
         stiffness=lower_band(model.stiffness, bandwidth),
-        damping=lower_band(model.damping, bandwidth),
         **_lower_entries(model.damping),
         gravity=model.gravity_load.copy(),
         node_w_dof=model.node_w_dof.astype(np.int64),
