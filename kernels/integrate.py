@@ -552,8 +552,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     y_t = np.empty(n_t)
     y_v = np.empty(n_v)
     r_v = np.empty(n_v)
-    u_t_new = np.empty(n_t)
-    u_v_new = np.empty(n_v)
+    q_mv = np.empty(n_v)
+    q_cv = np.empty(n_v)
     shape = np.zeros((n_w, 4))
     dofs = -np.ones((n_w, 4), np.int64)
     shape_old = np.zeros((n_w, 4))
@@ -589,12 +589,14 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
         coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
         if alpha != 0.0:
             band_symv_add(track.stiffness, u_t, y_t, alpha)
+        for k in range(n_v):
+            q_mv[k] = c[0] * u_v[k] + c[1] * v_v[k] + c[2] * a_v[k]
+            q_cv[k] = one_a * (c[3] * u_v[k] + c[4] * v_v[k] + c[5] * a_v[k]) + alpha * v_v[k]
         for r in range(n_v):
             acc = vehicle.gravity[r]
             for k in range(n_v):
-                acc += vehicle.mass[r, k] * (c[0] * u_v[k] + c[1] * v_v[k] + c[2] * a_v[k])
-                acc += vehicle.damping[r, k] * (one_a * (c[3] * u_v[k] + c[4] * v_v[k]
-                                                         + c[5] * a_v[k]) + alpha * v_v[k])
+                acc += vehicle.mass[r, k] * q_mv[k]
+                acc += vehicle.damping[r, k] * q_cv[k]
                 acc += alpha * vehicle.stiffness[r, k] * u_v[k]
             r_v[r] = acc
         # alpha U(t0) p0 (HHT): +alpha p0 on the wheel DOF, -alpha p0 N(t0) on the rail
@@ -649,11 +651,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                                ctrl.tolerance, ctrl.max_iter, work)
         if status != OK:
             return status
-        # --- u1 = y - (1 + alpha) Z p ---------------------------------------------------------
-        for j in range(n_t):
-            u_t_new[j] = y_t[j]
-        for r in range(n_v):
-            u_v_new[r] = y_v[r]
+        # --- u1 = y - (1 + alpha) Z p, in place of y (not needed after the condensation) ----
         for i in range(n_w):
             f = one_a * p[i]
             if f == 0.0:
@@ -661,16 +659,16 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
             wd = wheels.dof[i]
             if wd >= 0:
                 for r in range(n_v):
-                    u_v_new[r] -= f * vehicle.inverse[r, wd]
+                    y_v[r] -= f * vehicle.inverse[r, wd]
             for m in range(4):
                 slot = slots[i, m]
                 if slot >= 0:
                     col = pool[slot]
                     w = f * shape[i, m]
                     for j in range(slot_range[slot, 0], slot_range[slot, 1]):
-                        u_t_new[j] += w * col[j]
-        _advance(u_t_new, u_t, v_t, a_t, c, dt, ctrl.gamma)
-        _advance(u_v_new, u_v, v_v, a_v, c, dt, ctrl.gamma)
+                        y_t[j] += w * col[j]
+        _advance(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma)
+        _advance(y_v, u_v, v_v, a_v, c, dt, ctrl.gamma)
         for i in range(n_w):
             p_old[i] = p[i]
             for m in range(4):
