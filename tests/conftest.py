@@ -46,18 +46,29 @@ TINY_STUDY = textwrap.dedent("""\
     """)
 
 
-@pytest.fixture
-def write_study(tmp_path):
-    """write_study(name, text=TINY_STUDY, batch_size=8) -> path of a study file whose store is
-    tmp_path / f"{name}.zarr"; ``text`` may use {store} and {batch_size}."""
+def study_writer(root: Path):
+    """write(name, text=TINY_STUDY, batch_size=8) -> path of a study file under ``root`` whose
+    store is root / f"{name}.zarr"; ``text`` may use {store} and {batch_size}."""
 
     def write(name: str, text: str = TINY_STUDY, batch_size: int = 8) -> Path:
-        path = tmp_path / f"{name}.toml"
-        path.write_text(text.format(store=(tmp_path / f"{name}.zarr").as_posix(),
+        path = root / f"{name}.toml"
+        path.write_text(text.format(store=(root / f"{name}.zarr").as_posix(),
                                     batch_size=batch_size))
         return path
 
     return write
+
+
+@pytest.fixture
+def write_study(tmp_path):
+    """``study_writer`` in this test's tmp_path."""
+    return study_writer(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def module_write_study(tmp_path_factory):
+    """``study_writer`` in one temporary directory shared by a test module."""
+    return study_writer(tmp_path_factory.mktemp("studies"))
 
 
 @pytest.fixture(scope="session")

@@ -26,22 +26,9 @@ DASK = Path(sys.executable).parent / "dask"
 
 
 @pytest.fixture(scope="module")
-def make_study(tmp_path_factory, tiny_study_text):
-    root = tmp_path_factory.mktemp("pipeline")
-
-    def make(name: str, batch_size: int = 8, text: str = tiny_study_text) -> Path:
-        path = root / f"{name}.toml"
-        path.write_text(text.format(store=(root / f"{name}.zarr").as_posix(),
-                                    batch_size=batch_size))
-        return path
-
-    return make
-
-
-@pytest.fixture(scope="module")
-def reference(make_study):
+def reference(module_write_study):
     """The tiny study run once, uninterrupted, on the default 2-worker LocalCluster."""
-    study = load_study(make_study("reference", batch_size=8))
+    study = load_study(module_write_study("reference", batch_size=8))
     summary = pipeline_run.run_study(study, progress=False, dashboard_address=":0",
                                      out=io.StringIO())
     assert summary.runs_done == summary.runs_total == 32
@@ -86,21 +73,21 @@ def test_small_study_on_local_cluster__store_has_dims_coords_units_and_no_missin
     assert np.isfinite(history.values[:10]).all() and np.isnan(history.values[-1])
 
 
-def test_one_worker_two_workers_and_other_batch_sizes__give_identical_stores(make_study,
-                                                                          reference):
-    one_worker = load_study(make_study("one_worker", batch_size=8))
+def test_one_worker_two_workers_and_other_batch_sizes__give_identical_stores(
+        module_write_study, reference):
+    one_worker = load_study(module_write_study("one_worker", batch_size=8))
     pipeline_run.run_study(one_worker, workers=1, progress=False, dashboard_address=":0",
                            out=io.StringIO())
     assert_same_results(reference, one_worker.store)
-    small_batches = load_study(make_study("batch_3", batch_size=3))
+    small_batches = load_study(module_write_study("batch_3", batch_size=3))
     summary = pipeline_run.run_study(small_batches, workers=2, progress=False,
                                      dashboard_address=":0", out=io.StringIO())
     assert xr.open_zarr(summary.store).attrs["batch_chunks"] == [1, 1, 3]
     assert_same_results(reference, small_batches.store)
 
 
-def test_batch__is_a_pure_function_of_study_and_batch_index(make_study):
-    study = load_study(make_study("pure", batch_size=4))
+def test_batch__is_a_pure_function_of_study_and_batch_index(module_write_study):
+    study = load_study(module_write_study("pure", batch_size=4))
     space = RunSpace(study)
     first, _ = pipeline_run.compute_batch(study, space, 5)
     again, _ = pipeline_run.compute_batch(study, RunSpace(study), 5)
@@ -113,12 +100,12 @@ def test_batch__is_a_pure_function_of_study_and_batch_index(make_study):
     assert alone["dynamic_amplification"][0, 0, 0] == first["dynamic_amplification"][0, 0, 2]
 
 
-def test_failed_runs__are_recorded_with_status_and_nan_and_the_batch_goes_on(make_study,
-                                                                          monkeypatch):
+def test_failed_runs__are_recorded_with_status_and_nan_and_the_batch_goes_on(
+        module_write_study, monkeypatch):
     import railsweep.kernels
     from railsweep.kernels.integrate import DIVERGED
 
-    study = load_study(make_study("failing", batch_size=8))
+    study = load_study(module_write_study("failing", batch_size=8))
     real_build, real_simulate = pipeline_run.build_run, railsweep.kernels.simulate
     current = {}
 
@@ -153,10 +140,10 @@ def test_failed_runs__are_recorded_with_status_and_nan_and_the_batch_goes_on(mak
     assert any("solver exploded" in message for _, _, message in report["messages"])
 
 
-def test_full_car_batch__keeps_one_value_per_wheel(tiny_study_text, make_study):
+def test_full_car_batch__keeps_one_value_per_wheel(tiny_study_text, module_write_study):
     text = (tiny_study_text.replace('preset = "quarter_bogie"', 'preset = "full_car_hs"')
             .replace("evaluation_length = 5.0", "evaluation_length = 3.0"))
-    study = load_study(make_study("full_car", batch_size=2, text=text))
+    study = load_study(module_write_study("full_car", batch_size=2, text=text))
     arrays, report = pipeline_run.compute_batch(study, RunSpace(study), 0)
     assert report["failures"] == {}
     assert arrays["dynamic_amplification_per_wheel"].shape == (1, 1, 2, 4)
@@ -165,10 +152,10 @@ def test_full_car_batch__keeps_one_value_per_wheel(tiny_study_text, make_study):
                                   arrays["dynamic_amplification_per_wheel"].max(axis=-1))
 
 
-def test_history__is_the_run_resampled_on_the_common_time_grid(make_study):
+def test_history__is_the_run_resampled_on_the_common_time_grid(module_write_study):
     from railsweep.kernels import simulate
 
-    study = load_study(make_study("history"))
+    study = load_study(module_write_study("history"))
     space = RunSpace(study)
     point = space.point((1, 1, 3))
     grid = store.history_time(study)
@@ -184,13 +171,13 @@ def test_history__is_the_run_resampled_on_the_common_time_grid(make_study):
         float(direct["dynamic_amplification"].max()), rel=0, abs=0)
 
 
-def test_stiffness_transition__scales_layers_from_position_m_into_the_window(make_study,
-                                                                          tiny_study_text):
+def test_stiffness_transition__scales_layers_from_position_m_into_the_window(
+        module_write_study, tiny_study_text):
     text = tiny_study_text.replace(
         'layers = ["ballast_stiffness", "subgrade_stiffness"]',
         'layers = ["ballast_stiffness"]\nmode = "transition"\nposition_m = 2.0\n'
         'ramp_length_m = 1.2')
-    study = load_study(make_study("transition", text=text))
+    study = load_study(module_write_study("transition", text=text))
     point = RunSpace(study).point((0, 1, 0))           # ratio 2
     track, vehicle, _ = pipeline_run.build_run(study, point)
     model = study.model
@@ -217,9 +204,9 @@ def test_sobol_point__sets_track_vehicle_and_contact_fields():
     assert kwargs["speed"] == pytest.approx(280 / 3.6)
 
 
-def test_interrupted_study__resumes_to_the_same_store_as_an_uninterrupted_run(make_study,
-                                                                           reference):
-    path = make_study("interrupted", batch_size=1)
+def test_interrupted_study__resumes_to_the_same_store_as_an_uninterrupted_run(
+        module_write_study, reference):
+    path = module_write_study("interrupted", batch_size=1)
     study = load_study(path)
     store_path = Path(study.store)
     log = open(path.with_suffix(".log"), "w")
@@ -261,7 +248,7 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def test_existing_dask_scheduler_and_workers__give_identical_results(make_study, reference,
+def test_existing_dask_scheduler_and_workers__give_identical_results(module_write_study, reference,
                                                                     tmp_path):
     from distributed import Client
 
@@ -281,7 +268,7 @@ def test_existing_dask_scheduler_and_workers__give_identical_results(make_study,
         with Client(address, timeout="60s") as client:
             client.wait_for_workers(2, timeout=90)
             assert len(client.scheduler_info()["workers"]) == 2
-        study = load_study(make_study("external", batch_size=5))
+        study = load_study(module_write_study("external", batch_size=5))
         out = io.StringIO()
         summary = pipeline_run.run_study(study, scheduler=address, progress=False, out=out)
         assert summary.runs_done == 32 and not summary.batches_failed
@@ -299,13 +286,15 @@ def test_existing_dask_scheduler_and_workers__give_identical_results(make_study,
         log.close()
 
 
-def test_run_fresh__replaces_the_store_of_another_study(make_study, tiny_study_text, capsys):
-    other = load_study(make_study("fresh", text=tiny_study_text.replace("seed = 11", "seed = 5")))
+def test_run_fresh__replaces_the_store_of_another_study(module_write_study, tiny_study_text,
+                                                        capsys):
+    other_text = tiny_study_text.replace("seed = 11", "seed = 5")
+    other = load_study(module_write_study("fresh", text=other_text))
     store.create(other.store, RunSpace(other))
     one_run = (tiny_study_text.replace("speed_kmh = [160, 320]", "speed_kmh = [200]")
                .replace("values = [0.5, 2.0]", "values = [1.0]")
                .replace("realisations = 8", "realisations = 1"))
-    path = make_study("fresh", text=one_run)
+    path = module_write_study("fresh", text=one_run)
     assert main(["run", str(path), "--no-progress"]) == 2
     assert "different study definition" in capsys.readouterr().err
     assert xr.open_zarr(other.store).attrs["study_hash"] == other.hash
