@@ -13,8 +13,12 @@ With the Newmark relations the step is K0 u1 = F^ - (1+alpha) U p1 where
 never changes (track and vehicle blocks, no coupling), so per step (DESIGN.md):
     y = K0^-1 F^                     (one banded substitution + a small dense product)
     Z = K0^-1 U                      (columns of K0^-1 at the rail DOFs under the wheels, cached)
-    delta = (U^T y - r) - (1+alpha) S p,   S = U^T Z   (k x k)
+    delta = (U^T y - r) - ((1+alpha) S + G) p,   S = U^T Z   (k x k)
     p = law(delta)                   (linear solve, Newton, or a complementarity solve)
+G is the rail's own flexibility inside the element under each wheel (the element clamped at its
+nodes, :func:`railsweep.kernels.track.element_point_flexibility`; off-diagonal only for two
+wheels in one element): the rail deflection under wheel i is N(xi_i) u + sum_j G_ij p_j, exact
+for a static point load anywhere in an element. G is diagonal-sized k x k arithmetic, no solve.
     u1 = y - (1+alpha) Z p,  then the Newmark velocity / acceleration update.
 
 Kernels are pure: arrays in, preallocated arrays out, an integer status back.
@@ -31,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from .contact import adaptive_force
+from .track import clamped_element_response, curvature_shape_into, element_point_flexibility
 
 # status codes returned by the kernels
 OK = 0
@@ -57,7 +62,7 @@ LINEAR, HERTZ, RIGID, FORCE, ADAPTIVE = 0, 1, 2, 3, 4
 TrackArrays = namedtuple(
     "TrackArrays",
     "factor mass mass_diagonals stiffness damping_rows damping_cols damping_values gravity "
-    "node_w_dof node_theta_dof dof_x h phi",
+    "node_w_dof node_theta_dof dof_x h phi bending_stiffness shear_flexibility",
 )
 VehicleArrays = namedtuple("VehicleArrays", "inverse mass stiffness damping gravity")
 WheelArrays = namedtuple(
@@ -77,7 +82,9 @@ Recorder = namedtuple(
     "Recorder",
     "contact_force wheel_displacement rail_displacement irregularity pad_force probe_element "
     "probe_xi probe_displacement max_contact min_contact loss_time time_in_window max_pad "
-    "max_sleeper max_ballast",
+    "max_sleeper max_ballast rail_moment probe_moment sleeper_acceleration vehicle_displacement "
+    "vehicle_velocity vehicle_acceleration max_sleeper_acceleration loss_episodes in_contact "
+    "wheel_x",
 )
 
 
@@ -558,8 +565,10 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     dofs = -np.ones((n_w, 4), np.int64)
     shape_old = np.zeros((n_w, 4))
     dofs_old = -np.ones((n_w, 4), np.int64)
+    wheel_el = np.zeros(n_w, np.int64)
+    wheel_xi = np.zeros(n_w)
     if alpha != 0.0:
-        _wheel_elements(track, wheels, ctrl, 0.0, shape_old, dofs_old)
+        _wheel_elements(track, wheels, ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
     slots = -np.ones((n_w, 4), np.int64)
     s_mat = np.empty((n_w, n_w))
     work = contact_workspace(n_w)
@@ -576,8 +585,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     slot_range = np.zeros((pool.shape[0], 4), np.int64)
     dof_slot = -np.ones(n_t, np.int64)
 
-    _record(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, u_v, p, record, time_out, True,
-            tmp4)
+    _record(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
+            time_out, True, tmp4)
     for n in range(ctrl.n_steps):
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
@@ -603,7 +612,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
         if alpha != 0.0:
             for i in range(n_w):
                 _scatter_contact(i, alpha * p_old[i], wheels, shape_old, dofs_old, y_t, r_v)
-        x_behind = _wheel_elements(track, wheels, ctrl, t1, shape, dofs)
+        x_behind = _wheel_elements(track, wheels, ctrl, t1, shape, dofs, wheel_el, wheel_xi)
         for i in range(n_w):
             x = wheels.x_start[i] + ctrl.speed * t1
             rolled[i] = ctrl.speed * t1
@@ -647,10 +656,14 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                         if slots[j, q] >= 0:
                             acc += shape[i, m] * shape[j, q] * pool[slots[j, q], dofs[i, m]]
                 s_mat[i, j] = one_a * acc
+        _add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
                                ctrl.tolerance, ctrl.max_iter, work)
         if status != OK:
             return status
+        for i in range(n_w):
+            if wheel_el[i] < 0:
+                p[i] = 0.0
         # --- u1 = y - (1 + alpha) Z p, in place of y (not needed after the condensation) ----
         for i in range(n_w):
             f = one_a * p[i]
@@ -688,8 +701,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
             if kinetic_energy(track.mass, v_t, vehicle.mass, v_v) > ctrl.energy_cap:
                 return ENERGY_GROWTH
         write = (n + 1) % ctrl.record_every == 0
-        _record((n + 1) // ctrl.record_every, t1, track, wheels, supports, ctrl, u_t, v_t, u_v,
-                p, record, time_out, write, tmp4)
+        _record((n + 1) // ctrl.record_every, t1, track, wheels, supports, ctrl, u_t, v_t, a_t,
+                u_v, v_v, a_v, p, record, time_out, write, tmp4)
     return OK
 
 
@@ -720,14 +733,42 @@ def _element_at(track, x, shape_out):
 
 
 @njit(cache=True)
-def _wheel_elements(track, wheels, ctrl, t, shape, dofs):
-    """Shape functions and rail DOFs of the element under each wheel at time t; returns the
-    position 2 h behind the trailing wheel (DOFs before it are no longer needed)."""
+def _add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
+    """s_mat += G: each wheel's clamped-element flexibility g(xi) on the diagonal, and the
+    cross flexibility of two wheels in the same element off it."""
+    n_w = wheel_el.size
+    for i in range(n_w):
+        if wheel_el[i] < 0:
+            continue
+        s_mat[i, i] += element_point_flexibility(wheel_xi[i], track.h, track.bending_stiffness,
+                                                 track.shear_flexibility)
+        for j in range(n_w):
+            if j != i and wheel_el[j] == wheel_el[i]:
+                s_mat[i, j] += clamped_element_response(
+                    wheel_xi[i], wheel_xi[j], track.h, track.bending_stiffness,
+                    track.shear_flexibility)[0]
+
+
+@njit(cache=True)
+def _wheel_elements(track, wheels, ctrl, t, shape, dofs, element_out, xi_out):
+    """Shape functions, rail DOFs, element index and local coordinate of the element under
+    each wheel at time t; returns the position 2 h behind the trailing wheel (DOFs before it
+    are no longer needed)."""
     behind = 1e300
     for i in range(wheels.x_start.size):
         x = wheels.x_start[i] + ctrl.speed * t
         behind = min(behind, x - 2.0 * track.h)
+        if x < -1e-9 * track.h or x > (track.node_w_dof.size - 1 + 1e-9) * track.h:
+            # off the track (a moving force that has left the span): no contact
+            element_out[i] = -1
+            xi_out[i] = 0.0
+            for m in range(4):
+                shape[i, m] = 0.0
+                dofs[i, m] = -1
+            continue
         e = _element_at(track, x, shape[i])
+        element_out[i] = e
+        xi_out[i] = x / track.h - e
         dofs[i, 0] = track.node_w_dof[e]
         dofs[i, 1] = track.node_theta_dof[e]
         dofs[i, 2] = track.node_w_dof[e + 1]
@@ -747,23 +788,47 @@ def _scatter_contact(i, force, wheels, shape, dofs, y_t, r_v):
 
 
 @njit(cache=True)
-def _rail_at(track, u_t, x, tmp4):
-    """Rail deflection [m] at position x from the track state."""
-    e = _element_at(track, x, tmp4)
-    w = 0.0
+def rail_response(track, u_t, x, wheel_x, p, tmp4):
+    """(deflection [m], sagging bending moment [N m]) of the rail at x: the element's nodal
+    interpolation plus the clamped-element response to the wheel forces p [N] at wheel_x [m]
+    inside the same element (exact for static point loads, see :func:`run_smw`)."""
+    n_el = track.node_w_dof.size - 1
+    e = min(max(int(x / track.h), 0), n_el - 1)
+    xi = x / track.h - e
     d = (track.node_w_dof[e], track.node_theta_dof[e], track.node_w_dof[e + 1],
          track.node_theta_dof[e + 1])
+    beam_shape_into(xi, track.h, track.phi, tmp4)
+    w = 0.0
     for m in range(4):
         if d[m] >= 0:
             w += tmp4[m] * u_t[d[m]]
-    return w
+    curvature_shape_into(xi, track.h, track.phi, tmp4)
+    moment = 0.0
+    for m in range(4):
+        if d[m] >= 0:
+            moment -= track.bending_stiffness * tmp4[m] * u_t[d[m]]
+    for j in range(wheel_x.size):
+        if p[j] == 0.0:
+            continue
+        ej = min(max(int(wheel_x[j] / track.h), 0), n_el - 1)
+        if ej != e:
+            continue
+        dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
+                                          track.bending_stiffness, track.shear_flexibility)
+        w += dw * p[j]
+        moment += dm * p[j]
+    return w, moment
 
 
 @njit(cache=True)
-def _record(row, t, track, wheels, supports, ctrl, u_t, v_t, u_v, p, rec, time_out, write, tmp4):
+def _record(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, rec,
+            time_out, write, tmp4):
     n_w = p.size
+    wheel_x = rec.wheel_x
     for i in range(n_w):
-        x = wheels.x_start[i] + ctrl.speed * t
+        wheel_x[i] = wheels.x_start[i] + ctrl.speed * t
+    for i in range(n_w):
+        x = wheel_x[i]
         in_window = ctrl.window_start <= x <= ctrl.window_end
         if in_window:
             rec.max_contact[i] = max(rec.max_contact[i], p[i])
@@ -771,14 +836,21 @@ def _record(row, t, track, wheels, supports, ctrl, u_t, v_t, u_v, p, rec, time_o
             rec.time_in_window[i] += ctrl.dt
             if p[i] <= 0.0:
                 rec.loss_time[i] += ctrl.dt
+                if rec.in_contact[i]:
+                    rec.loss_episodes[i] += 1
+        rec.in_contact[i] = p[i] > 0.0
         if write:
-            w_rail = _rail_at(track, u_t, x, tmp4)
+            if x < -1e-9 * track.h or x > (track.node_w_dof.size - 1 + 1e-9) * track.h:
+                w_rail, moment = np.nan, np.nan
+            else:
+                w_rail, moment = rail_response(track, u_t, x, wheel_x, p, tmp4)
             irr = interp_profile(wheels.profile_x0, wheels.profile_dx, wheels.profile, x)
             if wheels.has_defect[i]:
                 irr += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
                                        ctrl.speed * t + wheels.defect_start[i])
             rec.contact_force[row, i] = p[i]
             rec.rail_displacement[row, i] = w_rail
+            rec.rail_moment[row, i] = moment
             wd = wheels.dof[i]
             rec.wheel_displacement[row, i] = u_v[wd] if wd >= 0 else w_rail + irr
             rec.irregularity[row, i] = irr
@@ -795,13 +867,21 @@ def _record(row, t, track, wheels, supports, ctrl, u_t, v_t, u_v, p, rec, time_o
         rec.max_pad[j] = max(rec.max_pad[j], pad)
         rec.max_sleeper[j] = max(rec.max_sleeper[j], u_t[ds])
         rec.max_ballast[j] = max(rec.max_ballast[j], ballast)
+        rec.max_sleeper_acceleration[j] = max(rec.max_sleeper_acceleration[j], abs(a_t[ds]))
         if write:
             rec.pad_force[row, j] = pad
+            rec.sleeper_acceleration[row, j] = a_t[ds]
     if write:
         time_out[row] = t
+        for k in range(u_v.size):
+            rec.vehicle_displacement[row, k] = u_v[k]
+            rec.vehicle_velocity[row, k] = v_v[k]
+            rec.vehicle_acceleration[row, k] = a_v[k]
         for q in range(rec.probe_element.size):
             x = (rec.probe_element[q] + rec.probe_xi[q]) * track.h
-            rec.probe_displacement[row, q] = _rail_at(track, u_t, x, tmp4)
+            w_probe, m_probe = rail_response(track, u_t, x, wheel_x, p, tmp4)
+            rec.probe_displacement[row, q] = w_probe
+            rec.probe_moment[row, q] = m_probe
 
 
 def integrate_linear(mass, damping, stiffness, u0, v0, dt, n_steps, alpha=0.0, force=None):

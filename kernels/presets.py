@@ -5,7 +5,8 @@ Tracks
 ``ballasted_uic60``
     The ballasted high-speed track of Nguyen, Goicolea & Galbadon [1]: UIC60 rail
     (E = 210 GPa, I = 3055 cm^4, A = 76.9 cm^2, 60.3 kg/m, G = 81 GPa, Timoshenko shear
-    coefficient 0.4), rail pads 100 kN/mm and 0.015 kN s/mm, half-sleeper mass 160 kg every
+    coefficient 0.4; foot section modulus 377 cm^3, the UIC 60 profile value [4]), rail pads
+    100 kN/mm and 0.015 kN s/mm, half-sleeper mass 160 kg every
     0.60 m, ballast 100 kN/mm and 0.0123 kN s/mm, subgrade point stiffness 80 kN/mm.
     [1] gives no vibrating ballast mass nor subgrade damping for the 2D model; railsweep assumes
     a ballast mass of 300 kg per half sleeper and a subgrade damping of 30 kN s/m (both may be
@@ -39,6 +40,7 @@ References
     radial-spring contact model; track values as listed above.
 [3] F. Huo, H. Dai, "Formulation of a linearized model for vehicle-track interactions",
     Shock and Vibration 2019, 2015465, Table 1.
+[4] UIC Code 861-3, rail profile UIC 60: I_x = 3055 cm^4, W_x (foot) = 377 cm^3.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from .vehicle import Vehicle
 UIC60 = RailSection(
     name="UIC60", youngs_modulus=210e9, second_moment=3055e-8, area=76.9e-4,
     mass_per_length=60.3, shear_modulus=81e9, shear_coefficient=0.4, head_radius=0.3,
+    foot_section_modulus=377e-6,
 )
 RAIL_60KG_FREIGHT = RailSection(
     name="60 kg/m (freight study)", youngs_modulus=207e9, second_moment=2.94e-5, area=7.77e-3,

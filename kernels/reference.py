@@ -3,9 +3,12 @@
 At every step the full sparse step matrix of vehicle + track
     K^(t) = K0 + (1 + alpha) sum_i k_i c_i c_i^T
 is assembled and factored with SciPy's sparse LU (every Newton iteration for nonlinear Hertz),
-with no condensation, no banded storage and no cached influence columns. Rigid contact solves the
-saddle-point system [[K0, (1+alpha) U_A], [U_A^T, 0]] for the active set A chosen by the same
-least-index principal pivoting rule as the kernel. It starts from the same static equilibrium
+with no condensation, no banded storage and no cached influence columns. The rail's own
+flexibility G under the wheels enters as in the kernel (delta = U^T u - G p - r): linearised
+Hertz with the series stiffness (k_H^-1 + G)^-1, nonlinear laws by Newton on (u, delta) with the
+full sparse Jacobian. Rigid contact solves the saddle-point system
+[[K0, (1+alpha) U_A], [U_A^T, -G_AA]] for the active set A chosen by the same least-index
+principal pivoting rule as the kernel. It starts from the same static equilibrium
 and writes the same records, so ``simulate(..., solver="reference")`` is the oracle of the
 tests and the baseline of the benchmarks.
 """
@@ -17,8 +20,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import integrate as _integrate
-from .simulation import (SimulationResult, StaticEquilibriumError, contact_vectors,
-                         failed_result, full_matrices, initial_state, law_force)
+from .simulation import (SimulationResult, StaticEquilibriumError, contact_flexibility,
+                         contact_vectors, failed_result, full_matrices, initial_state, law_force,
+                         on_track)
 
 
 def run_reference(setup) -> SimulationResult:
@@ -48,8 +52,9 @@ def run_reference(setup) -> SimulationResult:
     active = p > 0.0
     track_view = _track_view(setup)
     tmp4 = np.empty(4)
-    _integrate._record(0, 0.0, track_view, wheels, supports, ctrl, u[:n_t], v[:n_t], u[n_t:], p,
-                       record, time, True, tmp4)
+    _integrate._record(0, 0.0, track_view, wheels, supports, ctrl, u[:n_t], v[:n_t], a[:n_t],
+                       u[n_t:], v[n_t:], a[n_t:], p, record, time, True, tmp4)
+    delta = u_mat_old.T @ u - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0)
     status = _integrate.OK
     for n in range(setup.n_steps):
         t1 = (n + 1) * dt
@@ -57,19 +62,24 @@ def run_reference(setup) -> SimulationResult:
                + damping @ (one_a * (c[3] * u + c[4] * v + c[5] * a) + alpha * v)
                + alpha * (stiffness @ u) + alpha * (u_mat_old @ p_old))
         u_mat = contact_vectors(setup, t1)
+        flexibility = contact_flexibility(setup, t1)
         r = setup.irregularity_at(t1)
         if setup.contact == "force":
             p = wheels.param[:, 0].copy()
+            p[[not on_track(setup.model, x) for x in setup.x_start + setup.speed * t1]] = 0.0
             u_new = spla.splu(k0).solve(rhs - one_a * (u_mat @ p))
         elif setup.contact == "linear":
-            k_h = wheels.param[:, 0]
-            matrix = (k0 + one_a * u_mat @ sp.diags(k_h) @ u_mat.T).tocsc()
-            u_new = spla.splu(matrix).solve(rhs + one_a * (u_mat @ (k_h * r)))
-            p = k_h * (u_mat.T @ u_new - r)
+            # p = k_H (U^T u - G p - r)  ->  p = k_s (U^T u - r), k_s = (k_H^-1 + G)^-1
+            k_s = np.linalg.inv(np.diag(1.0 / wheels.param[:, 0]) + flexibility)
+            matrix = (k0 + one_a * u_mat @ sp.csr_matrix(k_s) @ u_mat.T).tocsc()
+            u_new = spla.splu(matrix).solve(rhs + one_a * (u_mat @ (k_s @ r)))
+            p = k_s @ (u_mat.T @ u_new - r)
         elif setup.contact == "rigid":
-            u_new, p, active, status = _rigid_step(k0, one_a, u_mat, rhs, r, active, setup)
+            u_new, p, active, status = _rigid_step(k0, one_a, u_mat, flexibility, rhs, r, active,
+                                                   setup)
         else:
-            u_new, p, status = _newton_step(k0, one_a, u_mat, rhs, r, u, setup, wheels, t1)
+            u_new, p, delta, status = _newton_step(k0, one_a, u_mat, flexibility, rhs, r, u,
+                                                   delta, setup, wheels, t1)
         if status != _integrate.OK:
             break
         a_new = np.empty_like(u)
@@ -89,7 +99,8 @@ def run_reference(setup) -> SimulationResult:
                 break
         write = (n + 1) % setup.record_every == 0
         _integrate._record((n + 1) // setup.record_every, t1, track_view, wheels, supports, ctrl,
-                           u[:n_t], v[:n_t], u[n_t:], p, record, time, write, tmp4)
+                           u[:n_t], v[:n_t], a[:n_t], u[n_t:], v[n_t:], a[n_t:], p, record, time,
+                           write, tmp4)
     return SimulationResult(setup, int(status), time, record, static_rail, "reference")
 
 
@@ -104,37 +115,56 @@ def _track_view(setup):
         node_w_dof=model.node_w_dof.astype(np.int64),
         node_theta_dof=model.node_theta_dof.astype(np.int64), dof_x=np.zeros(1),
         h=float(model.element_length), phi=float(model.phi),
+        bending_stiffness=float(setup.track.rail.bending_stiffness),
+        shear_flexibility=float(setup.track.shear_flexibility),
     )
 
 
-def _newton_step(k0, one_a, u_mat, rhs, r, u_guess, setup, wheels, t1):
-    """Newton on R(u) = K0 u + (1+alpha) U p(U^T u - r) - rhs with a fresh LU per iteration."""
+def _newton_step(k0, one_a, u_mat, flexibility, rhs, r, u_guess, delta_guess, setup, wheels, t1):
+    """Newton on R(u, delta) = (K0 u + (1+alpha) U p(delta) - rhs, U^T u - G p(delta) - r - delta)
+    with a fresh LU of the full Jacobian per iteration."""
     u = u_guess.copy()
-    scale = max(np.abs(u_mat.T @ spla.splu(k0).solve(rhs) - r).max(), 1e-12)
+    delta = delta_guess.copy()
+    n = u.size
+    lu0 = spla.splu(k0)
+    scale = max(np.abs(u_mat.T @ lu0.solve(rhs) - r).max(), 1e-12)
     rolled = setup.speed * t1
+    flex = sp.csr_matrix(flexibility)
+    identity = sp.identity(delta.size, format="csr")
+    force_scale = max(np.abs(rhs).max(), 1.0)
+
+    def residual(u, delta):
+        p, dp = law_force(setup, wheels, delta, rolled)
+        return (p, dp, k0 @ u + one_a * (u_mat @ p) - rhs,
+                u_mat.T @ u - flexibility @ p - r - delta)
+
+    def merit(res):
+        return max(np.abs(res[2]).max() / force_scale, np.abs(res[3]).max() / scale)
+
+    res = residual(u, delta)
     delta_prev = None
     for _ in range(setup.max_iter):
-        delta = u_mat.T @ u - r
-        p, dp = law_force(setup, wheels, delta, rolled)
         if delta_prev is not None and np.abs(delta - delta_prev).max() <= setup.tolerance * scale:
-            return u, p, _integrate.OK
-        residual = k0 @ u + one_a * (u_mat @ p) - rhs
-        jac = (k0 + one_a * u_mat @ sp.diags(dp) @ u_mat.T).tocsc()
-        step = spla.splu(jac).solve(-residual)
-        norm = np.abs(residual).max()
+            return u, res[0], delta, _integrate.OK
+        p, dp, r_force, r_gap = res
+        jac = sp.bmat([[k0, one_a * (u_mat @ sp.diags(dp))],
+                       [u_mat.T, -(flex @ sp.diags(dp) + identity)]], format="csc")
+        step = spla.splu(jac).solve(-np.concatenate([r_force, r_gap]))
+        norm = merit(res)
         lam = 1.0
         for _ls in range(30):
-            trial = u + lam * step
-            p_t, _ = law_force(setup, wheels, u_mat.T @ trial - r, rolled)
-            if np.abs(k0 @ trial + one_a * (u_mat @ p_t) - rhs).max() < norm:
+            u_trial = u + lam * step[:n]
+            d_trial = delta + lam * step[n:]
+            trial = residual(u_trial, d_trial)
+            if merit(trial) < norm:
                 break
             lam *= 0.5
         delta_prev = delta
-        u = trial
-    return u, law_force(setup, wheels, u_mat.T @ u - r, rolled)[0], _integrate.NEWTON_FAILED
+        u, delta, res = u_trial, d_trial, trial
+    return u, res[0], delta, _integrate.NEWTON_FAILED
 
 
-def _rigid_step(k0, one_a, u_mat, rhs, r, active, setup):
+def _rigid_step(k0, one_a, u_mat, flexibility, rhs, r, active, setup):
     """Saddle-point solve for the active contacts; least-index pivoting on sign violations."""
     k = u_mat.shape[1]
     active = active.copy()
@@ -145,8 +175,10 @@ def _rigid_step(k0, one_a, u_mat, rhs, r, active, setup):
         idx = np.flatnonzero(active)
         if idx.size:
             u_a = u_mat[:, idx]
+            g_aa = sp.csr_matrix(-row_scale**2 * flexibility[np.ix_(idx, idx)])
             # constraint rows scaled to the size of K0 so the saddle-point LU stays accurate
-            kkt = sp.bmat([[k0, one_a * row_scale * u_a], [row_scale * u_a.T, None]], format="csc")
+            kkt = sp.bmat([[k0, one_a * row_scale * u_a], [row_scale * u_a.T, g_aa]],
+                          format="csc")
             sol = spla.splu(kkt).solve(np.concatenate([rhs, row_scale * r[idx]]))
             u_new = sol[: k0.shape[0]]
             p = np.zeros(k)
@@ -154,7 +186,7 @@ def _rigid_step(k0, one_a, u_mat, rhs, r, active, setup):
         else:
             u_new = lu0.solve(rhs)
             p = np.zeros(k)
-        gap = -(u_mat.T @ u_new - r)
+        gap = -(u_mat.T @ u_new - flexibility @ p - r)
         flip = next((i for i in range(k) if (active[i] and p[i] < 0.0)
                      or (not active[i] and gap[i] < -setup.tolerance * scale)), None)
         if flip is None:

@@ -23,6 +23,7 @@ least 4 steps.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,7 +35,8 @@ from scipy.optimize import brentq
 from . import contact as _contact
 from . import integrate as _integrate
 from .irregularity import RailProfile, WheelDefect
-from .track import GRAVITY, Track, TrackModel, assemble, half_bandwidth, lower_band
+from .track import (GRAVITY, Track, TrackModel, assemble, clamped_element_response,
+                    half_bandwidth, lower_band)
 from .vehicle import Vehicle
 
 INTEGRATORS = ("newmark", "hht")
@@ -68,6 +70,7 @@ class RunSetup:
     max_iter: int = 60
     cache_columns: int | None = None
     wheel_extras: dict = field(default_factory=dict)
+    lowpass_cutoff: float = 100.0
 
     @property
     def beta_gamma(self):
@@ -161,6 +164,7 @@ class RunSetup:
         n_w = self.vehicle.n_wheels
         n_s = self.window_supports.size if self.model.support_x.size else 0
         element, xi = self.model.element_at(self.probes)
+        n_v = self.vehicle.n_dof
         return _integrate.Recorder(
             contact_force=np.zeros((n_rec, n_w)), wheel_displacement=np.zeros((n_rec, n_w)),
             rail_displacement=np.zeros((n_rec, n_w)), irregularity=np.zeros((n_rec, n_w)),
@@ -170,6 +174,13 @@ class RunSetup:
             loss_time=np.zeros(n_w), time_in_window=np.zeros(n_w),
             max_pad=np.full(n_s, -np.inf), max_sleeper=np.full(n_s, -np.inf),
             max_ballast=np.full(n_s, -np.inf),
+            rail_moment=np.zeros((n_rec, n_w)), probe_moment=np.zeros((n_rec, self.probes.size)),
+            sleeper_acceleration=np.zeros((n_rec, n_s)),
+            vehicle_displacement=np.zeros((n_rec, n_v)), vehicle_velocity=np.zeros((n_rec, n_v)),
+            vehicle_acceleration=np.zeros((n_rec, n_v)),
+            max_sleeper_acceleration=np.full(n_s, -np.inf),
+            loss_episodes=np.zeros(n_w, np.int64), in_contact=np.ones(n_w, np.bool_),
+            wheel_x=np.zeros(n_w),
         )
 
 
@@ -188,7 +199,7 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
             run_in: float = 20.0, boundary: float = 10.0, start: float | None = None,
             travel: float | None = None, duration: float | None = None,
             window: tuple | None = None, record_every: int = 1, probes=(),
-            cache_columns: int | None = None) -> RunSetup:
+            cache_columns: int | None = None, lowpass_cutoff: float = 100.0) -> RunSetup:
     """Validate the inputs of one run and build its :class:`RunSetup` (see :func:`simulate`)."""
     if not isinstance(track, Track):
         raise ValueError(f"track must be a railsweep Track, got {type(track).__name__}")
@@ -221,6 +232,10 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
     lead0 = boundary + length_v if start is None else float(start)
     if window is None:
         window = (lead0 + run_in, lead0 + run_in + evaluation_length)
+    if speed > 0 and duration is not None:
+        if travel is not None:
+            raise ValueError("give travel [m] or duration [s] for a moving load, not both")
+        travel = _check_positive("duration", duration, "s") * speed
     if speed > 0 and travel is None:
         travel = window[1] - (lead0 - length_v)
     if track.is_sized:
@@ -237,10 +252,12 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
             raise ValueError("duration must be given (> 0 s) when speed is 0")
         t_end = _check_positive("duration", duration, "s")
         travel = 0.0
-    if x_start.min() < -1e-9 or x_start.max() + travel > total + 1e-9:
+    leaves = vehicle.is_moving_force and x_start.max() <= total + 1e-9
+    if x_start.min() < -1e-9 or (x_start.max() + travel > total + 1e-9 and not leaves):
         raise ValueError(
             f"wheels must stay on the {total:.3f} m track: leading wheel starts at {lead0:.3f} m "
-            f"and travels {travel:.3f} m (size the track with run_length() or give start/travel)"
+            f"and travels {travel:.3f} m (size the track with run_length() or give start/travel; "
+            f"only a moving force may leave the track)"
         )
     run_window = (float(window[0]), float(window[1]))
     if not run_window[0] < run_window[1]:
@@ -287,7 +304,7 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
     elif not isinstance(irregularity, RailProfile):
         raise ValueError("irregularity must be a RailProfile or None")
     else:
-        lo, hi = x_start.min(), x_start.max() + travel
+        lo, hi = x_start.min(), min(x_start.max() + travel, total)
         grid = irregularity.x
         if lo < grid[0] - 1e-9 or hi > grid[-1] + 1e-9:
             raise ValueError(
@@ -309,6 +326,7 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
         x_start=x_start, window=run_window, profile=irregularity, defects=defects,
         hertz_constant=float(hertz_constant), law_param=param, record_every=int(record_every),
         probes=probes, wheel_extras=extras, cache_columns=cache_columns,
+        lowpass_cutoff=_check_positive("lowpass_cutoff", lowpass_cutoff, "Hz"),
     )
 
 
@@ -353,11 +371,37 @@ def contact_vectors(setup: RunSetup, t: float) -> sp.csr_matrix:
     n_t, n_v = model.n_dof, vehicle.n_dof
     rows, cols, vals = [], [], []
     for i, x in enumerate(setup.x_start + setup.speed * t):
-        dofs, weights = model.point_vector(x)
-        rows += list(dofs); cols += [i] * dofs.size; vals += list(-weights)
+        if on_track(model, x):
+            dofs, weights = model.point_vector(x)
+            rows += list(dofs); cols += [i] * dofs.size; vals += list(-weights)
         if vehicle.wheel_dofs[i] >= 0:
             rows.append(n_t + vehicle.wheel_dofs[i]); cols.append(i); vals.append(1.0)
     return sp.csr_matrix((vals, (rows, cols)), shape=(n_t + n_v, vehicle.n_wheels))
+
+
+def on_track(model: TrackModel, x: float) -> bool:
+    """Whether position x [m] lies on the modelled rail (a moving force may leave it)."""
+    h = model.element_length
+    return -1e-9 * h <= x <= (model.n_elements + 1e-9) * h
+
+
+def contact_flexibility(setup: RunSetup, t: float) -> np.ndarray:
+    """G (k x k) [m/N]: rail deflection under wheel i per unit force of wheel j beyond the
+    nodal interpolation (the clamped element's own flexibility; nonzero only for wheels in the
+    same element). The compression is delta = U^T u - G p - r."""
+    model = setup.model
+    x = setup.x_start + setup.speed * t
+    element, xi = model.element_at(x)
+    ei, shear = setup.track.rail.bending_stiffness, setup.track.shear_flexibility
+    k = x.size
+    flexibility = np.zeros((k, k))
+    inside = [on_track(model, xx) for xx in x]
+    for i in range(k):
+        for j in range(k):
+            if element[i] == element[j] and inside[i] and inside[j]:
+                flexibility[i, j] = clamped_element_response(
+                    float(xi[i]), float(xi[j]), model.element_length, ei, shear)[0]
+    return flexibility
 
 
 def law_force(setup: RunSetup, wheels, delta: np.ndarray, rolled: float = 0.0):
@@ -381,28 +425,38 @@ def full_matrices(setup: RunSetup):
 def static_equilibrium(setup: RunSetup, tolerance: float = 1e-13, max_iter: int = 100):
     """Displacements u (track then vehicle) and contact forces p of the static state at t = 0.
 
-    Solves K u + sum_i c_i p_i(c_i^T u - r_i) = F_gravity (Newton on the full sparse system,
-    started from the rigid-rail load distribution); rigid contact solves the KKT system with
-    every wheel in contact; a moving force loads the track directly.
+    Solves K u + U p(delta) = F_gravity with delta = U^T u - G p - r (G: the rail's own
+    flexibility under the wheels, :func:`contact_flexibility`) by Newton on (u, delta) with the
+    full sparse Jacobian, started from the rigid-rail load distribution; rigid contact solves the
+    KKT system [[K, U], [U^T, -G]] (u, p) = (F, r) with every wheel in contact; a moving force
+    loads the track directly.
+
+    Convergence is scale-aware: the force residual must fall below ``tolerance`` times the
+    largest load plus the round-off of the product K u (64 eps max_i sum_j |K_ij u_j|), and the
+    compression residual below ``tolerance`` times the largest compression plus the same
+    relative round-off; a stiff rail (Euler-Bernoulli, fine mesh) has K u terms many orders
+    above the loads, so an absolute bound alone would be unreachable.
     """
     stiffness, _, _, gravity = full_matrices(setup)
     u_mat = contact_vectors(setup, 0.0)
+    flexibility = contact_flexibility(setup, 0.0)
     r = setup.irregularity_at(0.0)
     loads = setup.vehicle.wheel_loads
     n_t = setup.model.n_dof
+    n = stiffness.shape[0]
     wheels = setup.wheel_arrays()
     if setup.contact == "force":
-        u = np.zeros(stiffness.shape[0])
+        u = np.zeros(n)
         u[:n_t] = spla.spsolve(setup.model.stiffness.tocsc(), gravity[:n_t] - u_mat[:n_t] @ loads)
         return u, loads.copy()
     if setup.contact == "rigid":
-        kkt = sp.bmat([[stiffness, u_mat], [u_mat.T, None]], format="csc")
+        kkt = sp.bmat([[stiffness, u_mat], [u_mat.T, sp.csr_matrix(-flexibility)]], format="csc")
         sol = spla.spsolve(kkt, np.concatenate([gravity, r]))
-        return sol[: stiffness.shape[0]], sol[stiffness.shape[0]:]
+        return sol[:n], sol[n:]
     # initial guess: track under the nominal loads, wheels compressed by law^-1(P0)
-    u = np.zeros(stiffness.shape[0])
+    u = np.zeros(n)
     u[:n_t] = spla.spsolve(setup.model.stiffness.tocsc(), gravity[:n_t] - u_mat[:n_t] @ loads)
-    rail = -(u_mat[:n_t].T @ u[:n_t])
+    rail = -(u_mat[:n_t].T @ u[:n_t]) + flexibility @ loads
     compression = np.array([
         brentq(lambda d, i=i: law_force_one(setup, wheels, i, d) - loads[i], 1e-12, 0.05)
         for i in range(loads.size)
@@ -417,24 +471,45 @@ def static_equilibrium(setup: RunSetup, tolerance: float = 1e-13, max_iter: int 
             rhs = v.gravity_load[others] - v.stiffness[np.ix_(others, v.wheel_dofs)] @ u_wheel
             u_v[others] = np.linalg.solve(v.stiffness[np.ix_(others, others)], rhs)
         u[n_t:] = u_v
-    scale = np.abs(gravity).max()
-    for _ in range(max_iter):
-        delta = u_mat.T @ u - r
+    delta = compression.copy()
+    abs_k = abs(stiffness)
+    eps = np.finfo(float).eps
+    force_scale = np.abs(gravity).max()
+    flex_sparse = sp.csr_matrix(flexibility)
+    identity = sp.identity(loads.size, format="csr")
+
+    def residuals(u, delta):
         p, dp = law_force(setup, wheels, delta)
-        residual = stiffness @ u + u_mat @ p - gravity
-        norm = np.abs(residual).max()
-        if norm <= tolerance * scale:
+        force = stiffness @ u + u_mat @ p - gravity
+        gap = u_mat.T @ u - flexibility @ p - r - delta
+        return p, dp, force, gap
+
+    def sizes(force, gap, u):
+        roundoff = 64 * eps * (abs_k @ np.abs(u)).max()
+        delta_scale = max(np.abs(delta).max(), 1e-12)
+        return (np.abs(force).max() / (tolerance * force_scale + roundoff),
+                np.abs(gap).max() / ((tolerance + 64 * eps) * delta_scale
+                                     + roundoff / max(stiffness.diagonal().max(), 1.0)))
+
+    p, dp, force, gap = residuals(u, delta)
+    for _ in range(max_iter):
+        f_size, g_size = sizes(force, gap, u)
+        if f_size <= 1.0 and g_size <= 1.0:
             return u, p
-        jac = (stiffness + u_mat @ sp.diags(dp) @ u_mat.T).tocsc()
-        step = spla.spsolve(jac, -residual)
+        jac = sp.bmat([[stiffness, u_mat @ sp.diags(dp)],
+                       [u_mat.T, -(flex_sparse @ sp.diags(dp) + identity)]], format="csc")
+        step = spla.spsolve(jac, -np.concatenate([force, gap]))
+        merit = max(f_size, g_size)
         lam = 1.0
         for _ls in range(30):
-            trial = u + lam * step
-            p_t, _ = law_force(setup, wheels, u_mat.T @ trial - r)
-            if np.abs(stiffness @ trial + u_mat @ p_t - gravity).max() < norm:
+            u_trial = u + lam * step[:n]
+            d_trial = delta + lam * step[n:]
+            trial = residuals(u_trial, d_trial)
+            if max(sizes(trial[2], trial[3], u_trial)) < merit:
                 break
             lam *= 0.5
-        u = trial
+        u, delta = u_trial, d_trial
+        p, dp, force, gap = trial
     raise StaticEquilibriumError("static equilibrium: Newton iteration did not converge")
 
 
@@ -479,6 +554,7 @@ class SimulationResult:
         def peak(values):
             return float(values.max()) if (self.ok and values.size) else np.nan
 
+        derived = self._derived()
         return {
             "dynamic_amplification": daf,
             "min_contact_force": min_force,
@@ -486,7 +562,88 @@ class SimulationResult:
             "max_pad_force": peak(rec.max_pad),
             "max_sleeper_displacement": peak(rec.max_sleeper),
             "max_ballast_force": peak(rec.max_ballast),
+            "max_sleeper_acceleration": peak(rec.max_sleeper_acceleration),
+            "contact_loss_episodes": np.where(seen, rec.loss_episodes, 0).astype(np.int64),
+            **{name: (values if self.ok else np.full_like(values, np.nan))
+               for name, values in derived["summaries"].items()},
         }
+
+    def wheel_in_window(self) -> np.ndarray:
+        """(time, wheel) mask of the recorded rows at which each wheel is inside the window."""
+        x = self.setup.x_start[None, :] + self.setup.speed * self.time[:, None]
+        return (x >= self.setup.window[0]) & (x <= self.setup.window[1])
+
+    def _derived(self) -> dict:
+        """Quantities computed from the recorded histories (cached): low-passed contact force,
+        suspension forces, body accelerations, rail-foot stresses, contact-force spectrum and
+        their window maxima.
+
+        Low pass: 4th-order Butterworth applied forward and backward (zero phase) at
+        ``lowpass_cutoff`` [Hz] (default 100 Hz: the P2-type force). Spectrum: Welch estimate
+        (Hann, 1 Hz segments or the whole stretch if shorter) of each wheel's contact force
+        over its stretch in the window. Suspension and body maxima are over the rows at which
+        any wheel is in the window; rail maxima over the rows at which that wheel is."""
+        if getattr(self, "_derived_cache", None) is not None:
+            return self._derived_cache
+        from scipy import signal
+        setup, rec = self.setup, self.record
+        n_rows = self.time.size
+        vehicle = setup.vehicle
+        inside = self.wheel_in_window()
+        fs = 1.0 / (setup.dt * setup.record_every)
+        force = rec.contact_force[:n_rows]
+        cutoff = setup.lowpass_cutoff
+        if cutoff < 0.5 * fs and n_rows > 12:
+            sos = signal.butter(4, cutoff, fs=fs, output="sos")
+            lowpass = signal.sosfiltfilt(sos, force, axis=0, padlen=min(n_rows - 1, 27))
+        else:
+            lowpass = force.copy()
+        suspension = vehicle.suspension_forces(rec.vehicle_displacement[:n_rows],
+                                               rec.vehicle_velocity[:n_rows])
+        body = rec.vehicle_acceleration[:n_rows] @ vehicle.acceleration_map.T
+        modulus = setup.track.rail.foot_section_modulus
+        nan_like = lambda a: np.full(a.shape, np.nan)  # noqa: E731
+        foot = rec.rail_moment[:n_rows] / modulus if modulus else nan_like(force)
+        probe_foot = (rec.probe_moment[:n_rows] / modulus if modulus
+                      else nan_like(rec.probe_moment[:n_rows]))
+        any_inside = inside.any(axis=1)
+
+        def window_max(values, mask):
+            out = np.full(values.shape[1], np.nan)
+            for j in range(values.shape[1]):
+                m = mask[:, j] if mask.ndim == 2 else mask
+                if m.any() and np.any(np.isfinite(values[m, j])):
+                    out[j] = np.nanmax(values[m, j])
+            return out
+
+        counts = inside.sum(axis=0)
+        n_seg = int(counts[counts > 0].min()) if np.any(counts > 0) else 0
+        frequency, spectrum = np.zeros(0), np.zeros((0, force.shape[1]))
+        if n_seg >= 8:
+            nperseg = min(n_seg, max(8, int(round(fs))))
+            columns = []
+            for w in range(force.shape[1]):
+                rows = np.flatnonzero(inside[:, w])[:n_seg]
+                if rows.size < n_seg:
+                    columns.append(None)
+                    continue
+                frequency, values = signal.welch(force[rows, w], fs=fs, nperseg=nperseg,
+                                                 detrend="constant")
+                columns.append(values)
+            spectrum = np.array([v if v is not None else np.full(frequency.size, np.nan)
+                                 for v in columns]).T
+        self._derived_cache = {
+            "lowpass": lowpass, "suspension": suspension, "body": body, "foot": foot,
+            "probe_foot": probe_foot, "frequency": frequency, "spectrum": spectrum,
+            "summaries": {
+                "max_contact_force_lowpass": window_max(lowpass, inside),
+                "max_suspension_force": window_max(suspension, any_inside),
+                "max_body_acceleration": window_max(np.abs(body), any_inside),
+                "max_rail_foot_stress": window_max(foot, inside),
+                "max_rail_bending_moment": window_max(rec.rail_moment[:n_rows], inside),
+            },
+        }
+        return self._derived_cache
 
     def to_xarray(self) -> xr.Dataset:
         setup, rec = self.setup, self.record
@@ -494,6 +651,7 @@ class SimulationResult:
         wheel = np.arange(setup.vehicle.n_wheels)
         sup = setup.window_supports if setup.model.support_x.size else np.zeros(0, int)
         summaries = self.summaries()
+        derived = self._derived()
         attrs = lambda units, long: {"units": units, "long_name": long}  # noqa: E731
         data = {
             "contact_force": (("time", "wheel"), rec.contact_force[:n_rows],
@@ -524,6 +682,56 @@ class SimulationResult:
                                          attrs("m", "maximum sleeper displacement over window supports")),
             "max_ballast_force": ((), summaries["max_ballast_force"],
                                   attrs("N", "maximum ballast force over window supports")),
+            "rail_bending_moment": (("time", "wheel"), rec.rail_moment[:n_rows],
+                                    attrs("N m", "rail bending moment under the wheel "
+                                                 "(sagging positive)")),
+            "rail_foot_stress": (("time", "wheel"), derived["foot"],
+                                 attrs("Pa", "rail-foot bending stress under the wheel "
+                                             "(tension positive)")),
+            "probe_bending_moment": (("time", "probe"), rec.probe_moment[:n_rows],
+                                     attrs("N m", "rail bending moment at the probe "
+                                                  "(sagging positive)")),
+            "probe_foot_stress": (("time", "probe"), derived["probe_foot"],
+                                  attrs("Pa", "rail-foot bending stress at the probe "
+                                              "(tension positive)")),
+            "sleeper_acceleration": (("time", "support"), rec.sleeper_acceleration[:n_rows],
+                                     attrs("m/s^2", "sleeper vertical acceleration "
+                                                    "(downward positive)")),
+            "suspension_force": (("time", "suspension"), derived["suspension"],
+                                 attrs("N", "suspension spring + damper force "
+                                            "(compression positive)")),
+            "body_acceleration": (("time", "body_point"), derived["body"],
+                                  attrs("m/s^2", "vertical acceleration of car body / bogie "
+                                                 "points (downward positive)")),
+            "contact_force_lowpass": (("time", "wheel"), derived["lowpass"],
+                                      {**attrs("N", f"contact force low-passed at "
+                                                    f"{setup.lowpass_cutoff:g} Hz (4th-order "
+                                                    f"Butterworth, zero phase)"),
+                                       "cutoff_frequency": setup.lowpass_cutoff}),
+            "contact_force_psd": (("frequency", "wheel"), derived["spectrum"],
+                                  attrs("N^2/Hz", "one-sided PSD of the contact force while "
+                                                  "the wheel is in the window (Welch, Hann)")),
+            "max_sleeper_acceleration": ((), summaries["max_sleeper_acceleration"],
+                                         attrs("m/s^2", "maximum |sleeper acceleration| over "
+                                                        "window supports")),
+            "contact_loss_episodes": (("wheel",), summaries["contact_loss_episodes"],
+                                      attrs("1", "number of separate losses of contact in the "
+                                                 "window")),
+            "max_contact_force_lowpass": (("wheel",), summaries["max_contact_force_lowpass"],
+                                          attrs("N", "maximum low-passed contact force in the "
+                                                     "window")),
+            "max_rail_bending_moment": (("wheel",), summaries["max_rail_bending_moment"],
+                                        attrs("N m", "maximum rail bending moment under the "
+                                                     "wheel in the window")),
+            "max_rail_foot_stress": (("wheel",), summaries["max_rail_foot_stress"],
+                                     attrs("Pa", "maximum rail-foot stress under the wheel in "
+                                                 "the window")),
+            "max_suspension_force": (("suspension",), summaries["max_suspension_force"],
+                                     attrs("N", "maximum suspension force while a wheel is in "
+                                                "the window")),
+            "max_body_acceleration": (("body_point",), summaries["max_body_acceleration"],
+                                      attrs("m/s^2", "maximum |vertical acceleration| while a "
+                                                     "wheel is in the window")),
         }
         coords = {
             "time": ("time", self.time, attrs("s", "time")),
@@ -536,6 +744,11 @@ class SimulationResult:
             "probe": ("probe", np.arange(setup.probes.size), attrs("1", "probe index")),
             "probe_x": ("probe", setup.probes, attrs("m", "probe position")),
             "node_x": ("node", setup.model.node_x, attrs("m", "rail node position")),
+            "suspension": ("suspension", list(setup.vehicle.suspension_names),
+                           attrs("1", "suspension element")),
+            "body_point": ("body_point", list(setup.vehicle.acceleration_names),
+                           attrs("1", "car body / bogie point")),
+            "frequency": ("frequency", derived["frequency"], attrs("Hz", "frequency")),
         }
         return xr.Dataset(
             data, coords=coords,
@@ -545,8 +758,19 @@ class SimulationResult:
                 "integrator": setup.integrator, "hht_alpha": setup.alpha, "dt": setup.dt,
                 "speed": setup.speed, "window_start": setup.window[0],
                 "window_end": setup.window[1], "hertz_constant": setup.hertz_constant,
+                "lowpass_cutoff": setup.lowpass_cutoff,
+                "point_load_compliance": "exact: nodal interpolation + clamped-element "
+                                         "flexibility under each wheel",
+                **({"rigid_contact_note": RIGID_CONTACT_NOTE} if setup.contact == "rigid" else {}),
             },
         )
+
+
+RIGID_CONTACT_NOTE = (
+    "rigid contact matches the reference solver to ~1e-9 only while every wheel stays in "
+    "contact; after a loss of contact the re-contact impact is resolved by the time step "
+    "(peaks grow as dt falls) and repeated losses are chaotic: use Hertz contact for impacts"
+)
 
 
 class StaticEquilibriumError(RuntimeError):
@@ -592,8 +816,15 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
                     integrator=integrator, dt=dt, **options)
     if solver == "reference":
         from .reference import run_reference
-        return run_reference(setup)
-    return run_fast(setup)
+        result = run_reference(setup)
+    else:
+        result = run_fast(setup)
+    if setup.contact == "rigid" and result.ok and np.any(result.record.loss_episodes > 1):
+        warnings.warn(
+            f"rigid contact lost contact {int(result.record.loss_episodes.max())} times on one "
+            f"wheel: the re-contact impacts depend on dt and are chaotic ({RIGID_CONTACT_NOTE})",
+            RuntimeWarning, stacklevel=2)
+    return result
 
 
 def track_step_factor(setup: RunSetup) -> tuple[np.ndarray, int]:
@@ -637,6 +868,8 @@ def run_fast(setup: RunSetup) -> SimulationResult:
         dof_x=_dof_positions(model),
         h=float(model.element_length),
         phi=float(model.phi),
+        bending_stiffness=float(setup.track.rail.bending_stiffness),
+        shear_flexibility=float(setup.track.shear_flexibility),
     )
     n_v = vehicle.n_dof
     if n_v:
@@ -656,7 +889,8 @@ def run_fast(setup: RunSetup) -> SimulationResult:
     wheels = setup.wheel_arrays()
     # compression consistent with the static forces (the Newton start of the first step)
     u_full = np.concatenate([u_t, u_v])
-    delta[:] = contact_vectors(setup, 0.0).T @ u_full - setup.irregularity_at(0.0)
+    delta[:] = (contact_vectors(setup, 0.0).T @ u_full - contact_flexibility(setup, 0.0) @ p
+                - setup.irregularity_at(0.0))
     status = _integrate.run_smw(
         track_arrays, vehicle_arrays, wheels, setup.support_arrays(), setup.controls(),
         u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros(n_v), np.zeros(n_v),

@@ -4,10 +4,21 @@ The rail is a 2D beam along x with nodes every ``h`` metres; each node carries t
 displacement w [m] (positive downward) and the cross-section rotation theta [rad].
 Two beam theories share one element routine:
 
-* Euler-Bernoulli: cubic Hermite elements (phi = 0, no shear energy).
+* Euler-Bernoulli: cubic Hermite elements (phi = 0, no shear energy, no rotary inertia).
 * Timoshenko: the shear-locking-free interdependent interpolation element (IIE) [1, 2], whose
   displacement and rotation interpolations depend on phi = 12 E I / (kappa G A h^2) and reduce to
   Hermite when phi -> 0.
+
+``rotary_inertia`` adds the rotary inertia rho I of the cross-section to the mass matrix: on by
+default for Timoshenko (the full Timoshenko beam), off by default for Euler-Bernoulli (so
+``beam="euler_bernoulli"`` is Euler's beam; with ``rotary_inertia=True`` it is Rayleigh's).
+
+Point load inside an element. Both elements interpolate the homogeneous beam exactly (the IIE
+solves the load-free Timoshenko equations, Hermite the Euler-Bernoulli ones), so with the
+consistent load N^T P the nodal values are exact and the deflection under the load is
+N(xi) u_nodes + g(xi) P, where g is the static flexibility of the element clamped at both nodes
+at the load point (:func:`element_point_flexibility`, bending plus shear). Interpolation alone
+misses g: the shear kink and part of the bending under the load.
 
 Element matrices are integrated from the shape functions by Gauss quadrature (exact for the
 polynomial degrees involved), so the consistent mass, bending, shear and foundation matrices all
@@ -40,6 +51,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -98,7 +110,9 @@ class RailSection:
 
     youngs_modulus E [Pa], second_moment I [m^4], area A [m^2], mass_per_length [kg/m],
     shear_modulus G [Pa], shear_coefficient kappa [-] (Timoshenko), head_radius: transverse
-    radius of the rail head crown [m] (for the Hertz constant), poisson_ratio [-].
+    radius of the rail head crown [m] (for the Hertz constant), poisson_ratio [-],
+    foot_section_modulus W_foot = I / (distance from the neutral axis to the foot) [m^3] for the
+    rail-foot bending stress sigma = M / W_foot (None: stresses are not computed).
     """
 
     name: str
@@ -110,6 +124,7 @@ class RailSection:
     shear_coefficient: float
     head_radius: float = 0.3
     poisson_ratio: float = 0.3
+    foot_section_modulus: float | None = None
 
     def __post_init__(self):
         for fld, unit in (
@@ -122,6 +137,8 @@ class RailSection:
             ("head_radius", "m"),
         ):
             _positive(f"rail.{fld}", getattr(self, fld), unit)
+        if self.foot_section_modulus is not None:
+            _positive("rail.foot_section_modulus", self.foot_section_modulus, "m^3")
         if not 0.0 <= self.poisson_ratio < 0.5:
             raise ValueError(f"rail.poisson_ratio must be in [0, 0.5), got {self.poisson_ratio!r}")
 
@@ -150,7 +167,9 @@ class Track:
     ``subgrade_stiffness`` [N/m], ``subgrade_damping`` [N s/m]) are scalars (uniform) or arrays
     with one value per support. ``ballast_mass = 0`` means a two-layer support (no ballast mass
     and no subgrade layer). ``self_weight=False`` drops the gravity load of the track masses
-    (for checks against closed forms of the vehicle load alone). The track length is ``n_supports`` (discrete) or ``length``
+    (for checks against closed forms of the vehicle load alone). ``rotary_inertia`` includes the
+rail's rotary inertia rho I (None: True for Timoshenko, False for Euler-Bernoulli; see
+:attr:`has_rotary_inertia`). The track length is ``n_supports`` (discrete) or ``length``
     (continuous / bare beam); when it is None, :func:`simulate` sizes it for the run.
     """
 
@@ -174,10 +193,13 @@ class Track:
     length: float | None = None
     end_condition: str = "free"
     self_weight: bool = True
+    rotary_inertia: bool | None = None
 
     def __post_init__(self):
         if self.beam not in BEAMS:
             raise ValueError(f"track.beam must be one of {BEAMS}, got {self.beam!r}")
+        if self.rotary_inertia is not None and not isinstance(self.rotary_inertia, (bool, np.bool_)):
+            raise ValueError(f"track.rotary_inertia must be True or False, got {self.rotary_inertia!r}")
         if self.foundation not in FOUNDATIONS:
             raise ValueError(f"track.foundation must be one of {FOUNDATIONS}, got {self.foundation!r}")
         if self.end_condition not in END_CONDITIONS:
@@ -233,6 +255,17 @@ class Track:
                 _positive("track.length", self.length, "m")
             if self.foundation == "none" and self.end_condition == "free":
                 raise ValueError("track.end_condition must be 'pinned' or 'clamped' without a foundation")
+
+    @property
+    def has_rotary_inertia(self) -> bool:
+        """Whether the rail mass matrix carries rho I (``rotary_inertia``, or the beam's default)."""
+        return self.beam == "timoshenko" if self.rotary_inertia is None else bool(self.rotary_inertia)
+
+    @property
+    def shear_flexibility(self) -> float:
+        """E I / (kappa G A) [m^2] of the beam theory (0 for Euler-Bernoulli)."""
+        rail = self.rail
+        return rail.bending_stiffness / rail.shear_stiffness if self.beam == "timoshenko" else 0.0
 
     # -- geometry ---------------------------------------------------------------------------
     @property
@@ -342,6 +375,14 @@ class TrackModel:
         keep = dofs >= 0
         return dofs[keep], weights[keep]
 
+    def point_flexibility(self, x: float) -> float:
+        """g [m/N]: the rail deflection at x under a unit load at x beyond the interpolation
+        (the element's own clamped-clamped flexibility, :func:`element_point_flexibility`)."""
+        _, xi = self.element_at(np.array([x]))
+        return float(element_point_flexibility(float(xi[0]), self.element_length,
+                                               self.track.rail.bending_stiffness,
+                                               self.track.shear_flexibility))
+
     def rail_displacement(self, u: np.ndarray) -> np.ndarray:
         """w at every node [m] from a reduced track state vector."""
         w = np.zeros(self.node_x.size)
@@ -373,6 +414,84 @@ def beam_shape(xi: float, h: float, phi: float) -> np.ndarray:
     ])
 
 
+@njit(cache=True)
+def element_point_flexibility(xi, h, bending_stiffness, shear_flexibility):
+    """Static flexibility g [m/N] under a point load at xi of one element clamped at both nodes.
+
+    With a = xi h, b = (1 - xi) h, q = xi (1 - xi) and phi = 12 E I / (kappa G A h^2) =
+    12 shear_flexibility / h^2 (shear_flexibility = E I / (kappa G A) [m^2], 0 for
+    Euler-Bernoulli):
+
+        g = h^3 / (E I) * q (4 q^2 + phi (1 + q + phi)) / (12 (1 + phi)),
+
+    the deflection under a unit load of the clamped-clamped Timoshenko beam (bending plus shear;
+    it follows from condensing two IIE elements of lengths a and b, which are exact for the
+    load-free beam). phi = 0 gives Euler-Bernoulli's a^3 b^3 / (3 E I h^3) [3, case 7 of the
+    fixed-fixed beam table]; the pure-shear limit is a b / (kappa G A h).
+
+    [3] W.C. Young, R.G. Budynas, Roark's Formulas for Stress and Strain, 7th ed., Table 8.1.
+    """
+    q = xi * (1.0 - xi)
+    if q <= 0.0:
+        return 0.0
+    phi = 12.0 * shear_flexibility / (h * h)
+    return h**3 / bending_stiffness * q * (4.0 * q * q + phi * (1.0 + q + phi)) / (12.0 * (1.0 + phi))
+
+
+@njit(cache=True)
+def clamped_element_response(xi_eval, xi_load, h, bending_stiffness, shear_flexibility):
+    """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of one element clamped at
+    both nodes under a unit downward load at xi_load (Timoshenko, or Euler-Bernoulli when
+    shear_flexibility = 0).
+
+    The load point splits the element into two IIE elements of lengths a = xi_load h and
+    b = h - a, exact for the load-free beam; the load node's (w, theta) solve
+    (K_a[right] + K_b[left]) (w, theta) = (1, 0), and each part is interpolated with its own
+    shape functions. The moment is M = -E I theta' (downward w, sagging positive)."""
+    a = xi_load * h
+    b = h - a
+    if a <= 0.0 or b <= 0.0:
+        return 0.0, 0.0
+    ei = bending_stiffness
+    phi_a = 12.0 * shear_flexibility / (a * a)
+    phi_b = 12.0 * shear_flexibility / (b * b)
+    fa = ei / ((1.0 + phi_a) * a**3)
+    fb = ei / ((1.0 + phi_b) * b**3)
+    k11 = 12.0 * fa + 12.0 * fb
+    k12 = -6.0 * a * fa + 6.0 * b * fb
+    k22 = (4.0 + phi_a) * a * a * fa + (4.0 + phi_b) * b * b * fb
+    det = k11 * k22 - k12 * k12
+    w = k22 / det
+    theta = -k12 / det
+    x = xi_eval * h
+    if x <= a:
+        z = x / a
+        d = 1.0 + phi_a
+        n3 = -(2 * z**3 - 3 * z**2 - phi_a * z) / d
+        n4 = a * (z**3 - (1 - phi_a / 2) * z**2 - (phi_a / 2) * z) / d
+        c3 = -6.0 * (2 * z - 1.0) / (d * a * a)
+        c4 = (6.0 * z - (2.0 - phi_a)) / (d * a)
+        return n3 * w + n4 * theta, -ei * (c3 * w + c4 * theta)
+    z = (x - a) / b
+    d = 1.0 + phi_b
+    n1 = (2 * z**3 - 3 * z**2 - phi_b * z + 1 + phi_b) / d
+    n2 = b * (z**3 - (2 + phi_b / 2) * z**2 + (1 + phi_b / 2) * z) / d
+    c1 = 6.0 * (2 * z - 1.0) / (d * b * b)
+    c2 = (6.0 * z - (4.0 + phi_b)) / (d * b)
+    return n1 * w + n2 * theta, -ei * (c1 * w + c2 * theta)
+
+
+@njit(cache=True)
+def curvature_shape_into(xi, h, phi, out):
+    """d N_theta / dx [1/m^2, 1/m] of the IIE / Hermite element at xi: the rail bending moment
+    from the nodal values is M = -E I sum(out * u_element) (sagging positive)."""
+    d = 1.0 + phi
+    out[0] = 6.0 * (2 * xi - 1.0) / (d * h * h)
+    out[1] = (6.0 * xi - (4.0 + phi)) / (d * h)
+    out[2] = -6.0 * (2 * xi - 1.0) / (d * h * h)
+    out[3] = (6.0 * xi - (2.0 - phi)) / (d * h)
+
+
 def _rotation_shape(xi: float, h: float, phi: float) -> np.ndarray:
     """Rotation shape functions N_theta(xi) of the IIE (the slope of Hermite when phi = 0)."""
     d = 1.0 + phi
@@ -389,12 +508,17 @@ def _derivative(fn, xi, h, phi, step=1e-6):
     return (fn(xi + step, h, phi) - fn(xi - step, h, phi)) / (2 * step * h)
 
 
-def beam_element_matrices(rail: RailSection, h: float, beam: str):
+def beam_element_matrices(rail: RailSection, h: float, beam: str,
+                          rotary_inertia: bool | None = None):
     """Element stiffness, mass and unit-foundation matrices (4x4) and phi.
 
     K = int EI N_theta'^T N_theta' + kappa G A (N_w' - N_theta)^T (N_w' - N_theta) dx,
-    M = int rho A N_w^T N_w + rho I N_theta^T N_theta dx, F = int N_w^T N_w dx.
+    M = int rho A N_w^T N_w + [rho I N_theta^T N_theta] dx, F = int N_w^T N_w dx; the rotary
+    inertia term is kept when ``rotary_inertia`` (None: only for Timoshenko).
     """
+    if rotary_inertia is None:
+        rotary_inertia = beam == "timoshenko"
+    rho_i = rail.rotary_inertia_per_length if rotary_inertia else 0.0
     ei = rail.bending_stiffness
     phi = 12.0 * ei / (rail.shear_stiffness * h * h) if beam == "timoshenko" else 0.0
     stiffness = np.zeros((4, 4))
@@ -409,7 +533,7 @@ def beam_element_matrices(rail: RailSection, h: float, beam: str):
             shear = _derivative(beam_shape, xi, h, phi) - n_t
             stiffness += weight * h * rail.shear_stiffness * np.outer(shear, shear)
         mass += weight * h * (rail.mass_per_length * np.outer(n_w, n_w)
-                              + rail.rotary_inertia_per_length * np.outer(n_t, n_t))
+                              + rho_i * np.outer(n_t, n_t))
         foundation += weight * h * np.outer(n_w, n_w)
     return stiffness, mass, foundation, phi
 
@@ -447,7 +571,8 @@ def assemble(track: Track) -> TrackModel:
     reduced = -np.ones(n_full, np.int64)
     reduced[~fixed] = np.arange(int((~fixed).sum()))
 
-    k_el, m_el, f_el, phi = beam_element_matrices(track.rail, h, track.beam)
+    k_el, m_el, f_el, phi = beam_element_matrices(track.rail, h, track.beam,
+                                                  track.has_rotary_inertia)
     rows, cols, k_vals, m_vals, c_vals = [], [], [], [], []
 
     def add(dofs, k_blocks, m_blocks, c_blocks):

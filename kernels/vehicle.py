@@ -29,6 +29,14 @@ class Vehicle:
     wheel_offsets: distance of each wheel behind the leading wheel [m] (first = 0).
     wheel_loads: nominal static wheel loads [N] (computed when not given).
     wheel_radius: rolling radius [m]; unsprung_mass: mass moving with each wheel [kg].
+    suspension_map (n_s, n_dof): each suspension element's relative displacement (upper point
+    minus lower point, downward positive) is suspension_map @ u, so its force (compression
+    positive, static preload included since gravity is applied explicitly) is
+    k_s suspension_map @ u + c_s suspension_map @ v with ``suspension_stiffness`` k_s [N/m] and
+    ``suspension_damping`` c_s [N s/m]; ``suspension_names`` name them ("primary_1", ...).
+    acceleration_map (n_a, n_dof): vertical acceleration of body points (car body over each
+    bogie pivot and at its centre, bogie centres: the EN 12299 floor positions) is
+    acceleration_map @ a; ``acceleration_names`` name them.
     """
 
     name: str
@@ -42,8 +50,15 @@ class Vehicle:
     dof_names: tuple = ()
     wheel_loads: np.ndarray | None = None
     unsprung_mass: np.ndarray | None = None
+    suspension_map: np.ndarray | None = None
+    suspension_stiffness: np.ndarray | None = None
+    suspension_damping: np.ndarray | None = None
+    suspension_names: tuple = ()
+    acceleration_map: np.ndarray | None = None
+    acceleration_names: tuple = ()
 
     def __post_init__(self):
+        object.__setattr__(self, "mass", np.asarray(self.mass, float))
         n = self.mass.shape[0] if np.ndim(self.mass) == 2 else 0
         for fld in ("mass", "damping", "stiffness"):
             matrix = np.asarray(getattr(self, fld), float).reshape(n, n)
@@ -68,6 +83,35 @@ class Vehicle:
         if self.unsprung_mass is None:
             um = np.array([self.mass[d, d] if d >= 0 else 0.0 for d in self.wheel_dofs])
             object.__setattr__(self, "unsprung_mass", um)
+        n_s = len(self.suspension_names)
+        for fld, shape in (("suspension_map", (n_s, n)), ("suspension_stiffness", (n_s,)),
+                           ("suspension_damping", (n_s,)),
+                           ("acceleration_map", (len(self.acceleration_names), n))):
+            value = getattr(self, fld)
+            value = np.zeros(shape) if value is None else np.asarray(value, float)
+            if value.shape != shape:
+                raise ValueError(f"vehicle.{fld} must have shape {shape}, got {value.shape}")
+            object.__setattr__(self, fld, value)
+
+    def suspension_forces(self, displacement: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Suspension forces [N] (compression positive) from vehicle displacements and velocities
+        (..., n_dof) -> (..., n_suspensions)."""
+        return (self.suspension_stiffness * (displacement @ self.suspension_map.T)
+                + self.suspension_damping * (velocity @ self.suspension_map.T))
+
+    def static_suspension_forces(self) -> np.ndarray:
+        """Suspension forces [N] with the vehicle resting on a rigid level rail (the static
+        share of the weight carried by each spring)."""
+        n = self.n_dof
+        if n == 0 or not self.suspension_names:
+            return np.zeros(len(self.suspension_names))
+        wheels = self.wheel_dofs
+        others = np.setdiff1d(np.arange(n), wheels)
+        u = np.zeros(n)
+        if others.size:
+            u[others] = np.linalg.solve(self.stiffness[np.ix_(others, others)],
+                                        self.gravity_load[others])
+        return self.suspension_stiffness * (self.suspension_map @ u)
 
     @property
     def n_dof(self) -> int:
@@ -139,6 +183,9 @@ def quarter_bogie(wheel_mass: float, bogie_mass: float, primary_stiffness: float
         primary_stiffness * spring,
         [bogie_mass * GRAVITY + extra_load, wheel_mass * GRAVITY],
         [1], [0.0], wheel_radius=wheel_radius, dof_names=("bogie", "wheel"),
+        suspension_map=[[1.0, -1.0]], suspension_stiffness=[primary_stiffness],
+        suspension_damping=[primary_damping], suspension_names=("primary_1",),
+        acceleration_map=[[1.0, 0.0]], acceleration_names=("bogie_1",),
     )
 
 
@@ -169,6 +216,7 @@ def full_car(body_mass: float, body_pitch_inertia: float, bogie_mass: float,
     n = 10
     stiffness = np.zeros((n, n))
     damping = np.zeros((n, n))
+    rows, spring_k, spring_c = [], [], []
 
     def connect(k, c, upper: int, upper_pitch: int, arm: float, lower: int):
         """Spring-damper between a point ``arm`` ahead of body (upper, upper_pitch) and DOF lower."""
@@ -178,6 +226,9 @@ def full_car(body_mass: float, body_pitch_inertia: float, bogie_mass: float,
         b[lower] = -1.0
         stiffness[:] += k * np.outer(b, b)
         damping[:] += c * np.outer(b, b)
+        rows.append(b)
+        spring_k.append(k)
+        spring_c.append(c)
 
     lc, lt = bogie_half_spacing, wheelbase_half
     connect(secondary_stiffness, secondary_damping, 0, 1, +lc, 2)
@@ -191,8 +242,24 @@ def full_car(body_mass: float, body_pitch_inertia: float, bogie_mass: float,
     offsets = [0.0, 2 * lt, 2 * lc, 2 * lc + 2 * lt]
     names = ("body", "body_pitch", "bogie1", "bogie1_pitch", "bogie2", "bogie2_pitch",
              "wheel1", "wheel2", "wheel3", "wheel4")
+    # order of connect(): secondary front, rear; primary wheels 1..4 -> primary first
+    order = [2, 3, 4, 5, 0, 1]
+    accel = np.zeros((5, n))
+    accel[0, 0], accel[0, 1] = 1.0, -lc        # body over the front bogie pivot
+    accel[1, 0] = 1.0                          # body centre
+    accel[2, 0], accel[2, 1] = 1.0, +lc        # body over the rear bogie pivot
+    accel[3, 2] = 1.0
+    accel[4, 4] = 1.0
     return Vehicle(name, mass, damping, stiffness, gravity, [6, 7, 8, 9], offsets,
-                   wheel_radius=wheel_radius, dof_names=names)
+                   wheel_radius=wheel_radius, dof_names=names,
+                   suspension_map=np.array(rows)[order],
+                   suspension_stiffness=np.array(spring_k)[order],
+                   suspension_damping=np.array(spring_c)[order],
+                   suspension_names=("primary_1", "primary_2", "primary_3", "primary_4",
+                                     "secondary_1", "secondary_2"),
+                   acceleration_map=accel,
+                   acceleration_names=("body_front", "body_centre", "body_rear", "bogie_1",
+                                       "bogie_2"))
 
 
 def train(cars: list[Vehicle], spacing: float | list[float], name: str = "train") -> Vehicle:
@@ -211,6 +278,7 @@ def train(cars: list[Vehicle], spacing: float | list[float], name: str = "train"
     n = sum(sizes)
     mass, damping, stiffness = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
     gravity, dofs, offsets, loads, names, unsprung = [], [], [], [], [], []
+    s_maps, s_k, s_c, s_names, a_maps, a_names = [], [], [], [], [], []
     start, lead = 0, 0.0
     for i, car in enumerate(cars):
         block = slice(start, start + car.n_dof)
@@ -223,10 +291,21 @@ def train(cars: list[Vehicle], spacing: float | list[float], name: str = "train"
         loads.append(car.wheel_loads)
         unsprung.append(car.unsprung_mass)
         names.extend(f"car{i + 1}.{dof}" for dof in car.dof_names)
+        for src, dst in ((car.suspension_map, s_maps), (car.acceleration_map, a_maps)):
+            block_map = np.zeros((src.shape[0], n))
+            block_map[:, block] = src
+            dst.append(block_map)
+        s_k.append(car.suspension_stiffness)
+        s_c.append(car.suspension_damping)
+        s_names.extend(f"car{i + 1}.{name_}" for name_ in car.suspension_names)
+        a_names.extend(f"car{i + 1}.{name_}" for name_ in car.acceleration_names)
         start += car.n_dof
         if i < len(cars) - 1:
             lead += car.length + gaps[i]
     return Vehicle(name, mass, damping, stiffness, np.concatenate(gravity), np.concatenate(dofs),
                    np.concatenate(offsets), wheel_radius=cars[0].wheel_radius,
                    dof_names=tuple(names), wheel_loads=np.concatenate(loads),
-                   unsprung_mass=np.concatenate(unsprung))
+                   unsprung_mass=np.concatenate(unsprung),
+                   suspension_map=np.concatenate(s_maps), suspension_stiffness=np.concatenate(s_k),
+                   suspension_damping=np.concatenate(s_c), suspension_names=tuple(s_names),
+                   acceleration_map=np.concatenate(a_maps), acceleration_names=tuple(a_names))
