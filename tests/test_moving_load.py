@@ -77,3 +77,65 @@ def test_steady_moving_force_on_damped_winkler_beam__matches_fourier_solution(sp
     daf_closed = _steady_state_peak(ei, mu, k, c, speed) / static
     assert daf_closed > 1.1                    # a real dynamic effect is being checked
     assert simulated_peak / static == pytest.approx(daf_closed, rel=0.02)
+
+
+def _fryba_midspan_with_exit(span, speed, times, n_modes=199):
+    """As :func:`_fryba_midspan`, continued after the force leaves at T = L / v by the free
+    vibration of each mode from its state at T: q(t) = q(T) cos w(t - T) + q'(T)/w sin w(t - T)."""
+    mu, ei = RAIL.mass_per_length, RAIL.bending_stiffness
+    exit_time = span / speed
+    w = np.zeros_like(times)
+    for j in range(1, n_modes + 1, 2):
+        omega = (j * np.pi / span) ** 2 * np.sqrt(ei / mu)
+        forcing = j * np.pi * speed / span
+        amp = 2 * LOAD / (mu * span) / (omega**2 - forcing**2)
+        during = np.minimum(times, exit_time)
+        q = amp * (np.sin(forcing * during) - forcing / omega * np.sin(omega * during))
+        q_exit = amp * (np.sin(forcing * exit_time) - forcing / omega * np.sin(omega * exit_time))
+        v_exit = amp * forcing * (np.cos(forcing * exit_time) - np.cos(omega * exit_time))
+        after = times > exit_time
+        s = times[after] - exit_time
+        q[after] = q_exit * np.cos(omega * s) + v_exit / omega * np.sin(omega * s)
+        w += q * np.sin(j * np.pi / 2)
+    return w
+
+
+@pytest.mark.parametrize("speed_parameter", [1.5, 2.5])
+def test_moving_force_leaving_a_simply_supported_beam__matches_fryba_free_vibration(
+        speed_parameter):
+    span = 10.0
+    omega1 = (np.pi / span) ** 2 * np.sqrt(RAIL.bending_stiffness / RAIL.mass_per_length)
+    speed = speed_parameter * omega1 * span / np.pi
+    period = 2 * np.pi / omega1
+    track = Track(rail=RAIL, beam="euler_bernoulli", foundation="none", end_condition="pinned",
+                  length=span, sleeper_spacing=0.5, elements_per_bay=2, self_weight=False)
+    duration = span / speed + 1.5 * period
+    res = simulate(track, presets.vehicle("moving_force", load=LOAD), speed, start=0.0,
+                   duration=duration, window=(0.0, span), dt=period / 4000, probes=[span / 2])
+    assert res.ok
+    ds = res.to_xarray()
+    assert ds.time.values[-1] == pytest.approx(duration, abs=res.setup.dt)
+    series = _fryba_midspan_with_exit(span, speed, ds.time.values)
+    # the case checked: the largest deflection comes after the force has left the span
+    assert ds.time.values[np.argmax(series)] > span / speed
+    simulated = ds.probe_displacement.isel(probe=0).values
+    assert simulated.max() == pytest.approx(series.max(), rel=0.01)
+    assert np.abs(simulated - series).max() < 0.02 * series.max()
+    # off the track the force is gone: zero contact force, no rail under it
+    off = ds.time.values > span / speed + 2 * res.setup.dt
+    assert np.all(ds.contact_force.values[off, 0] == 0.0)
+    assert np.all(np.isnan(ds.rail_displacement.values[off, 0]))
+
+
+def test_duration_and_travel_together__are_refused():
+    track = Track(rail=RAIL, beam="euler_bernoulli", foundation="none", end_condition="pinned",
+                  length=10.0, sleeper_spacing=0.5, elements_per_bay=2, self_weight=False)
+    with pytest.raises(ValueError, match="travel .* or duration"):
+        simulate(track, presets.vehicle("moving_force"), 50.0, start=0.0, duration=0.1,
+                 travel=5.0)
+
+
+def test_vehicle_with_wheels__may_not_leave_the_track():
+    track = presets.track("ballasted_uic60", n_supports=41)
+    with pytest.raises(ValueError, match="only a moving force may leave"):
+        simulate(track, presets.vehicle("quarter_bogie"), 50.0, start=20.0, duration=1.0)

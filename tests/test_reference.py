@@ -45,6 +45,26 @@ def test_fast_kernel__matches_reference_solver(vehicle_name, contact, integrator
     assert _relative(fast.wheel_displacement, slow.wheel_displacement) <= 1e-9
     if fast.pad_force.size:
         assert _relative(fast.pad_force, slow.pad_force) <= 1e-9
+    # the recorded engineering outputs follow the same states
+    assert _relative(fast.rail_moment, slow.rail_moment) <= 1e-9
+    if fast.vehicle_acceleration.size:
+        assert _relative(fast.vehicle_acceleration, slow.vehicle_acceleration) <= 1e-7
+
+
+@pytest.mark.parametrize("elements_per_bay", [1, 3])
+def test_fast_kernel__matches_reference_with_the_load_deep_inside_elements(elements_per_bay):
+    # long elements: the clamped-element flexibility is a large share of the contact
+    # compliance, in the kernel's condensation and in the reference's series law alike
+    track = presets.track("ballasted_uic60", elements_per_bay=elements_per_bay)
+    profile = irregularity.sinusoid(2e-4, 0.9, 200.0, dx=0.01)
+    for contact, integrator in (("hertz", "newmark"), ("linear", "hht"), ("rigid", "hht")):
+        kwargs = dict(SHORT, irregularity=profile if contact != "rigid" else None,
+                      integrator=integrator, contact=contact)
+        fast = simulate(track, presets.vehicle("quarter_bogie"), 83.3, **kwargs).record
+        slow = simulate(track, presets.vehicle("quarter_bogie"), 83.3, solver="reference",
+                        **kwargs).record
+        assert _relative(fast.contact_force, slow.contact_force) <= 1e-9, contact
+        assert _relative(fast.rail_displacement, slow.rail_displacement) <= 1e-9, contact
 
 
 @pytest.mark.parametrize("integrator", ["newmark", "hht"])

@@ -501,7 +501,7 @@ preset = "quarter_bogie"
 [axes]
 speed_kmh = [160]
 "model.dt" = [5e-5, 5e-4]
-"track.subgrade_stiffness" = [8e7, 1e5]
+"model.hertz_constant" = [1e11, 1e3]
 
 [monte_carlo]
 realisations = 3
@@ -521,12 +521,13 @@ def test_runs_that_fail_numerically__recorded_with_reason_and_nan_and_counted(tm
                                                                               capsys):
     # Genuine kernel failures from accepted inputs: with the adaptive contact, a 10 mm
     # irregularity and dt = 5e-4 s (9.4 x the kernel's rule) the contact Newton iteration does
-    # not converge; on a 0.1 kN/mm subgrade the kernel's static equilibrium is not found.
+    # not converge; with a contact stiffness of 1e3 N/m^1.5 no static compression within 5 cm
+    # carries the wheel, so the kernel's static equilibrium is not found.
     path = write(tmp_path, "faults", NUMERICAL_FAULTS)
     assert main(["run", str(path), "--no-progress"]) == 0
     out = capsys.readouterr().out
     ds = xr.open_zarr(tmp_path / "faults.zarr")
-    status = ds["status"].values[0]     # (dt, subgrade, realisation)
+    status = ds["status"].values[0]     # (dt, hertz_constant, realisation)
     assert (status[0, 0] == store.OK).all()
     # the coarse step breaks the contact Newton on most (not necessarily every) realisation
     assert set(status[1, 0]) <= {store.OK, NEWTON_FAILED}

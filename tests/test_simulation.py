@@ -95,13 +95,11 @@ def test_bad_simulate_inputs__raise_value_error_naming_the_field(kwargs, field):
 
 
 def test_static_equilibrium_failure__is_a_status_not_an_exception():
-    # a subgrade of 0.1 kN/mm cannot carry the car statically within the solver's reach
-    track = presets.track("ballasted_uic60", subgrade_stiffness=1e5)
+    # a contact stiffness of 1e3 N/m^1.5 needs metres of compression to carry the wheel: no
+    # static equilibrium within the solver's reach
     vehicle = presets.vehicle("full_car_hs")
     for solver in ("smw", "reference"):
-        res = simulate(track, vehicle, 50.0, solver=solver, **SHORT)
-        if res.ok:
-            pytest.skip("this track found its static equilibrium")
+        res = simulate(TRACK, vehicle, 50.0, solver=solver, hertz_constant=1e3, **SHORT)
         assert res.reason == "static equilibrium not found"
         assert np.isnan(res.summaries()["dynamic_amplification"]).all()
         assert np.isnan(res.summaries()["max_pad_force"])
@@ -116,3 +114,116 @@ def test_kinetic_energy__matches_dense_quadratic_form():
     v_t, v_v = rng.normal(size=model.n_dof), rng.normal(size=vehicle.n_dof)
     dense = 0.5 * v_t @ (model.mass.toarray() @ v_t) + 0.5 * v_v @ vehicle.mass @ v_v
     assert kinetic_energy(lower_band(model.mass), v_t, vehicle.mass, v_v) == pytest.approx(dense, rel=1e-12)
+
+
+# --- issue 11: defects and the outputs engineers read ------------------------------------------
+
+def test_moving_mass__simulates_and_carries_its_weight():
+    from railsweep.kernels import vehicle
+    mass = 1100.0
+    res = simulate(TRACK, vehicle.moving_mass(mass), 10.0, **SHORT)
+    assert res.ok, res.reason
+    ds = res.to_xarray()
+    assert ds.static_wheel_load.values[0] == pytest.approx(mass * 9.81)
+    # at 36 km/h on a smooth track the contact force stays within 3 % of the weight (sleeper
+    # passing at 17 Hz is the only excitation)
+    assert np.abs(ds.contact_force.values[:, 0] / (mass * 9.81) - 1).max() < 0.03
+    # and the kernel agrees with the reference solver
+    slow = simulate(TRACK, vehicle.moving_mass(mass), 10.0, solver="reference", travel=0.5,
+                    **SHORT)
+    fast = simulate(TRACK, vehicle.moving_mass(mass), 10.0, travel=0.5, **SHORT)
+    assert np.abs(fast.record.contact_force - slow.record.contact_force).max() \
+        <= 1e-9 * mass * 9.81
+
+
+def test_stiff_euler_bernoulli_rail_with_fine_mesh__finds_static_equilibrium():
+    track = presets.track("ballasted_uic60", beam="euler_bernoulli", elements_per_bay=8)
+    res = simulate(track, presets.vehicle("quarter_bogie"), 50.0, **SHORT)
+    assert res.ok, res.reason
+
+
+def test_rigid_contact__carries_the_caveat_and_warns_on_repeated_loss_of_contact():
+    smooth = simulate(TRACK, presets.vehicle("quarter_bogie"), 30.0, contact="rigid",
+                      integrator="hht", **SHORT)
+    assert "only while every wheel stays in contact" in smooth.to_xarray().attrs["rigid_contact_note"]
+    assert smooth.record.loss_episodes.max() == 0
+    profile = irregularity.sinusoid(1e-3, 0.5, 200.0, dx=0.005)
+    with pytest.warns(RuntimeWarning, match="rigid contact lost contact"):
+        bumpy = simulate(TRACK, presets.vehicle("quarter_bogie"), 60.0, contact="rigid",
+                         integrator="hht", irregularity=profile, **SHORT)
+    assert bumpy.to_xarray().contact_loss_episodes.max() > 1
+
+
+def _winkler_eb(elements_per_bay):
+    from railsweep.kernels.track import Track
+    return Track(rail=presets.UIC60, beam="euler_bernoulli", foundation="winkler",
+                 winkler_stiffness=50e6, sleeper_spacing=0.6, elements_per_bay=elements_per_bay,
+                 length=30.0, self_weight=False)
+
+
+@pytest.mark.parametrize("elements_per_bay, tolerance", [(4, 1e-2), (8, 3e-3)])
+def test_rail_bending_moment_and_foot_stress__match_winkler_closed_form(elements_per_bay,
+                                                                       tolerance):
+    """Infinite Euler-Bernoulli beam on a Winkler foundation under P (Hetenyi):
+    M(x) = P / (4 beta) e^{-beta x} (cos beta x - sin beta x), sagging positive."""
+    track = _winkler_eb(elements_per_bay)
+    load, k = 100e3, track.winkler_stiffness
+    beta = (k / (4 * presets.UIC60.bending_stiffness)) ** 0.25
+    closed = lambda x: load / (4 * beta) * np.exp(-beta * x) * (np.cos(beta * x)  # noqa: E731
+                                                                - np.sin(beta * x))
+    for xi in (0.0, 0.37, 0.5):
+        x0 = 15.0 + xi * track.element_length
+        offsets = np.array([0.3, 1.0, 2.0])
+        res = simulate(track, presets.vehicle("moving_force", load=load), 0.0, duration=1e-4,
+                       start=x0, window=(0.0, 30.0), dt=1e-4, probes=x0 + offsets)
+        ds = res.to_xarray()
+        assert ds.rail_bending_moment.values[0, 0] == pytest.approx(closed(0.0), rel=tolerance)
+        probe = ds.probe_bending_moment.values[0]
+        assert np.abs(probe - closed(offsets)).max() <= tolerance * closed(0.0) * 1.5
+        assert ds.rail_foot_stress.values[0, 0] == pytest.approx(
+            ds.rail_bending_moment.values[0, 0] / presets.UIC60.foot_section_modulus, rel=1e-12)
+
+
+def test_suspension_forces__carry_the_static_share_of_the_car_weight():
+    from railsweep.kernels.presets import _FULL_CAR_HS as car
+    vehicle = presets.vehicle("full_car_hs")
+    res = simulate(TRACK, vehicle, 0.0, duration=2e-3, **SHORT)
+    ds = res.to_xarray()
+    g = 9.81
+    secondary = car["body_mass"] * g / 2                        # body on two bogies
+    primary = (car["body_mass"] / 4 + car["bogie_mass"] / 2) * g  # body + bogie on two axle boxes
+    expected = np.array([primary] * 4 + [secondary] * 2)
+    assert list(ds.suspension.values) == ["primary_1", "primary_2", "primary_3", "primary_4",
+                                          "secondary_1", "secondary_2"]
+    assert np.allclose(ds.suspension_force.values[0], expected, rtol=1e-9)
+    assert np.allclose(vehicle.static_suspension_forces(), expected, rtol=1e-12)
+    # standing still from static equilibrium: nothing accelerates
+    assert np.abs(ds.body_acceleration.values).max() < 1e-6
+    assert np.abs(ds.sleeper_acceleration.values).max() < 1e-6
+
+
+def test_lowpass_contact_force_and_spectrum__see_the_wavelength_passing_frequency():
+    """A 0.5 mm, 1 m sinusoid at 30 m/s excites the wheel at 30 Hz: the PSD peaks there,
+    a 100 Hz low pass keeps it, a 10 Hz low pass removes it."""
+    speed, wavelength = 30.0, 1.0
+    profile = irregularity.sinusoid(0.5e-3, wavelength, 200.0, dx=0.01)
+    options = dict(irregularity=profile, evaluation_length=12.0, run_in=4.0, boundary=3.0)
+    res = simulate(TRACK, presets.vehicle("quarter_bogie"), speed, **options)
+    ds = res.to_xarray()
+    psd = ds.contact_force_psd.isel(wheel=0)
+    peak = float(ds.frequency[int(np.argmax(psd.values))])
+    resolution = float(ds.frequency[1] - ds.frequency[0])
+    assert peak == pytest.approx(speed / wavelength, abs=resolution)
+    inside = res.wheel_in_window()[:, 0]
+    force = ds.contact_force.values[inside, 0]
+    kept = ds.contact_force_lowpass.values[inside, 0]
+    assert ds.contact_force_lowpass.attrs["cutoff_frequency"] == 100.0
+    assert np.ptp(kept) == pytest.approx(np.ptp(force), rel=0.1)
+    low = simulate(TRACK, presets.vehicle("quarter_bogie"), speed, lowpass_cutoff=10.0,
+                   **options).to_xarray()
+    removed = low.contact_force_lowpass.values[inside, 0]
+    assert np.ptp(removed) < 0.05 * np.ptp(force)
+    assert float(low.max_contact_force_lowpass[0]) == pytest.approx(
+        float(low.static_wheel_load[0]), rel=0.01)
+    # Parseval: the PSD integrates to the variance of the force in the window
+    assert np.trapezoid(psd.values, ds.frequency.values) == pytest.approx(np.var(force), rel=0.15)
