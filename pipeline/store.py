@@ -75,6 +75,18 @@ SCALAR_SUMMARIES = {
     "max_sleeper_displacement": ("m", "maximum sleeper displacement (downward) over the "
                                       "window supports"),
     "max_ballast_force": ("N", "maximum ballast force over the window supports"),
+    "max_sleeper_acceleration": ("m/s^2", "maximum |sleeper acceleration| over the window "
+                                          "supports"),
+    "max_rail_bending_moment": ("N m", "maximum rail bending moment under any wheel in the "
+                                       "window (sagging positive)"),
+    "max_rail_foot_stress": ("Pa", "maximum rail-foot stress under any wheel in the window "
+                                   "(NaN for a rail without a foot section modulus)"),
+    "max_contact_force_lowpass": ("N", "maximum over wheels of the low-passed (P2-type) "
+                                       "contact force in the window"),
+    "max_suspension_force": ("N", "maximum suspension force of the vehicle while a wheel is "
+                                  "in the window"),
+    "max_body_acceleration": ("m/s^2", "maximum |vertical acceleration| of the car body and "
+                                       "bogie points while a wheel is in the window"),
 }
 WHEEL_SUMMARIES = {
     "dynamic_amplification_per_wheel": ("1", "max contact force / static wheel load in the "
@@ -89,6 +101,9 @@ HISTORY_ATTRS = {
     "wheel_displacement": ("m", "wheel vertical displacement (downward positive)"),
     "rail_displacement": ("m", "rail vertical displacement under the wheel"),
     "irregularity": ("m", "rail irregularity plus wheel defect seen by the wheel"),
+    "rail_bending_moment": ("N m", "rail bending moment under the wheel (sagging positive)"),
+    "rail_foot_stress": ("Pa", "rail-foot bending stress under the wheel (tension positive)"),
+    "contact_force_lowpass": ("N", "contact force low-passed at the run's cut-off (P2-type)"),
 }
 
 

@@ -108,7 +108,8 @@ CONTACT_LAWS = ("linear", "hertz", "rigid", "adaptive")
 INTEGRATORS = ("newmark", "hht")
 STIFFNESS_MODES = ("uniform", "transition")
 FLAT_KINDS = ("chord", "haversine")
-HISTORY_CHANNELS = ("contact_force", "wheel_displacement", "rail_displacement", "irregularity")
+HISTORY_CHANNELS = ("contact_force", "wheel_displacement", "rail_displacement", "irregularity",
+                    "rail_bending_moment", "rail_foot_stress", "contact_force_lowpass")
 DISTRIBUTIONS = {
     "uniform": ("lower", "upper"),
     "normal": ("mean", "std"),

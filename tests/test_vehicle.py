@@ -90,3 +90,17 @@ def test_bad_vehicle_parameters__raise_value_error_naming_the_field(builder, kwa
 def test_unknown_preset_override__is_refused():
     with pytest.raises(ValueError, match="wheel_mas"):
         presets.vehicle("full_car_hs", wheel_mas=1.0)
+
+
+def test_suspension_and_body_point_maps__follow_each_car_of_a_train():
+    from railsweep.kernels import vehicle as vehicle_module
+    car = presets.vehicle("full_car_hs")
+    two = presets.vehicle("train_hs", cars=2)
+    assert two.suspension_names[:6] == tuple(f"car1.{n}" for n in car.suspension_names)
+    assert len(two.suspension_names) == 12 and len(two.acceleration_names) == 10
+    assert np.allclose(two.static_suspension_forces(),
+                       np.tile(car.static_suspension_forces(), 2), rtol=1e-12)
+    # the body point over the front bogie pivot moves z_c - l_c theta_c
+    lc = 8.75
+    assert np.allclose(car.acceleration_map[0, :2], [1.0, -lc])
+    assert vehicle_module.moving_mass(500.0).suspension_names == ()
