@@ -803,9 +803,18 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     wheel_flats: :class:`~railsweep.kernels.contact.WheelFlat` list (with "hertz" a profile
     deviation under the spring, with "adaptive" the radial-spring patch geometry).
     Other options: see :func:`prepare` (wheel_defects, hertz_constant, evaluation_length, run_in,
-    boundary, start, travel, duration, window, record_every, probes, cache_columns: the number of
-    K0^-1 columns kept, default enough for every rail DOF between the trailing and leading wheel
-    within 256 MB).
+    boundary, start, travel [m] or duration [s] (a run ends after the leading wheel has travelled
+    ``travel``, by default until the trailing wheel leaves the window, or at ``duration``; a
+    moving force may then leave the track and the span vibrates freely, a vehicle's wheels must
+    stay on it), window, record_every, probes, cache_columns: the number of K0^-1 columns kept,
+    default enough for every rail DOF between the trailing and leading wheel within 256 MB,
+    lowpass_cutoff [Hz]: cut-off of ``contact_force_lowpass``, default 100 Hz).
+
+    The contact compliance is exact for a static point load anywhere in an element: the
+    compression is delta = c^T u - G p - r with G the clamped-element flexibility under the
+    wheels (:func:`contact_flexibility`), and the recorded rail displacement and bending moment
+    under a wheel include it. Rigid contact: see ``RIGID_CONTACT_NOTE`` (a run with more than one
+    loss of contact on a wheel warns).
 
     A run that fails numerically (non-finite state, contact Newton failure, ...) returns a result
     with ``ok == False``, its ``reason`` and NaN summaries instead of raising.

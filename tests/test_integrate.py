@@ -57,7 +57,13 @@ def test_hht_coefficients__follow_hilber():
 
 @pytest.mark.parametrize("integrator", ["newmark", "hht"])
 def test_coupled_kernel__is_second_order_in_dt(integrator):
-    track = presets.track("ballasted_uic60", elements_per_bay=2)
+    # A rail whose contact compliance is smooth in the wheel position (Rayleigh beam: Hermite
+    # elements with rotary inertia; its clamped-element flexibility a^3 b^3 / (3 EI h^3) is C2
+    # at the nodes) shows the integrator's order. With a Timoshenko rail the shear part of that
+    # flexibility has a slope jump at every node (compensated by the IIE interpolation only
+    # statically), which limits the observed order at these steps to about 1.5.
+    track = presets.track("ballasted_uic60", elements_per_bay=2, beam="euler_bernoulli",
+                          rotary_inertia=True)
     vehicle = presets.vehicle("quarter_bogie")
     profile = irregularity.sinusoid(3e-4, 2.0, 200.0, dx=0.005)
     forces = []
