@@ -15,3 +15,6 @@ __all__ = [
     "RailProfile", "RailSection", "SimulationResult", "Track", "Vehicle", "WheelDefect",
     "contact", "irregularity", "prepare", "presets", "simulate", "track", "vehicle",
 ]
+from . import response  # noqa: E402  the track on its own: statics, receptance, modes
+from .response import modes, receptance, static_deflection  # noqa: E402
+__all__ += ["modes", "receptance", "response", "static_deflection"]
