@@ -261,7 +261,7 @@ def cmd_report(args) -> int:
 
 # --- parser ---------------------------------------------------------------------------------------
 
-_COMMANDS = ("run", "status", "simulate", "report", "irregularity")
+_COMMANDS = ("run", "status", "simulate", "report", "irregularity", "track")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -339,6 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
         psdcheck = None
     if psdcheck is not None:
         psdcheck.add_parser(sub)
+    from railsweep.pipeline import trackcheck
+    trackcheck.add_parser(sub)
     return parser
 
 

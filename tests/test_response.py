@@ -343,3 +343,54 @@ def test_bad_input__one_line_value_error(case):
         call(presets.track("freight_685"))
     message = str(info.value)
     assert expected in message and "\n" not in message
+
+
+# --- railsweep track -----------------------------------------------------------------------------
+
+def test_track_subcommand__prints_tables_and_writes_png_and_csv(tmp_path, capsys):
+    from railsweep.pipeline.cli import main
+
+    png, csv = tmp_path / "receptance.png", tmp_path / "receptance.csv"
+    code = main(["track", "--track", "ballasted_uic60", "--beam", "euler_bernoulli",
+                 "--fmin", "20", "--fmax", "1600", "--points", "300", "--modes", "3",
+                 "--vehicle", "quarter_bogie", "--plot", str(png), "--csv", str(csv)])
+    out = capsys.readouterr().out
+    assert code == 0
+    for expected in ("static point load 100 kN", "at a support", "at mid-span", "pinned-pinned",
+                     "lowest 3 natural frequencies", "quarter_bogie"):
+        assert expected in out, expected
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert table.shape == (300, 5)
+    # the printed pinned-pinned frequency is the mid-span peak near the simply supported span's
+    line = next(line for line in out.splitlines() if "pinned-pinned" in line)
+    found = float(line.split()[1])
+    track = presets.track("ballasted_uic60", beam="euler_bernoulli")
+    assert found == pytest.approx(simply_supported_frequency(0.6, 1, "euler_bernoulli",
+                                                             _rotary(track)), rel=1e-2)
+
+
+BAD_TRACK_ARGS = {
+    "load": (["--load-kn", "-5"], "track.load_kn must be in (0, 10000] kN"),
+    "beam": (["--beam", "rayleigh"], "track.beam must be one of"),
+    "preset": (["--track", "slab"], "track preset must be one of"),
+    "plot_suffix": (["--plot", "{tmp}/out.jpg"], "--plot must end in .png"),
+    "csv_directory": (["--csv", "{tmp}/missing/out.csv"], "does not exist"),
+    "vehicle_without_modes": (["--vehicle", "full_car_hs"], "needs --modes"),
+    "band": (["--fmin", "100", "--fmax", "50"], "0 < fmin < fmax <= 20000 Hz"),
+    "points_type": (["--points", "many"], "invalid int value"),
+    "vehicle_preset": (["--modes", "2", "--vehicle", "tram"], "vehicle preset must be one of"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TRACK_ARGS))
+def test_track_subcommand_bad_argument__one_line_exit_2(case, tmp_path, capsys):
+    from railsweep.pipeline.cli import main
+
+    argv, expected = BAD_TRACK_ARGS[case]
+    assert main(["track", *(a.replace("{tmp}", str(tmp_path)) for a in argv)]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert err.startswith("railsweep track: error: ") and "\n" not in err, err
+    assert expected in err, err
+    assert not list(tmp_path.iterdir())

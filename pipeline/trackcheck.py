@@ -1,0 +1,217 @@
+"""``railsweep track``: the track on its own, as a hammer or loading test sees it.
+
+Prints the static deflection and support forces under a point load at a support and at mid-span,
+and optionally the direct receptance at both points (its peaks: track on ballast, rail on pads,
+pinned-pinned) and the lowest natural frequencies of the track or of a vehicle standing on it;
+draws receptance magnitude and phase to a PNG:
+
+    railsweep track --track ballasted_uic60 [--beam euler_bernoulli --elements-per-bay 8] \
+        [--load-kn 100] [--receptance --fmin 20 --fmax 3000 --points 600] \
+        [--modes 10 --vehicle full_car_hs] [--plot out.png] [--csv out.csv]
+
+``--plot`` and ``--csv`` (frequency [Hz], magnitude [m/N] and phase [rad] at the support and at
+mid-span) imply ``--receptance``. See :mod:`railsweep.kernels.response`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+from railsweep.kernels import presets, response
+from railsweep.kernels.track import BEAMS
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``track`` subcommand on an argparse subparsers object."""
+    parser = subparsers.add_parser(
+        "track",
+        help="static deflection, receptance and natural frequencies of a track on its own",
+        description=__doc__.split("\n\n")[1],
+    )
+    parser.add_argument("--track", default="ballasted_uic60",
+                        help=f"track preset {presets.TRACK_NAMES} (default ballasted_uic60)")
+    parser.add_argument("--beam", default=None, help=f"rail beam theory {BEAMS} (default: preset)")
+    parser.add_argument("--elements-per-bay", type=int, default=None,
+                        help="rail elements per sleeper bay (default: preset, 4)")
+    parser.add_argument("--load-kn", type=float, default=100.0,
+                        help="static point load [kN] (default 100)")
+    parser.add_argument("--receptance", action="store_true",
+                        help="compute the direct receptance at a support and at mid-span")
+    parser.add_argument("--fmin", type=float, default=20.0, help="lowest frequency [Hz] (20)")
+    parser.add_argument("--fmax", type=float, default=3000.0, help="highest frequency [Hz] (3000)")
+    parser.add_argument("--points", type=int, default=600,
+                        help="frequencies, log-spaced (default 600)")
+    parser.add_argument("--modes", type=int, default=0,
+                        help="print this many lowest natural frequencies (default 0: none)")
+    parser.add_argument("--vehicle", default=None,
+                        help=f"with --modes: a vehicle preset standing on the track "
+                             f"{presets.VEHICLE_NAMES}")
+    parser.add_argument("--plot", default=None, help="write receptance magnitude/phase to this PNG")
+    parser.add_argument("--csv", default=None, help="write the receptance table to this CSV")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def _check_output(option: str, path: str | None, suffix: str) -> None:
+    if path is None:
+        return
+    if not path.lower().endswith(suffix):
+        raise ValueError(f"{option} must end in {suffix}, got {path!r}")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise ValueError(f"{option}: directory {directory} does not exist")
+
+
+def _validate(args) -> None:
+    if not np.isfinite(args.load_kn) or not 0 < args.load_kn <= 10_000:
+        raise ValueError(f"track.load_kn must be in (0, 10000] kN, got {args.load_kn:g}")
+    if args.elements_per_bay is not None and not 1 <= args.elements_per_bay <= 64:
+        raise ValueError(f"track.elements_per_bay must be in [1, 64], got {args.elements_per_bay}")
+    if args.beam is not None and args.beam not in BEAMS:
+        raise ValueError(f"track.beam must be one of {BEAMS}, got {args.beam!r}")
+    if not (np.isfinite(args.fmin) and np.isfinite(args.fmax) and 0 < args.fmin < args.fmax
+            <= 20_000):
+        raise ValueError(f"track.fmin, fmax must satisfy 0 < fmin < fmax <= 20000 Hz, got "
+                         f"{args.fmin:g}, {args.fmax:g}")
+    if not 3 <= args.points <= 20_000:
+        raise ValueError(f"track.points must be in [3, 20000], got {args.points}")
+    if not 0 <= args.modes <= 500:
+        raise ValueError(f"track.modes must be in [0, 500], got {args.modes}")
+    if args.vehicle is not None and args.modes == 0:
+        raise ValueError("track.vehicle needs --modes N (the vehicle is used for modes only)")
+    _check_output("--plot", args.plot, ".png")
+    _check_output("--csv", args.csv, ".csv")
+
+
+def _describe(track) -> str:
+    if track.foundation != "discrete":
+        return (f"{track.foundation} foundation {track.winkler_stiffness / 1e6:g} MN/m^2, "
+                f"{track.winkler_damping / 1e3:g} kN s/m^2")
+    parts = [f"pad {np.mean(track.pad_stiffness) / 1e6:g} MN/m",
+             f"sleeper {np.mean(track.sleeper_mass):g} kg",
+             f"ballast {np.mean(track.ballast_stiffness) / 1e6:g} MN/m"]
+    if np.all(np.atleast_1d(track.ballast_mass) > 0):
+        parts += [f"ballast mass {np.mean(track.ballast_mass):g} kg",
+                  f"subgrade {np.mean(track.subgrade_stiffness) / 1e6:g} MN/m"]
+    return f"supports every {track.sleeper_spacing:g} m: " + ", ".join(parts)
+
+
+def _pinned_pinned(frequencies, support, mid):
+    """The mid-span peak where mid-span / support magnitude is largest (the support is a node
+    of the pinned-pinned mode); None if the mid-span curve has no peak."""
+    peaks, _ = response.peak_frequencies(frequencies, mid)
+    if peaks.size == 0:
+        return None
+    ratio = np.interp(peaks, frequencies, mid) / np.interp(peaks, frequencies, support)
+    return float(peaks[np.argmax(ratio)])
+
+
+def _plot(path, frequencies, support, mid, title, f_pp) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(7.5, 6.0))
+    FigureCanvasAgg(figure)
+    magnitude, phase = figure.subplots(2, 1, sharex=True)
+    for values, label, colour in ((support, "at a support", "C0"), (mid, "at mid-span", "C3")):
+        magnitude.loglog(frequencies, np.abs(values), color=colour, lw=1.2, label=label)
+        phase.semilogx(frequencies, np.degrees(np.angle(values)), color=colour, lw=1.2)
+    if f_pp is not None:
+        for axes in (magnitude, phase):
+            axes.axvline(f_pp, color="0.4", lw=0.8, ls="--")
+        magnitude.annotate(f"pinned-pinned {f_pp:.0f} Hz", (f_pp, magnitude.get_ylim()[1]),
+                           xytext=(-4, -12), textcoords="offset points", ha="right", fontsize=8)
+    magnitude.set_ylabel("receptance magnitude [m/N]")
+    phase.set_ylabel("phase [deg]")
+    phase.set_xlabel("frequency [Hz]")
+    phase.set_ylim(-185, 5)
+    magnitude.set_title(title, fontsize=10)
+    for axes in (magnitude, phase):
+        axes.grid(True, which="both", lw=0.3)
+    magnitude.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+
+
+def run(args) -> int:
+    """Print the tables, write the figure / CSV. Returns 0, or 2 with a one-line message on
+    stderr when an input is invalid."""
+    try:
+        _validate(args)
+        overrides = {}
+        if args.beam is not None:
+            overrides["beam"] = args.beam
+        if args.elements_per_bay is not None:
+            overrides["elements_per_bay"] = args.elements_per_bay
+        track = presets.track(args.track, **overrides)
+        vehicle = presets.vehicle(args.vehicle) if args.vehicle else None
+    except ValueError as error:
+        print(f"railsweep track: error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
+    load = args.load_kn * 1e3
+    mid_x = track.sleeper_spacing / 2
+    print(f"track {track.name}: {track.rail.name} rail, {track.beam}, "
+          f"{track.elements_per_bay} elements per bay; {_describe(track)}")
+    rows = []
+    for label, x in (("at a support", 0.0), ("at mid-span", mid_x)):
+        ds = response.static_deflection(track, {x: load})
+        under = float(ds.deflection_under_load[0])
+        row = [label, under * 1e3, load / under / 1e6]
+        if "pad_force" in ds:
+            row += [float(ds.pad_force.max()) / 1e3, float(ds.ballast_force.max()) / 1e3]
+        rows.append(row)
+    print(f"\nstatic point load {args.load_kn:g} kN (track weight excluded)")
+    header = f"  {'load':14s} {'deflection [mm]':>16s} {'stiffness [kN/mm]':>18s}"
+    if len(rows[0]) > 3:
+        header += f" {'max pad [kN]':>13s} {'max ballast [kN]':>17s}"
+    print(header)
+    for row in rows:
+        line = f"  {row[0]:14s} {row[1]:16.4f} {row[2]:18.2f}"
+        if len(row) > 3:
+            line += f" {row[3]:13.2f} {row[4]:17.2f}"
+        print(line)
+
+    if args.receptance or args.plot or args.csv:
+        frequencies = np.geomspace(args.fmin, args.fmax, args.points)
+        support = response.receptance(track, frequencies, 0.0).receptance.values[:, 0]
+        mid = response.receptance(track, frequencies, mid_x).receptance.values[:, 0]
+        closed = response.pinned_pinned_frequency(track)
+        f_pp = _pinned_pinned(frequencies, np.abs(support), np.abs(mid))
+        print(f"\ndirect receptance {args.fmin:g} - {args.fmax:g} Hz ({args.points} points, "
+              f"viscous damping as in the time domain)")
+        for label, values in (("at a support", support), ("at mid-span", mid)):
+            peaks, levels = response.peak_frequencies(frequencies, np.abs(values))
+            listed = ", ".join(f"{f:.1f} Hz ({m:.3g} m/N)" for f, m in zip(peaks, levels))
+            print(f"  peaks {label:14s} {listed or 'none'}")
+        found = f"{f_pp:.1f} Hz (mid-span peak)" if f_pp is not None else "not in the band"
+        print(f"  pinned-pinned  {found}; simply supported span of {track.sleeper_spacing:g} m: "
+              f"{closed:.1f} Hz")
+        if args.csv:
+            table = np.column_stack([frequencies, np.abs(support), np.angle(support), np.abs(mid),
+                                     np.angle(mid)])
+            np.savetxt(args.csv, table, delimiter=",", fmt="%.8g",
+                       header="frequency_Hz,support_magnitude_m_per_N,support_phase_rad,"
+                              "midspan_magnitude_m_per_N,midspan_phase_rad", comments="")
+            print(f"table written to {args.csv}")
+        if args.plot:
+            title = (f"{track.name}, {track.beam}, {track.elements_per_bay} el./bay: "
+                     f"direct receptance")
+            _plot(args.plot, frequencies, support, mid, title, f_pp)
+            print(f"figure written to {args.plot}")
+
+    if args.modes:
+        ds = response.modes(track, args.modes, vehicle=vehicle)
+        on = f" with {vehicle.name} standing at x = 0" if vehicle else ""
+        print(f"\nlowest {args.modes} natural frequencies of the track{on} (undamped; "
+              f"{ds.attrs['model_length']:.1f} m model track)")
+        share = ds.get("vehicle_energy_fraction")
+        for j, f in enumerate(ds.natural_frequency.values):
+            extra = f"   vehicle share of kinetic energy {float(share[j]):.2f}" \
+                if share is not None else ""
+            print(f"  {j + 1:4d} {f:10.2f} Hz   damping ratio "
+                  f"{float(ds.modal_damping_ratio[j]):.3f}{extra}")
+    return 0
