@@ -142,17 +142,19 @@ def _point_matrix(model: TrackModel, x: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(x.size, model.n_dof))
 
 
-# --- layer matrices ---------------------------------------------------------------------------------
+# --- layer matrices -------------------------------------------------------------------------------
 
 def _springs(n: int, top: np.ndarray, bottom: np.ndarray, values: np.ndarray) -> sp.csr_matrix:
     """Sum of springs values[j] between DOFs top[j] and bottom[j] (-1: fixed / ground)."""
-    rows, cols, vals = [], [], []
-    for t, b, v in zip(top, bottom, values):
-        for i, si in ((t, 1.0), (b, -1.0)):
-            for j, sj in ((t, 1.0), (b, -1.0)):
-                if i >= 0 and j >= 0:
-                    rows.append(i); cols.append(j); vals.append(si * sj * v)
-    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    top, bottom = np.asarray(top, np.int64), np.asarray(bottom, np.int64)
+    values = np.broadcast_to(np.asarray(values, float), top.shape)
+    pairs = ((top, top, values), (bottom, bottom, values), (top, bottom, -values),
+             (bottom, top, -values))
+    rows = np.concatenate([r for r, _, _ in pairs])
+    cols = np.concatenate([c for _, c, _ in pairs])
+    vals = np.concatenate([v for _, _, v in pairs])
+    keep = (rows >= 0) & (cols >= 0)
+    return sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
 
 
 def layer_matrices(model: TrackModel) -> dict:
@@ -180,14 +182,14 @@ def layer_matrices(model: TrackModel) -> dict:
     elif track.winkler_stiffness > 0 or track.winkler_damping > 0:
         _, _, unit_foundation, _ = beam_element_matrices(track.rail, model.element_length,
                                                          track.beam)
-        rows, cols, vals = [], [], []
-        for element in range(model.n_elements):
-            dofs = model.element_dofs(element)
-            keep = np.flatnonzero(dofs >= 0)
-            for i in keep:
-                for j in keep:
-                    rows.append(dofs[i]); cols.append(dofs[j]); vals.append(unit_foundation[i, j])
-        unit = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        element = np.arange(model.n_elements)
+        dofs = np.stack([model.node_w_dof[element], model.node_theta_dof[element],
+                         model.node_w_dof[element + 1], model.node_theta_dof[element + 1]], 1)
+        rows = np.repeat(dofs, 4, axis=1).ravel()
+        cols = np.tile(dofs, (1, 4)).ravel()
+        vals = np.tile(unit_foundation.ravel(), model.n_elements)
+        keep = (rows >= 0) & (cols >= 0)
+        unit = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
         layers["winkler"] = (track.winkler_stiffness * unit, track.winkler_damping * unit)
     stiffness_rest = sum((k for k, _ in layers.values()), sp.csr_matrix((n, n)))
     damping_rest = sum((c for _, c in layers.values()), sp.csr_matrix((n, n)))
@@ -204,7 +206,7 @@ def _banded(matrix: sp.spmatrix, bandwidth: int) -> np.ndarray:
     return band
 
 
-# --- static deflection ------------------------------------------------------------------------------
+# --- static deflection ----------------------------------------------------------------------------
 
 def _load_table(loads) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(loads, dict):
@@ -256,10 +258,13 @@ def static_deflection(track: Track, loads, margin: float = DEFAULT_MARGIN) -> xr
 
     x_out = np.unique(np.concatenate([model.node_x, x_loads]))
 
+    loaded = set(model.element_at(x_loads)[0].tolist())
+
     def exact_deflection(x_points):
         w = _point_matrix(model, x_points) @ u
-        for i, xp in enumerate(x_points):
-            w[i] += sum(_element_flexibility(model, xl, xp) * p for xl, p in zip(x_loads, forces))
+        for i in np.flatnonzero(np.isin(model.element_at(x_points)[0], list(loaded))):
+            w[i] += sum(_element_flexibility(model, xl, x_points[i]) * p
+                        for xl, p in zip(x_loads, forces))
         return w
 
     rail = exact_deflection(x_out)
@@ -280,8 +285,8 @@ def static_deflection(track: Track, loads, margin: float = DEFAULT_MARGIN) -> xr
             return np.where(dofs >= 0, u[np.maximum(dofs, 0)], 0.0)
 
         rail_at_support, sleeper = at(model.support_rail_dof), at(model.sleeper_dof)
-        data["sleeper_displacement"] = ("support", sleeper,
-                                        _attrs("m", "static sleeper displacement (downward positive)"))
+        data["sleeper_displacement"] = ("support", sleeper, _attrs(
+            "m", "static sleeper displacement (downward positive)"))
         data["pad_force"] = ("support", model.pad_stiffness * (rail_at_support - sleeper),
                              _attrs("N", "static rail pad force (compression positive)"))
         if np.all(model.ballast_dof >= 0):
@@ -321,7 +326,7 @@ def _track_attrs(track: Track, origin: float) -> dict:
     }
 
 
-# --- receptance --------------------------------------------------------------------------------------
+# --- receptance -----------------------------------------------------------------------------------
 
 def receptance(track: Track, frequencies, position: float, response_positions=None,
                loss_factors: dict | None = None, margin: float = DEFAULT_MARGIN) -> xr.Dataset:
@@ -491,7 +496,7 @@ def _uses_rotary_inertia(track: Track) -> bool:
     return bool(setting)
 
 
-# --- modes -------------------------------------------------------------------------------------------
+# --- modes ----------------------------------------------------------------------------------------
 
 def modes(track: Track, n: int = 10, vehicle: Vehicle | None = None, position: float = 0.0,
           hertz_constant: float | None = None, margin: float = DEFAULT_MARGIN) -> xr.Dataset:
@@ -539,18 +544,15 @@ def modes(track: Track, n: int = 10, vehicle: Vehicle | None = None, position: f
             raise ValueError(f"hertz_constant must be > 0 N/m^1.5, got {hertz_constant!r}")
         k_hertz = _contact.linearised_stiffness(hertz_constant, vehicle.wheel_loads)
         n_all = n_t + vehicle.n_dof
-        coupling = sp.lil_matrix((n_all, n_all))
         spring = np.empty(vehicle.n_wheels)
+        contact = sp.lil_matrix((n_all, vehicle.n_wheels))   # c_i: +1 wheel, -N(xi) rail
         for i, x in enumerate(wheel_x + origin):
-            flexibility = _element_flexibility(model, x, x)
-            spring[i] = 1.0 / (1.0 / k_hertz[i] + flexibility)
+            spring[i] = 1.0 / (1.0 / k_hertz[i] + _element_flexibility(model, x, x))
             dofs, weights = model.point_vector(float(x))
-            c = np.zeros(n_all)
-            c[dofs] = -weights
-            c[n_t + vehicle.wheel_dofs[i]] = 1.0
-            nz = np.flatnonzero(c)
-            coupling[np.ix_(nz, nz)] = coupling[np.ix_(nz, nz)].toarray() + spring[i] * np.outer(
-                c[nz], c[nz])
+            contact[dofs, i] = -weights[:, None]
+            contact[n_t + vehicle.wheel_dofs[i], i] = 1.0
+        contact = contact.tocsr()
+        coupling = contact @ sp.diags(spring) @ contact.T
         stiffness = (sp.block_diag([stiffness, sp.csr_matrix(vehicle.stiffness)])
                      + coupling).tocsc()
         mass = sp.block_diag([mass, sp.csr_matrix(vehicle.mass)]).tocsc()

@@ -129,8 +129,8 @@ def test_clamped_element_deflection__matches_clamped_beam_closed_forms():
         # away from the load, x < a: w = b^2 x^2 (3 a h - x (3 a + b)) / (6 EI h^3)
         x = 0.5 * a
         eb_x = response.clamped_element_deflection(RAIL, "euler_bernoulli", h, a, x)
-        assert eb_x == pytest.approx(b * b * x * x * (3 * a * h - x * (3 * a + b)) / (6 * EI * h**3),
-                                     rel=1e-8)
+        closed = b * b * x * x * (3 * a * h - x * (3 * a + b)) / (6 * EI * h**3)
+        assert eb_x == pytest.approx(closed, rel=1e-8)
     # Timoshenko, central load: bending P h^3 / (192 EI) plus shear P h / (4 kappa G A)
     timo = response.clamped_element_deflection(RAIL, "timoshenko", h, h / 2, h / 2)
     assert timo == pytest.approx(h**3 / (192 * EI) + h / (4 * SHEAR), rel=1e-8)
