@@ -490,10 +490,7 @@ def pinned_pinned_frequency(track: Track, rotary_inertia: bool | None = None) ->
 
 def _uses_rotary_inertia(track: Track) -> bool:
     """Whether the assembled rail mass carries rho I theta^2 (the track's setting)."""
-    setting = getattr(track, "rotary_inertia", None)
-    if setting is None:
-        return True
-    return bool(setting)
+    return bool(getattr(track, "has_rotary_inertia", True))
 
 
 # --- modes ----------------------------------------------------------------------------------------

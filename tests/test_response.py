@@ -17,10 +17,7 @@ MASS = RAIL.mass_per_length           # rho A
 
 def _rotary(track: Track) -> float:
     """rho I of the track's rail mass: the beam's rotary inertia setting."""
-    setting = getattr(track, "rotary_inertia", True)
-    if setting is None:
-        setting = track.beam == "timoshenko"
-    return RAIL.rotary_inertia_per_length if setting else 0.0
+    return RAIL.rotary_inertia_per_length if getattr(track, "has_rotary_inertia", True) else 0.0
 
 
 # --- closed forms ------------------------------------------------------------------------------
