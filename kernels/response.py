@@ -52,6 +52,7 @@ from .track import Track, TrackModel, assemble, beam_element_matrices, beam_shap
 from .vehicle import Vehicle
 
 DEFAULT_MARGIN = 30.0      # [m] of track beyond the outermost position on an unsized track
+RECEPTANCE_MARGIN = 90.0   # [m] the same for receptance (waves must decay before the ends)
 LOSS_FACTOR_LAYERS = ("rail", "pad", "ballast", "subgrade", "winkler")
 DENSE_EIGEN_DOFS = 400     # below this many DOFs modes() uses a dense eigensolver
 
@@ -329,7 +330,8 @@ def _track_attrs(track: Track, origin: float) -> dict:
 # --- receptance -----------------------------------------------------------------------------------
 
 def receptance(track: Track, frequencies, position: float, response_positions=None,
-               loss_factors: dict | None = None, margin: float = DEFAULT_MARGIN) -> xr.Dataset:
+               loss_factors: dict | None = None,
+               margin: float = RECEPTANCE_MARGIN) -> xr.Dataset:
     """Direct and cross receptance of the track H(f) = w(x_r) / F [m/N].
 
     A harmonic point force F e^{i w t} on the rail at ``position`` [m]; the steady response
@@ -341,8 +343,8 @@ def receptance(track: Track, frequencies, position: float, response_positions=No
     ----------
     track : Track
         The track; unsized tracks are sized here (module docstring). Use a track long enough, and
-        damped enough, that waves reflected at its ends have decayed (the default ``margin`` of
-        30 m suffices for ballasted track with its pad and ballast damping).
+        damped enough, that waves reflected at its ends have decayed, or they ripple the
+        receptance above the pinned-pinned frequency.
     frequencies : array_like
         Frequencies [Hz], >= 0.
     position : float
@@ -354,6 +356,18 @@ def receptance(track: Track, frequencies, position: float, response_positions=No
         ``subgrade``, ``winkler``; a named layer's stiffness becomes k (1 + i eta) and its
         viscous dampers are dropped; unnamed layers keep the viscous damping of the time domain
         (default: viscous everywhere, as in the time domain).
+    margin : float
+        Track [m] beyond the outermost point each side of an unsized track (default 90 m: on
+        ``ballasted_uic60`` a 30 m margin leaves reflections of 1 % (Timoshenko) to 10 %
+        (Euler-Bernoulli) away from the pinned-pinned peak with the viscous dampers, 7-15 % with
+        hysteretic pads; 90 m leaves 0.2 %).
+
+    Notes
+    -----
+    The pinned-pinned mode hardly moves the sleepers, so its peak height is set by the rail's own
+    damping, which the time-domain model does not have: without it the peak grows with the length
+    of the model track. To compare peak heights with a hammer test give the rail a loss factor
+    (``loss_factors={"rail": 0.02}``, say); the peak frequency does not depend on it.
 
     Returns
     -------
@@ -378,7 +392,7 @@ def receptance(track: Track, frequencies, position: float, response_positions=No
 
     stiffness = model.stiffness.astype(complex)
     damping = model.damping.copy()
-    damping_model = "viscous (the time-domain pad, ballast, subgrade and Winkler dampers)"
+    damping_model = "viscous, as in the time domain"
     if loss_factors:
         if not isinstance(loss_factors, dict):
             raise ValueError(f"loss_factors must be a dict {{layer: eta}}, got {loss_factors!r}")

@@ -6,7 +6,7 @@ pinned-pinned) and the lowest natural frequencies of the track or of a vehicle s
 draws receptance magnitude and phase to a PNG:
 
     railsweep track --track ballasted_uic60 [--beam euler_bernoulli --elements-per-bay 8] \
-        [--load-kn 100] [--receptance --fmin 20 --fmax 3000 --points 600] \
+        [--load-kn 100] [--receptance --fmin 20 --fmax 3000 --points 600 --loss-factor pad=0.25] \
         [--modes 10 --vehicle full_car_hs] [--plot out.png] [--csv out.csv]
 
 ``--plot`` and ``--csv`` (frequency [Hz], magnitude [m/N] and phase [rad] at the support and at
@@ -45,6 +45,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--fmax", type=float, default=3000.0, help="highest frequency [Hz] (3000)")
     parser.add_argument("--points", type=int, default=600,
                         help="frequencies, log-spaced (default 600)")
+    parser.add_argument("--loss-factor", action="append", default=[], metavar="LAYER=ETA",
+                        help="hysteretic loss factor replacing a layer's viscous damping in the "
+                             f"receptance, e.g. pad=0.25 (layers {response.LOSS_FACTOR_LAYERS}; "
+                             "repeatable)")
     parser.add_argument("--modes", type=int, default=0,
                         help="print this many lowest natural frequencies (default 0: none)")
     parser.add_argument("--vehicle", default=None,
@@ -64,6 +68,20 @@ def _check_output(option: str, path: str | None, suffix: str) -> None:
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
         raise ValueError(f"{option}: directory {directory} does not exist")
+
+
+def _loss_factors(items) -> dict | None:
+    factors = {}
+    for item in items:
+        layer, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            factors[layer.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"track.loss_factor must be LAYER=ETA (e.g. pad=0.25), "
+                             f"got {item!r}") from None
+    return factors or None
 
 
 def _validate(args) -> None:
@@ -149,6 +167,9 @@ def run(args) -> int:
             overrides["elements_per_bay"] = args.elements_per_bay
         track = presets.track(args.track, **overrides)
         vehicle = presets.vehicle(args.vehicle) if args.vehicle else None
+        loss_factors = _loss_factors(args.loss_factor)
+        if loss_factors:   # the layer names and values are checked by receptance itself
+            response.receptance(track, [args.fmin], 0.0, loss_factors=loss_factors)
     except ValueError as error:
         print(f"railsweep track: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
@@ -177,12 +198,14 @@ def run(args) -> int:
 
     if args.receptance or args.plot or args.csv:
         frequencies = np.geomspace(args.fmin, args.fmax, args.points)
-        support = response.receptance(track, frequencies, 0.0).receptance.values[:, 0]
-        mid = response.receptance(track, frequencies, mid_x).receptance.values[:, 0]
+        at_support = response.receptance(track, frequencies, 0.0, loss_factors=loss_factors)
+        support = at_support.receptance.values[:, 0]
+        mid = response.receptance(track, frequencies, mid_x,
+                                  loss_factors=loss_factors).receptance.values[:, 0]
         closed = response.pinned_pinned_frequency(track)
         f_pp = _pinned_pinned(frequencies, np.abs(support), np.abs(mid))
-        print(f"\ndirect receptance {args.fmin:g} - {args.fmax:g} Hz ({args.points} points, "
-              f"viscous damping as in the time domain)")
+        print(f"\ndirect receptance {args.fmin:g} - {args.fmax:g} Hz ({args.points} points; "
+              f"damping: {at_support.attrs['damping_model']})")
         for label, values in (("at a support", support), ("at mid-span", mid)):
             peaks, levels = response.peak_frequencies(frequencies, np.abs(values))
             listed = ", ".join(f"{f:.1f} Hz ({m:.3g} m/N)" for f, m in zip(peaks, levels))

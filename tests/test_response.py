@@ -199,6 +199,21 @@ def test_receptance_loss_factors_equal_to_c_omega_over_k__reproduce_viscous_at_t
                                rtol=1e-9)
 
 
+def test_receptance_default_margin__free_of_end_reflections():
+    """The default model track (90 m beyond the points) gives the receptance of a track twice as
+    long to 0.5 %, away from the pinned-pinned peak, with viscous and with hysteretic damping."""
+    track = presets.track("ballasted_uic60")
+    frequencies = np.geomspace(20.0, 2000.0, 120)
+    away = np.abs(frequencies / response.pinned_pinned_frequency(track) - 1) > 0.05
+    for loss_factors in (None, {"rail": 0.02, "pad": 0.25, "ballast": 1.0, "subgrade": 0.5}):
+        default = response.receptance(track, frequencies, 0.3, loss_factors=loss_factors)
+        longer = response.receptance(track, frequencies, 0.3, loss_factors=loss_factors,
+                                     margin=180.0)
+        assert default.attrs["model_length"] > 180.0
+        np.testing.assert_allclose(default.receptance.values[away],
+                                   longer.receptance.values[away], rtol=5e-3)
+
+
 @pytest.mark.parametrize("beam, elements_per_bay", [("euler_bernoulli", 4), ("timoshenko", 16)])
 def test_receptance_pinned_pinned_peak__matches_simply_supported_span(beam, elements_per_bay):
     track = presets.track("ballasted_uic60", beam=beam, elements_per_bay=elements_per_bay)
@@ -377,6 +392,9 @@ BAD_TRACK_ARGS = {
     "band": (["--fmin", "100", "--fmax", "50"], "0 < fmin < fmax <= 20000 Hz"),
     "points_type": (["--points", "many"], "invalid int value"),
     "vehicle_preset": (["--modes", "2", "--vehicle", "tram"], "vehicle preset must be one of"),
+    "loss_factor_format": (["--loss-factor", "pad"], "must be LAYER=ETA"),
+    "loss_factor_layer": (["--receptance", "--loss-factor", "sleeper=0.1"],
+                          "loss_factors: layer must be one of"),
 }
 
 
