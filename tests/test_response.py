@@ -117,6 +117,21 @@ def test_static_deflection_inside_element__equals_a_node_of_a_finer_mesh(beam):
         np.testing.assert_allclose(a.pad_force, b.pad_force, rtol=1e-7, atol=1e-6)
 
 
+@pytest.mark.parametrize("beam", ["euler_bernoulli", "timoshenko"])
+def test_static_deflection_simply_supported_span__matches_closed_form_anywhere(beam):
+    """Bare span L, load P at a (b = L - a): w(a) = P a^2 b^2 / (3 EI L) + [P a b / (kappa G A L)
+    for Timoshenko], exact for any a, on a coarse mesh of 0.6 m elements."""
+    span = 3.0
+    track = Track(rail=RAIL, beam=beam, foundation="none", end_condition="pinned", length=span,
+                  elements_per_bay=1, self_weight=False)
+    for a in (0.1, 0.45, 1.23, 1.5, 2.77):
+        b = span - a
+        closed = a * a * b * b / (3 * EI * span) + (a * b / (SHEAR * span) if beam == "timoshenko"
+                                                     else 0.0)
+        ds = response.static_deflection(track, {a: 1.0})
+        assert float(ds.deflection_under_load[0]) == pytest.approx(closed, rel=1e-9), a
+
+
 def test_clamped_element_deflection__matches_clamped_beam_closed_forms():
     h = 0.15
     for a in (0.015, 0.05, 0.075, 0.12):
