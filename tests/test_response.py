@@ -294,6 +294,26 @@ def test_modes_simply_supported_span__match_series(beam, elements_per_bay, rtol)
     np.testing.assert_allclose(shape, np.sin(np.pi * x / span), atol=1e-3)
 
 
+def test_modes_discrete_track__lowest_modes_at_the_support_chain_frequency():
+    """The long-wave modes of a uniform track bounce rail (its mass per bay), sleeper and ballast
+    mass on pad, ballast and subgrade: the lowest natural frequencies cluster at the 3-DOF
+    chain's first frequency (bending adds little at long wavelengths); the receptance peaks sit
+    near its three frequencies."""
+    track = presets.track("ballasted_uic60")
+    rail_mass = MASS * track.sleeper_spacing
+    pad, ballast, subgrade = track.pad_stiffness, track.ballast_stiffness, track.subgrade_stiffness
+    stiffness = np.array([[pad, -pad, 0.0], [-pad, pad + ballast, -ballast],
+                          [0.0, -ballast, ballast + subgrade]])
+    masses = np.diag([rail_mass, track.sleeper_mass, track.ballast_mass])
+    chain = np.sqrt(sla.eigh(stiffness, masses, eigvals_only=True)) / (2 * np.pi)
+    f = response.modes(track, 4).natural_frequency.values
+    np.testing.assert_allclose(f, chain[0], rtol=1e-3)
+    frequencies = np.geomspace(20.0, 500.0, 300)
+    ds = response.receptance(track, frequencies, 0.0)
+    peaks, _ = response.peak_frequencies(frequencies, ds.receptance_magnitude.values[:, 0])
+    np.testing.assert_allclose(peaks, chain, rtol=2e-2)
+
+
 def test_modes_wheel_on_winkler_track__matches_closed_form_frequency():
     """A wheel mass m on its linearised Hertz spring k_H = 3/2 C_H^(2/3) P0^(1/3) on a Winkler
     rail: below the track's cut-on the coupled frequency solves m w^2 (1/k_H + H(w)) = 1 with
