@@ -214,6 +214,22 @@ def test_receptance_loss_factors_equal_to_c_omega_over_k__reproduce_viscous_at_t
                                rtol=1e-9)
 
 
+@pytest.mark.parametrize("beam", ["euler_bernoulli", "timoshenko"])
+def test_receptance_at_zero_frequency__is_the_exact_static_flexibility(beam):
+    """H(0) inside an element, direct and cross within the element, equals the static deflection
+    of the simply supported span under a unit load (closed form with shear for Timoshenko)."""
+    span = 3.0
+    track = Track(rail=RAIL, beam=beam, foundation="none", end_condition="pinned", length=span,
+                  elements_per_bay=1, self_weight=False)
+    a, x = 1.43, 1.31                       # both inside the element [1.2, 1.8]
+    ds = response.receptance(track, [0.0], a, response_positions=[a, x])
+    b = span - a
+    shear = 1 / SHEAR if beam == "timoshenko" else 0.0
+    direct = a * a * b * b / (3 * EI * span) + a * b * shear / span
+    cross = b * x * (span * span - b * b - x * x) / (6 * EI * span) + b * x * shear / span
+    np.testing.assert_allclose(ds.receptance.values[0], [direct, cross], rtol=1e-9)
+
+
 def test_receptance_default_margin__free_of_end_reflections():
     """The default model track (90 m beyond the points) gives the receptance of a track twice as
     long to 0.5 %, away from the pinned-pinned peak, with viscous and with hysteretic damping."""
