@@ -109,7 +109,8 @@ def cmd_run(args) -> int:
     try:
         summary = run_study(study, scheduler=args.scheduler, workers=args.workers,
                             fresh=args.fresh, batch_size=args.batch_size,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress, force=args.force,
+                            study_file=args.study)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -124,7 +125,12 @@ def cmd_status(args) -> int:
     ds = _store.open_store(path)
     if "study_hash" not in ds.attrs:
         raise CommandError(f"{path}: not a railsweep study store")
-    info = _store.progress(ds)
+    try:
+        info = _store.progress(ds, path)
+    except Exception as error:   # noqa: BLE001 - a damaged store: say so in one line
+        raise CommandError(f"{path}: cannot read the run status "
+                           f"({_store.describe_error(error)}); `railsweep run` repairs "
+                           f"damaged batches") from None
     dims = {d: int(ds.sizes[d]) for d in ds.attrs["batch_dims"]}
     print(f"store: {path}")
     print(f"study: {info['study_name']} (hash {info['study_hash'][:12]}, railsweep "
@@ -137,6 +143,13 @@ def cmd_status(args) -> int:
         print("failures by reason:")
         for reason, count in sorted(info["failures"].items(), key=lambda kv: -kv[1]):
             print(f"  {count:6d}  {reason}")
+    if info.get("warnings"):
+        print("warnings (ok runs that look physically implausible):")
+        for meaning, count in sorted(info["warnings"].items(), key=lambda kv: -kv[1]):
+            print(f"  {count:6d}  {meaning}")
+    if info.get("unreadable_batches"):
+        print(f"damaged: {info['unreadable_batches']} batch(es) with unreadable chunks "
+              f"(`railsweep run` reruns them)")
     holder = _store.lock_holder(path)
     if holder is not None:
         print(f"lock: a `railsweep run` is writing this store (pid {holder.get('pid', '?')} on "
@@ -255,7 +268,18 @@ def cmd_report(args) -> int:
             raise
         print("report not built yet", file=sys.stderr)
         return EXIT_ERROR
-    result = report.main(args.store, args.outdir)
+    from . import store as _store
+    try:
+        result = report.main(args.store, args.outdir)
+    except (CommandError, _store.StoreError):
+        raise
+    except Exception as error:   # noqa: BLE001 - a damaged store: one line, no traceback
+        from .study import StudyError
+        if isinstance(error, StudyError):
+            raise
+        raise CommandError(f"{args.store}: cannot make the report "
+                           f"({_store.describe_error(error)}); `railsweep status --verify` "
+                           f"lists damage and `railsweep run` repairs it") from None
     return int(result or 0)
 
 
@@ -282,7 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--workers", type=_positive_int, default=None,
                      help="LocalCluster worker processes (default: execution.workers, 2)")
     run.add_argument("--fresh", action="store_true",
-                     help="delete an existing store and start again")
+                     help="delete an existing railsweep store and start again")
+    run.add_argument("--force", action="store_true",
+                     help="with --fresh: delete the Zarr store at the path even if railsweep "
+                          "did not write it")
     run.add_argument("--batch-size", type=_positive_int, default=None,
                      help="runs per Dask task / Zarr chunk (default: execution.batch_size)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")

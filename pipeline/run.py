@@ -27,9 +27,14 @@ writes only the missing batches.
 from __future__ import annotations
 
 import contextlib
+import datetime
 import importlib.util
+import json
 import math
+import os
 import shutil
+import socket
+import struct
 import sys
 import time
 import traceback
@@ -40,7 +45,7 @@ import numpy as np
 
 from . import store as _store
 from .space import KMH, RunSpace
-from .study import NO_PSD, Study
+from .study import NO_PSD, Study, identity
 
 WORKER_ENV = {
     "NUMBA_NUM_THREADS": "1",
@@ -51,6 +56,11 @@ WORKER_ENV = {
 MESSAGES_KEPT = 5    # failure messages a batch sends back (the codes of all runs are stored)
 MESSAGES_SHOWN = 10  # failure messages printed per session
 BATCH_RETRIES = 2    # Dask retries of a batch that raised (batches are pure, writes idempotent)
+CONNECT_TIMEOUT_S = 20.0   # bound on reaching an existing scheduler, handshake included
+HANDSHAKE_MAX_BYTES = 1 << 20   # a Dask handshake is a few hundred bytes
+DAF_SANITY_BOUND = 10.0    # a DAF above this is flagged (run_warnings); measured wheel-flat
+                           # impacts, the harshest common case, stay below ~5
+OUT_OF_CONTACT_FRACTION = 0.5   # a wheel out of contact longer than this share of the window
 
 
 class ClusterError(RuntimeError):
@@ -250,12 +260,62 @@ def compute_batch(study: Study, space: RunSpace, batch: int) -> tuple[dict, dict
     return arrays, report
 
 
-def run_batch(study_json: str, batch: int, store_path: str, batch_chunks) -> dict:
-    """The Dask task: compute one batch and write its region, then its ``batch_done`` flag."""
+def plausibility(study: Study, space: RunSpace, batch: int, arrays: dict) -> np.ndarray:
+    """``run_warnings`` bits of a batch's ok runs, from their summaries: OUT_OF_CONTACT when a
+    wheel is out of contact for more than OUT_OF_CONTACT_FRACTION of the evaluation window's
+    duration (evaluation_length / speed), DAF_ABOVE_BOUND when the DAF exceeds
+    DAF_SANITY_BOUND. Failed runs get no flags (their status says why)."""
+    region = space.batch_region(batch)
+    offset = tuple(s.start for s in region.values())
+    flags = np.zeros(arrays["status"].shape, "int8")
+    loss = arrays.get("contact_loss_time_per_wheel")
+    daf = arrays.get("dynamic_amplification")
+    for index in space.batch_indices(batch):
+        local = tuple(i - o for i, o in zip(index, offset))
+        if arrays["status"][local] != _store.OK:
+            continue
+        speed = space.point(index)["speed_kmh"] * KMH
+        window = study.model["evaluation_length"] / speed
+        if loss is not None and np.nanmax(np.append(loss[local], 0.0)) > (
+                OUT_OF_CONTACT_FRACTION * window):
+            flags[local] |= _store.OUT_OF_CONTACT
+        if daf is not None and np.isfinite(daf[local]) and daf[local] > DAF_SANITY_BOUND:
+            flags[local] |= _store.DAF_ABOVE_BOUND
+    return flags
+
+
+def _test_hold(study: Study, batch: int, stage: str) -> None:
+    """Test hook (``RAILSWEEP_TEST_HOLD_DIR``): before writing, a batch of study NAME waits
+    while the file DIR/NAME exists (at most 120 s); it leaves DIR/NAME.BATCH.STAGE files so a
+    test can see where it is."""
+    directory = os.environ.get("RAILSWEEP_TEST_HOLD_DIR")
+    if not directory:
+        return
+    hold = Path(directory) / study.name
+    (Path(directory) / f"{study.name}.{batch}.{stage}").touch()
+    deadline = time.monotonic() + 120.0
+    while stage == "waiting" and hold.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def run_batch(study_json: str, batch: int, store_path: str, batch_chunks,
+              study_hash: str | None = None, token: str | None = None) -> dict:
+    """The Dask task: compute one batch and write its region, then its ``batch_done`` flag.
+
+    With ``token`` (the run's lock token) the write happens only while that run still holds the
+    store and the store is the study's (``study_hash``); otherwise the results are discarded
+    and the report says so (``discarded``)."""
     study = Study.from_json(study_json)
     space = RunSpace(study, tuple(batch_chunks))
     arrays, report = compute_batch(study, space, batch)
-    _store.write_batch(store_path, space, batch, arrays)
+    arrays["run_warnings"] = plausibility(study, space, batch, arrays)
+    report["warnings"] = int((arrays["run_warnings"] != 0).sum())
+    _test_hold(study, batch, "waiting")
+    try:
+        _store.write_batch(store_path, space, batch, arrays, study_hash=study_hash, token=token)
+    except _store.StaleBatch as error:
+        report["discarded"] = str(error)
+    _test_hold(study, batch, "ended")
     return report
 
 
@@ -288,6 +348,7 @@ class StudySummary:
     failures: dict
     batches_failed: list
     wall_time: float
+    warnings: dict = field(default_factory=dict)   # plausibility warning -> runs
 
     @property
     def runs_per_second(self) -> float:
@@ -301,31 +362,102 @@ class StudySummary:
                f"store: {self.store}"]
         for reason, count in sorted(self.failures.items(), key=lambda kv: -kv[1]):
             out.append(f"  failed: {count} x {reason}")
+        for meaning, count in sorted(self.warnings.items(), key=lambda kv: -kv[1]):
+            out.append(f"  warning: {count} ok run(s) with {meaning}")
         if self.batches_failed:
             out.append(f"  {len(self.batches_failed)} batch(es) raised and are not stored "
                        f"(first: {self.batches_failed[0]}); rerun to retry them")
         return out
 
 
-def prepare_store(study: Study, path: Path, fresh: bool) -> tuple[RunSpace, np.ndarray, bool]:
-    """(run space, done mask, new store?) after checking or replacing an existing store.
+@dataclass
+class StorePlan:
+    """What a run does with its store: ``action`` is "new" (create it), "resume" (same study)
+    or "grow" (same study, more runs: ``grows`` lists the fields, old and new)."""
+    space: RunSpace
+    done: np.ndarray
+    action: str
+    grows: list = field(default_factory=list)
 
-    Nothing is written here; a refused store raises StoreError.
-    """
+    @property
+    def new(self) -> bool:
+        return self.action == "new"
+
+
+def plan_store(study: Study, path: Path, fresh: bool, ident: dict | None = None,
+               force: bool = False) -> StorePlan:
+    """Check an existing store against the study (identity: definition, resolved model,
+    railsweep and kernel versions) and say what the run will do with it. Nothing is written
+    here; a refused store raises StoreError (a foreign Zarr store even with ``fresh`` unless
+    ``force``)."""
+    ident = identity(study) if ident is None else ident
     space = RunSpace(study)
     if path.exists() and not fresh:
-        ds = _store.check_compatible(path, study)
-        stored = _store.stored_space(ds, study)
-        return stored, ds["batch_done"].values.astype(bool), False
+        ds = _store.open_store(path)
+        grows = _store.growth_of(path, ds, study, ident)
+        stored = _store.stored_space(ds, Study.from_json(ds.attrs["study"]))
+        if grows:
+            return StorePlan(stored, np.zeros(0, bool), "grow", grows)
+        return StorePlan(stored, _store.read_batch_done(path, stored.n_batches), "resume")
     if path.exists() and not _store.looks_like_store(path):
         raise _store.StoreError(f"{path}: exists and is not a Zarr store; not deleting it")
-    return space, np.zeros(space.n_batches, bool), True
+    if path.exists() and not force and not _store.is_railsweep_store(path):
+        raise _store.StoreError(f"{path}: a Zarr store that railsweep did not write; --fresh "
+                                f"deletes only railsweep stores (add --force to delete it)")
+    return StorePlan(space, np.zeros(space.n_batches, bool), "new")
+
+
+def prepare_store(study: Study, path: Path, fresh: bool) -> tuple[RunSpace, np.ndarray, bool]:
+    """(run space, done mask, new store?): :func:`plan_store` without growth details."""
+    plan = plan_store(study, path, fresh)
+    return plan.space, plan.done, plan.new
 
 
 def _cluster(workers: int, dashboard_address: str | None):
     from distributed import LocalCluster
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        env=dict(WORKER_ENV), dashboard_address=dashboard_address)
+                        host="127.0.0.1", env=dict(WORKER_ENV),
+                        dashboard_address=dashboard_address)
+
+
+def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Check, within ``timeout`` seconds in all, that a tcp:// address answers like a Dask
+    scheduler: it accepts the connection and sends a handshake frame of plausible size (the
+    first 8 bytes of a Dask TCP message are its length). ClusterError otherwise; other
+    protocols are left to distributed."""
+    protocol, _, rest = address.partition("://")
+    if protocol != "tcp":
+        return
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout
+
+    def remaining() -> float:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise socket.timeout()
+        return left
+
+    what = f"the Dask scheduler at {address}"
+    try:
+        with socket.create_connection((host, int(port)), timeout=remaining()) as sock:
+            header = b""
+            while len(header) < 8:
+                sock.settimeout(remaining())
+                chunk = sock.recv(8 - len(header))
+                if not chunk:
+                    raise ClusterError(f"cannot connect to {what}: it closed the connection "
+                                       f"without a Dask handshake")
+                header += chunk
+            (length,) = struct.unpack("<Q", header)
+            if not 0 < length <= HANDSHAKE_MAX_BYTES:
+                raise ClusterError(f"cannot connect to {what}: it does not speak the Dask "
+                                   f"protocol (first frame announces {length:.3g} bytes)")
+    except socket.timeout:
+        raise ClusterError(f"cannot connect to {what}: no Dask handshake within {timeout:g} s "
+                           f"(is it a Dask scheduler?)") from None
+    except OSError as error:
+        raise ClusterError(f"cannot connect to {what} ({_store.describe_error(error)})") from None
 
 
 def _connect(scheduler: str | None, workers: int, dashboard_address: str | None):
@@ -333,112 +465,186 @@ def _connect(scheduler: str | None, workers: int, dashboard_address: str | None)
     from distributed import Client
     try:
         if scheduler:
-            return Client(scheduler), None
+            probe_scheduler(scheduler)
+            return Client(scheduler, timeout=CONNECT_TIMEOUT_S), None
         cluster = _cluster(workers, dashboard_address)
         try:
             return Client(cluster), cluster
         except BaseException:
             cluster.close()
             raise
-    except (OSError, TimeoutError, ValueError) as error:
+    except (OSError, TimeoutError, ValueError, MemoryError) as error:
         where = f"the Dask scheduler at {scheduler}" if scheduler else "a LocalCluster"
         raise ClusterError(f"cannot connect to {where} ({type(error).__name__}: "
                            f"{' '.join(str(error).split())})") from None
 
 
-def _create_store(path: Path, space: RunSpace, fresh: bool) -> None:
-    """Write the template; a failed write (full disk, ...) removes the half-made store."""
+def _create_store(path: Path, space: RunSpace, fresh: bool, ident: dict | None = None,
+                  force: bool = False) -> None:
+    """Delete the old store (``fresh``) and write the template, whole or not at all."""
     if fresh:
-        _store.remove(path)
+        _store.remove(path, foreign=force)
     try:
-        _store.create(path, space)
-    except Exception as error:   # noqa: BLE001 - any failed write: no half-made store
-        with contextlib.suppress(Exception):
-            if path.exists():
-                shutil.rmtree(path)
+        _store.create(path, space, ident)
+    except Exception as error:   # noqa: BLE001 - create() leaves no half-made store
         raise _store.StoreError(f"{path}: cannot create the store "
                                 f"({_store.describe_error(error)})") from None
 
 
+def _repair(path: Path, space: RunSpace, done: np.ndarray, out) -> np.ndarray:
+    """Check the completed batches of an existing store (``store.damaged_batches``); reset the
+    damaged ones so they are rerun, saying which and why. Returns the corrected done mask."""
+    damaged = _store.damaged_batches(path, space, done)
+    if not damaged:
+        return done
+    shown = ", ".join(f"{b} ({why})" for b, why in list(damaged.items())[:5])
+    more = f" and {len(damaged) - 5} more" if len(damaged) > 5 else ""
+    print(f"repairing: {len(damaged)} completed batch(es) damaged, rerunning them: "
+          f"{shown}{more}", file=out)
+    _store.mark_not_done(path, space, damaged)
+    done = done.copy()
+    done[list(damaged)] = False
+    return done
+
+
+def _utc_now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _log_run(path: Path, study_file: str, started: str, wall: float, computed: int,
+             total: int, workers, scheduler, outcome: str) -> None:
+    """Append this invocation to the store's ``history`` and ``run_log`` attrs."""
+    version = _store.package_version()
+    entry = {"started": started, "finished": _utc_now(), "wall_time_s": round(wall, 3),
+             "runs_computed": int(computed), "runs_total": int(total),
+             "railsweep_version": version, "workers": workers,
+             "scheduler": scheduler or "LocalCluster", "outcome": outcome}
+    line = (f"{started} railsweep {version} run {study_file}: {computed} of {total} runs "
+            f"computed in {wall:.1f} s" + ("" if outcome == "completed" else f" ({outcome})"))
+    _store.append_run_log(path, entry, line)
+
+
 def run_study(study: Study, scheduler: str | None = None, workers: int | None = None,
               fresh: bool = False, batch_size: int | None = None, progress: bool = True,
-              dashboard_address: str | None = ":8787", out=None) -> StudySummary:
-    """Run (or resume) a study into its store; returns the summary (also printed to ``out``).
+              dashboard_address: str | None = "127.0.0.1:8787", out=None, force: bool = False,
+              study_file: str | None = None) -> StudySummary:
+    """Run (or resume, or grow) a study into its store; returns the summary (also printed).
 
-    Order: check the settings; take the store's writer lock (``StoreLock``); check an existing
-    store against the study; start or reach the cluster; only then delete (``fresh``) or create
-    the store. So a refused argument, store, lock or cluster leaves an existing store unchanged
-    and makes none. Each batch is submitted with ``retries=BATCH_RETRIES``: a batch is a pure
-    function of (study, batch) and rewrites its whole region, so rerunning it is safe (and a
-    batch whose worker died is rerun by the scheduler the same way).
+    Order: check the settings and the store path; take the store's writer lock
+    (``StoreLock``); check an existing store against the study's identity; start or reach the
+    cluster; only then delete (``fresh``), create, grow or repair the store. So a refused
+    argument, store, lock or cluster leaves an existing store unchanged and makes none. Each
+    batch is submitted with ``retries=BATCH_RETRIES`` and carries the lock's token: a batch
+    still running when this run ends (interrupt, external cluster) cannot write any more,
+    and the lock is released only after the batch writes in flight are over (at most
+    ``store.WRITE_DRAIN_S``). Every invocation that reaches its store appends to the store's
+    run log (``history``, ``run_log``).
     """
     from distributed import as_completed
     from tqdm import tqdm
 
     out = sys.stdout if out is None else out
     started = time.perf_counter()
+    started_utc = _utc_now()
     study = study.with_execution(batch_size=batch_size, workers=workers)
-    path = Path(study.store).resolve()
+    path = _store.check_store_path(study.store)
+    ident = identity(study)
+    batches_failed, runs_session, outcome = [], 0, "interrupted"
     with _store.StoreLock(path) as lock:
         if lock.note:
             print(lock.note, file=out)
-        space, done, new = prepare_store(study, path, fresh)
-        if not new and space.chunks != RunSpace(study).chunks and batch_size is not None:
+        if lock.drain_note:
+            print(lock.drain_note, file=out)
+        for note in _store.recover(path):
+            print(note, file=out)
+        plan = plan_store(study, path, fresh, ident, force)
+        space, done = plan.space, plan.done
+        if plan.action == "resume" and space.chunks != RunSpace(study).chunks and batch_size:
             print(f"note: resuming with the store's batch shape {space.chunks} "
                   f"(batch size {math.prod(space.chunks)}); use --fresh for batch size "
                   f"{batch_size}", file=out)
-        pending = [b for b in range(space.n_batches) if not done[b]]
-        runs_done_before = sum(space.batch_runs(b) for b in range(space.n_batches) if done[b])
+        if plan.action == "resume":
+            done = _repair(path, space, done, out)
         client = cluster = None
+        futures = []
+        store_ready = False   # the store is this run's: the run log may be appended to it
         try:
-            if pending:
+            if plan.action == "grow" or not done.all():
                 warm_numba_cache(study)
                 if scheduler and workers is not None:
                     print(f"note: --workers {workers} ignored; the cluster at {scheduler} has "
                           f"its own workers", file=out)
                 client, cluster = _connect(scheduler, study.execution["workers"],
                                            dashboard_address)
-            if new:
+            if plan.new:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                _create_store(path, space, fresh)
+                _create_store(path, space, fresh, ident, force)
+            elif plan.action == "grow":
+                space, done, notes = _store.grow(path, study, ident, plan.grows)
+                for note in notes:
+                    print(note, file=out)
+            store_ready = True
+            pending = [b for b in range(space.n_batches) if not done[b]]
+            runs_done_before = sum(space.batch_runs(b) for b in range(space.n_batches)
+                                   if done[b])
             print(f"study {study.name} ({study.hash[:12]}): {space.size} runs in "
                   f"{space.n_batches} batches of up to {math.prod(space.chunks)}; dims "
                   f"{dict(zip(space.names, space.shape))}", file=out)
             if runs_done_before:
                 print(f"resuming: {space.n_batches - len(pending)} batches "
                       f"({runs_done_before} runs) already in {path}", file=out)
-            batches_failed, runs_session = [], 0
             if pending:
                 batches_failed, runs_session = _run_batches(
                     client, study, space, path, pending, runs_done_before, progress, out,
-                    as_completed, tqdm)
+                    as_completed, tqdm, lock.token, futures)
+            outcome = "completed" if not batches_failed else (
+                f"{len(batches_failed)} batch(es) not stored")
         finally:
+            if futures and client is not None:
+                with contextlib.suppress(Exception):
+                    client.cancel(futures)
+            lock.revoke()   # from here on no batch of this run writes
             if client is not None:
-                client.close()
+                with contextlib.suppress(Exception):
+                    client.close()
             if cluster is not None:
-                cluster.close()
-    final = _store.progress(_store.open_store(path))
+                with contextlib.suppress(Exception):
+                    cluster.close()
+            if store_ready:
+                with contextlib.suppress(Exception):
+                    total = int(np.prod(_store.stored_space(
+                        _store.open_store(path), study).shape))
+                    _log_run(path, study_file or study.store, started_utc,
+                             time.perf_counter() - started, runs_session, total,
+                             None if scheduler else study.execution["workers"], scheduler,
+                             outcome)
+    if lock.drain_note:
+        print(lock.drain_note, file=out)
+    final = _store.progress(_store.open_store(path), path)
     summary = StudySummary(
         store=str(path), runs_total=final["runs_total"], runs_done=final["runs_done"],
         runs_this_session=runs_session, failures=final["failures"],
-        batches_failed=batches_failed, wall_time=time.perf_counter() - started)
+        batches_failed=batches_failed, wall_time=time.perf_counter() - started,
+        warnings=final["warnings"])
     for line in summary.lines():
         print(line, file=out)
     return summary
 
 
 def _run_batches(client, study, space, path, pending, runs_done_before, progress, out,
-                 as_completed, tqdm) -> tuple[list, int]:
-    """Submit the pending batches and collect them as they finish: (failed batches, runs)."""
+                 as_completed, tqdm, token=None, futures=None) -> tuple[list, int]:
+    """Submit the pending batches and collect them as they finish: (failed batches, runs).
+    ``futures`` (a list) receives the submitted futures, so the caller can cancel them."""
     served = importlib.util.find_spec("bokeh") is not None
     print(f"dashboard: {client.dashboard_link}"
           + ("" if served else " (not served: install bokeh to view it)"), file=out, flush=True)
     study_json = study.to_json()
     chunks = list(space.chunks)
-    futures = [client.submit(run_batch, study_json, b, str(path), chunks,
-                             key=f"railsweep-batch-{study.hash[:12]}-{b}", pure=False,
-                             retries=BATCH_RETRIES)
-               for b in pending]
+    futures = [] if futures is None else futures
+    futures += [client.submit(run_batch, study_json, b, str(path), chunks, study.hash, token,
+                              key=f"railsweep-batch-{token[:12] if token else study.hash[:12]}"
+                                  f"-{b}", pure=False, retries=BATCH_RETRIES)
+                for b in pending]
     reasons = _store.status_reasons()
     batches_failed, runs_session, shown = [], 0, 0
     bar = tqdm(total=space.size, initial=runs_done_before, unit="run", desc=study.name,
@@ -455,6 +661,11 @@ def _run_batches(client, study, space, path, pending, runs_done_before, progress
                 batches_failed.append(message)
                 bar.write(f"error: {message}", file=sys.stderr)
                 bar.update(space.batch_runs(batch))
+                continue
+            if report.get("discarded"):
+                batches_failed.append(report["discarded"])
+                bar.write(f"error: {report['discarded']}", file=sys.stderr)
+                bar.update(report["runs"])
                 continue
             runs_session += report["runs"]
             for index, code, message in report["messages"]:

@@ -46,6 +46,8 @@ import json
 import os
 import shutil
 import socket
+import time
+import uuid
 import warnings
 from pathlib import Path
 
@@ -53,7 +55,7 @@ import numpy as np
 import xarray as xr
 
 from .space import RunSpace, sobol_problem
-from .study import Study, canonical_json
+from .study import Study, canonical_json, identity_hash
 
 NOT_RUN = -1
 OK = 0
@@ -64,6 +66,19 @@ PIPELINE_REASONS = {
     INVALID_PARAMETERS: "model rejected the run parameters",
     RUN_EXCEPTION: "exception inside the run",
 }
+
+# run_warnings bits: an ok run whose numbers are physically implausible (see run.plausibility)
+OUT_OF_CONTACT = 1
+DAF_ABOVE_BOUND = 2
+WARNING_FLAGS = {
+    OUT_OF_CONTACT: "a wheel out of contact for more than half of the evaluation window",
+    DAF_ABOVE_BOUND: "dynamic amplification above the sanity bound",
+}
+LOG_ATTRS = ("history", "run_log")   # the run log: not part of identity or data comparisons
+# checksum in every data chunk: zstd's frame checksum (xxhash64, 4 bytes per chunk), so a
+# flipped bit fails the decode instead of reading as a wrong number
+CHUNK_CHECKSUM = True
+WRITE_DRAIN_S = 30.0   # bound on waiting for a run's in-flight batch writes to finish
 
 SCALAR_SUMMARIES = {
     "dynamic_amplification": ("1", "dynamic amplification factor: max over wheels of the max "
@@ -136,8 +151,10 @@ def history_time(study: Study) -> np.ndarray | None:
     return np.arange(n) * outputs["history_dt"]
 
 
-def template(space: RunSpace) -> xr.Dataset:
-    """The store's dataset with dask-backed, chunk-aligned, not yet computed variables."""
+def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
+    """The store's dataset with dask-backed, chunk-aligned, not yet computed variables.
+
+    ident: the study's identity (``study.identity``), computed here when not given."""
     import dask.array as da
 
     study = space.study
@@ -184,14 +201,27 @@ def template(space: RunSpace) -> xr.Dataset:
                              da.full(shape, np.nan, chunks=chunks + (time.size, n_wheels)),
                              {"units": units, "long_name": long_name + ", linear resampling; "
                               "NaN after the run ends"})
+    data["run_warnings"] = (grid_dims, da.zeros(grid_shape, dtype="int8", chunks=chunks), {
+        "units": "1", "long_name": "plausibility warnings of an ok run (bit flags, 0 none)",
+        "flag_masks": list(WARNING_FLAGS), "flag_meanings": json.dumps(
+            {str(k): v for k, v in WARNING_FLAGS.items()})})
     data["batch_done"] = (("batch",), da.zeros(space.n_batches, dtype="int8", chunks=1),
                           {"units": "1", "long_name": "1 once the batch's runs are written"})
+    if ident is None:
+        from .study import identity
+        ident = identity(study)
     attrs = {
+        "Conventions": "CF-1.10",
         "title": f"railsweep study {study.name}",
         "study_name": study.name,
         "study": study.to_json(),
         "study_hash": study.hash,
         "railsweep_version": package_version(),
+        "kernel_version": ident["kernel_version"],
+        "identity": canonical_json(ident),
+        "identity_hash": identity_hash(ident),
+        "history": "",
+        "run_log": "[]",
         "batch_dims": list(grid_dims),
         "batch_chunks": [int(c) for c in chunks],
         "failure_reasons": json.dumps({str(k): v for k, v in reasons.items()}),
@@ -205,9 +235,16 @@ def template(space: RunSpace) -> xr.Dataset:
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def _encoding() -> dict:
-    """Zarr fill values of the integer variables (-1: not run; 0: batch not done)."""
-    return {"status": {"fill_value": NOT_RUN}, "batch_done": {"fill_value": 0}}
+def _encoding(ds: xr.Dataset | None = None) -> dict:
+    """Zarr fill values of the integer variables (-1: not run; 0: batch not done / no warning)
+    and, with CHUNK_CHECKSUM, zstd with its frame checksum on every data variable."""
+    encoding = {"status": {"fill_value": NOT_RUN}, "batch_done": {"fill_value": 0},
+                "run_warnings": {"fill_value": 0}}
+    if ds is not None and CHUNK_CHECKSUM:
+        from zarr.codecs import ZstdCodec
+        for name in ds.data_vars:
+            encoding.setdefault(name, {})["compressors"] = [ZstdCodec(level=0, checksum=True)]
+    return encoding
 
 
 @contextlib.contextmanager
@@ -219,26 +256,123 @@ def _quiet():
         yield
 
 
+def check_store_path(text) -> Path:
+    """The absolute store path of ``outputs.store``, or StoreError naming what is wrong with it
+    (a NUL byte, a file system root, a path ending in '.' or '..')."""
+    where = f"outputs.store {str(text)!r}"
+    if "\0" in str(text):
+        raise StoreError(f"{where}: contains a NUL byte; give a file system path")
+    raw = Path(text)
+    if raw.name in ("", ".", ".."):
+        raise StoreError(f"{where}: names no directory of its own (a root, '.' or '..'); give "
+                         f"a path such as results/NAME.zarr")
+    path = raw.resolve()
+    if path == Path(path.anchor) or path.name in ("", ".", ".."):
+        raise StoreError(f"{where}: resolves to {path}, not a directory of its own")
+    return path
+
+
 def looks_like_store(path: Path) -> bool:
     return path.is_dir() and ((path / "zarr.json").exists() or (path / ".zgroup").exists())
 
 
-def create(path, space: RunSpace) -> None:
-    """Write the template (metadata and coordinates) at ``path``."""
+def _sibling(path: Path, kind: str, token: str) -> Path:
+    """A hidden working directory next to the store: ``.NAME.KIND-TOKEN``."""
+    return path.with_name(f".{path.name}.{kind}-{token}")
+
+
+def _fault(point: str) -> None:
+    """Fault injection for the tests: ``RAILSWEEP_FAULT=kill-at:POINT`` SIGKILLs this process
+    when it reaches POINT (a step of store creation or growth)."""
+    spec = os.environ.get("RAILSWEEP_FAULT", "")
+    if spec == f"kill-at:{point}":
+        import signal
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def leftovers(path) -> list:
+    """Working directories of earlier runs next to the store (half-made templates, stores
+    being replaced or deleted)."""
     path = Path(path)
-    ds = template(space)
+    if not path.parent.is_dir():
+        return []
+    prefix = f".{path.name}."
+    return sorted(p for p in path.parent.iterdir() if p.name.startswith(prefix)
+                  and any(p.name[len(prefix):].startswith(k + "-")
+                          for k in ("partial", "replaced", "deleting")))
+
+
+def recover(path) -> list:
+    """Under the writer lock: put back a store that a killed growth had moved aside (it is whole:
+    growth builds the new store beside it) and delete every other leftover. Returns notes."""
+    path = Path(path)
+    notes = []
+    for leftover in leftovers(path):
+        kind = leftover.name[len(path.name) + 2:].split("-", 1)[0]
+        if kind == "replaced" and not path.exists():
+            os.rename(leftover, path)
+            notes.append(f"note: restored {path} from {leftover.name} (a growth of the store was "
+                         f"interrupted)")
+            continue
+        shutil.rmtree(leftover, ignore_errors=True)
+        notes.append(f"note: removed {leftover.name} left by an interrupted run")
+    return notes
+
+
+def _write_template(target: Path, space: RunSpace, ident: dict | None) -> None:
+    ds = template(space, ident)
     with _quiet():
-        ds.to_zarr(path, mode="w", compute=False, consolidated=True, encoding=_encoding())
+        ds.to_zarr(target, mode="w", compute=False, consolidated=True, encoding=_encoding(ds))
 
 
-def remove(path) -> None:
-    """Delete a store (only a directory that is a Zarr store)."""
+def create(path, space: RunSpace, ident: dict | None = None) -> None:
+    """Write the template (metadata and coordinates) at ``path``, whole or not at all: it is
+    written to a hidden sibling directory and renamed into place (an atomic rename on POSIX),
+    so a killed creation leaves no store at ``path``."""
+    path = Path(path)
+    partial = _sibling(path, "partial", uuid.uuid4().hex[:12])
+    try:
+        _write_template(partial, space, ident)
+        _fault("template-written")
+        os.rename(partial, path)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    _fault("store-renamed")
+
+
+def is_railsweep_store(path) -> bool:
+    """A Zarr store whose root attributes name a railsweep study."""
+    return "study_hash" in root_attrs(path)
+
+
+def root_attrs(path) -> dict:
+    """The root group's attributes, read from its metadata file ({} if unreadable)."""
+    path = Path(path)
+    for name in ("zarr.json", ".zattrs"):
+        try:
+            meta = json.loads((path / name).read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(meta, dict):
+            return meta.get("attributes", meta) if name == "zarr.json" else meta
+    return {}
+
+
+def remove(path, foreign: bool = False) -> None:
+    """Delete a store: a railsweep study store, or with ``foreign`` any Zarr store. It is first
+    renamed to a hidden sibling, so a killed delete leaves no half store at ``path``."""
     path = Path(path)
     if not path.exists():
         return
     if not looks_like_store(path):
         raise StoreError(f"{path}: exists and is not a Zarr store; not deleting it")
-    shutil.rmtree(path)
+    if not foreign and not is_railsweep_store(path):
+        raise StoreError(f"{path}: a Zarr store that railsweep did not write; not deleting it "
+                         f"(choose another outputs.store, or add --force to --fresh to delete it)")
+    doomed = _sibling(path, "deleting", uuid.uuid4().hex[:12])
+    os.rename(path, doomed)
+    shutil.rmtree(doomed, ignore_errors=True)
 
 
 def open_store(path) -> xr.Dataset:
@@ -252,22 +386,247 @@ def open_store(path) -> xr.Dataset:
                          f"{' '.join(str(error).split())})") from None
 
 
-def check_compatible(path, study: Study) -> xr.Dataset:
-    """Open an existing store and refuse it unless it was made by this study definition."""
+def check_compatible(path, study: Study, ident: dict | None = None) -> xr.Dataset:
+    """Open an existing store and refuse it unless it was made by this study (same identity:
+    definition, resolved model, railsweep and kernel versions) or by the same study with fewer
+    runs (see :func:`growth_of`); the refusal names every field that differs, old and new."""
     ds = open_store(path)
-    found = ds.attrs.get("study_hash")
-    if found is None:
-        raise StoreError(f"{path}: not a railsweep study store (no study_hash); use --fresh "
-                         f"to overwrite it")
-    if found != study.hash:
-        raise StoreError(f"{path}: made by a different study definition (hash {found[:12]} "
-                         f"!= {study.hash[:12]}); use --fresh to delete and rewrite it")
+    growth_of(path, ds, study, ident)
     return ds
+
+
+def growth_of(path, ds: xr.Dataset, study: Study, ident: dict | None = None) -> list:
+    """[(field, old, new)] by which the study grows the store ([] when it is the same study);
+    StoreError when the store is another study's."""
+    from .study import describe_differences, growth, identity, identity_differences
+    if ds.attrs.get("study_hash") is None:
+        raise StoreError(f"{path}: a Zarr store that railsweep did not write; choose another "
+                         f"outputs.store (or add --force to --fresh to delete it)")
+    ident = identity(study) if ident is None else ident
+    stored = ds.attrs.get("identity")
+    if stored is None:   # a store of an earlier railsweep: only its definition hash is known
+        if ds.attrs["study_hash"] != study.hash:
+            raise StoreError(f"{path}: made by a different study definition (hash "
+                             f"{ds.attrs['study_hash'][:12]} != {study.hash[:12]}); use --fresh "
+                             f"to delete and rewrite it")
+        raise StoreError(f"{path}: written by railsweep {ds.attrs.get('railsweep_version', '?')}, "
+                         f"which did not record the resolved model and kernel version; results "
+                         f"cannot be proven comparable: use --fresh to rewrite it")
+    try:
+        old = json.loads(stored)
+    except ValueError:
+        raise StoreError(f"{path}: the stored study identity is unreadable; use --fresh to "
+                         f"rewrite the store") from None
+    if not identity_differences(old, ident):
+        return []
+    grows, others = growth(old, ident)
+    if others:
+        raise StoreError(f"{path}: made by a different study definition; differs in "
+                         f"{describe_differences(others + grows)}; use --fresh to delete and "
+                         f"rewrite it, or another outputs.store")
+    return grows
 
 
 def stored_space(ds: xr.Dataset, study: Study) -> RunSpace:
     """The run space with the store's batch shape (the batch size it was created with)."""
     return RunSpace(study, batch_chunks=tuple(ds.attrs["batch_chunks"]))
+
+
+def _grid_variables(group, grid: tuple) -> list:
+    """Names of the per-run arrays (first dims = the run grid) of an open zarr group."""
+    names = []
+    for name, array in group.arrays():
+        dims = tuple(array.metadata.dimension_names or ()) if hasattr(
+            array.metadata, "dimension_names") else tuple(array.attrs.get("_ARRAY_DIMENSIONS", ()))
+        if dims[:len(grid)] == grid and len(dims) >= len(grid):
+            names.append(name)
+    return names
+
+
+def _chunk_file(path: Path, array, coords: tuple) -> Path:
+    """The file of one chunk of a zarr array stored under ``path / array.name``."""
+    key = array.metadata.chunk_key_encoding.encode_chunk_key(tuple(int(c) for c in coords))
+    return path / array.path / key
+
+
+def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.ndarray, list]:
+    """Grow a store to a study with more realisations or speeds (``growth_of``): a new store
+    with the new grid is built beside it (template, then every chunk of each kept batch
+    hard-linked from the old store: the existing runs stay bit-identical), then swapped in by
+    two renames. A kept batch is one whose region is unchanged; a batch that gains runs (a
+    partial block along a grown dim) is rerun whole. Returns (new space, done mask, notes)."""
+    import zarr
+    path = Path(path)
+    ds = open_store(path)
+    old_study = Study.from_json(ds.attrs["study"])
+    old_space = stored_space(ds, old_study)
+    new_space = RunSpace(study, batch_chunks=old_space.chunks)
+    old_time, new_time = history_time(old_study), history_time(study)
+    if (old_time is None) != (new_time is None) or (
+            old_time is not None and not np.array_equal(old_time, new_time)):
+        raise StoreError(f"{path}: the new speeds change the history time grid (the slowest "
+                         f"speed sets its length): axes.speed_kmh.values "
+                         f"{old_study.axes[0]['values'] if old_study.axes else '?'} -> new "
+                         f"values slower than the slowest; use --fresh")
+    done_old = read_batch_done(path, old_space.n_batches)
+    kept = np.zeros(new_space.n_batches, bool)
+    moves = []   # (old batch, new batch, block coords)
+    for b in np.flatnonzero(done_old):
+        block = np.unravel_index(int(b), old_space.batch_grid)
+        nb = int(np.ravel_multi_index(block, new_space.batch_grid))
+        if old_space.batch_region(int(b)) == new_space.batch_region(nb):
+            kept[nb] = True
+            moves.append((int(b), nb, tuple(int(c) for c in block)))
+    token = uuid.uuid4().hex[:12]
+    partial = _sibling(path, "partial", token)
+    try:
+        _write_template(partial, new_space, ident)
+        old_group = zarr.open_group(path, mode="r")
+        new_group = zarr.open_group(partial, mode="r+")
+        grid = old_space.names
+        for name in _grid_variables(old_group, grid):
+            if name not in new_group:
+                continue
+            old_array, new_array = old_group[name], new_group[name]
+            trailing = (0,) * (old_array.ndim - len(grid))
+            for _, _, block in moves:
+                source = _chunk_file(path, old_array, block + trailing)
+                if not source.exists():
+                    continue   # a chunk of fill values (e.g. all runs failed): not stored
+                target = _chunk_file(partial, new_array, block + trailing)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                try:
+                    os.link(source, target)
+                except OSError:
+                    shutil.copy2(source, target)
+        new_group["batch_done"][:] = kept.astype("int8")
+        attrs = root_attrs(path)
+        update_attrs(partial, {k: attrs[k] for k in LOG_ATTRS if k in attrs})
+        _fault("grown-template-written")
+        replaced = _sibling(path, "replaced", token)
+        os.rename(path, replaced)
+        _fault("old-store-moved")
+        os.rename(partial, path)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    shutil.rmtree(replaced, ignore_errors=True)
+    what = ", ".join(f"{k} {canonical_json(o)} -> {canonical_json(n)}" for k, o, n in grows)
+    notes = [f"growing the study ({what}): {int(kept.sum())} of {new_space.n_batches} batches "
+             f"kept, {new_space.n_batches - int(kept.sum())} to run"]
+    return new_space, kept, notes
+
+
+def update_attrs(path, attrs: dict) -> None:
+    """Set root attributes of a store in place: the root metadata file is rewritten to a
+    temporary file and renamed over the old one (atomic), so a kill leaves either version."""
+    path = Path(path)
+    meta_path = path / "zarr.json"
+    meta = json.loads(meta_path.read_text())
+    meta.setdefault("attributes", {}).update(attrs)
+    temp = meta_path.with_name(f".zarr.json.{uuid.uuid4().hex[:8]}")
+    temp.write_text(json.dumps(meta, indent=2))
+    os.replace(temp, meta_path)
+
+
+def append_run_log(path, entry: dict, line: str) -> None:
+    """Append one invocation to the store's run log: ``history`` (CF: one line per invocation,
+    newest last) and ``run_log`` (JSON list of entries)."""
+    attrs = root_attrs(path)
+    history = attrs.get("history") or ""
+    try:
+        log = json.loads(attrs.get("run_log") or "[]")
+    except ValueError:
+        log = []
+    log.append(entry)
+    update_attrs(path, {"history": (history + "\n" if history else "") + line,
+                        "run_log": canonical_json(log)})
+
+
+def read_batch_done(path, n_batches: int) -> np.ndarray:
+    """Boolean mask of the batches marked done; a chunk that cannot be read counts as not done
+    (the batch is then rerun)."""
+    import zarr
+    array = zarr.open_array(Path(path) / "batch_done", mode="r")
+    try:
+        return np.asarray(array[:]) == 1
+    except Exception:   # noqa: BLE001 - find the damaged chunks one by one
+        done = np.zeros(n_batches, bool)
+        for b in range(n_batches):
+            try:
+                done[b] = array[b] == 1
+            except Exception:   # noqa: BLE001
+                done[b] = False
+        return done
+
+
+def damaged_batches(path, space: RunSpace, done: np.ndarray) -> dict:
+    """{batch: reason} of the batches marked done whose chunks are missing or do not decode
+    (a cheap check: the file of every chunk the batch must have, then one decode of each
+    array, chunk by chunk only where that fails). A done batch needs its ``status`` chunk (and
+    its ``batch_done`` chunk); a data chunk only if the batch has an ok run."""
+    import zarr
+    path = Path(path)
+    group = zarr.open_group(path, mode="r")
+    grid = space.names
+    damaged = {}
+    batches = [int(b) for b in np.flatnonzero(done)]
+    blocks = {b: tuple(int(c) for c in np.unravel_index(b, space.batch_grid)) for b in batches}
+    status_array = group["status"]
+
+    def read_blocks(array, wanted):
+        """{batch: block values} for the wanted batches, None where the chunk does not read."""
+        trailing = (slice(None),) * (array.ndim - len(grid))
+        try:
+            whole = np.asarray(array[...])
+            return {b: whole[tuple(space.batch_region(b).values()) + trailing] for b in wanted}
+        except Exception:   # noqa: BLE001 - chunk by chunk
+            out = {}
+            for b in wanted:
+                try:
+                    out[b] = np.asarray(array[tuple(space.batch_region(b).values()) + trailing])
+                except Exception:   # noqa: BLE001
+                    out[b] = None
+            return out
+
+    statuses = read_blocks(status_array, batches)
+    done_array = group["batch_done"]
+    for b in batches:
+        if not _chunk_file(path, done_array, (b,)).exists():
+            damaged[b] = "batch_done chunk missing"
+        elif not _chunk_file(path, status_array, blocks[b]).exists():
+            damaged[b] = "status chunk missing"
+        elif statuses[b] is None:
+            damaged[b] = "status chunk unreadable"
+        elif (statuses[b] < 0).any():
+            damaged[b] = "status says not run"
+    with_ok = [b for b in batches if b not in damaged and (statuses[b] == OK).any()]
+    for name in _grid_variables(group, grid):
+        if name in ("status", "run_warnings"):
+            continue
+        array = group[name]
+        trailing = (0,) * (array.ndim - len(grid))
+        wanted = []
+        for b in with_ok:
+            if b in damaged:
+                continue
+            if not _chunk_file(path, array, blocks[b] + trailing).exists():
+                damaged[b] = f"{name} chunk missing"
+            else:
+                wanted.append(b)
+        for b, values in read_blocks(array, wanted).items():
+            if values is None:
+                damaged.setdefault(b, f"{name} chunk unreadable")
+    return dict(sorted(damaged.items()))
+
+
+def mark_not_done(path, space: RunSpace, batches) -> None:
+    """Reset the regions of the given batches to "not run" and clear their done flags."""
+    import zarr
+    array = zarr.open_array(Path(path) / "batch_done", mode="r+")
+    for b in batches:
+        array[b] = 0
+        _reset_region(path, space, b)
 
 
 def completed_batches(path) -> np.ndarray:
@@ -289,7 +648,7 @@ def _reset_region(path, space: RunSpace, batch: int) -> None:
     zarr then drops the chunks (``write_empty_chunks`` is off), which needs no space."""
     region = space.batch_region(batch)
     block = tuple(s.stop - s.start for s in region.values())
-    ds = open_store(path)
+    ds = xr.open_zarr(path, consolidated=True)
     data = {}
     for name in ds.data_vars:
         if name == "batch_done":
@@ -298,18 +657,73 @@ def _reset_region(path, space: RunSpace, batch: int) -> None:
         if dims[:len(space.names)] != space.names:
             continue
         shape = block + tuple(ds.sizes[d] for d in dims[len(space.names):])
-        fill = np.full(shape, NOT_RUN, "int8") if name == "status" else np.full(shape, np.nan)
+        if name == "status":
+            fill = np.full(shape, NOT_RUN, "int8")
+        elif name == "run_warnings":
+            fill = np.zeros(shape, "int8")
+        else:
+            fill = np.full(shape, np.nan)
         data[name] = (dims, fill)
     xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
 
 
-def write_batch(path, space: RunSpace, batch: int, values: dict) -> None:
+class StaleBatch(RuntimeError):
+    """A batch of a run that no longer owns the store: its results are discarded, not written."""
+
+
+def writing_dir(path) -> Path:
+    """Where the batches of the run holding the lock announce their writes: ``STORE.writing``."""
+    path = Path(path)
+    return path.with_name(path.name + ".writing")
+
+
+def _begin_write(path: Path, batch: int, study_hash: str, token: str) -> Path:
+    """Announce a batch write, then check that the store still belongs to the run that made the
+    batch: the lock file carries the run's token and the store the study's hash. The marker is
+    made *before* the check and the owner revokes its token *before* it waits for markers to
+    go, so a batch either sees the revocation (and discards its results) or is waited for."""
+    marker = writing_dir(path) / f"{token}-{batch}"
+    try:
+        fd = os.open(marker, os.O_WRONLY | os.O_CREAT, 0o644)
+        os.close(fd)
+    except OSError:
+        raise StaleBatch(f"batch {batch}: no run holds {path} any more (no "
+                         f"{writing_dir(path).name}); its results are discarded") from None
+    info = _read_lock(lock_path(path))
+    reason = None
+    if info.get("token") != token:
+        reason = "the run that made it is over (another run or none holds the store)"
+    elif root_attrs(path).get("study_hash") != study_hash:
+        reason = "the store belongs to another study now"
+    if reason is not None:
+        marker.unlink(missing_ok=True)
+        raise StaleBatch(f"batch {batch}: not written to {path}: {reason}; its results are "
+                         f"discarded")
+    return marker
+
+
+def write_batch(path, space: RunSpace, batch: int, values: dict, study_hash: str | None = None,
+                token: str | None = None) -> None:
     """Write one batch's arrays into its own region, then mark the batch done.
 
     values: variable name -> array of the batch block's shape (plus wheel / time dims).
+    With ``token`` (the run's, from its :class:`StoreLock`) and ``study_hash``, the write only
+    happens while that run holds the store and the store is that study's; otherwise
+    :class:`StaleBatch` and nothing is written.
     If any write fails (full disk, unwritable chunk, ...), the region is reset to "not run"
     and :class:`BatchWriteError` says why; ``batch_done`` stays 0.
     """
+    marker = None
+    if token is not None:
+        marker = _begin_write(Path(path), batch, study_hash, token)
+    try:
+        _write_batch(path, space, batch, values)
+    finally:
+        if marker is not None:
+            marker.unlink(missing_ok=True)
+
+
+def _write_batch(path, space: RunSpace, batch: int, values: dict) -> None:
     region = space.batch_region(batch)
     data = {name: (_variable_dims(space, name), array) for name, array in values.items()}
     try:
@@ -336,13 +750,34 @@ def describe_error(error: BaseException) -> str:
     return f"{type(error).__name__}: {' '.join(str(error).split())}"
 
 
-def progress(ds: xr.Dataset) -> dict:
-    """Runs done/total and failures by reason, from a store."""
-    status = ds["status"].values
+def progress(ds: xr.Dataset, path=None) -> dict:
+    """Runs done/total, failures by reason and warnings by kind, from a store. With ``path``,
+    damaged status / batch_done chunks are read around (counted as not run, ``unreadable``)."""
     reasons = {int(k): v for k, v in json.loads(ds.attrs["failure_reasons"]).items()}
-    done_batches = ds["batch_done"].values.astype(bool)
+    unreadable = 0
+    try:
+        status = ds["status"].values
+        done_batches = ds["batch_done"].values.astype(bool)
+    except Exception:   # noqa: BLE001
+        if path is None:
+            raise
+        study = Study.from_json(ds.attrs["study"])
+        status, done, bad = _read_status_by_batch(path, stored_space(ds, study))
+        done_batches, unreadable = done == 1, len(bad)
     codes, counts = np.unique(status[status > 0], return_counts=True)
+    warnings_by_kind = {}
+    if "run_warnings" in ds:
+        try:
+            flags = ds["run_warnings"].values
+            for bit, meaning in WARNING_FLAGS.items():
+                n = int(((flags & bit) != 0).sum())
+                if n:
+                    warnings_by_kind[meaning] = n
+        except Exception:   # noqa: BLE001
+            unreadable += 1
     return {
+        "unreadable_batches": unreadable,
+        "warnings": warnings_by_kind,
         "study_name": ds.attrs.get("study_name", "?"),
         "study_hash": ds.attrs.get("study_hash", "?"),
         "runs_total": int(status.size),
@@ -372,13 +807,17 @@ def _process_start(pid: int) -> str | None:
     return stat.rpartition(")")[2].split()[19]
 
 
-def _pid_alive(pid: int) -> bool:
+def _pid_alive(pid) -> bool:
+    if isinstance(pid, bool) or not isinstance(pid, int) or not 0 < pid < 2**31:
+        return False   # not a pid this kernel can have (a damaged or forged lock file)
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
+    except (OverflowError, ValueError, OSError):
+        return False
     return True
 
 
@@ -406,7 +845,7 @@ def lock_holder(path) -> dict | None:
     if info.get("host") != socket.gethostname():
         return info
     pid = info.get("pid")
-    if isinstance(pid, int) and _pid_alive(pid) and _process_start(pid) == info.get("start"):
+    if _pid_alive(pid) and _process_start(pid) == info.get("start"):
         return info
     return None
 
@@ -420,7 +859,10 @@ class StoreLock:
         self.store = Path(path)
         self.path = lock_path(path)
         self.note = ""       # set when a stale lock was taken over
+        self.token = uuid.uuid4().hex   # this invocation's token: its batches carry it
+        self.drain_note = ""  # set when batch writes were still going on after WRITE_DRAIN_S
         self._fd = None
+        self._info = {}
         self._made_dirs = []
 
     def acquire(self) -> "StoreLock":
@@ -470,24 +912,82 @@ class StoreLock:
                                  f"{self.path}")
             if previous:
                 pid = previous.get("pid")
-                alive = (isinstance(pid, int) and _pid_alive(pid)
-                         and _process_start(pid) == previous.get("start"))
+                alive = _pid_alive(pid) and _process_start(pid) == previous.get("start")
                 gone = "no longer holds it" if alive else "is gone"
                 self.note = (f"note: taking over the stale lock {self.path} of pid {pid} "
                              f"(since {previous.get('since', '?')}); that process {gone}")
             info = {"pid": os.getpid(), "host": host, "start": _process_start(os.getpid()),
-                    "since": datetime.datetime.now().isoformat(timespec="seconds")}
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, json.dumps(info).encode(), 0)
-            os.fsync(fd)
+                    "since": datetime.datetime.now().isoformat(timespec="seconds"),
+                    "token": self.token}
+            try:
+                self._write_info(fd, info)
+                writing_dir(self.store).mkdir(exist_ok=True)
+            except OSError as error:
+                with contextlib.suppress(OSError):
+                    self.path.unlink()
+                os.close(fd)
+                self._remove_made_dirs()
+                raise StoreError(f"{self.store}: cannot write the lock file {self.path} "
+                                 f"({describe_error(error)})") from None
+            self._info = info
             self._fd = fd
+            self._drain(lambda name: not name.startswith(self.token + "-"), "an earlier run")
             return self
         raise StoreError(f"{self.store}: could not take the lock {self.path} (it keeps changing)")
 
+    @staticmethod
+    def _write_info(fd: int, info: dict) -> None:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(info).encode(), 0)
+        os.fsync(fd)
+
+    def revoke(self) -> None:
+        """Withdraw this run's token: from now on no batch of it writes (see ``_begin_write``)."""
+        if self._fd is None or self._info.get("token") is None:
+            return
+        self._info = {**self._info, "token": None}
+        with contextlib.suppress(OSError):
+            self._write_info(self._fd, self._info)
+
+    def _drain(self, mine, whose: str, timeout: float = WRITE_DRAIN_S) -> None:
+        """Wait (at most ``timeout`` s) until no batch write announced in ``writing_dir`` and
+        selected by ``mine`` (marker name -> bool) is going on; markers older than the bound
+        are of writers that died."""
+        directory = writing_dir(self.store)
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                entries = [e for e in os.scandir(directory) if mine(e.name)]
+            except OSError:
+                return
+            now = time.time()
+            live = []
+            for entry in entries:
+                try:
+                    if now - entry.stat().st_mtime > timeout:
+                        os.unlink(entry.path)
+                        continue
+                except OSError:
+                    continue
+                live.append(entry.name)
+            if not live:
+                return
+            if time.monotonic() > deadline:
+                self.drain_note = (f"warning: {len(live)} batch write(s) of {whose} still going "
+                                   f"on in {self.store} after {timeout:g} s ({', '.join(live[:3])})")
+                return
+            time.sleep(0.05)
+
     def release(self) -> None:
+        """Revoke the token, wait (bounded) for this run's batch writes in flight, then remove
+        the lock file."""
         if self._fd is None:
             return
         try:
+            self.revoke()
+            self._drain(lambda name: name.startswith(self.token + "-"), "this run")
+            with contextlib.suppress(OSError):
+                writing_dir(self.store).rmdir()   # only when no marker is left
             self.path.unlink(missing_ok=True)
         finally:
             os.close(self._fd)
@@ -525,12 +1025,48 @@ def _region_text(space: RunSpace, batch: int) -> str:
                      for d, s in region.items())
 
 
-def verify(path) -> list:
-    """Problems found in a study store (empty if consistent); see the module docstring.
+def expected_variables(space: RunSpace) -> set:
+    """Names of the data variables and coordinates a store of this run space must have."""
+    ds = template(space, ident={"kernel_version": "", "definition": {}})
+    return set(ds.data_vars) | set(ds.coords)
 
-    Checks the metadata (study JSON against its hash, batch shape against the grid), then every
-    batch: done -> every run has a known status >= 0, ok runs have finite summaries (and a
-    history that starts), failed runs hold only NaN; not done -> status -1 and only NaN."""
+
+def _read_status_by_batch(path, space: RunSpace) -> tuple:
+    """(status, batch_done, {batch: what}) read chunk by chunk; an unreadable status chunk
+    reads as -1 (not run) and an unreadable done flag as 0."""
+    import zarr
+    group = zarr.open_group(Path(path), mode="r")
+    status = np.full(space.shape, NOT_RUN, "int8")
+    done = np.zeros(space.n_batches, "int8")
+    bad = {}
+    for b in range(space.n_batches):
+        index = tuple(space.batch_region(b).values())
+        try:
+            done[b] = group["batch_done"][b]
+        except Exception as error:   # noqa: BLE001
+            bad[b] = f"batch_done ({describe_error(error)})"
+        try:
+            status[index] = group["status"][index]
+        except Exception as error:   # noqa: BLE001
+            bad[b] = f"status ({describe_error(error)})"
+            done[b] = 0 if done[b] == 1 else done[b]
+    return status, done, bad
+
+
+def verify(path) -> list:
+    """Problems found in a study store (empty if consistent); see the module docstring. Never
+    raises: a store that cannot be read is one problem line."""
+    try:
+        return _verify(path)
+    except Exception as error:   # noqa: BLE001 - a damaged store is a finding, not a crash
+        return [f"cannot check the store ({describe_error(error)})"]
+
+
+def _verify(path) -> list:
+    """Checks the metadata (study JSON against its hash, batch shape against the grid, every
+    variable the study needs present), then every batch: done -> every run has a known status
+    >= 0, ok runs have finite summaries (and a history that starts), failed runs hold only NaN;
+    not done -> status -1 and only NaN."""
     ds = open_store(path)
     for attr in ("study", "study_hash", "batch_chunks", "batch_dims", "failure_reasons"):
         if attr not in ds.attrs:
@@ -551,13 +1087,29 @@ def verify(path) -> list:
                            f"{dict(zip(grid, space.shape))}"]
     if ds.sizes.get("batch") != space.n_batches:
         return problems + [f"batch dim {ds.sizes.get('batch')} != {space.n_batches} batches"]
+    missing = sorted(expected_variables(space) - set(ds.variables) - {"run_warnings"})
+    if missing:
+        return problems + [f"variable(s) {', '.join(missing)} missing: a half-made store; "
+                           f"`railsweep run --fresh` rewrites it"]
+    if "identity" in ds.attrs:
+        try:
+            ident = json.loads(ds.attrs["identity"])
+            if identity_hash(ident) != ds.attrs.get("identity_hash"):
+                problems.append("identity_hash does not match the stored identity")
+            elif ident.get("definition") != study.definition():
+                problems.append("the stored identity does not match the stored study definition")
+        except ValueError:
+            problems.append("the stored identity is not valid JSON")
     codes = {int(k) for k in json.loads(ds.attrs["failure_reasons"])}
     try:
         status = ds["status"].values
         done = ds["batch_done"].values
-    except Exception as error:   # noqa: BLE001
-        return problems + [f"cannot read status / batch_done ({describe_error(error)})"]
-    names = [n for n in ds.data_vars if n not in ("status", "batch_done")
+    except Exception:   # noqa: BLE001 - find the damaged chunks
+        status, done, bad = _read_status_by_batch(path, space)
+        for b, text in bad.items():
+            problems.append(f"batch {b} ({_region_text(space, b)}): cannot read {text}; "
+                            f"`railsweep run` reruns it")
+    names = [n for n in ds.data_vars if n not in ("status", "batch_done", "run_warnings")
              and ds[n].dims[:len(grid)] == grid]
     finite, sizes, unreadable = {}, {}, {}
     for name in names:

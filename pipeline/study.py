@@ -923,10 +923,12 @@ class Study:
         return canonical_json(self.data)
 
     def definition(self) -> dict:
-        """Everything that determines the results (no execution settings, no store path)."""
+        """Everything that determines the results: no execution settings, no store path and
+        no ``study.description`` (free text; changing it keeps the study the same)."""
         data = self.to_dict()
         data.pop("execution")
         data["outputs"].pop("store")
+        data["study"].pop("description", None)
         return data
 
     @property
@@ -950,6 +952,159 @@ class Study:
         return cls(json.loads(text))
 
 
+# --- identity: what a store's results depend on --------------------------------------------------
+
+GROWABLE = ("monte_carlo.realisations", "axes.speed_kmh.values")
+PSD_PROBE_POINTS = 16   # wavenumbers at which each PSD's density enters the identity
+
+
+def _plain(value):
+    """A JSON-able copy of a kernel object's value: dataclasses by field, arrays as lists,
+    numpy scalars as Python numbers; callables (e.g. a PSD's density) are left out."""
+    import dataclasses
+
+    import numpy as np
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out = {}
+        for f in dataclasses.fields(value):
+            item = getattr(value, f.name)
+            if callable(item) and not dataclasses.is_dataclass(item):
+                continue
+            out[f.name] = _plain(item)
+        return out
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()] if value.ndim else _plain(value.item())
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    return value
+
+
+def kernel_version() -> str:
+    """sha256 (first 16 hex digits) of the source of ``railsweep.kernels``: any change to the
+    physics or numerics code changes it."""
+    import railsweep.kernels as kernels
+    digest = hashlib.sha256()
+    for source in sorted(Path(kernels.__file__).parent.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def resolved_model(study: Study) -> dict:
+    """Every value of the nominal model that reaches the kernel: the track and the vehicle as
+    built from their presets with the overrides (all fields, matrices included), and each PSD
+    the study samples (its density at PSD_PROBE_POINTS log-spaced wavenumbers of its valid band
+    and its source). Axis and sampled values are in the definition itself."""
+    import numpy as np
+
+    from railsweep.kernels import irregularity
+    presets = _presets()
+    model = study.model
+    out = {
+        "track": _plain(presets.track(model["track"]["preset"], **model["track"]["overrides"])),
+        "vehicle": _plain(presets.vehicle(model["vehicle"]["preset"],
+                                          **model["vehicle"]["overrides"])),
+    }
+    names = next((a["values"] for a in study.axes if a["kind"] == "psd"),
+                 [study.monte_carlo["psd"]])
+    psds = {}
+    for name in names:
+        if name == NO_PSD:
+            continue
+        spectrum = irregularity.psd(name)
+        low, high = spectrum.valid_band
+        omega = np.geomspace(low, high, PSD_PROBE_POINTS)
+        psds[name] = {"valid_band": [low, high], "source": spectrum.source,
+                      "density_at_probe_points": _plain(np.asarray(spectrum(omega), float))}
+    out["psd"] = psds
+    return out
+
+
+def identity(study: Study) -> dict:
+    """What a store's results depend on: the definition, the resolved model, the railsweep
+    version and the kernel version (see :func:`identity_differences`)."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        railsweep_version = version("railsweep")
+    except PackageNotFoundError:
+        railsweep_version = "unknown"
+    return json.loads(canonical_json({
+        "definition": study.definition(),
+        "resolved": resolved_model(study),
+        "railsweep_version": railsweep_version,
+        "kernel_version": kernel_version(),
+    }))
+
+
+def identity_hash(ident: dict) -> str:
+    return hashlib.sha256(canonical_json(ident).encode()).hexdigest()
+
+
+def _flatten(value, prefix: str, out: dict) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(item, f"{prefix}.{key}" if prefix else str(key), out)
+    elif (isinstance(value, list) and value and all(isinstance(v, dict) for v in value)
+          and all("name" in v for v in value)):
+        for item in value:   # axes and uncertain parameters: by name
+            _flatten({k: v for k, v in item.items() if k != "name"},
+                     f"{prefix}.{item['name']}", out)
+    else:
+        out[prefix] = value
+
+
+def flat_identity(ident: dict) -> dict:
+    """{dotted field: value} of an identity; the definition's fields keep their study-file
+    names (``monte_carlo.seed``, ``axes.speed_kmh.values``), the rest are ``resolved.*``,
+    ``railsweep_version`` and ``kernel_version``."""
+    out = {}
+    _flatten(ident.get("definition", {}), "", out)
+    rest = {k: v for k, v in ident.items() if k != "definition"}
+    _flatten(rest, "", out)
+    return out
+
+
+def _short(value, limit: int = 60) -> str:
+    text = "(absent)" if value is _ABSENT else canonical_json(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+_ABSENT = object()
+
+
+def identity_differences(old: dict, new: dict) -> list:
+    """[(field, old value, new value)] of every field that differs, in field order."""
+    a, b = flat_identity(old), flat_identity(new)
+    return [(key, a.get(key, _ABSENT), b.get(key, _ABSENT)) for key in sorted(set(a) | set(b))
+            if a.get(key, _ABSENT) != b.get(key, _ABSENT)]
+
+
+def describe_differences(differences: list) -> str:
+    """One line: ``field old -> new; field old -> new``."""
+    return "; ".join(f"{key} {_short(old)} -> {_short(new)}" for key, old, new in differences)
+
+
+def growth(old: dict, new: dict) -> tuple[list, list]:
+    """(growable differences, other differences) between two identities. A difference is
+    growable when ``monte_carlo.realisations`` grows or the speed list gains values after its
+    existing ones (the old values a prefix of the new); both keep every existing run."""
+    grows, others = [], []
+    for key, before, after in identity_differences(old, new):
+        ok = False
+        if key == "monte_carlo.realisations":
+            ok = isinstance(before, int) and isinstance(after, int) and after > before
+        elif key == "axes.speed_kmh.values":
+            ok = (isinstance(before, list) and isinstance(after, list)
+                  and len(after) > len(before) and after[:len(before)] == before)
+        (grows if ok else others).append((key, before, after))
+    return grows, others
+
+
 def parse_study(raw: dict) -> Study:
     """Validate a study table (as read from TOML) and return the parsed :class:`Study`."""
     raw = _table("study file", raw)
@@ -964,7 +1119,7 @@ def parse_study(raw: dict) -> Study:
     if "name" not in header:
         raise StudyError("study.name: missing")
     name = _string("study.name", header["name"])
-    if not _NAME.match(name):
+    if not _NAME.fullmatch(name):
         raise StudyError(f"study.name: {name!r} may only hold letters, digits, '_' and '-'")
     description = _string("study.description", header.get("description", ""))
     model = _parse_model(raw["model"])
@@ -1000,15 +1155,73 @@ def parse_study(raw: dict) -> Study:
     return study
 
 
+MAX_STUDY_FILE_BYTES = 10_000_000   # a study file is a page of TOML; 10 MB is not one
+MAX_NESTING = 32                     # tables / arrays inside each other (the schema needs <= 4)
+
+
+def _nesting_depth(text: str) -> int:
+    """Upper bound of the nesting of inline tables / arrays, counted on the text before the
+    TOML parser recurses into them (brackets inside strings and comments count too, which only
+    errs on the safe side for the bound MAX_NESTING)."""
+    depth = deepest = 0
+    for char in text:
+        if char in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > MAX_NESTING:
+                    return deepest
+        elif char in "]}":
+            depth = max(depth - 1, 0)
+    return deepest
+
+
+def _nested_too_deep(value, limit: int = MAX_NESTING) -> bool:
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > limit:
+            return True
+        if isinstance(item, dict):
+            stack += [(v, depth + 1) for v in item.values()]
+        elif isinstance(item, list):
+            stack += [(v, depth + 1) for v in item]
+    return False
+
+
 def load_study(path) -> Study:
-    """Read and validate a study file (TOML)."""
+    """Read and validate a study file (TOML, UTF-8).
+
+    Every failure to read it (missing, unreadable, too large, not UTF-8, not TOML, nested
+    beyond MAX_NESTING) is a one-line :class:`StudyError`."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        size = path.stat().st_size
+        if size > MAX_STUDY_FILE_BYTES:
+            raise StudyError(f"{path}: {size} bytes is outside [0, {MAX_STUDY_FILE_BYTES}] for a "
+                             f"study file")
+        data = path.read_bytes()
     except OSError as error:
-        raise StudyError(f"{path}: cannot read the study file ({error.strerror})") from None
+        raise StudyError(f"{path}: cannot read the study file "
+                         f"({error.strerror or type(error).__name__})") from None
+    except ValueError as error:   # e.g. an embedded NUL byte in the path
+        raise StudyError(f"study file path {str(path)!r}: {_one_line(error)}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = data[:error.start].count(b"\n") + 1
+        raise StudyError(f"{path}: not UTF-8 text (byte 0x{data[error.start]:02x} at offset "
+                         f"{error.start}, line {line}); save the study file as UTF-8") from None
+    if _nesting_depth(text) > MAX_NESTING:
+        raise StudyError(f"{path}: tables or arrays nested deeper than {MAX_NESTING} levels; a "
+                         f"study file needs at most 4")
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise StudyError(f"{path}: not valid TOML: {_one_line(error)}") from None
+    except RecursionError:
+        raise StudyError(f"{path}: tables or arrays nested too deeply") from None
+    if _nested_too_deep(raw):
+        raise StudyError(f"{path}: tables nested deeper than {MAX_NESTING} levels; a study "
+                         f"file needs at most 4")
     return parse_study(raw)

@@ -101,8 +101,10 @@ def tree_digest(path: Path) -> str:
 
 def assert_identical_stores(path_a, path_b):
     """Every variable (batch_done included), coordinate and attribute equal; the stored study
-    JSON may differ only by its store path."""
+    JSON may differ only by its store path; the run log (``store.LOG_ATTRS``) is not data."""
     a, b = xr.open_zarr(path_a).load(), xr.open_zarr(path_b).load()
+    for name in store.LOG_ATTRS:
+        a.attrs.pop(name), b.attrs.pop(name)
     assert set(a.variables) == set(b.variables)
     for name in a.variables:
         xr.testing.assert_identical(a[name], b[name])
