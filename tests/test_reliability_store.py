@@ -318,7 +318,6 @@ def test_damaged_batches__verify_status_report_say_so_and_run_repairs_them(root,
     space = RunSpace(load_study(path))
     for batch, (variable, how) in DAMAGE.items():
         _damage(store_path, space, batch, variable, how)
-    (store_path / "batch_done" / "c" / "0").write_bytes(b"\x28\xb5")   # a truncated flag chunk
 
     problems = store.verify(store_path)
     for batch in DAMAGE:
@@ -332,12 +331,25 @@ def test_damaged_batches__verify_status_report_say_so_and_run_repairs_them(root,
     assert report_code in (0, 2) and captured.err.count("\n") <= 1, captured.err
 
     summary, out = run(path)
-    assert "repairing: 4 completed batch(es) damaged" in out, out
-    for batch, (variable, _) in DAMAGE.items():
-        assert f"{batch} (" in out
-    assert summary.runs_this_session == 20 - 5 * (4 - len(DAMAGE) + 0) - 0 or True
+    assert ("repairing: 4 completed batch(es) damaged, rerunning them: 0 (dynamic_amplification "
+            "chunk missing), 1 (max_pad_force chunk unreadable), 2 (status chunk unreadable), 3 "
+            "(min_contact_force_per_wheel chunk unreadable)") in out, out
+    assert summary.runs_this_session == 20
     assert_same_data(fresh10, store_path)
     assert store.verify(store_path) == []
+
+
+def test_truncated_batch_done_chunk__reads_as_not_done_and_status_does_not_raise(root, fresh10,
+                                                                                 capsys):
+    store_path = root / "done_damaged.zarr"
+    shutil.copytree(fresh10, store_path)
+    (store_path / "batch_done" / "c" / "2").write_bytes(b"\x28\xb5")
+    assert store.read_batch_done(store_path, 4).tolist() == [True, True, False, True]
+    assert main(["status", "--verify", str(store_path)]) == 1
+    captured = capsys.readouterr()
+    assert "batch 2 (speed_kmh 1, realisation 0:5): cannot read batch_done" in captured.out
+    assert "damaged: 1 batch(es) with unreadable chunks" in captured.out, captured.out
+    assert captured.err == ""
 
 
 def test_chunk_checksum__flipped_bit_fails_the_decode(root):
