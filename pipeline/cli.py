@@ -62,6 +62,46 @@ def _integer_at_least(minimum: int):
 
 _positive_int = _integer_at_least(1)
 _count = _integer_at_least(0)
+MAX_INDEX = 2**63 - 1   # seeds and realisation indices: int64 (they are stored as attributes)
+MAX_RESULT_BYTES = 2e9  # one `simulate` run's recorded histories and profile [bytes]
+
+
+def _index(text: str) -> int:
+    """argparse type: an integer in [0, 2**63 - 1]."""
+    value = _count(text)
+    if value > MAX_INDEX:
+        raise argparse.ArgumentTypeError(f"{value:.3g} is outside [0, 2**63 - 1]")
+    return value
+
+
+def _simulate_size(track, vehicle, args) -> None:
+    """Refuse a `simulate` run whose profile or recorded histories would not fit in memory,
+    with the estimate, before anything is allocated: the profile's FFT length
+    (irregularity.sampling_grid) and the recorder's rows (kernel ``prepare``: steps /
+    record_every) x (4 wheel channels + window supports)."""
+    from railsweep.kernels import irregularity
+    from railsweep.kernels.simulation import prepare, run_length
+    if args.irregularity_psd:
+        length = run_length(vehicle, args.evaluation_length, args.run_in, args.boundary)
+        _, n_period = irregularity.sampling_grid(length, tuple(args.band), args.dx)
+        size = 32.0 * n_period   # values, complex spectrum and phases
+        if size > MAX_RESULT_BYTES:
+            raise CommandError(f"--dx: {args.dx:g} m needs an irregularity FFT of {n_period:.3g} "
+                               f"samples (~{size / 1e9:.3g} GB); accepted: at most "
+                               f"{MAX_RESULT_BYTES / 1e9:g} GB (a coarser --dx)")
+    setup = prepare(track, vehicle, speed=args.speed_kmh / 3.6, contact=args.contact,
+                    evaluation_length=args.evaluation_length, run_in=args.run_in,
+                    boundary=args.boundary)
+    rows = setup.n_steps // setup.record_every + 1
+    columns = 4 * vehicle.n_wheels + (setup.window_supports.size if hasattr(
+        setup, "window_supports") else 0)
+    size = 8.0 * rows * columns
+    if size > MAX_RESULT_BYTES:
+        raise CommandError(f"--speed-kmh {args.speed_kmh:g} with --evaluation-length "
+                           f"{args.evaluation_length:g} m: {setup.n_steps:.3g} time steps of "
+                           f"{setup.dt:.3g} s recording {columns} channels need "
+                           f"~{size / 1e9:.3g} GB; accepted: at most "
+                           f"{MAX_RESULT_BYTES / 1e9:g} GB (a faster speed or a shorter window)")
 
 
 def _scheduler_address(text: str) -> str:
@@ -194,6 +234,32 @@ def _plot_contact_force(ds, path: Path, title: str) -> None:
     figure.savefig(path, dpi=110)
 
 
+def _write_result(ds, out: Path) -> None:
+    """Write a result under a hidden temporary name, then rename it into place: a failed write
+    leaves nothing at ``out``."""
+    import os
+    import shutil
+    import warnings
+    temp = out.with_name(f".{out.name}.partial-{os.getpid()}")
+    try:
+        if out.suffix == ".nc":
+            ds.to_netcdf(temp)
+        else:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Consolidated metadata is currently")
+                ds.to_zarr(temp, mode="w-", consolidated=True)
+        os.rename(temp, out)
+    except BaseException as error:
+        if temp.is_dir():
+            shutil.rmtree(temp, ignore_errors=True)
+        else:
+            temp.unlink(missing_ok=True)
+        if isinstance(error, Exception):
+            raise CommandError(f"--out: cannot write {out} ({type(error).__name__}: "
+                               f"{' '.join(str(error).split())})") from None
+        raise
+
+
 def cmd_simulate(args) -> int:
     from railsweep.kernels import irregularity, presets, simulate
     from railsweep.kernels.simulation import run_length
@@ -224,6 +290,7 @@ def cmd_simulate(args) -> int:
     try:
         track = presets.track(args.track)
         vehicle = presets.vehicle(args.vehicle)
+        _simulate_size(track, vehicle, args)
         profile = None
         if args.irregularity_psd:
             length = run_length(vehicle, args.evaluation_length, args.run_in, args.boundary)
@@ -240,13 +307,7 @@ def cmd_simulate(args) -> int:
                     seed=args.seed if args.irregularity_psd else -1,
                     realisation=args.realisation if args.irregularity_psd else -1)
     png = out.with_suffix(".png")
-    if out.suffix == ".nc":
-        ds.to_netcdf(out)
-    else:
-        import warnings
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Consolidated metadata is currently")
-            ds.to_zarr(out, mode="w-", consolidated=True)
+    _write_result(ds, out)
     _plot_contact_force(ds, png, f"{args.vehicle} on {args.track} at {args.speed_kmh:g} km/h, "
                                  f"{args.contact}")
     summaries = result.summaries()
@@ -338,8 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="contact law (default hertz)")
     simulate.add_argument("--irregularity-psd", default=None, metavar="PSD",
                           help="sample a random rail profile from this PSD (default: smooth)")
-    simulate.add_argument("--seed", type=_count, default=1, help="irregularity seed (default 1)")
-    simulate.add_argument("--realisation", type=_count, default=0,
+    simulate.add_argument("--seed", type=_index, default=1, help="irregularity seed (default 1)")
+    simulate.add_argument("--realisation", type=_index, default=0,
                           help="irregularity realisation index (default 0)")
     simulate.add_argument("--band", type=_finite_float, nargs=2, default=[3.0, 25.0],
                           metavar=("LAMBDA_MIN", "LAMBDA_MAX"),

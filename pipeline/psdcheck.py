@@ -15,6 +15,7 @@ table (wavelength [m], S [m^2/(rad/m)]; ``--table-column omega`` for Omega [rad/
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -79,6 +80,22 @@ def _plot(path: str, spectrum, band, omega, estimate, target, n_profiles: int) -
     figure.savefig(path, dpi=110)
 
 
+MAX_PROFILE_BYTES = 2e9   # the profiles and one FFT working set [bytes]
+
+
+def _check_size(length: float, band, dx: float, realisations: int) -> None:
+    """Refuse, with the estimate, profiles that would not fit in memory (before sampling)."""
+    if not (math.isfinite(length) and length > 0 and math.isfinite(dx) and dx > 0):
+        raise ValueError(f"irregularity.length and dx must be finite and > 0 m, got {length!r} "
+                         f"and {dx!r}")
+    n_record = length / dx + 1
+    size = 8.0 * realisations * n_record + 32.0 * max(n_record, 2.0 * band[1] / dx)
+    if size > MAX_PROFILE_BYTES:
+        raise ValueError(f"--length {length:g} m at --dx {dx:g} m x {realisations} profile(s) "
+                         f"needs ~{size / 1e9:.3g} GB; accepted: at most "
+                         f"{MAX_PROFILE_BYTES / 1e9:g} GB")
+
+
 def run(args) -> int:
     """Sample, compare sigma and the Welch PSD with the target, draw the figure. Returns 0, or 2
     with a message on stderr when an input is invalid."""
@@ -87,6 +104,7 @@ def run(args) -> int:
         band = tuple(args.band)
         if args.realisations < 1:
             raise ValueError(f"irregularity.realisations must be >= 1, got {args.realisations!r}")
+        _check_size(args.length, band, args.dx, args.realisations)
         profiles = [
             irregularity.sample(spectrum, args.length, args.seed, i, band=band, dx=args.dx)
             for i in range(args.realisations)

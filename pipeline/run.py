@@ -420,7 +420,7 @@ def _cluster(workers: int, dashboard_address: str | None):
                         dashboard_address=dashboard_address)
 
 
-def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
     """Check, within ``timeout`` seconds in all, that a tcp:// address answers like a Dask
     scheduler: it accepts the connection and sends a handshake frame of plausible size (the
     first 8 bytes of a Dask TCP message are its length). ClusterError otherwise; other
@@ -430,6 +430,7 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
         return
     host, _, port = rest.rpartition(":")
     host = host.strip("[]")
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
     deadline = time.monotonic() + timeout
 
     def remaining() -> float:

@@ -423,9 +423,10 @@ def _values(where: str, raw, check) -> list:
         step = _number(f"{where}.step", raw["step"], 0.0)
         if stop < start:
             raise StudyError(f"{where}: stop {stop:g} is below start {start:g}")
-        count = int(math.floor((stop - start) / step + 1e-9)) + 1
-        if count > 100_000:
-            raise StudyError(f"{where}: {count} values is outside [1, 100000]")
+        span = (stop - start) / step   # inf when stop - start overflows
+        if not span < 100_000:
+            raise StudyError(f"{where}: {span + 1:.3g} values is outside [1, 100000]")
+        count = int(math.floor(span + 1e-9)) + 1
         values = [round(start + i * step, 10) for i in range(count)]
     elif isinstance(raw, list):
         values = list(raw)
@@ -467,6 +468,33 @@ def _check_sampling(psd_names, monte_carlo: dict) -> None:
             raise StudyError(f"monte_carlo: band_m {monte_carlo['band_m']} / dx_m "
                              f"{monte_carlo['dx_m']:g} with psd {name!r}: "
                              f"{_one_line(error)}") from None
+
+
+MAX_PROFILE_SAMPLES = 2**25   # FFT length of one run's profile (~1 GB of working arrays)
+
+
+def _check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
+    """Refuse, with the estimate, a profile step that makes one run's irregularity FFT too large
+    to allocate (before anything is sampled): the FFT length of ``irregularity.sampling_grid``
+    over the run's rail length must stay within MAX_PROFILE_SAMPLES."""
+    if all(name == NO_PSD for name in psd_names):
+        return
+    from railsweep.kernels import irregularity, simulation
+    vehicle = _presets().vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    length = simulation.run_length(vehicle, model["evaluation_length"], model["run_in"],
+                                   model["boundary"])
+    dx, longest = monte_carlo["dx_m"], monte_carlo["band_m"][1]
+    estimate = max(length, 2.0 * longest) / dx   # lower bound of the FFT length, no allocation
+    if estimate > MAX_PROFILE_SAMPLES:
+        smallest = max(length, 2.0 * longest) / MAX_PROFILE_SAMPLES
+        raise StudyError(f"monte_carlo.dx_m: {dx:g} m gives >= {estimate:.3g} profile samples "
+                         f"per run (~{32 * estimate / 1e9:.3g} GB for a {length:.3g} m rail); "
+                         f"accepted: >= {smallest:.3g} m (at most {MAX_PROFILE_SAMPLES} samples)")
+    _, n_period = irregularity.sampling_grid(length, tuple(monte_carlo["band_m"]), dx)
+    if n_period > MAX_PROFILE_SAMPLES:
+        raise StudyError(f"monte_carlo.dx_m: {dx:g} m gives {n_period:.3g} profile samples per "
+                         f"run (~{32 * n_period / 1e9:.3g} GB); accepted: at most "
+                         f"{MAX_PROFILE_SAMPLES} samples")
 
 
 def _parse_stiffness_axis(raw, model) -> dict:
@@ -1129,6 +1157,7 @@ def parse_study(raw: dict) -> Study:
     if monte_carlo["realisations"] > 1 and all(v == NO_PSD for v in psd_values):
         raise StudyError(f"monte_carlo.realisations: {monte_carlo['realisations']} identical "
                          f"runs on a smooth rail (psd \"none\"); use 1 or name a PSD")
+    _check_profile_size(psd_values, monte_carlo, model)   # before anything is sampled
     _check_sampling(psd_values, monte_carlo)
     sensitivity = None
     if "sensitivity" in raw:

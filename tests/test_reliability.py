@@ -323,6 +323,24 @@ BAD_STUDIES = {
     "unknown_table": ("[execution]", "[postprocess]\nplots = true\n\n[execution]",
                       "study file: unknown key 'postprocess'"),
     "store_path_empty": ('store = "{store}"', 'store = ""', "outputs.store: empty path"),
+    # round 2: overflow, sizes estimated before allocating, paths, names
+    "speed_range_overflow": ("speed_kmh = [160, 320]",
+                             "speed_kmh = { start = -1e308, stop = 1e308, step = 1e308 }",
+                             "axes.speed_kmh: inf values is outside [1, 100000]"),
+    "speed_range_step_1e-300": ("speed_kmh = [160, 320]",
+                                "speed_kmh = { start = 1, stop = 300, step = 1e-300 }",
+                                "axes.speed_kmh: 2.99e+302 values is outside [1, 100000]"),
+    "dx_1e-7_needs_tens_of_gb": ("dx_m = 0.05", "dx_m = 1e-7",
+                                 "monte_carlo.dx_m: 1e-07 m gives >= 5e+08 profile samples per "
+                                 "run (~16 GB"),
+    "store_path_root": ('store = "{store}"', 'store = "/"',
+                        "outputs.store '/': names no directory of its own"),
+    "store_path_dot": ('store = "{store}"', 'store = "."',
+                       "outputs.store '.': names no directory of its own"),
+    "store_path_nul_byte": ('store = "{store}"', 'store = "a\\u0000b.zarr"',
+                            "contains a NUL byte"),
+    "name_with_trailing_newline": ('name = "reliability"', 'name = "rt\\n"',
+                                   "study.name: 'rt\\n' may only hold letters"),
 }
 
 
@@ -336,6 +354,103 @@ def test_bad_study_field__one_line_error_naming_it_and_no_store_or_lock(case, tm
     assert expected in err, err
     assert capsys.readouterr().out == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+LATIN1 = '[study]\nname = "x"\ndescription = "caf\u00e9"\n'.encode("latin-1")
+BAD_FILES = {
+    "not_utf8": (LATIN1, f"not UTF-8 text (byte 0xe9 at offset {LATIN1.index(0xe9)}, line 3)"),
+    "arrays_nested_100000_deep": (b"x = " + b"[" * 100_000 + b"]" * 100_000,
+                                  "tables or arrays nested deeper than 32 levels"),
+    "inline_tables_nested_100000_deep": (b"x = " + b"{a = " * 100_000 + b"1" + b"}" * 100_000,
+                                         "tables or arrays nested deeper than 32 levels"),
+    "directory_not_file": (None, "cannot read the study file (Is a directory)"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_unreadable_study_file__one_line_error_and_nothing_written(case, tmp_path, capsys):
+    content, expected = BAD_FILES[case]
+    path = tmp_path / "bad.toml"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_bytes(content)
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = one_line_error(capsys)
+    assert expected in err, err
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]
+
+
+def _silent_server():
+    """A local socket that accepts connections and never answers."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+    return server, None
+
+
+def _garbage_server():
+    """A local socket that answers every connection with a non-Dask frame (an HTTP reply, whose
+    first 8 bytes read as a length of ~3e18 bytes)."""
+    import threading
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+
+    def serve():
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            with conn:
+                conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n" * 4)
+                time.sleep(0.5)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server, None
+
+
+@pytest.mark.parametrize("kind, expected", [
+    ("silent", "no Dask handshake within 2 s"),
+    ("garbage", "it does not speak the Dask protocol (first frame announces "
+                f"{int.from_bytes(b'HTTP/1.1', 'little'):.3g} bytes)"),
+])
+def test_hostile_scheduler__one_line_error_within_the_timeout(kind, expected, partial_store,
+                                                             monkeypatch, capsys):
+    study_path, path = partial_store
+    monkeypatch.setattr(pipeline_run, "CONNECT_TIMEOUT_S", 2.0)
+    server, _ = (_silent_server if kind == "silent" else _garbage_server)()
+    before = tree_digest(path)
+    try:
+        address = "tcp://127.0.0.1:%d" % server.getsockname()[1]
+        started = time.monotonic()
+        assert main(["run", str(study_path), "--no-progress", "--scheduler", address]) == 2
+        elapsed = time.monotonic() - started
+    finally:
+        server.close()
+    err = one_line_error(capsys)
+    assert f"cannot connect to the Dask scheduler at {address}: {expected}" in err, err
+    assert elapsed < 2.0 + 15.0     # the bound plus the numba warm-up of the run
+    assert tree_digest(path) == before
+
+
+def test_lock_file_with_a_huge_pid__taken_over_as_stale(tmp_path):
+    store_path = tmp_path / "huge_pid.zarr"
+    store.lock_path(store_path).write_text(json.dumps(
+        {"pid": 10**30, "host": socket.gethostname(), "start": "1", "since": "then"}))
+    assert store.lock_holder(store_path) is None
+    with store.StoreLock(store_path) as lock:
+        assert f"of pid {10**30}" in lock.note and "is gone" in lock.note
+    assert not store.lock_path(store_path).exists()
+
+
+def test_irregularity_length_1e12__one_line_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["irregularity", "--length", "1e12", "--plot", "psd.png"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--length 1e+12 m at --dx 0.05 m x 20 profile(s) needs" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_dt_limit__is_ten_times_the_kernels_time_step_rule_at_the_fastest_speed(tmp_path,
@@ -441,6 +556,13 @@ BAD_SIMULATE_ARGUMENTS = {
                                "--evaluation-length: 0 is outside (0, 10000] m"),
     "run_in_negative": (["--run-in", "-1"], "--run-in: -1 is outside [0, 10000] m"),
     "contact_unknown": (["--contact", "glue"], "argument --contact: invalid choice: 'glue'"),
+    "speed_1e-9_needs_exabytes": (["--speed-kmh", "1e-9"], "time steps of"),
+    "evaluation_length_10000": (["--evaluation-length", "10000"],
+                                "--evaluation-length 10000 m: "),
+    "dx_1e-7": (["--irregularity-psd", "german_low", "--dx", "1e-7"],
+                "--dx: 1e-07 m needs an irregularity FFT of"),
+    "realisation_1e29": (["--irregularity-psd", "german_low", "--realisation", str(10**29)],
+                         "argument --realisation: 1e+29 is outside [0, 2**63 - 1]"),
 }
 
 
@@ -750,3 +872,20 @@ def test_verify__passes_a_good_store_and_lists_every_corruption(reference, tmp_p
     ]
     for line in expected:
         assert line in out, (line, out)
+
+
+def test_full_disk_when_taking_the_lock__one_line_error_and_no_stray_lock_file(tiny_disk,
+                                                                              tmp_path, capsys):
+    with open(tiny_disk / "filler", "wb", buffering=0) as filler:
+        try:
+            while True:
+                filler.write(b"\0" * 4096)
+        except OSError:
+            pass
+    store_path = tiny_disk / "locked_out.zarr"
+    path = write(tmp_path, "locked_out", store_path=store_path)
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = one_line_error(capsys)
+    assert f"cannot write the lock file {store.lock_path(store_path)}" in err, err
+    assert "No space left on device [ENOSPC]" in err
+    assert sorted(p.name for p in tiny_disk.iterdir()) == ["filler"]
