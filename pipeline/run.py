@@ -59,56 +59,23 @@ class ClusterError(RuntimeError):
 
 # --- one run ----------------------------------------------------------------------------------
 
-def _split_fields(fields: dict) -> dict:
-    groups = {"track": {}, "vehicle": {}, "model": {}, "wheel_flat": {}}
-    for name, value in fields.items():
-        root, _, key = name.partition(".")
-        groups[root][key] = value
-    return groups
-
-
-def _wheel_flats(flat: dict) -> list:
-    """``simulate(wheel_flats=...)`` for a [model.wheel_flat] table: one
-    ``railsweep.kernels.contact.WheelFlat``. The contact law (study ``model.contact``) decides
-    how the kernel treats it: "hertz" as a profile deviation under the Hertz spring, "adaptive"
-    with the radial-spring patch geometry."""
-    from railsweep.kernels.contact import WheelFlat
-    return [WheelFlat(wheel=flat["wheel"], length=flat["length_m"], kind=flat["kind"],
-                      depth=flat["depth_m"], position=flat["position_m"])]
-
-
 def build_run(study: Study, point: dict, profiles: dict | None = None):
     """(track, vehicle, simulate keyword arguments) of one grid point.
 
-    Order: preset, study overrides, swept / sampled fields, then the stiffness ratio on the
-    track sized for the run (uniform: the layers times the ratio; transition:
-    ``irregularity.stiffness_transition`` at the window start + position_m).
+    Order (``railsweep.pipeline.model.build_model``): preset or custom model, study overrides,
+    swept / sampled fields, then the stiffness ratio on the track sized for the run (uniform:
+    the layers times the ratio; transition: ``irregularity.stiffness_transition`` at the window
+    start + position_m), then the support defects; the rail profile is the random profile of
+    (psd, seed, realisation) plus the deterministic defects.
     """
-    from railsweep.kernels import irregularity, presets
-    from railsweep.kernels.simulation import evaluation_window, run_length
+    from railsweep.kernels import irregularity
+
+    from .model import build_model, rail_profile
 
     model = study.model
-    groups = _split_fields(point["fields"])
-    vehicle = presets.vehicle(model["vehicle"]["preset"],
-                              **{**model["vehicle"]["overrides"], **groups["vehicle"]})
-    settings = {key: model[key] for key in ("contact", "integrator", "hht_alpha", "dt",
-                                            "hertz_constant")}
-    settings.update(groups["model"])
-    length = run_length(vehicle, model["evaluation_length"], model["run_in"], model["boundary"])
-    track = presets.track(model["track"]["preset"],
-                          **{**model["track"]["overrides"], **groups["track"]})
-    track = track.sized_for(length)
-    ratio = point["stiffness_ratio"]
-    if ratio is not None:
-        axis = next(a for a in study.axes if a["kind"] == "stiffness_ratio")
-        if axis["mode"] == "uniform":
-            track = track.scale_layers(axis["layers"], ratio)
-        else:
-            window_start, _ = evaluation_window(vehicle, model["evaluation_length"],
-                                                model["run_in"], model["boundary"])
-            track = irregularity.stiffness_transition(
-                track, window_start + axis["position_m"], ratio, axis["ramp_length_m"],
-                layers=tuple(axis["layers"]))
+    stiffness_axis = next((a for a in study.axes if a["kind"] == "stiffness_ratio"), None)
+    track, vehicle, settings, window_start, length, sections = build_model(
+        model, point["fields"], stiffness_axis, point["stiffness_ratio"])
     profile = None
     if point["psd"] != NO_PSD:
         mc = study.monte_carlo
@@ -122,6 +89,7 @@ def build_run(study: Study, point: dict, profiles: dict | None = None):
                                           dx=mc["dx_m"], x0=0.0, target_std=target)
             if profiles is not None:
                 profiles[key] = profile
+    profile = rail_profile(profile, sections, window_start, length)
     kwargs = dict(
         speed=point["speed_kmh"] * KMH, contact=settings["contact"], irregularity=profile,
         integrator=settings["integrator"], dt=settings["dt"],
@@ -131,8 +99,8 @@ def build_run(study: Study, point: dict, profiles: dict | None = None):
     )
     if settings["integrator"] == "hht":
         kwargs["alpha"] = settings["hht_alpha"]
-    if model["wheel_flat"] is not None:
-        kwargs["wheel_flats"] = _wheel_flats({**model["wheel_flat"], **groups["wheel_flat"]})
+    if settings["wheel_flat"] is not None:
+        kwargs["wheel_flats"] = [settings["wheel_flat"]]
     return track, vehicle, kwargs
 
 

@@ -117,9 +117,8 @@ def package_version() -> str:
 
 
 def nominal_vehicle(study: Study):
-    from railsweep.kernels import presets
-    spec = study.model["vehicle"]
-    return presets.vehicle(spec["preset"], **spec["overrides"])
+    from .model import build_vehicle
+    return build_vehicle(study.model["vehicle"])
 
 
 def history_time(study: Study) -> np.ndarray | None:

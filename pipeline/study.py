@@ -119,7 +119,8 @@ NO_PSD = "none"   # a smooth rail; other PSD names: railsweep.kernels.irregulari
 # model settings that may be swept or made uncertain by the dotted name "model.<key>"
 MODEL_FIELDS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant")
 NUMERIC_MODEL_FIELDS = ("hht_alpha", "dt", "hertz_constant")
-WHEEL_FLAT_FIELDS = ("length_m", "depth_m", "position_m")
+WHEEL_FLAT_FIELDS = ("length_m", "depth_m", "position_m", "kind")
+WHEEL_FLAT_NUMBERS = ("length_m", "depth_m", "position_m")
 DEFAULT_LAYERS = ("ballast_stiffness", "subgrade_stiffness")
 MAX_RUNS = 10_000_000
 MAX_HISTORY_SAMPLES = 1_000_000   # history samples per run and channel (one run's time grid)
@@ -177,6 +178,7 @@ FIELD_LIMITS = {
     "wheel_radius": (0.1, 2.0, "m"),
     "extra_load": (0.0, 1e7, "N"),
     "load": (1.0, 1e7, "N"),
+    "mass": (1.0, 1e6, "kg"),
     "cars": (1, 20, "cars"),
     "spacing": (0.0, 100.0, "m"),
 }
@@ -282,16 +284,18 @@ def _track_fields() -> tuple:
     return tuple(track + rail)
 
 
-def _check_track(where: str, preset: str, overrides: dict):
+def _check_track(where: str, spec: dict, changes: dict | None = None):
+    from .model import build_track
     try:
-        return _presets().track(preset, **overrides)
+        return build_track(spec, changes)
     except (ValueError, TypeError) as error:
         raise StudyError(f"{where}: {_one_line(error)}") from None
 
 
-def _check_vehicle(where: str, preset: str, overrides: dict):
+def _check_vehicle(where: str, spec: dict, changes: dict | None = None):
+    from .model import build_vehicle
     try:
-        return _presets().vehicle(preset, **overrides)
+        return build_vehicle(spec, changes)
     except (ValueError, TypeError) as error:
         raise StudyError(f"{where}: {_one_line(error)}") from None
 
@@ -340,6 +344,179 @@ def _parse_preset_table(where: str, raw, names, fields=None) -> dict:
     return {"preset": preset, "overrides": overrides}
 
 
+def _parse_custom_track(where: str, raw) -> dict:
+    """A track given in full (no preset): its foundation and the fields it needs."""
+    from .model import CUSTOM_TRACK_REQUIRED
+    raw = dict(raw)
+    fields = _track_fields()
+    for key in raw:
+        if key not in fields:
+            raise StudyError(f"{where}: unknown key {key!r}; accepted: preset, "
+                             f"{', '.join(fields)}")
+    if "foundation" not in raw:
+        raise StudyError(f"{where}.preset: missing; give a preset ({', '.join(_presets().TRACK_NAMES)}) "
+                         f"or a custom track with foundation = "
+                         f"{' | '.join(repr(f) for f in CUSTOM_TRACK_REQUIRED)}")
+    foundation = _string(f"{where}.foundation", raw["foundation"], tuple(CUSTOM_TRACK_REQUIRED))
+    missing = [k for k in CUSTOM_TRACK_REQUIRED[foundation] if k not in raw]
+    if missing:
+        raise StudyError(f"{where}.{missing[0]}: missing; a custom {foundation} track (no "
+                         f"preset) needs {', '.join(CUSTOM_TRACK_REQUIRED[foundation])}")
+    fields = {key: _field_type(f"{where}.{key}", key, value) for key, value in raw.items()}
+    return {"preset": None, "overrides": fields}
+
+
+def _parse_custom_vehicle(where: str, raw) -> dict:
+    """A vehicle given in full (no preset): a kernel builder ``type`` and its parameters, or
+    ``type = "matrices"`` and the Vehicle fields."""
+    from .model import VEHICLE_TYPES, builder_parameters
+    raw = dict(raw)
+    if "type" not in raw:
+        raise StudyError(f"{where}.preset: missing; give a preset "
+                         f"({', '.join(_presets().VEHICLE_NAMES)}) or a custom vehicle with "
+                         f"type = {' | '.join(repr(t) for t in VEHICLE_TYPES)}")
+    kind = _string(f"{where}.type", raw.pop("type"), VEHICLE_TYPES)
+    required, optional = builder_parameters(kind)
+    _known(where, raw, required + optional)
+    missing = [k for k in required if k not in raw]
+    if missing:
+        raise StudyError(f"{where}.{missing[0]}: missing; a custom {kind} vehicle needs "
+                         f"{', '.join(required)}")
+    if kind == "matrices":
+        fields = _parse_vehicle_matrices(where, raw)
+    else:
+        fields = {key: _field_type(f"{where}.{key}", key, value) for key, value in raw.items()}
+    return {"preset": None, "type": kind, "overrides": fields}
+
+
+def _number_list(where: str, value) -> list:
+    if not isinstance(value, list) or not value:
+        raise StudyError(f"{where}: expected a non-empty list of numbers, got {_kind(value)} "
+                         f"{_show(value)}")
+    return [_number(f"{where}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _parse_vehicle_matrices(where: str, raw: dict) -> dict:
+    """The Vehicle fields of a ``type = "matrices"`` vehicle, shapes checked (n DOFs)."""
+    fields = {}
+    n = None
+    for key in ("mass", "damping", "stiffness"):
+        rows = raw[key]
+        if not isinstance(rows, list) or not rows:
+            raise StudyError(f"{where}.{key}: expected a square matrix (a list of rows) "
+                             f"[SI], got {_kind(rows)} {_show(rows)}")
+        n = len(rows) if n is None else n
+        matrix = [_number_list(f"{where}.{key}[{i}]", row) for i, row in enumerate(rows)]
+        if len(matrix) != n or any(len(row) != n for row in matrix):
+            raise StudyError(f"{where}.{key}: expected {n} x {n} (as mass), got "
+                             f"{len(matrix)} rows of {sorted({len(r) for r in matrix})} values")
+        fields[key] = matrix
+    fields["gravity_load"] = _number_list(f"{where}.gravity_load", raw["gravity_load"])
+    if len(fields["gravity_load"]) != n:
+        raise StudyError(f"{where}.gravity_load: expected {n} values (one per DOF) [N], got "
+                         f"{len(fields['gravity_load'])}")
+    dofs = raw["wheel_dofs"]
+    if not isinstance(dofs, list) or not dofs:
+        raise StudyError(f"{where}.wheel_dofs: expected a list of DOF indices, got {_show(dofs)}")
+    fields["wheel_dofs"] = [_number(f"{where}.wheel_dofs[{i}]", d, -1, n - 1, low_open=False,
+                                    integer=True) for i, d in enumerate(dofs)]
+    n_wheels = len(dofs)
+    for key in ("wheel_offsets", "wheel_loads", "unsprung_mass"):
+        if key in raw:
+            fields[key] = _number_list(f"{where}.{key}", raw[key])
+            if len(fields[key]) != n_wheels:
+                raise StudyError(f"{where}.{key}: expected {n_wheels} values (one per wheel), "
+                                 f"got {len(fields[key])}")
+    if "wheel_radius" in raw:
+        fields["wheel_radius"] = _field_type(f"{where}.wheel_radius", "wheel_radius",
+                                             raw["wheel_radius"])
+    if "dof_names" in raw:
+        names = raw["dof_names"]
+        if not isinstance(names, list) or len(names) != n:
+            raise StudyError(f"{where}.dof_names: expected {n} names (one per DOF), got "
+                             f"{_show(names)}")
+        fields["dof_names"] = [_string(f"{where}.dof_names[{i}]", v)
+                               for i, v in enumerate(names)]
+    return fields
+
+
+def _parse_track_table(where: str, raw) -> dict:
+    raw = _table(where, raw)
+    if "preset" in raw:
+        return _parse_preset_table(where, raw, _presets().TRACK_NAMES, _track_fields())
+    return _parse_custom_track(where, raw)
+
+
+def _parse_vehicle_table(where: str, raw) -> dict:
+    raw = _table(where, raw)
+    if "preset" in raw:
+        if "type" in raw:
+            raise StudyError(f"{where}.type: give a preset or a custom type, not both")
+        return _parse_preset_table(where, raw, _presets().VEHICLE_NAMES)
+    return _parse_custom_vehicle(where, raw)
+
+
+def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
+    """[model.irregularity]: the deterministic defects (see railsweep.pipeline.model)."""
+    from railsweep.kernels.irregularity import SUPPORT_SPRING_LAYERS
+
+    from .model import (IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED,
+                        SUPPORT_DEFECTS)
+    raw = _table(where, raw)
+    _known(where, raw, tuple(IRREGULARITY_FIELDS))
+    if not raw:
+        raise StudyError(f"{where}: empty; give one or more of "
+                         f"{', '.join(IRREGULARITY_FIELDS)}")
+    sections = {}
+    for section, table in raw.items():
+        at = f"{where}.{section}"
+        table = _table(at, table)
+        _known(at, table, tuple(IRREGULARITY_FIELDS[section]))
+        for key in IRREGULARITY_REQUIRED[section]:
+            if key not in table:
+                raise StudyError(f"{at}.{key}: missing; {section} needs "
+                                 f"{', '.join(IRREGULARITY_REQUIRED[section])}")
+        if section in SUPPORT_DEFECTS and track.foundation != "discrete":
+            raise StudyError(f"{at}: needs a discrete-support track, model.track has "
+                             f"foundation {track.foundation!r} (its Winkler stiffness is one "
+                             f"value along the track)")
+        values = dict(IRREGULARITY_DEFAULTS[section])
+        for key, value in table.items():
+            if IRREGULARITY_FIELDS[section][key][3] == "layers":
+                if not isinstance(value, list) or not value:
+                    raise StudyError(f"{at}.{key}: expected a non-empty list of layer names "
+                                     f"({', '.join(SUPPORT_SPRING_LAYERS)}), got {_show(value)}")
+                values[key] = [_string(f"{at}.{key}[{i}]", v, SUPPORT_SPRING_LAYERS)
+                               for i, v in enumerate(value)]
+            else:
+                values[key] = irregularity_value(f"{at}.{key}", section, key, value, model)
+        sections[section] = values
+    if "sinusoid" in sections:
+        s = sections["sinusoid"]
+        if s["length_m"] is not None and 2 * s["taper_m"] > s["length_m"]:
+            raise StudyError(f"{where}.sinusoid.taper_m: {s['taper_m']:g} m is outside "
+                             f"[0, {s['length_m'] / 2:g}] m (half of length_m)")
+    return sections
+
+
+def irregularity_value(where: str, section: str, key: str, value, model: dict):
+    """Type and range of one deterministic-defect field (file value, axis value or sample).
+
+    Positions must lie where the wheels roll in the window or its run-in:
+    [-run_in, evaluation_length] m from the window start."""
+    from .model import IRREGULARITY_FIELDS, IRREGULARITY_OPEN_LOW
+    low, high, unit, kind = IRREGULARITY_FIELDS[section][key]
+    if kind == "layers":
+        raise StudyError(f"{where}: the layer list cannot vary; sweep the numeric fields")
+    if key in ("position_m", "start_m"):
+        low, high = -model["run_in"], model["evaluation_length"]
+    value = _number(where, value, low, high, unit, low_open=(section, key) in
+                    IRREGULARITY_OPEN_LOW, integer=kind == "integer")
+    if section == "joint_step" and key == "height_mm" and value == 0:
+        raise StudyError(f"{where}: 0 mm is no step; accepted: [-50, 0) or (0, 50] mm")
+    return value
+
+
 def _override_ranges(where: str, table: dict) -> None:
     for key, value in table["overrides"].items():
         _field_range(f"{where}.{key}", key, value)
@@ -356,14 +533,9 @@ def _parse_wheel_flat(where: str, raw, vehicle) -> dict:
                     integer=True)
     length = _number(f"{where}.length_m", raw["length_m"], 0.0, 0.5, "m")
     kind = _string(f"{where}.kind", raw["kind"], FLAT_KINDS)
-    depth = None
-    if kind == "haversine":
-        if "depth_m" not in raw:
-            raise StudyError(f"{where}.depth_m: missing; a haversine flat needs its depth [m]")
+    depth = None   # required / refused by _check_flat_kinds once the kind axis is known
+    if "depth_m" in raw:
         depth = _number(f"{where}.depth_m", raw["depth_m"], 0.0, 0.05, "m")
-    elif "depth_m" in raw:
-        raise StudyError(f"{where}.depth_m: a chord flat's depth follows from its length; "
-                         f"give depth_m only with kind = \"haversine\"")
     position = _number(f"{where}.position_m", raw.get("position_m", 1.0), 0.0, 1000.0, "m",
                        low_open=False)
     return {"wheel": wheel, "length_m": length, "kind": kind, "depth_m": depth,
@@ -374,17 +546,16 @@ def _parse_model(raw) -> dict:
     raw = _table("model", raw)
     _known("model", raw, ("track", "vehicle", "contact", "integrator", "hht_alpha", "dt",
                           "hertz_constant", "evaluation_length", "run_in", "boundary",
-                          "wheel_flat"))
-    presets = _presets()
+                          "wheel_flat", "irregularity"))
     for key in ("track", "vehicle"):
         if key not in raw:
-            raise StudyError(f"model.{key}: missing; give a [model.{key}] table with a preset")
-    track = _parse_preset_table("model.track", raw["track"], presets.TRACK_NAMES,
-                                _track_fields())
-    _check_track("model.track", track["preset"], track["overrides"])
+            raise StudyError(f"model.{key}: missing; give a [model.{key}] table with a preset "
+                             f"(or a custom {key})")
+    track = _parse_track_table("model.track", raw["track"])
+    built_track = _check_track("model.track", track)
     _override_ranges("model.track", track)
-    vehicle = _parse_preset_table("model.vehicle", raw["vehicle"], presets.VEHICLE_NAMES)
-    built = _check_vehicle("model.vehicle", vehicle["preset"], vehicle["overrides"])
+    vehicle = _parse_vehicle_table("model.vehicle", raw["vehicle"])
+    built = _check_vehicle("model.vehicle", vehicle)
     _override_ranges("model.vehicle", vehicle)
     model = {
         "track": track,
@@ -406,6 +577,9 @@ def _parse_model(raw) -> dict:
     }
     if "wheel_flat" in raw:
         model["wheel_flat"] = _parse_wheel_flat("model.wheel_flat", raw["wheel_flat"], built)
+    if "irregularity" in raw:   # only present when given: older studies keep their hash
+        model["irregularity"] = _parse_irregularity("model.irregularity", raw["irregularity"],
+                                                    model, built_track)
     return model
 
 
@@ -524,13 +698,30 @@ def _field_target(where: str, name: str, model: dict, numeric: bool):
     elif root == "wheel_flat":
         if model["wheel_flat"] is None:
             raise StudyError(f"{where}: needs a [model.wheel_flat] table")
-        if key not in WHEEL_FLAT_FIELDS:
-            raise StudyError(f"{where}: unknown wheel_flat field {key!r}; known: "
-                             f"{', '.join(WHEEL_FLAT_FIELDS)}")
+        allowed = WHEEL_FLAT_NUMBERS if numeric else WHEEL_FLAT_FIELDS
+        if key not in allowed:
+            raise StudyError(f"{where}: unknown {'numeric ' if numeric else ''}wheel_flat field "
+                             f"{key!r}; known: {', '.join(allowed)}")
+    elif root == "irregularity":
+        from .model import IRREGULARITY_FIELDS
+        section, _, field = key.partition(".")
+        given = model.get("irregularity", {})
+        if section not in given:
+            known = ", ".join(IRREGULARITY_FIELDS)
+            raise StudyError(f"{where}: needs a [model.irregularity.{section}] table"
+                             if section in IRREGULARITY_FIELDS else
+                             f"{where}: unknown defect {section!r}; known: {known}")
+        fields = IRREGULARITY_FIELDS[section]
+        allowed = [f for f, spec in fields.items() if spec[3] == "number"
+                   or (spec[3] == "integer" and not numeric)]
+        if field not in allowed:
+            raise StudyError(f"{where}: {section} field {field!r} cannot vary"
+                             f"{' as a continuous parameter' if numeric else ''}; accepted: "
+                             f"{', '.join(f'irregularity.{section}.' + f for f in allowed)}")
     else:
         raise StudyError(f"{where}: unknown axis {name!r}; axes are speed_kmh, "
                          f"stiffness_ratio, psd or a dotted field name track.*, vehicle.*, "
-                         f"model.*, wheel_flat.*")
+                         f"model.*, wheel_flat.*, irregularity.*")
     return root, key
 
 
@@ -538,13 +729,11 @@ def _check_field_value(where: str, root: str, key: str, value, model: dict):
     """Check type and range of one value, then build the model with it to validate it."""
     if root == "track":
         _field_type(where, key, value)
-        overrides = {**model["track"]["overrides"], key: value}
-        _check_track(where, model["track"]["preset"], overrides)
+        _check_track(where, model["track"], {key: value})
         _field_range(where, key, value)
     elif root == "vehicle":
         _field_type(where, key, value)
-        overrides = {**model["vehicle"]["overrides"], key: value}
-        _check_vehicle(where, model["vehicle"]["preset"], overrides)
+        _check_vehicle(where, model["vehicle"], {key: value})
         _field_range(where, key, value)
     elif root == "model":
         if key == "contact":
@@ -561,12 +750,32 @@ def _check_field_value(where: str, root: str, key: str, value, model: dict):
         if key == "length_m":
             _number(where, value, 0.0, 0.5, "m")
         elif key == "depth_m":
-            if model["wheel_flat"]["kind"] != "haversine":
-                raise StudyError(f"{where}: only a haversine flat has a depth to vary")
             _number(where, value, 0.0, 0.05, "m")
+        elif key == "kind":
+            _string(where, value, FLAT_KINDS)
         else:
             _number(where, value, 0.0, 1000.0, "m", low_open=False)
+    elif root == "irregularity":
+        section, _, field = key.partition(".")
+        value = irregularity_value(where, section, field, value, model)
     return value
+
+
+def _check_flat_kinds(model: dict, axes: list) -> None:
+    """A haversine run needs a depth (table or axis); chord-only studies take none."""
+    flat = model["wheel_flat"]
+    if flat is None:
+        return
+    names = {a["name"]: a["values"] for a in axes}
+    kinds = names.get("wheel_flat.kind", [flat["kind"]])
+    where = "model.wheel_flat"
+    if "haversine" in kinds:
+        if flat["depth_m"] is None and "wheel_flat.depth_m" not in names:
+            raise StudyError(f"{where}.depth_m: missing; a haversine flat needs its depth [m]")
+    elif flat["depth_m"] is not None or "wheel_flat.depth_m" in names:
+        at = f"{where}.depth_m" if flat["depth_m"] is not None else 'axes."wheel_flat.depth_m"'
+        raise StudyError(f"{at}: a chord flat's depth follows from its length; "
+                         f"give depth_m only with kind = \"haversine\"")
 
 
 def _parse_axes(raw, model) -> list:
@@ -588,6 +797,7 @@ def _parse_axes(raw, model) -> list:
             values = _values(where, value, lambda w, v: _check_field_value(
                 w, root, key, v, model))
             axes.append({"name": name, "kind": "field", "values": values})
+    _check_flat_kinds(model, axes)
     return axes
 
 
@@ -670,7 +880,11 @@ def _parse_sensitivity(raw, model, axes) -> dict:
             raise StudyError(f"{where}: {name!r} is also a sweep axis; it can be one or the other")
         root, key = _field_target(where, name, model, numeric=True)
         dist = _parse_distribution(where, spec)
-        if root in ("track", "vehicle", "wheel_flat") or key in ("dt", "hertz_constant"):
+        if root == "irregularity":
+            for probe in _support(dist):
+                if math.isfinite(probe):
+                    _check_field_value(where, root, key, probe, model)
+        elif root in ("track", "vehicle", "wheel_flat") or key in ("dt", "hertz_constant"):
             low, high = _support(dist)
             if low < 0 or (low == 0 and dist["distribution"] != "lognormal"):
                 raise StudyError(f"{where}: the {dist['distribution']} distribution reaches "
@@ -781,47 +995,52 @@ def _probe_runs(model: dict, axes: list, sampled: dict) -> list:
                  f"{setting['integrator']!r}")
         if setting["integrator"] == "hht":
             where += f" (hht_alpha {model['hht_alpha']:g})"
-        where += f", vehicle {model['vehicle']['preset']!r}"
+        where += f", vehicle {_vehicle_label(model)}"
         if model["wheel_flat"] is not None:
             where += " and model.wheel_flat"
         probes.append((where, fields))
     return probes + numeric
 
 
+def _vehicle_label(model: dict) -> str:
+    vehicle = model["vehicle"]
+    if vehicle["preset"] is not None:
+        return repr(vehicle["preset"])
+    return f"custom {vehicle['type']!r}"
+
+
+def _stiffness_axis(axes: list) -> dict | None:
+    return next((a for a in axes if a["kind"] == "stiffness_ratio"), None)
+
+
 def _build_probe(model: dict, axes: list, fields: dict, speed: float):
-    """The kernel's RunSetup of one probe run (a short window; the time step from the rule)."""
-    from railsweep.kernels import contact, simulation
-    groups = {"track": {}, "vehicle": {}, "model": {}, "wheel_flat": {}}
-    ratio = fields.get("stiffness_ratio")
-    for name, value in fields.items():
-        if name != "stiffness_ratio":
-            root, _, key = name.partition(".")
-            groups[root][key] = value
-    presets = _presets()
-    vehicle = presets.vehicle(model["vehicle"]["preset"],
-                              **{**model["vehicle"]["overrides"], **groups["vehicle"]})
-    settings = {key: model[key] for key in MODEL_FIELDS}
-    settings.update(groups["model"])
+    """The kernel's RunSetup of one probe run (a short window; the time step from the rule).
+    The defects are built on the study's own geometry (``_check_defects``), not here."""
+    from railsweep.kernels import simulation
+    from .model import build_model
+    fields = dict(fields)
+    ratio = fields.pop("stiffness_ratio", None)
     evaluation_length = min(model["evaluation_length"], 1.0)
-    length = simulation.run_length(vehicle, evaluation_length, 0.0, model["boundary"])
-    track = presets.track(model["track"]["preset"],
-                          **{**model["track"]["overrides"], **groups["track"]})
-    track = track.sized_for(length)
-    if ratio is not None:
-        axis = next(a for a in axes if a["kind"] == "stiffness_ratio")
-        track = track.scale_layers(axis["layers"], ratio)
-    flats = ()
-    if model["wheel_flat"] is not None:
-        flat = {**model["wheel_flat"], **groups["wheel_flat"]}
-        flats = (contact.WheelFlat(wheel=flat["wheel"], length=flat["length_m"],
-                                   kind=flat["kind"], depth=flat["depth_m"],
-                                   position=flat["position_m"]),)
+    track, vehicle, settings, _, _, _ = build_model(
+        model, fields, _stiffness_axis(axes), ratio, evaluation_length=evaluation_length,
+        run_in=0.0, defects=False)
+    flats = () if settings["wheel_flat"] is None else (settings["wheel_flat"],)
     setup = simulation.prepare(
         track, vehicle, speed=speed, contact=settings["contact"],
         integrator=settings["integrator"], alpha=settings["hht_alpha"], dt=None,
         wheel_flats=flats, hertz_constant=settings["hertz_constant"],
         evaluation_length=evaluation_length, run_in=0.0, boundary=model["boundary"])
     return setup
+
+
+def _check_defects(model: dict, axes: list, fields: dict) -> None:
+    """Build the support defects and the rail profile of one run on its real geometry."""
+    from .model import build_model, rail_profile
+    fields = dict(fields)
+    ratio = fields.pop("stiffness_ratio", None)
+    _, _, _, window_start, length, sections = build_model(model, fields, _stiffness_axis(axes),
+                                                          ratio)
+    rail_profile(None, sections, window_start, length)
 
 
 def _check_runs(model: dict, axes: list, sampled: dict) -> None:
@@ -835,6 +1054,12 @@ def _check_runs(model: dict, axes: list, sampled: dict) -> None:
             setup = _build_probe(model, axes, fields, speed)
         except (ValueError, TypeError) as error:
             raise StudyError(f"{where}: the kernel refuses the run: {_one_line(error)}") from None
+        if "irregularity" in model:
+            try:
+                _check_defects(model, axes, fields)
+            except (ValueError, TypeError) as error:
+                raise StudyError(f"model.irregularity with {where}: the kernel refuses the "
+                                 f"defect: {_one_line(error)}") from None
         if setup.dt < rule:
             rule, rule_where = setup.dt, ("" if i == 0 else f" with {where}")
     steps = []
@@ -859,7 +1084,8 @@ def _check_histories(model: dict, axes: list, outputs: dict) -> None:
     """The history time grid (0 .. the slowest run) must stay within MAX_HISTORY_SAMPLES."""
     if not outputs["histories"]:
         return
-    vehicle = _presets().vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    from .model import build_vehicle
+    vehicle = build_vehicle(model["vehicle"])
     slowest = min(v for a in axes if a["kind"] == "speed" for v in a["values"]) / 3.6
     duration = (vehicle.length + model["run_in"] + model["evaluation_length"]) / slowest
     samples = duration / outputs["history_dt"]

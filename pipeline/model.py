@@ -1,0 +1,318 @@
+"""The model of one run built from a study's ``[model]`` table: track, vehicle and defects.
+
+Track: a preset with overrides, or a custom track (``preset`` omitted) built from its fields
+(:data:`CUSTOM_TRACK_REQUIRED` must be given; the other Track fields keep the class defaults).
+Vehicle: a preset with overrides, or a custom vehicle ``type`` = one of the kernel's builders
+(``full_car``, ``quarter_bogie``, ``moving_mass``, ``moving_force``: every parameter without a
+default must be given; ``full_car`` with ``cars`` > 1 and ``spacing`` makes a train of that car)
+or ``"matrices"`` (the :class:`~railsweep.kernels.vehicle.Vehicle` fields themselves).
+
+Deterministic defects (``[model.irregularity.*]``), every position ``position_m`` / ``start_m``
+measured from the start of the evaluation window [m] (negative: in the run-in), built with the
+kernel functions of :mod:`railsweep.kernels.irregularity`:
+
+- ``sinusoid``: r(x) = amplitude sin(2 pi (x - start) / wavelength) (``sinusoid``), from
+  ``start_m`` over ``length_m`` (whole rail when omitted), faded in and out over ``taper_m``
+  with a Hann (sin^2) window: w = sin^2(pi (x - start) / (2 taper)) over the first taper metres
+  and the mirror image over the last (taper 0: no fading).
+- ``dipped_joint``: a V dip of total angle 2 alpha [mrad] over ``length_m`` (``dipped_joint``,
+  Jenkins et al. 1974), its tip on a grid point so the depth alpha L / 2 is exact.
+- ``joint_step``: a step of ``height_mm`` (> 0: the rail beyond is lower) rising over
+  ``ramp_m`` (``joint_step``; the grid step is the ramp).
+- ``hanging_sleepers``: ``count`` consecutive voided sleepers from the support nearest
+  ``position_m``, their ``layers`` times ``factor`` (``hanging_sleeper``; linear supports, so
+  the gap never closes).
+- ``stiffness_transition``: support ``layers`` times ``ratio`` beyond ``position_m`` with a
+  linear ramp of ``ramp_length_m`` (``stiffness_transition``).
+
+Profiles are added to the random profile of the run, if any (``combine``); on a smooth rail
+(psd "none") they are the whole profile.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+
+import numpy as np
+
+IRREGULARITY_FIELDS = {
+    # section: {field: (low, high, unit, kind)}; kind: number | integer | layers; bounds closed
+    "sinusoid": {
+        "amplitude_mm": (0.0, 100.0, "mm", "number"),
+        "wavelength_m": (0.01, 1000.0, "m", "number"),
+        "start_m": (-10_000.0, 10_000.0, "m", "number"),
+        "length_m": (0.01, 10_000.0, "m", "number"),
+        "taper_m": (0.0, 10_000.0, "m", "number"),
+    },
+    "dipped_joint": {
+        "total_angle_mrad": (0.0, 200.0, "mrad", "number"),
+        "length_m": (0.01, 20.0, "m", "number"),
+        "position_m": (-10_000.0, 10_000.0, "m", "number"),
+    },
+    "joint_step": {
+        "height_mm": (-50.0, 50.0, "mm", "number"),
+        "position_m": (-10_000.0, 10_000.0, "m", "number"),
+        "ramp_m": (1e-4, 1.0, "m", "number"),
+    },
+    "hanging_sleepers": {
+        "position_m": (-10_000.0, 10_000.0, "m", "number"),
+        "count": (1, 100, "sleepers", "integer"),
+        "factor": (0.0, 1.0, "(-)", "number"),
+        "layers": (None, None, "", "layers"),
+    },
+    "stiffness_transition": {
+        "ratio": (0.0, 100.0, "(-)", "number"),
+        "position_m": (-10_000.0, 10_000.0, "m", "number"),
+        "ramp_length_m": (0.0, 1000.0, "m", "number"),
+        "layers": (None, None, "", "layers"),
+    },
+}
+IRREGULARITY_REQUIRED = {
+    "sinusoid": ("amplitude_mm", "wavelength_m"),
+    "dipped_joint": ("total_angle_mrad", "length_m", "position_m"),
+    "joint_step": ("height_mm", "position_m"),
+    "hanging_sleepers": ("position_m",),
+    "stiffness_transition": ("ratio", "position_m"),
+}
+IRREGULARITY_DEFAULTS = {
+    "sinusoid": {"start_m": None, "length_m": None, "taper_m": 0.0},
+    "dipped_joint": {},
+    "joint_step": {"ramp_m": 0.01},
+    "hanging_sleepers": {"count": 1, "factor": 0.0, "layers": ["ballast_stiffness"]},
+    "stiffness_transition": {"ramp_length_m": 0.0,
+                             "layers": ["ballast_stiffness", "subgrade_stiffness"]},
+}
+# fields that must be > 0 (the others may reach their lower bound)
+IRREGULARITY_OPEN_LOW = {("sinusoid", "amplitude_mm"), ("dipped_joint", "total_angle_mrad"),
+                         ("stiffness_transition", "ratio")}
+SUPPORT_DEFECTS = ("hanging_sleepers", "stiffness_transition")
+SINUSOID_POINTS_PER_WAVELENGTH = 100   # linear interpolation error (pi/100)^2/8 = 1.2e-4
+DEFECT_DX = 0.005                      # [m] grid step of a dipped joint (at most length / 40)
+
+CUSTOM_TRACK_REQUIRED = {
+    "discrete": ("rail_youngs_modulus", "rail_second_moment", "rail_area",
+                 "rail_mass_per_length", "rail_shear_modulus", "rail_shear_coefficient",
+                 "sleeper_spacing", "pad_stiffness", "pad_damping", "sleeper_mass",
+                 "ballast_stiffness", "ballast_damping"),
+    "winkler": ("rail_youngs_modulus", "rail_second_moment", "rail_area",
+                "rail_mass_per_length", "rail_shear_modulus", "rail_shear_coefficient",
+                "winkler_stiffness", "winkler_damping"),
+    "none": ("rail_youngs_modulus", "rail_second_moment", "rail_area", "rail_mass_per_length",
+             "rail_shear_modulus", "rail_shear_coefficient", "end_condition"),
+}
+VEHICLE_TYPES = ("full_car", "quarter_bogie", "moving_mass", "moving_force", "matrices")
+VEHICLE_MATRIX_FIELDS = ("mass", "damping", "stiffness", "gravity_load", "wheel_dofs",
+                         "wheel_offsets", "wheel_radius", "wheel_loads", "unsprung_mass",
+                         "dof_names")
+VEHICLE_MATRIX_REQUIRED = ("mass", "damping", "stiffness", "gravity_load", "wheel_dofs",
+                           "wheel_offsets")
+TRAIN_FIELDS = ("cars", "spacing")
+
+
+# --- track and vehicle ---------------------------------------------------------------------
+
+def build_track(spec: dict, changes: dict | None = None):
+    """The (unsized) Track of a study's track table with ``changes`` (swept fields) applied."""
+    from railsweep.kernels import presets
+    from railsweep.kernels.track import RailSection, Track
+    fields = {**spec["overrides"], **(changes or {})}
+    if spec["preset"] is not None:
+        return presets.track(spec["preset"], **fields)
+    rail = {k[5:]: v for k, v in fields.items() if k.startswith("rail_")}
+    others = {k: v for k, v in fields.items() if not k.startswith("rail_")}
+    return Track(rail=RailSection(name="custom", **rail), name="custom", **others)
+
+
+def builder_parameters(kind: str) -> tuple[tuple, tuple]:
+    """(required, optional) parameter names of a custom vehicle type."""
+    if kind == "matrices":
+        optional = tuple(f for f in VEHICLE_MATRIX_FIELDS if f not in VEHICLE_MATRIX_REQUIRED)
+        return VEHICLE_MATRIX_REQUIRED, optional
+    from railsweep.kernels import vehicle as _vehicle
+    signature = inspect.signature(getattr(_vehicle, kind))
+    required = tuple(n for n, p in signature.parameters.items()
+                     if p.default is inspect.Parameter.empty)
+    optional = tuple(n for n, p in signature.parameters.items()
+                     if p.default is not inspect.Parameter.empty and n != "name")
+    if kind == "full_car":
+        optional += TRAIN_FIELDS
+    return required, optional
+
+
+def build_vehicle(spec: dict, changes: dict | None = None):
+    """The Vehicle of a study's vehicle table with ``changes`` (swept fields) applied."""
+    from railsweep.kernels import presets
+    from railsweep.kernels import vehicle as _vehicle
+    fields = {**spec["overrides"], **(changes or {})}
+    if spec["preset"] is not None:
+        return presets.vehicle(spec["preset"], **fields)
+    kind = spec["type"]
+    if kind == "matrices":
+        arrays = {k: (np.asarray(v, float) if k not in ("wheel_dofs", "dof_names") else v)
+                  for k, v in fields.items()}
+        if "dof_names" in arrays:
+            arrays["dof_names"] = tuple(arrays["dof_names"])
+        return _vehicle.Vehicle(name="custom", **arrays)
+    params = {k: v for k, v in fields.items() if k not in TRAIN_FIELDS}
+    car = getattr(_vehicle, kind)(**params, name="custom")
+    cars = int(fields.get("cars", 1))
+    if cars > 1:
+        if "spacing" not in fields:
+            raise ValueError("vehicle.spacing is missing: a train of cars > 1 needs the gap "
+                             "from the last wheel of one car to the first of the next [m]")
+        return _vehicle.train([car] * cars, fields["spacing"], name="custom_train")
+    return car
+
+
+# --- deterministic defects -----------------------------------------------------------------
+
+def defect_settings(model: dict, changes: dict | None = None) -> dict:
+    """{section: {field: value}} of the study's defects with swept / sampled ``changes``
+    ({"section.field": value}) applied."""
+    sections = {name: dict(fields) for name, fields in model.get("irregularity", {}).items()}
+    for name, value in (changes or {}).items():
+        section, _, key = name.partition(".")
+        sections[section][key] = value
+    return sections
+
+
+def _hann_taper(x: np.ndarray, start: float, end: float, taper: float) -> np.ndarray:
+    """Weights 0..1: sin^2 ramps over ``taper`` metres after ``start`` and before ``end``."""
+    weight = np.ones_like(x)
+    if taper > 0:
+        rise = (x >= start) & (x < start + taper)
+        weight[rise] = np.sin(0.5 * math.pi * (x[rise] - start) / taper) ** 2
+        fall = (x > end - taper) & (x <= end)
+        weight[fall] = np.minimum(weight[fall],
+                                  np.sin(0.5 * math.pi * (end - x[fall]) / taper) ** 2)
+    return weight
+
+
+def defect_profiles(sections: dict, window_start: float, rail_length: float) -> list:
+    """RailProfiles of the sinusoid, dipped joint and joint step (rail x from the left end)."""
+    from railsweep.kernels import irregularity
+    from railsweep.kernels.irregularity import RailProfile
+    profiles = []
+    if "sinusoid" in sections:
+        s = sections["sinusoid"]
+        wavelength = float(s["wavelength_m"])
+        dx = min(0.01, wavelength / SINUSOID_POINTS_PER_WAVELENGTH)
+        start = 0.0 if s["start_m"] is None else window_start + s["start_m"]
+        extent = None if s["length_m"] is None else float(s["length_m"])
+        profile = irregularity.sinusoid(s["amplitude_mm"] * 1e-3, wavelength, rail_length,
+                                        dx=dx, start=start, extent=extent)
+        end = rail_length if extent is None else start + extent
+        if s["taper_m"] > 0:
+            weight = _hann_taper(profile.x, start, end, float(s["taper_m"]))
+            profile = RailProfile(profile.x0, profile.dx, profile.values * weight)
+        profiles.append(profile)
+    if "dipped_joint" in sections:
+        s = sections["dipped_joint"]
+        length = float(s["length_m"])
+        dx = min(DEFECT_DX, length / 40)
+        position = window_start + s["position_m"]
+        before = math.ceil(length / 2 / dx) + 2
+        profiles.append(irregularity.dipped_joint(
+            position, s["total_angle_mrad"] * 1e-3, length, grid_length=2 * before * dx,
+            dx=dx, x0=position - before * dx))
+    if "joint_step" in sections:
+        s = sections["joint_step"]
+        dx = float(s["ramp_m"])
+        position = window_start + s["position_m"]
+        profiles.append(irregularity.joint_step(position, s["height_mm"] * 1e-3,
+                                                grid_length=4 * dx, dx=dx, x0=position - 2 * dx))
+    return profiles
+
+
+def apply_support_defects(track, sections: dict, window_start: float):
+    """The sized ``track`` with hanging sleepers and the stiffness transition applied."""
+    from railsweep.kernels import irregularity
+    if "stiffness_transition" in sections:
+        s = sections["stiffness_transition"]
+        track = irregularity.stiffness_transition(
+            track, window_start + s["position_m"], s["ratio"], s["ramp_length_m"],
+            layers=tuple(s["layers"]))
+    if "hanging_sleepers" in sections:
+        s = sections["hanging_sleepers"]
+        first = int(round((window_start + s["position_m"]) / track.sleeper_spacing))
+        sleepers = np.arange(first, first + int(s["count"]))
+        track = irregularity.hanging_sleeper(track, sleepers, s["factor"],
+                                             layers=tuple(s["layers"]))
+    return track
+
+
+def rail_profile(random_profile, sections: dict, window_start: float, rail_length: float):
+    """The run's rail profile: the random one (or None) plus the deterministic defects."""
+    from railsweep.kernels import irregularity
+    from railsweep.kernels.irregularity import RailProfile
+    defects = defect_profiles(sections, window_start, rail_length)
+    if not defects:
+        return random_profile
+    base = random_profile if random_profile is not None else RailProfile(
+        0.0, rail_length, np.zeros(2))
+    return irregularity.combine(base, *defects)
+
+
+# --- one run's model -----------------------------------------------------------------------
+
+MODEL_SETTINGS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant")
+FIELD_ROOTS = ("track", "vehicle", "model", "wheel_flat", "irregularity")
+
+
+def split_fields(fields: dict) -> dict:
+    """{root: {key: value}} of dotted field names (``irregularity.sinusoid.wavelength_m`` goes
+    to ``irregularity`` as ``sinusoid.wavelength_m``)."""
+    groups = {root: {} for root in FIELD_ROOTS}
+    for name, value in fields.items():
+        root, _, key = name.partition(".")
+        groups[root][key] = value
+    return groups
+
+
+def wheel_flat(spec: dict, changes: dict | None = None):
+    """The ``WheelFlat`` of a [model.wheel_flat] table with swept fields applied (a chord
+    flat's depth follows from its length, so a depth given for haversine runs is dropped)."""
+    from railsweep.kernels.contact import WheelFlat
+    flat = {**spec, **(changes or {})}
+    depth = flat["depth_m"] if flat["kind"] == "haversine" else None
+    return WheelFlat(wheel=flat["wheel"], length=flat["length_m"], kind=flat["kind"],
+                     depth=depth, position=flat["position_m"])
+
+
+def build_model(model: dict, fields: dict, stiffness_axis: dict | None = None,
+                ratio: float | None = None, evaluation_length: float | None = None,
+                run_in: float | None = None, defects: bool = True):
+    """(sized track, vehicle, settings, window start [m], rail length [m], defect sections) of
+    one run: preset or custom model, study overrides, swept / sampled ``fields``, the
+    stiffness-ratio axis (uniform: layers times ratio; transition:
+    ``stiffness_transition`` at the window start + position_m), then the support defects.
+    ``evaluation_length`` / ``run_in`` replace the study's (short probe runs) and
+    ``defects=False`` leaves the defects out."""
+    from railsweep.kernels import irregularity
+    from railsweep.kernels.simulation import evaluation_window, run_length
+
+    groups = split_fields(fields)
+    vehicle = build_vehicle(model["vehicle"], groups["vehicle"])
+    settings = {key: model[key] for key in MODEL_SETTINGS}
+    settings.update(groups["model"])
+    evaluation_length = model["evaluation_length"] if evaluation_length is None \
+        else evaluation_length
+    run_in = model["run_in"] if run_in is None else run_in
+    length = run_length(vehicle, evaluation_length, run_in, model["boundary"])
+    window_start, _ = evaluation_window(vehicle, evaluation_length, run_in, model["boundary"])
+    track = build_track(model["track"], groups["track"]).sized_for(length)
+    if ratio is not None:
+        if stiffness_axis["mode"] == "uniform":
+            track = track.scale_layers(stiffness_axis["layers"], ratio)
+        else:
+            track = irregularity.stiffness_transition(
+                track, window_start + stiffness_axis["position_m"], ratio,
+                stiffness_axis["ramp_length_m"], layers=tuple(stiffness_axis["layers"]))
+    sections = defect_settings(model, groups["irregularity"]) if defects else {}
+    track = apply_support_defects(track, sections, window_start)
+    flat = None
+    if model["wheel_flat"] is not None:
+        flat = wheel_flat(model["wheel_flat"], groups["wheel_flat"])
+    settings["wheel_flat"] = flat
+    return track, vehicle, settings, window_start, length, sections
