@@ -181,6 +181,20 @@ def _check_positive(name, value, unit, allow_zero=False):
     return value
 
 
+MAX_SPEED = 600.0 / 3.6   # [m/s] 600 km/h, the study files' limit (a larger value is a unit slip)
+
+
+def _check_speed(speed) -> float:
+    """speed [m/s] in [0, MAX_SPEED]; the message gives km/h too (study files use km/h)."""
+    if isinstance(speed, bool) or not isinstance(speed, (int, float, np.integer, np.floating)):
+        raise ValueError(f"speed: expected a number in m/s, got {speed!r}")
+    speed = float(speed)
+    if not (np.isfinite(speed) and 0.0 <= speed <= MAX_SPEED):
+        raise ValueError(f"speed: {speed:g} m/s ({speed * 3.6:g} km/h) is outside "
+                         f"[0, {MAX_SPEED:.6g}] m/s (0 to 600 km/h; simulate takes m/s)")
+    return speed
+
+
 def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz",
             irregularity: RailProfile | None = None, integrator: str = "newmark",
             dt: float | None = None, alpha: float = -0.1, wheel_defects=(), wheel_flats=(),
@@ -194,7 +208,7 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
         raise ValueError(f"track must be a railsweep Track, got {type(track).__name__}")
     if not isinstance(vehicle, Vehicle):
         raise ValueError(f"vehicle must be a railsweep Vehicle, got {type(vehicle).__name__}")
-    speed = _check_positive("speed", speed, "m/s", allow_zero=True)
+    speed = _check_speed(speed)
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
     alpha = float(alpha) if integrator == "hht" else 0.0

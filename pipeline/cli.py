@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import io
 import math
 import signal
 import sys
@@ -100,19 +101,34 @@ def _terminate(signum, frame):
 
 
 def cmd_run(args) -> int:
+    from . import plan
     from .run import run_study
-    from .study import load_study
-    study = load_study(args.study)
-    previous = None
+    study, warnings = plan.load(args.study)
+    for line in warnings:
+        print(line, file=sys.stderr)
+    if args.dry_run:
+        return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size)
+    out = io.StringIO() if args.quiet else sys.stdout
+    for line in plan.header_lines(study):
+        print(line, file=out, flush=True)
+    previous = previous_int = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
+        previous_int = signal.signal(signal.SIGINT, plan.interrupt_quietly)
     try:
-        summary = run_study(study, scheduler=args.scheduler, workers=args.workers,
-                            fresh=args.fresh, batch_size=args.batch_size,
-                            progress=not args.no_progress)
+        with plan.quiet_worker_config():
+            summary = run_study(study, scheduler=args.scheduler, workers=args.workers,
+                                fresh=args.fresh, batch_size=args.batch_size,
+                                progress=not (args.no_progress or args.quiet), out=out)
+    except KeyboardInterrupt:
+        print(plan.interrupted_line(study), file=sys.stderr)
+        return 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
+    if args.quiet:
+        print(summary.lines()[0])
     return 1 if summary.batches_failed else 0
 
 
@@ -255,7 +271,9 @@ def cmd_report(args) -> int:
             raise
         print("report not built yet", file=sys.stderr)
         return EXIT_ERROR
-    result = report.main(args.store, args.outdir)
+    from .plan import default_report_dir
+    outdir = args.outdir if args.outdir is not None else str(default_report_dir(args.store))
+    result = report.main(args.store, outdir)
     return int(result or 0)
 
 
@@ -269,6 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="railsweep",
         description="Vehicle-track interaction studies: run them on Dask, check their stores, "
                     "run single simulations, write reports.")
+    from .plan import version
+    parser.add_argument("--version", action="version", version=f"railsweep {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -286,6 +306,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--batch-size", type=_positive_int, default=None,
                      help="runs per Dask task / Zarr chunk (default: execution.batch_size)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--dry-run", action="store_true",
+                     help="print the store path, the run grid, runs, batches, disk size and a "
+                          "wall-time estimate from probe runs timed here; write nothing")
+    run.add_argument("-q", "--quiet", action="store_true",
+                     help="no progress bar and only the final summary line (errors and "
+                          "failures still go to stderr)")
     run.set_defaults(func=cmd_run)
 
     status = sub.add_parser("status", help="runs done/total and failures of a study store",
@@ -330,7 +356,9 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="envelope / sensitivity report of a study store",
                             description="Write the report of a study store to a directory.")
     report.add_argument("store", metavar="STORE", help="study Zarr store")
-    report.add_argument("-o", "--outdir", required=True, metavar="DIR", help="output directory")
+    report.add_argument("-o", "--outdir", default=None, metavar="DIR",
+                        help="output directory (default: NAME_report next to the store "
+                             "NAME.zarr)")
     report.set_defaults(func=cmd_report)
 
     try:

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from . import store as _store
+from .plan import failure_line
 from .space import KMH, RunSpace
 from .study import NO_PSD, Study
 
@@ -428,8 +429,8 @@ def _run_batches(client, study, space, path, pending, runs_done_before, progress
             for index, code, message in report["messages"]:
                 shown += 1
                 if shown <= MESSAGES_SHOWN:
-                    bar.write(f"run {dict(zip(space.names, index))} failed "
-                              f"({reasons.get(code, code)}): {message}", file=sys.stderr)
+                    bar.write(failure_line(space, index, str(reasons.get(code, code)),
+                                           message), file=sys.stderr)
                 if shown == MESSAGES_SHOWN:
                     bar.write("(further failure messages not shown; `railsweep status` "
                               "counts them by reason)", file=sys.stderr)

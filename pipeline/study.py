@@ -60,7 +60,7 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     upper = 2e8                         # truncated_normal: mean, std, lower, upper
 
     [outputs]
-    store = "results/quick.zarr"        # relative to the current directory
+    store = "../results/quick.zarr"     # relative to this file's directory
     histories = ["contact_force"]       # optional: contact_force, wheel_displacement,
     history_dt = 1e-3                   #   rail_displacement, irregularity; grid step [s]
 
@@ -188,6 +188,24 @@ _NUMPY_SCALAR = re.compile(r"\bnp\.(?:float|int|uint)\d*\(([^()]*)\)")
 
 class StudyError(ValueError):
     """A study definition that cannot be run; the message is one line naming the field."""
+
+
+class StudyWarning(UserWarning):
+    """A study that runs but probably not as meant (e.g. a km/h speed list that looks like
+    m/s); the message is one line naming the field."""
+
+
+MS_LOOKALIKE_KMH = 100.0   # a km/h speed list entirely below this looks like m/s
+
+
+def _warn_speeds(axes: list) -> None:
+    import warnings
+    speeds = [v for a in axes if a["kind"] == "speed" for v in a["values"]]
+    if speeds and max(speeds) < MS_LOOKALIKE_KMH:
+        shown = ", ".join(f"{v:g}" for v in speeds[:8]) + (", ..." if len(speeds) > 8 else "")
+        warnings.warn(f"axes.speed_kmh: every value is below {MS_LOOKALIKE_KMH:g} km/h "
+                      f"({shown}); speed_kmh is in km/h: if these are m/s, multiply by 3.6",
+                      StudyWarning, stacklevel=3)
 
 
 # --- small validators ---------------------------------------------------------------------------
@@ -1223,6 +1241,7 @@ def parse_study(raw: dict) -> Study:
     sampled = {} if sensitivity is None else _sampled_ranges(sensitivity, model)
     _check_runs(model, axes, sampled)
     _check_histories(model, axes, data["outputs"])
+    _warn_speeds(axes)
     return study
 
 
@@ -1237,4 +1256,5 @@ def load_study(path) -> Study:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise StudyError(f"{path}: not valid TOML: {_one_line(error)}") from None
-    return parse_study(raw)
+    from .plan import resolve_store
+    return resolve_store(parse_study(raw), path)   # a relative store: from the file's directory

@@ -8,7 +8,8 @@ import pytest
 
 from railsweep.pipeline.study import Study, StudyError, load_study, parse_study
 
-STUDIES = sorted((Path(__file__).parent.parent / "studies").glob("*.toml"))
+ROOT = Path(__file__).resolve().parent.parent
+STUDIES = sorted((ROOT / "studies").glob("*.toml"))
 
 
 def minimal():
@@ -35,7 +36,7 @@ def error_of(raw) -> str:
 def test_shipped_study__parses(path):
     study = load_study(path)
     assert study.hash == load_study(path).hash
-    assert study.store.startswith("results/")
+    assert study.store == str((ROOT / "results" / path.stem).with_suffix(".zarr"))
 
 
 def test_shipped_studies__include_the_issue_list():
@@ -46,7 +47,7 @@ def test_shipped_studies__include_the_issue_list():
 
 def test_quick_study__matches_the_make_study_contract():
     study = load_study(Path(__file__).parent.parent / "studies" / "quick.toml")
-    assert study.store == "results/quick.zarr"
+    assert study.store == str(ROOT / "results" / "quick.zarr")   # the Makefile's store
     axes = {a["name"]: a for a in study.axes}
     assert min(axes["speed_kmh"]["values"]) == 200 and max(axes["speed_kmh"]["values"]) == 360
     assert axes["stiffness_ratio"]["values"] == [0.5, 1.0, 2.0]
