@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -28,6 +29,7 @@ from .study import Study
 FIXED_COST_S = 7.5            # [s] start-up of `railsweep run` (cluster, imports): README table
 VALUES_SHOWN = 12             # values of one dim printed before eliding
 PROBE_POINTS = 3              # grid points timed by the estimate
+UNIT_SUFFIXES = {"_kmh": "km/h", "_m": "m", "_mm": "mm", "_mrad": "mrad"}   # said by the name
 
 
 def resolve_store(study: Study, study_file) -> Study:
@@ -91,7 +93,9 @@ def run_label(space: RunSpace, index) -> str:
     parts = []
     for dim, i in zip(space.dims, index):
         units = dim.attrs.get("units", "1")
-        unit = "" if units == "1" else f" {units}"
+        said = any(dim.name.endswith(suffix) and units == unit
+                   for suffix, unit in UNIT_SUFFIXES.items())
+        unit = "" if units == "1" or said else f" {units}"
         parts.append(f"{dim.name}={_format(dim.values[int(i)])}"
                      + ("" if dim.name in ("sample", "realisation") else unit))
         if dim.name == "sample":
@@ -233,12 +237,31 @@ QUIET_LOGGERS = ("distributed", "tornado", "asyncio", "bokeh")
 WORKER_PRELOAD = "railsweep.pipeline.workerinit"
 
 
+class _DropStillAlive:
+    """Logging filter: the nanny's "Worker process still alive after ... killing" when a
+    busy worker takes a few seconds to close (the study's results are already stored)."""
+
+    @staticmethod
+    def filter(record) -> bool:
+        return not str(record.msg).startswith("Worker process still alive")
+
+
+@contextlib.contextmanager
 def quiet_worker_config():
-    """Dask config (a context manager) under which LocalCluster workers ignore SIGINT."""
+    """Context of ``railsweep run``: LocalCluster workers ignore SIGINT (preload
+    :mod:`railsweep.pipeline.workerinit`) and the nanny's "still alive" warning is dropped."""
+    import logging
+
     import dask
     import distributed  # noqa: F401 - its config defaults must exist before the set
     preload = list(dask.config.get("distributed.worker.preload", []) or [])
-    return dask.config.set({"distributed.worker.preload": preload + [WORKER_PRELOAD]})
+    nanny = logging.getLogger("distributed.nanny")
+    nanny.addFilter(_DropStillAlive)
+    try:
+        with dask.config.set({"distributed.worker.preload": preload + [WORKER_PRELOAD]}):
+            yield
+    finally:
+        nanny.removeFilter(_DropStillAlive)
 
 
 def interrupt_quietly(signum, frame):

@@ -60,7 +60,19 @@ class Dim:
 
 
 def field_units(name: str) -> str:
-    return FIELD_UNITS.get(name.partition(".")[2], "1")
+    """Units of a dotted model field (``track.pad_stiffness`` -> "N/m",
+    ``irregularity.sinusoid.wavelength_m`` -> "m"); "1" for a pure number."""
+    from .model import IRREGULARITY_FIELDS
+    from .study import FIELD_LIMITS
+    root, _, key = name.partition(".")
+    if root == "irregularity":
+        section, _, field_name = key.partition(".")
+        unit = IRREGULARITY_FIELDS.get(section, {}).get(field_name, (0, 0, "1"))[2]
+    elif root == "wheel_flat" and key.endswith("_m"):
+        unit = "m"
+    else:
+        unit = FIELD_UNITS.get(key) or FIELD_LIMITS.get(key, (0, 0, "1"))[2]
+    return unit if unit not in ("(-)", "", "sleepers", "elements", "cars", "(SI)") else "1"
 
 
 def batch_shape(shape: tuple, batch_size: int) -> tuple:

@@ -448,6 +448,7 @@ def _parse_vehicle_matrices(where: str, raw: dict) -> dict:
     if "wheel_radius" in raw:
         fields["wheel_radius"] = _field_type(f"{where}.wheel_radius", "wheel_radius",
                                              raw["wheel_radius"])
+        _field_range(f"{where}.wheel_radius", "wheel_radius", fields["wheel_radius"])
     if "dof_names" in raw:
         names = raw["dof_names"]
         if not isinstance(names, list) or len(names) != n:
@@ -574,7 +575,8 @@ def _parse_model(raw) -> dict:
     _override_ranges("model.track", track)
     vehicle = _parse_vehicle_table("model.vehicle", raw["vehicle"])
     built = _check_vehicle("model.vehicle", vehicle)
-    _override_ranges("model.vehicle", vehicle)
+    if vehicle.get("type") != "matrices":   # matrices: shapes checked by the parser
+        _override_ranges("model.vehicle", vehicle)
     model = {
         "track": track,
         "vehicle": vehicle,
