@@ -1,10 +1,12 @@
 """The ``railsweep`` command line.
 
     railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh] [--batch-size N]
+        [--dry-run] [-q]     (railsweep.pipeline.plan: the plan, store path, Ctrl-C line)
     railsweep status STORE [--verify]
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \
         [--contact hertz] [--irregularity-psd german_low --seed 1] --out run.nc
-    railsweep report STORE -o DIR
+    railsweep report STORE [-o DIR]  (default DIR: NAME_report next to the store NAME.zarr)
+    railsweep --version
     railsweep irregularity ...        (PSD check, railsweep.pipeline.psdcheck)
 
 Errors (a bad argument, study file, store, lock or cluster) print one line on stderr and exit

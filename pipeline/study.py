@@ -28,12 +28,47 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     kind = "haversine"                  # chord (depth from the length) | haversine
     depth_m = 1.5e-3                    # haversine only: depth [m]
     position_m = 1.0                    # distance rolled before the flat first meets the rail
+    [model.irregularity.sinusoid]       # optional deterministic defects (railsweep.pipeline.model);
+    amplitude_mm = 0.5                  #   positions [m] from the evaluation window start, in
+    wavelength_m = 2.0                  #   [-run_in, evaluation_length]
+    start_m = -20.0                     # omit start_m / length_m: the whole rail
+    length_m = 60.0
+    taper_m = 5.0                       # Hann fade-in and fade-out [m]
+    [model.irregularity.dipped_joint]
+    total_angle_mrad = 10.0             # 2 alpha, (0, 200] mrad
+    length_m = 1.0
+    position_m = 10.0
+    [model.irregularity.joint_step]
+    height_mm = 1.0                     # > 0: the rail beyond is lower
+    position_m = 10.0
+    ramp_m = 0.01                       # the step rises over this length
+    [model.irregularity.hanging_sleepers]   # discrete supports only
+    position_m = 10.0                   # the first voided sleeper: the support nearest here
+    count = 1
+    factor = 0.0                        # layers times factor, [0, 1]
+    layers = ["ballast_stiffness"]
+    [model.irregularity.stiffness_transition]   # discrete supports only
+    ratio = 4.0
+    position_m = 30.0
+    ramp_length_m = 5.0
+    layers = ["ballast_stiffness", "subgrade_stiffness"]
+
+A custom track (no ``preset``) gives ``foundation`` and the fields
+``railsweep.pipeline.model.CUSTOM_TRACK_REQUIRED`` names for it (the rail section as
+``rail_*``; the other Track fields keep the class defaults). A custom vehicle (no ``preset``)
+gives ``type`` = "full_car" | "quarter_bogie" | "moving_mass" | "moving_force" and every
+parameter of that kernel builder (``full_car`` with ``cars`` and ``spacing`` for a train), or
+``type = "matrices"`` with the Vehicle fields ``mass``, ``damping``, ``stiffness`` (n x n),
+``gravity_load`` (n), ``wheel_dofs``, ``wheel_offsets`` and optionally ``wheel_radius``,
+``wheel_loads``, ``unsprung_mass``, ``dof_names``.
 
     [axes]                              # the sweep; dims in this order, then `realisation`
     speed_kmh = { start = 200, stop = 360, step = 40 }      # or a list; required
     psd = ["german_low", "german_high"]                     # PSD names or "none"
     "track.pad_stiffness" = [6e7, 1e8, 2e8]                 # any model field by dotted name
     "model.contact" = ["hertz", "adaptive"]
+    "wheel_flat.kind" = ["chord", "haversine"]              # length_m, depth_m, position_m too
+    "irregularity.sinusoid.wavelength_m" = [0.5, 1, 2, 4, 8]   # any numeric defect field
     [axes.stiffness_ratio]
     values = [0.5, 1.0, 2.0]            # or start/stop/step
     layers = ["ballast_stiffness", "subgrade_stiffness"]
