@@ -1,633 +1,515 @@
-"""``railsweep report STORE -o DIR``: envelopes, convergence, sensitivity and checks of a store.
+"""``railsweep report STORE -o DIR``: what a study modelled and what it found, from its store.
 
-Reads only the Zarr store (``xr.open_zarr``): the data, and the study definition recorded in
-its ``study`` attribute (used to regenerate irregularity profiles and, when histories were not
-stored, to re-simulate two example runs through :func:`railsweep.pipeline.run.build_run`).
-Writes to DIR: PNG figures (seaborn / matplotlib), CSV tables and one ``index.html`` that
-refers only to files written next to it.
+Reads only the Zarr store (``xr.open_zarr``): the data, the study definition in its ``study``
+attribute (used to describe the model, to regenerate irregularity profiles and, when
+histories were not stored, to re-simulate the worst and the median run through
+:func:`railsweep.pipeline.run.build_run`) and the run log in its ``run_log`` attribute.
+Writes to DIR PNG figures, tidy CSV tables (one value per row, with a ``units`` column), a
+``figures.json`` index of the figures' texts and one ``index.html`` (jinja2 template) that refers
+only to files written next to it.
 
-Statistics (pure functions below, arrays in, arrays out):
+The sections follow the kind of study (:meth:`report_data.Design.sections`):
 
-* quantile q of n realisations: ``numpy.quantile`` (linear interpolation); its confidence
-  interval is the distribution-free order-statistic interval [X_(r), X_(s)] with
-  P(X_(r) <= xi_q <= X_(s)) = F_B(s - 1) - F_B(r - 1) >= confidence, B ~ Binomial(n, q),
-  equal tails (each <= (1 - confidence) / 2) [1, ch. 7]. When n is too small for a tail the
-  bound is -inf / +inf (reported as "unbounded").
-* contact-loss probability: fraction of realisations with contact_loss_time > 0, with the
-  Clopper-Pearson interval [1].
-* grid sensitivity: main-effect share of axis j = Var_j(E[Y | axis j]) / Var(Y) over the
-  grid and realisations (first-order variance share of a full factorial design), and the
-  Spearman rank correlation of each axis value with the output (scipy.stats.spearmanr).
-* Sobol studies: S1 and ST with bootstrap confidence intervals from SALib
-  (``SALib.analyze.sobol.analyze``) [2] of the mean over realisations at each sample point.
+* always: header (study, model in words, axes, runs, version, hash, wall time), outputs
+  (every stored summary, its name in words and units; DAF defined once), contact loss (a
+  sentence when no run lost contact, a figure when some did), time histories of the worst and
+  the median run vs position along the track;
+* random studies (realisations > 1): envelopes (quantiles over the realisations with
+  distribution-free intervals, only where the realisations reach the quantile) and
+  Monte-Carlo convergence (interval width vs n, realisations needed for +-2 %);
+* deterministic studies (one realisation): the outputs themselves vs the swept axes;
+* full factorial grids (two or more swept axes): main effects by ANOVA, axes as factors;
+* Sobol studies: first-order and total indices with bootstrap intervals;
+* studies with an irregularity PSD: the Welch check of regenerated profiles.
 
-References: [1] Hahn, Meeker, Escobar, Statistical Intervals, 2nd ed., Wiley 2017.
-[2] Saltelli et al., Variance based sensitivity analysis of model output, CPC 181 (2010) 259.
+Statistics: :mod:`railsweep.pipeline.report_stats`; tables: :mod:`.report_data`; figures:
+:mod:`.report_figures`; page: :mod:`.report_html`.
 """
 
 from __future__ import annotations
 
-import html
-import itertools
-import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from scipy import stats
 
-CONFIDENCE = 0.95
-QUANTILES = {"median": 0.5, "P95": 0.95, "P99.85": 0.9985}
-LOW_QUANTILES = {"median": 0.5, "P5": 0.05, "P0.15": 0.0015}
-SEED = 20240501              # bootstrap seed of SALib's Sobol analysis (any non-zero value)
-PSD_REALISATIONS = 3         # profiles regenerated for the irregularity check
+from . import report_data as rd
+from . import report_figures as rf
+from . import report_html as rh
+from . import report_stats as rs
+from .report_data import design, outputs  # noqa: F401  (public helpers)
+from .report_stats import CONFIDENCE, quantile_interval, sobol_indices  # noqa: F401
 
-# output variable -> (label, tail): tail "high" = large values are critical, "low" = small
-ENVELOPE_OUTPUTS = {
-    "dynamic_amplification": ("DAF (max over wheels) [-]", "high"),
-    "dynamic_amplification_per_wheel": ("DAF per wheel [-]", "high"),
-    "max_pad_force": ("max rail pad force [kN]", "high"),
-    "min_contact_force": ("min contact force [kN]", "low"),
-    "unloading_ratio": ("unloading ratio 1 - Qmin/Q0 [-]", "high"),
+TARGET_HALF_WIDTH = 0.02      # relative half-width of a quantile's interval to aim for
+PSD_REALISATIONS = 3          # profiles regenerated for the irregularity check
+DAF_WORDS = ("DAF (dynamic amplification factor) = the largest wheel-rail contact force in the "
+             "evaluation window divided by the static wheel load of that wheel; 1 means no "
+             "dynamic increment.")
+SECTION_TITLES = {
+    "header": "Study", "outputs": "Outputs", "envelopes": "Envelopes vs speed",
+    "values": "Outputs vs the swept axes", "convergence": "Monte-Carlo convergence",
+    "main-effects": "Main effects (ANOVA)", "sobol": "Sobol sensitivity indices",
+    "contact-loss": "Loss of contact", "histories": "Time histories",
+    "irregularity": "Irregularity check",
 }
-SENSITIVITY_OUTPUTS = ("dynamic_amplification", "max_pad_force", "min_contact_force",
-                       "unloading_ratio", "contact_loss_time")
-KILO = {"max_pad_force": 1e-3, "min_contact_force": 1e-3}   # N -> kN in tables and plots
-REPLICATION_DIMS = ("sample", "realisation")   # pooled as Monte-Carlo replications
-NON_GRID_DIMS = ("batch", "time", "wheel")
 
 
-# === pure statistics ========================================================================
+class Context:
+    """What the sections share: the store, its design and outputs, the page and figures."""
 
-def order_statistic_ranks(n: int, q: float, confidence: float = CONFIDENCE) -> tuple[int, int]:
-    """1-based ranks (r, s) of the equal-tailed distribution-free interval of the q-quantile.
-
-    P(X_(r) > xi_q) = P(B < r) <= alpha/2 and P(X_(s) < xi_q) = P(B >= s) <= alpha/2 with
-    B ~ Binomial(n, q), alpha = 1 - confidence. r = 0 means no lower bound (-inf), s = n + 1
-    no upper bound (+inf).
-    """
-    if n < 1:
-        return 0, 1
-    half = (1.0 - confidence) / 2.0
-    cdf = stats.binom.cdf(np.arange(n + 1), n, q)
-    below = np.nonzero(cdf[:n] <= half)[0]              # k = r - 1 with F(k) <= alpha/2
-    r = int(below[-1]) + 1 if below.size else 0
-    above = np.nonzero(cdf[:n] >= 1.0 - half)[0]        # k = s - 1 with F(k) >= 1 - alpha/2
-    s = int(above[0]) + 1 if above.size else n + 1
-    return r, s
-
-
-def quantile_with_interval(values, q: float, confidence: float = CONFIDENCE):
-    """(estimate, lower, upper) of the q-quantile along the last axis, NaNs ignored.
-
-    values: array (..., n). Estimate: numpy.quantile (linear); bounds: order statistics
-    (:func:`order_statistic_ranks`), +-inf when n is too small, NaN when no finite value.
-    """
-    values = np.asarray(values, float)
-    flat = values.reshape(-1, values.shape[-1])
-    out = np.full((flat.shape[0], 3), np.nan)
-    for i, row in enumerate(flat):
-        finite = np.sort(row[np.isfinite(row)])
-        n = finite.size
-        if n == 0:
-            continue
-        r, s = order_statistic_ranks(n, q, confidence)
-        out[i] = (np.quantile(finite, q), finite[r - 1] if r >= 1 else -np.inf,
-                  finite[s - 1] if s <= n else np.inf)
-    shape = values.shape[:-1]
-    return out[:, 0].reshape(shape), out[:, 1].reshape(shape), out[:, 2].reshape(shape)
-
-
-def running_quantile(values, q: float, confidence: float = CONFIDENCE):
-    """(n, estimate, lower, upper) of the q-quantile of the first n values, n = 1 .. N
-    (NaN values skipped; 1-D input)."""
-    values = np.asarray(values, float).ravel()
-    values = values[np.isfinite(values)]
-    n = np.arange(1, values.size + 1)
-    est, low, high = (np.full(values.size, np.nan) for _ in range(3))
-    for i in range(values.size):
-        est[i], low[i], high[i] = (float(a) for a in
-                                   quantile_with_interval(values[: i + 1], q, confidence))
-    return n, est, low, high
-
-
-def exceedance_probability(values, threshold: float = 0.0, confidence: float = CONFIDENCE):
-    """(fraction > threshold, Clopper-Pearson lower, upper, n) along the last axis, NaN
-    ignored (e.g. contact-loss probability from contact_loss_time [s])."""
-    values = np.asarray(values, float)
-    finite = np.isfinite(values)
-    n = finite.sum(axis=-1)
-    k = (np.where(finite, values, -np.inf) > threshold).sum(axis=-1)
-    half = (1.0 - confidence) / 2.0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = np.where(n > 0, k / np.maximum(n, 1), np.nan)
-        lower = np.where(k > 0, stats.beta.ppf(half, k, n - k + 1), 0.0)
-        upper = np.where(k < n, stats.beta.ppf(1 - half, k + 1, n - k), 1.0)
-    lower = np.where(n > 0, lower, np.nan)
-    upper = np.where(n > 0, upper, np.nan)
-    return p, lower, upper, n
-
-
-def main_effect_shares(values) -> np.ndarray:
-    """Share of the variance of ``values`` explained by each axis but the last (replications):
-    Var over axis j of the mean over all other axes, divided by the total variance (NaN ignored).
-    Returns one share per leading axis."""
-    values = np.asarray(values, float)
-    total = np.nanvar(values)
-    shares = np.full(values.ndim - 1, np.nan)
-    if not np.isfinite(total) or total <= 0:
-        return shares
-    for j in range(values.ndim - 1):
-        others = tuple(a for a in range(values.ndim) if a != j)
-        with np.errstate(invalid="ignore"):
-            conditional = np.nanmean(values, axis=others) if others else values
-        shares[j] = np.nanvar(conditional) / total
-    return shares
-
-
-def spearman_by_axis(values, axis_values: list) -> np.ndarray:
-    """Spearman rank correlation of each leading axis's coordinate with ``values`` (last axis:
-    replications); axis_values[j] holds the numeric coordinate of axis j. NaN runs dropped."""
-    values = np.asarray(values, float)
-    rho = np.full(values.ndim - 1, np.nan)
-    for j, coord in enumerate(axis_values):
-        shape = [1] * values.ndim
-        shape[j] = -1
-        x = np.broadcast_to(np.asarray(coord, float).reshape(shape), values.shape).ravel()
-        y = values.ravel()
-        keep = np.isfinite(x) & np.isfinite(y)
-        if keep.sum() > 2 and np.ptp(x[keep]) > 0 and np.ptp(y[keep]) > 0:
-            rho[j] = stats.spearmanr(x[keep], y[keep]).statistic
-    return rho
-
-
-def sobol_indices(problem: dict, output, second_order: bool, seed: int = SEED) -> dict:
-    """S1, S1_conf, ST, ST_conf (arrays per parameter) of the Saltelli-ordered ``output``
-    (SALib.analyze.sobol, bootstrap 95 % confidence half-widths)."""
-    from SALib.analyze import sobol
-    problem = {k: problem[k] for k in ("num_vars", "names", "bounds") if k in problem}
-    result = sobol.analyze(problem, np.asarray(output, float), calc_second_order=second_order,
-                           seed=seed, print_to_console=False)
-    return {key: np.asarray(result[key], float) for key in ("S1", "S1_conf", "ST", "ST_conf")}
-
-
-# === store -> tables ========================================================================
-
-def _load(ds: xr.Dataset, name: str) -> xr.DataArray | None:
-    if name not in ds:
-        return None
-    array = ds[name].load()
-    if "status" in ds:
-        ok = ds["status"].load() == 0
-        array = array.where(ok)
-    return array
-
-
-def sweep_dims(ds: xr.Dataset) -> list:
-    """Grid dims of the store that are sweep axes (not replications)."""
-    return [d for d in ds["status"].dims if d not in REPLICATION_DIMS]
-
-
-def _stacked(array: xr.DataArray, extra_first: tuple = ()) -> xr.DataArray:
-    """The array with the replication dims stacked into one trailing ``replication`` dim."""
-    reps = [d for d in ("realisation", "sample") if d in array.dims]
-    lead = [d for d in array.dims if d not in reps]
-    lead = [d for d in extra_first if d in lead] + [d for d in lead if d not in extra_first]
-    array = array.transpose(*lead, *reps)
-    values = array.values.reshape(array.shape[: len(lead)] + (-1,))
-    coords = {d: array[d].values for d in lead}
-    return xr.DataArray(values, dims=lead + ["replication"], coords=coords)
-
-
-def envelope_table(ds: xr.Dataset, name: str, confidence: float = CONFIDENCE):
-    """Long table of the quantiles (with intervals) and the extreme over replications of one
-    output, per sweep point (and wheel): pandas DataFrame."""
-    import pandas as pd
-    array = _load(ds, name)
-    if array is None:
-        return pd.DataFrame()
-    label, tail = ENVELOPE_OUTPUTS.get(name, (name, "high"))
-    stacked = _stacked(array) * KILO.get(name, 1.0)
-    lead = list(stacked.dims[:-1])
-    values = stacked.values
-    grid = list(itertools.product(*(range(stacked.sizes[d]) for d in lead)))
-    rows = []
-    quantiles = QUANTILES if tail == "high" else LOW_QUANTILES
-    results = {s: quantile_with_interval(values, q, confidence) for s, q in quantiles.items()}
-    with np.errstate(invalid="ignore"):
-        n = np.isfinite(values).sum(axis=-1)
-        extreme = (np.nanmax if tail == "high" else np.nanmin)(
-            np.where(n[..., None] > 0, values, 0.0), axis=-1)
-    extreme = np.where(n > 0, extreme, np.nan)
-    for index in grid:
-        point = {d: stacked[d].values[i] for d, i in zip(lead, index)}
-        for statistic, (est, low, high) in results.items():
-            rows.append({"output": name, **point, "statistic": statistic,
-                         "estimate": est[index], "lower": low[index], "upper": high[index],
-                         "n": int(n[index])})
-        rows.append({"output": name, **point, "statistic": "max" if tail == "high" else "min",
-                     "estimate": extreme[index], "lower": np.nan, "upper": np.nan,
-                     "n": int(n[index])})
-    return pd.DataFrame(rows)
-
-
-def contact_loss_table(ds: xr.Dataset, confidence: float = CONFIDENCE):
-    import pandas as pd
-    array = _load(ds, "contact_loss_time")
-    stacked = _stacked(array)
-    lead = list(stacked.dims[:-1])
-    p, low, high, n = exceedance_probability(stacked.values, 0.0, confidence)
-    rows = []
-    for index in itertools.product(*(range(stacked.sizes[d]) for d in lead)):
-        point = {d: stacked[d].values[i] for d, i in zip(lead, index)}
-        rows.append({**point, "probability": p[index], "lower": low[index],
-                     "upper": high[index], "n": int(n[index])})
-    return pd.DataFrame(rows)
-
-
-def grid_sensitivity_tables(ds: xr.Dataset):
-    """(main-effect shares, Spearman correlations): DataFrames, one row per output and axis."""
-    import pandas as pd
-    shares, rhos = [], []
-    for name in SENSITIVITY_OUTPUTS:
-        array = _load(ds, name)
-        if array is None:
-            continue
-        stacked = _stacked(array)
-        lead = list(stacked.dims[:-1])
-        coords = []
-        for d in lead:
-            c = stacked[d].values
-            coords.append(c.astype(float) if np.issubdtype(c.dtype, np.number)
-                          else np.arange(c.size, dtype=float))
-        share = main_effect_shares(stacked.values)
-        rho = spearman_by_axis(stacked.values, coords)
-        for d, s, r in zip(lead, share, rho):
-            shares.append({"output": name, "axis": d, "variance_share": s})
-            rhos.append({"output": name, "axis": d, "spearman_rho": r})
-    return pd.DataFrame(shares), pd.DataFrame(rhos)
-
-
-def sobol_table(ds: xr.Dataset):
-    """S1 / ST with confidence half-widths per output, per combination of the sweep axes
-    (mean over realisations at each sample point). Cells with missing samples are skipped."""
-    import pandas as pd
-    problem = json.loads(ds.attrs["sobol_problem"])
-    second = bool(ds.attrs.get("sobol_second_order", 0))
-    rows, skipped = [], 0
-    for name in SENSITIVITY_OUTPUTS:
-        array = _load(ds, name)
-        if array is None:
-            continue
-        if "realisation" in array.dims:
-            array = array.mean("realisation")
-        lead = [d for d in array.dims if d != "sample"]
-        array = array.transpose(*lead, "sample")
-        for index in itertools.product(*(range(array.sizes[d]) for d in lead)):
-            y = array.values[index]
-            point = {d: array[d].values[i] for d, i in zip(lead, index)}
-            if not np.all(np.isfinite(y)) or np.ptp(y) == 0:
-                skipped += 1
-                continue
-            result = sobol_indices(problem, y, second)
-            for j, parameter in enumerate(problem["names"]):
-                rows.append({"output": name, **point, "parameter": parameter,
-                             "S1": result["S1"][j], "S1_conf": result["S1_conf"][j],
-                             "ST": result["ST"][j], "ST_conf": result["ST_conf"][j]})
-    return pd.DataFrame(rows), skipped
-
-
-# === figures ================================================================================
-
-def _figure_path(outdir: Path, name: str) -> str:
-    return str(outdir / name)
-
-
-def hue_and_facets(dims: list) -> tuple:
-    """(hue dim, facet dims) of the sweep dims of a plot against speed: the stiffness ratio
-    or PSD axis (else the first other axis) as hue, the rest as facets."""
-    others = [d for d in dims if d != "speed_kmh"]
-    preferred = [d for d in ("stiffness_ratio", "psd") if d in others]
-    hue = preferred[0] if preferred else (others[0] if others else None)
-    facets = [d for d in others if d != hue]
-    return hue, facets
-
-
-def _facet_label(row, facets) -> str:
-    return ", ".join(f"{d}={row[d]}" for d in facets) if facets else "all"
-
-
-def _with_hue_and_facet(table, value_columns):
-    """A copy of ``table`` with a ``facet`` label column and the hue column name to plot by
-    (``_hue`` = "all" when the study has no hue axis)."""
-    dims = [c for c in table.columns if c not in value_columns]
-    hue, facets = hue_and_facets(dims)
-    table = table.copy()
-    table["facet"] = table.apply(lambda r: _facet_label(r, facets), axis=1)
-    if hue is None:
-        table["_hue"] = "all"
-        hue = "_hue"
-    return table, hue
-
-
-def plot_envelope(table, name: str, path: str, confidence: float = CONFIDENCE) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import seaborn as sns
-    table, hue = _with_hue_and_facet(table, ("output", "statistic", "estimate", "lower",
-                                             "upper", "n"))
-    grid = sns.FacetGrid(table, row="facet", col="statistic", hue=hue, sharey=False,
-                         height=2.8, aspect=1.2, margin_titles=True, palette="viridis")
-
-    def band(data, **kwargs):
-        data = data.sort_values("speed_kmh")
-        low = np.where(np.isfinite(data["lower"]), data["lower"], np.nan)
-        high = np.where(np.isfinite(data["upper"]), data["upper"], np.nan)
-        plt.fill_between(data["speed_kmh"], low, high, color=kwargs.get("color"), alpha=0.2,
-                         lw=0)
-        one_sided = np.isfinite(low) != np.isfinite(high)   # draw a lone bound as a line
-        if one_sided.any():
-            for bound in (low, high):
-                plt.plot(data["speed_kmh"], np.where(one_sided, bound, np.nan), ls=":",
-                         lw=1.0, color=kwargs.get("color"))
-
-    def line(data, **kwargs):
-        data = data.sort_values("speed_kmh")
-        plt.plot(data["speed_kmh"], data["estimate"], marker="o", color=kwargs.get("color"),
-                 label=kwargs.get("label"))
-
-    grid.map_dataframe(band)
-    grid.map_dataframe(line)
-    grid.add_legend(title=hue)
-    grid.set_axis_labels("speed [km/h]", ENVELOPE_OUTPUTS.get(name, (name,))[0])
-    grid.figure.suptitle(f"{name}: quantiles over realisations, {confidence:.0%} order-statistic "
-                         f"bands", y=1.02)
-    grid.savefig(path, dpi=90, bbox_inches="tight")
-    plt.close(grid.figure)
-
-
-def plot_contact_loss(table, path: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import seaborn as sns
-    table, hue = _with_hue_and_facet(table, ("probability", "lower", "upper", "n"))
-    grid = sns.FacetGrid(table, col="facet", hue=hue, height=3.0, aspect=1.3,
-                         palette="viridis")
-    grid.map_dataframe(lambda data, **kw: plt.fill_between(
-        data.sort_values("speed_kmh")["speed_kmh"], data.sort_values("speed_kmh")["lower"],
-        data.sort_values("speed_kmh")["upper"], color=kw.get("color"), alpha=0.2, lw=0))
-    grid.map_dataframe(sns.lineplot, x="speed_kmh", y="probability", marker="o")
-    grid.add_legend(title=hue)
-    grid.set_axis_labels("speed [km/h]", "P(contact loss)")
-    grid.savefig(path, dpi=90, bbox_inches="tight")
-    plt.close(grid.figure)
-
-
-# === sections ===============================================================================
-
-class Report:
-    """Collects figures, tables and HTML fragments written into one directory."""
-
-    def __init__(self, outdir: Path):
+    def __init__(self, ds: xr.Dataset, outdir: Path):
+        self.ds = ds
         self.outdir = outdir
-        self.parts = []
-        self.files = []
+        self.design = rd.design(ds)
+        self.outputs = rd.outputs(ds)
+        self.page = rh.Page(outdir)
+        self.figures = rf.Figures(outdir, ds, self.design)
+        status = ds["status"].values
+        self.ok = int((status == 0).sum())
+        self.failed = int((status > 0).sum())
+        self.missing = int((status < 0).sum())
+        self.total = int(status.size)
 
-    def heading(self, text: str) -> None:
-        self.parts.append(f"<h2>{html.escape(text)}</h2>")
-
-    def text(self, text: str) -> None:
-        self.parts.append(f"<p>{html.escape(text)}</p>")
-
-    def table(self, frame, filename: str, show_rows: int = 40) -> None:
-        frame.to_csv(self.outdir / filename, index=False)
-        self.files.append(filename)
-        shown = frame.head(show_rows)
-        self.parts.append(shown.to_html(index=False, float_format=lambda v: f"{v:.4g}",
-                                        border=0, classes="data"))
-        more = f" (first {show_rows} of {len(frame)} rows)" if len(frame) > show_rows else ""
-        self.parts.append(f'<p class="file">table: <a href="{filename}">{filename}</a>{more}</p>')
-
-    def figure(self, filename: str) -> None:
-        if (self.outdir / filename).exists():
-            self.files.append(filename)
-            self.parts.append(f'<p><img src="{filename}" alt="{filename}"></p>')
-
-    def write(self, title: str) -> None:
-        style = ("body{font-family:sans-serif;max-width:1300px;margin:auto}"
-                 "table.data{border-collapse:collapse;font-size:12px}"
-                 "table.data td,table.data th{padding:2px 6px;border-bottom:1px solid #ddd}"
-                 "img{max-width:100%}.file{font-size:12px;color:#555}")
-        body = "\n".join(self.parts)
-        (self.outdir / "index.html").write_text(
-            f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}"
-            f"</title><style>{style}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
-            f"{body}\n</body></html>\n", encoding="utf-8")
+    def section(self, id_: str) -> rh.Section:
+        return self.page.section(id_, SECTION_TITLES[id_])
 
 
-def _header(report: Report, ds: xr.Dataset) -> None:
-    status = ds["status"].values
-    total = status.size
-    ok, failed, missing = int((status == 0).sum()), int((status > 0).sum()), int(
-        (status < 0).sum())
+# === header and outputs =====================================================================
+
+def _header(ctx: Context) -> None:
+    ds, d = ctx.ds, ctx.design
+    section = ctx.section("header")
+    study = rd.study_of(ds)
+    description = study.data["study"].get("description") or "(no description in the study file)"
+    section.text(description)
     done = ds["batch_done"].values.astype(bool) if "batch_done" in ds else np.ones(1, bool)
-    wall = next((ds.attrs[k] for k in ("wall_time", "wall_time_s", "wall_time_seconds")
-                 if k in ds.attrs), None)
-    rows = [("study", ds.attrs.get("study_name", "?")),
-            ("definition hash", ds.attrs.get("study_hash", "?")),
-            ("railsweep version", ds.attrs.get("railsweep_version", "?")),
-            ("dims", ", ".join(f"{d}={n}" for d, n in ds["status"].sizes.items())),
-            ("runs", f"{ok} ok, {failed} failed, {missing} missing (not run) of {total}"),
-            ("batches", f"{int(done.sum())} of {done.size} complete"),
-            ("wall time", f"{float(wall):.1f} s" if wall is not None else "not recorded in "
-                                                                        "the store")]
-    report.parts.append("<table class=\"data\">" + "".join(
-        f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows)
-        + "</table>")
-    if missing:
-        report.text(f"The store is incomplete: {missing} of {total} runs are missing; every "
-                    f"table and figure below uses only the runs present (column n).")
-    if failed:
+    version = ds.attrs.get("railsweep_version", "?")
+    from .store import package_version
+    here = package_version()
+    section.kv([
+        ("study", study.name),
+        ("kind", d.kind),
+        ("report date", rd.today()),
+        ("railsweep version", version + ("" if here == version else f" (report made by {here})")),
+        ("definition hash", ds.attrs.get("study_hash", "?")),
+        ("runs", f"{ctx.ok} ok, {ctx.failed} failed, {ctx.missing} missing (not run) of "
+                 f"{ctx.total}"),
+        ("batches", f"{int(done.sum())} of {done.size} complete"),
+        ("wall time", rd.wall_time_text(ds)),
+    ])
+    section.text("Model:")
+    section.kv(rd.model_rows(ds))
+    section.text("Grid axes:")
+    section.kv(rd.axes_rows(ds, d))
+    if ctx.missing:
+        section.note(f"The store is incomplete: {ctx.missing} of {ctx.total} runs are missing "
+                     f"({done.size - int(done.sum())} of {done.size} batches not run yet; "
+                     f"resume with railsweep run). Every table and figure below uses only the "
+                     f"runs present (column n); cells without runs are left empty.")
+        _missing_cells(ctx, section)
+    if ctx.failed:
+        import json
         reasons = json.loads(ds.attrs.get("failure_reasons", "{}"))
+        status = ds["status"].values
         codes, counts = np.unique(status[status > 0], return_counts=True)
-        report.text("Failed runs: " + "; ".join(
+        section.text("Failed runs: " + "; ".join(
             f"{n} x {reasons.get(str(int(c)), f'status {int(c)}')}" for c, n in
             zip(codes, counts)) + " (excluded from the statistics).")
+        table, n_bad = rd.failed_cells(ds)
+        section.table(table, ctx.page.csv(rd.failed_cells(ds, limit=10 ** 9)[0],
+                                          "failed_runs.csv"),
+                      caption=f"Failed runs ({n_bad}; the first {len(table)} shown).")
 
 
-def _envelopes(report: Report, ds: xr.Dataset) -> None:
+def _missing_cells(ctx: Context, section: rh.Section) -> None:
     import pandas as pd
-    report.heading("Envelopes vs speed")
-    report.text(f"Median, P95 and P99.85 over realisations (and pooled Sobol samples, if any) "
-                f"with {CONFIDENCE:.0%} distribution-free confidence intervals from order "
-                f"statistics (binomial distribution of the number of realisations below the "
-                f"quantile; equal tails). 'inf' marks a bound that the number of realisations "
-                f"cannot give; where only one bound exists it is drawn dotted. For the "
-                f"minimum contact force the low tail (median, P5, P0.15, min) is shown. "
-                f"The max/min row is the observed extreme (no interval).")
-    tables = []
-    names = [n for n in ENVELOPE_OUTPUTS if n in ds]
-    if "dynamic_amplification_per_wheel" in names and ds.sizes.get("wheel", 1) < 2:
-        names.remove("dynamic_amplification_per_wheel")
-    for name in names:
-        table = envelope_table(ds, name)
-        if table.empty or not np.isfinite(table["estimate"]).any():
-            report.text(f"{name}: no finite values in the store.")
+    status = ctx.ds["status"].load()
+    missing = (status < 0)
+    reps = [x for x in rd.REPLICATION_DIMS if x in status.dims]
+    per_cell = missing.sum(reps) if reps else missing.astype(int)
+    total = (status == status).sum(reps) if reps else xr.ones_like(status, dtype=int)
+    frame = pd.DataFrame({"missing_runs": per_cell.values.ravel(),
+                          "runs": total.values.ravel()})
+    index = pd.MultiIndex.from_product([status[x].values for x in ctx.design.sweep],
+                                       names=ctx.design.sweep) if ctx.design.sweep else None
+    if index is not None:
+        frame.index = index
+        frame = frame.reset_index()
+    frame = frame[frame["missing_runs"] > 0]
+    section.table(frame, ctx.page.csv(frame, "missing_runs.csv"),
+                  caption=f"Grid cells with missing runs ({len(frame)}).")
+
+
+def _outputs(ctx: Context) -> None:
+    import pandas as pd
+    section = ctx.section("outputs")
+    section.text(DAF_WORDS + " Forces are shown in kN, displacements in mm and times in ms; "
+                 "an output named 'min ...' is critical at its low end (its low quantiles are "
+                 "reported), every other output at its high end.")
+    rows = []
+    for o in ctx.outputs:
+        rows.append({"quantity": o.long_name, "variable": o.name, "stored units": o.units,
+                     "shown in": o.shown,
+                     "per": ", ".join(o.extra_dims) if o.extra_dims else "run",
+                     "critical": "low values" if o.tail == "low" else "high values"})
+    section.table(pd.DataFrame(rows), caption="Every per-run output of the store"
+                                              " (the peak contact force is derived).")
+
+
+# === random studies =========================================================================
+
+def _quantile_rule(confidence: float) -> str:
+    parts = []
+    for q in (0.5, 0.95, 0.9985):
+        parts.append(f"{rs.quantile_label(q)} from n >= {rs.realisations_to_estimate(q)} "
+                     f"(interval from n >= {rs.realisations_to_bound(q, confidence)})")
+    return "; ".join(parts)
+
+
+def _envelopes(ctx: Context) -> None:
+    import pandas as pd
+    section = ctx.section("envelopes")
+    n = ctx.design.realisations
+    section.text(f"Quantiles over the {n} realisations of each grid cell (numpy linear "
+                 f"interpolation) with {CONFIDENCE:.0%} distribution-free confidence intervals "
+                 f"(scipy.stats.quantile_test: order statistics, binomial distribution of the "
+                 f"number of realisations below the quantile). A quantile is estimated only "
+                 f"where at least one realisation is expected beyond it, and its interval is "
+                 f"drawn only where the realisations can bound it on both sides: "
+                 f"{_quantile_rule(CONFIDENCE)}. Elsewhere the table says 'needs >= N "
+                 f"realisations'. The max (min) row is the observed extreme.")
+    tables, summary = [], []
+    for k, output in enumerate(ctx.outputs):
+        table = rd.envelope_table(ctx.ds, output)
+        if not np.isfinite(table["estimate"]).any():
+            section.text(f"{output.title}: no finite values in the store.")
             continue
         tables.append(table)
-        filename = f"envelope_{name}.png"
-        plot_envelope(table, name, _figure_path(report.outdir, filename))
-        report.figure(filename)
+        summary.append(_worst_rows(table, output))
+        if not output.extra_dims or table.get("wheel") is not None:
+            record = ctx.figures.envelope(table, output, CONFIDENCE, f"envelope_{k:02d}.png")
+            section.figure(record)
     if tables:
-        report.table(pd.concat(tables, ignore_index=True), "envelopes.csv")
-    report.heading("Contact-loss probability")
-    report.text(f"Fraction of realisations with contact_loss_time > 0, with "
-                f"{CONFIDENCE:.0%} Clopper-Pearson (binomial) intervals.")
-    loss = contact_loss_table(ds)
-    plot_contact_loss(loss, _figure_path(report.outdir, "contact_loss_probability.png"))
-    report.figure("contact_loss_probability.png")
-    report.table(loss, "contact_loss_probability.csv")
+        full = pd.concat(tables, ignore_index=True)
+        ctx.envelope = full
+        section.table(pd.concat(summary, ignore_index=True),
+                      ctx.page.csv(full, "envelopes.csv"),
+                      caption="Largest value over the grid of each statistic (smallest for "
+                              "'min' outputs), with its interval and where it occurs.")
 
 
-def _convergence(report: Report, ds: xr.Dataset) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _worst_rows(table, output: rd.Output):
     import pandas as pd
-    report.heading("Monte-Carlo convergence")
-    array = _load(ds, "dynamic_amplification")
-    stacked = _stacked(array, extra_first=("speed_kmh",))
-    worst = stacked.isel(speed_kmh=-1) if "speed_kmh" in stacked.dims else stacked
-    lead = list(worst.dims[:-1])
+    dims = [c for c in table.columns if c not in ("output", "quantity", "statistic", "q",
+                                                  "estimate", "lower", "upper", "n", "units",
+                                                  "note")]
     rows = []
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    for index in itertools.product(*(range(worst.sizes[d]) for d in lead)):
-        label = ", ".join(f"{d}={worst[d].values[i]}" for d, i in zip(lead, index)) or "all"
-        values = worst.values[index]
-        for ax, (statistic, q) in zip(axes, (("median", 0.5), ("P95", 0.95))):
-            n, est, low, high = running_quantile(values, q)
-            if n.size == 0:
-                continue
-            line, = ax.plot(n, est, marker=".", label=label)
-            ax.fill_between(n, np.where(np.isfinite(low), low, np.nan),
-                            np.where(np.isfinite(high), high, np.nan), color=line.get_color(),
-                            alpha=0.15, lw=0)
-            ax.set_title(f"running {statistic} of DAF")
-            for k in range(n.size):
-                rows.append({"cell": label, "statistic": statistic, "n": int(n[k]),
-                             "estimate": est[k], "lower": low[k], "upper": high[k]})
-    speed = f" at {float(stacked['speed_kmh'].values[-1]):g} km/h" if "speed_kmh" in \
-        stacked.dims else ""
-    for ax in axes:
-        ax.set_xlabel("number of realisations")
-        ax.set_ylabel("DAF [-]")
-        ax.legend(fontsize=7)
-    fig.suptitle(f"Running quantile estimates{speed} with {CONFIDENCE:.0%} order-statistic "
-                 f"intervals")
-    fig.tight_layout()
-    fig.savefig(report.outdir / "convergence.png", dpi=90)
-    plt.close(fig)
-    report.text(f"Running estimates of the median and P95 of the DAF{speed} as realisations "
-                f"are added (in realisation order); the band is the {CONFIDENCE:.0%} "
-                f"order-statistic interval. A band still wide at the last realisation means "
-                f"more realisations are needed for that quantile.")
-    report.figure("convergence.png")
-    report.table(pd.DataFrame(rows), "convergence.csv", show_rows=12)
+    for statistic, part in table.groupby("statistic", sort=False):
+        finite = part[np.isfinite(part["estimate"])]
+        if finite.empty:
+            rows.append({"quantity": output.title, "statistic": statistic, "estimate": np.nan,
+                         "lower": np.nan, "upper": np.nan, "units": output.shown, "where": "",
+                         "note": part["note"].iloc[0]})
+            continue
+        i = finite["estimate"].idxmax() if output.tail == "high" else finite["estimate"].idxmin()
+        row = finite.loc[i]
+        rows.append({"quantity": output.title, "statistic": statistic,
+                     "estimate": row["estimate"], "lower": row["lower"], "upper": row["upper"],
+                     "units": output.shown,
+                     "where": ", ".join(f"{d} {rd.level_text(row[d])}" for d in dims),
+                     "note": row["note"]})
+    return pd.DataFrame(rows)
 
 
-def _sensitivity(report: Report, ds: xr.Dataset) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import seaborn as sns
-    report.heading("Sensitivity")
-    if "sobol_problem" in ds.attrs and "sample" in ds.dims:
-        table, skipped = sobol_table(ds)
-        report.text("Sobol first-order (S1) and total (ST) indices of the mean over "
-                    "realisations at each sample point, SALib bootstrap 95 % intervals, per "
-                    "output and per point of the sweep axes."
-                    + (f" {skipped} cell(s) skipped (missing or constant samples)."
-                       if skipped else ""))
+def _convergence(ctx: Context) -> None:
+    import pandas as pd
+    section = ctx.section("convergence")
+    main = [o for o in rd.primary(ctx.outputs) if not rd.is_constant(ctx.ds, o)]
+    constant = [o.plain for o in rd.primary(ctx.outputs) if rd.is_constant(ctx.ds, o)]
+    if constant:
+        section.text("The same value in every run (nothing to converge): " + ", ".join(constant)
+                     + ".")
+    if not main:
+        return
+    tables = [rd.convergence_table(ctx.ds, o) for o in main]
+    table = pd.concat(tables, ignore_index=True)
+    record = ctx.figures.convergence(table, main, TARGET_HALF_WIDTH, CONFIDENCE,
+                                     "convergence.png")
+    needed = pd.concat([rd.realisations_needed(ctx.ds, o, TARGET_HALF_WIDTH, CONFIDENCE)
+                        for o in main], ignore_index=True)
+    finite = needed["realisations_needed"].dropna()
+    n = ctx.design.realisations
+    section.text(f"Running estimates of every quantile of every output in every grid cell "
+                 f"after 2, ... {n} realisations (in realisation order). The half-width of a "
+                 f"quantile's {CONFIDENCE:.0%} interval shrinks like 1/sqrt(n); from the width "
+                 f"at n = {n} (the distribution-free interval where n bounds it, else the "
+                 f"large-sample width z sqrt(q(1-q)/n)/f with a kernel density f), "
+                 f"n x (half-width / target)^2 realisations bring it within "
+                 f"+-{100 * TARGET_HALF_WIDTH:g} % of the estimate in the worst cell."
+                 + (f" Across outputs that is at most {int(finite.max())} realisations"
+                    f" for the quantiles that have an interval." if len(finite) else ""))
+    section.figure(record)
+    section.table(needed.drop(columns=["output"]), ctx.page.csv(table, "convergence.csv"),
+                  caption=f"Realisations needed for +-{100 * TARGET_HALF_WIDTH:g} % per "
+                          f"output and quantile (worst grid cell); the CSV holds the running "
+                          f"estimates.")
+    ctx.page.csv(needed, "realisations_needed.csv")
+
+
+# === deterministic studies ==================================================================
+
+def _values(ctx: Context) -> None:
+    import pandas as pd
+    section = ctx.section("values")
+    section.text("One run per grid point: the outputs themselves (no quantiles) against "
+                 "speed, one line per level of " + (ctx.figures.hue_label or "the study") + ".")
+    tables, summary = [], []
+    for k, output in enumerate(ctx.outputs):
+        table = rd.value_table(ctx.ds, output)
+        if not np.isfinite(table["value"]).any():
+            section.text(f"{output.title}: no finite values in the store.")
+            continue
+        tables.append(table)
+        finite = table[np.isfinite(table["value"])]
+        dims = [c for c in table.columns if c not in ("output", "quantity", "value", "units")]
+        lo, hi = finite.loc[finite["value"].idxmin()], finite.loc[finite["value"].idxmax()]
+        summary.append({"quantity": output.title, "smallest": lo["value"],
+                        "at": ", ".join(f"{d} {rd.level_text(lo[d])}" for d in dims),
+                        "largest": hi["value"],
+                        "at ": ", ".join(f"{d} {rd.level_text(hi[d])}" for d in dims),
+                        "units": output.shown})
+        section.figure(ctx.figures.values(table, output, f"values_{k:02d}.png"))
+    if tables:
+        section.table(pd.DataFrame(summary),
+                      ctx.page.csv(pd.concat(tables, ignore_index=True), "values.csv"),
+                      caption="Smallest and largest value of each output over the grid.")
+
+
+# === grid and Sobol sensitivity =============================================================
+
+def _main_effects(ctx: Context) -> None:
+    import pandas as pd
+    section = ctx.section("main-effects")
+    section.text("Analysis of variance of the full factorial: every swept axis is a "
+                 "categorical factor (its levels, not their index or value), fitted as main "
+                 "effects by least squares; each axis's share is its Type II sum of squares "
+                 "over the total, 'interactions and scatter' is what the main effects leave "
+                 "(interactions between axes" + (", wheel-to-wheel differences" if any(
+                     o.extra_dims for o in ctx.outputs) else "")
+                 + (" and the realisation-to-realisation scatter" if ctx.design.realisations > 1
+                    else "") + "). F tests against that residual (scipy.stats.f).")
+    varying = [o for o in ctx.outputs if not rd.is_constant(ctx.ds, o)]
+    constant = [o.plain for o in ctx.outputs if o not in varying]
+    if constant:
+        section.text("The same value in every run (no variance to share): " + ", ".join(constant)
+                     + ".")
+    frames = [rd.anova_table(ctx.ds, o, ctx.design) for o in varying]
+    frames = [f for f in frames if not f.empty]
+    if not frames:
+        section.text("No finite outputs to analyse.")
+        return
+    table = pd.concat(frames, ignore_index=True)
+    table["units"] = "-"
+    main = table[table["output"].isin([o.name for o in rd.primary(ctx.outputs)])]
+    section.figure(ctx.figures.anova(main, "main_effects.png"))
+    shown = table.pivot_table(index="quantity", columns="source", values="share",
+                              sort=False) * 100
+    shown = shown.reset_index()
+    section.table(shown, ctx.page.csv(table, "main_effects.csv"),
+                  caption="Share of each output's variance [%] (F and p values in the CSV).")
+
+
+def _sobol(ctx: Context) -> None:
+    import pandas as pd
+    section = ctx.section("sobol")
+    frames, skipped = [], 0
+    for output in rd.primary(ctx.outputs):
+        table, skip = rd.sobol_table(ctx.ds, output)
+        skipped += skip
         if not table.empty:
-            lead = [c for c in table.columns if c not in
-                    ("output", "parameter", "S1", "S1_conf", "ST", "ST_conf")]
-            table["cell"] = table.apply(lambda r: _facet_label(r, lead), axis=1)
-            long = table.melt(id_vars=["output", "cell", "parameter"], value_vars=["S1", "ST"],
-                              var_name="index", value_name="value")
-            conf = table.melt(id_vars=["output", "cell", "parameter"],
-                              value_vars=["S1_conf", "ST_conf"], value_name="conf")["conf"]
-            long["conf"] = conf.values
-            grid = sns.FacetGrid(long, row="output", col="cell", height=2.8, aspect=1.3,
-                                 sharey=False, margin_titles=True)
-
-            def bars(data, **kwargs):
-                ax = plt.gca()
-                params = list(dict.fromkeys(data["parameter"]))
-                x = np.arange(len(params))
-                for k, (idx, offset) in enumerate((("S1", -0.2), ("ST", 0.2))):
-                    part = data[data["index"] == idx].set_index("parameter").loc[params]
-                    ax.bar(x + offset, part["value"], 0.4, yerr=part["conf"], capsize=3,
-                           color=f"C{k}", label=idx)
-                ax.set_xticks(x, params, rotation=30, fontsize=7)
-
-            grid.map_dataframe(bars)
-            grid.add_legend()
-            grid.savefig(report.outdir / "sobol_indices.png", dpi=90, bbox_inches="tight")
-            plt.close(grid.figure)
-            report.figure("sobol_indices.png")
-            report.table(table.drop(columns="cell"), "sobol_indices.csv")
-    shares, rhos = grid_sensitivity_tables(ds)
-    report.text("Grid view: share of the output variance explained by each axis alone (main "
-                "effect = variance of the conditional means over that axis / total variance, "
-                "realisations included in the total) and Spearman rank correlation of each "
-                "axis value with the output (categorical axes by their index).")
-    if not shares.empty:
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
-        sns.heatmap(shares.pivot(index="output", columns="axis", values="variance_share"),
-                    annot=True, fmt=".2f", vmin=0, vmax=1, cmap="viridis", ax=axes[0])
-        axes[0].set_title("main-effect variance share")
-        sns.heatmap(rhos.pivot(index="output", columns="axis", values="spearman_rho"),
-                    annot=True, fmt=".2f", vmin=-1, vmax=1, cmap="RdBu_r", ax=axes[1])
-        axes[1].set_title("Spearman rank correlation")
-        fig.tight_layout()
-        fig.savefig(report.outdir / "sensitivity_grid.png", dpi=90)
-        plt.close(fig)
-        report.figure("sensitivity_grid.png")
-        report.table(shares, "sensitivity_main_effects.csv")
-        report.table(rhos, "sensitivity_spearman.csv")
+            frames.append(table)
+    section.text("First-order (S1: the parameter alone) and total (ST: with all its "
+                 "interactions) Sobol indices of the mean over the realisations at each sample "
+                 "point (SALib, Saltelli estimator), with 95 % bootstrap intervals, per output "
+                 "and per speed. A parameter with ST near 0 does not matter; ST - S1 is its "
+                 "share through interactions."
+                 + (f" {skipped} output/speed combination(s) skipped: missing samples or a "
+                    f"constant output." if skipped else ""))
+    if not frames:
+        return
+    table = pd.concat(frames, ignore_index=True)
+    table["units"] = "-"
+    section.figure(ctx.figures.sobol(table, "sobol_indices.png"))
+    section.table(table.drop(columns=["output"]), ctx.page.csv(table, "sobol_indices.csv"))
 
 
-def _study(ds: xr.Dataset):
-    from .study import Study
-    return Study.from_json(ds.attrs["study"])
+# === contact loss, histories, irregularity ==================================================
+
+def _contact_loss(ctx: Context) -> None:
+    section = ctx.section("contact-loss")
+    n, k, upper, table = rd.contact_loss(ctx.ds, CONFIDENCE)
+    if n == 0:
+        section.text("No successful run holds a contact-loss time.")
+        return
+    if k == 0:
+        section.text(f"No loss of contact in {n} runs; {CONFIDENCE:.0%} upper bound on the "
+                     f"probability of loss per run: {100 * upper:.2g} % (one-sided "
+                     f"Clopper-Pearson, scipy.stats.binomtest).")
+        return
+    section.text(f"{k} of {n} runs lost wheel-rail contact (contact-loss time > 0 on any "
+                 f"wheel). Per grid cell: the fraction of runs with loss and its "
+                 f"{CONFIDENCE:.0%} Clopper-Pearson interval (scipy.stats.binomtest), and the "
+                 f"longest loss.")
+    if ctx.design.random or ctx.design.sobol:
+        section.figure(ctx.figures.contact_loss(table, CONFIDENCE, "contact_loss.png"))
+        section.table(table, ctx.page.csv(table, "contact_loss.csv"))
+    else:
+        lost = table[table["runs_with_loss"] > 0].drop(
+            columns=["lower", "upper", "probability", "units"])
+        section.table(lost, ctx.page.csv(table, "contact_loss.csv"),
+                      caption="Grid points whose run lost contact.")
 
 
-def _psd_check(report: Report, ds: xr.Dataset) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _history_channels(ds) -> list:
+    return [name for name, var in ds.data_vars.items()
+            if "time" in var.dims and set(ds["status"].dims) <= set(var.dims)]
+
+
+def _pick_runs(ctx: Context) -> list:
+    """[(label, grid index)] of the worst and the median run of the primary output."""
+    output = ctx.outputs[0]
+    values = rd.values(ctx.ds, output).transpose(*ctx.ds["status"].dims).values
+    if not np.isfinite(values).any():
+        return []
+    worst = np.unravel_index(np.nanargmax(values), values.shape)
+    median = np.nanmedian(values)
+    nearest = np.unravel_index(np.nanargmin(np.abs(values - median)), values.shape)
+    return [(f"worst run (largest {output.plain}, {values[worst]:.4g} {output.shown})",
+             tuple(int(i) for i in worst)),
+            (f"median run ({output.plain} {values[nearest]:.4g} {output.shown})",
+             tuple(int(i) for i in nearest))]
+
+
+HISTORY_WORDS = {"contact_force": "contact force", "rail_displacement":
+                 "rail displacement under the wheel", "wheel_displacement":
+                 "wheel displacement", "irregularity": "irregularity seen by the wheel"}
+
+
+def _histories(ctx: Context) -> None:
+    import pandas as pd
+    from railsweep.kernels import presets
+    from railsweep.kernels.simulation import evaluation_window, run_length
+    section = ctx.section("histories")
+    runs = _pick_runs(ctx)
+    if not runs:
+        section.text("No successful run in the store.")
+        return
+    ds = ctx.ds
+    study = rd.study_of(ds)
+    model = study.model
+    dims = list(ds["status"].dims)
+    channels = _history_channels(ds)
+    vehicle = presets.vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    length = run_length(vehicle, model["evaluation_length"], model["run_in"], model["boundary"])
+    window = evaluation_window(vehicle, model["evaluation_length"], model["run_in"],
+                               model["boundary"])
+    track = presets.track(model["track"]["preset"], **model["track"]["overrides"])
+    sleepers = (track.sized_for(length).support_positions() if track.foundation == "discrete"
+                else np.zeros(0))
+    lo, hi = window
+    sleepers = sleepers[(sleepers >= lo - 0.25 * (hi - lo)) & (sleepers <= hi)]
+    offsets = np.asarray(ds["wheel_offset"].values if "wheel_offset" in ds.coords
+                         else vehicle.wheel_offsets, float)
+    lead0 = model["boundary"] + vehicle.length
+    series, notes = {}, []
+    for label, index in runs:
+        where = dict(zip(dims, index))
+        point = ", ".join(f"{rd.axis_label(ds, d).split(' [')[0]} {rd.level_text(ds[d].values[i])}"
+                          for d, i in where.items())
+        speed = float(ds["speed_kmh"].values[where["speed_kmh"]]) / 3.6
+        static = float(np.nanmean(ds["static_wheel_load"].isel(where).values)) \
+            if "static_wheel_load" in ds else np.nan
+        if channels:
+            sel = ds.isel(where)
+            time = ds["time"].values
+            data = {c: sel[c].transpose("time", ...).values for c in channels}
+            source = "stored histories"
+        else:
+            data, time, source = _resimulate(ctx, study, index)
+        position = (lead0 - offsets)[None, :] + speed * time[:, None]
+        notes.append(f"{label}: {point}; {source}.")
+        for channel, values in data.items():
+            series.setdefault(channel, []).append((f"{label}: {point}", position, values,
+                                                   static))
+    section.text("Worst and median run of the " + ctx.outputs[0].plain + " (grid "
+                 "point and realisation), each wheel against its own position along the track; "
+                 "the shaded band is the evaluation window (statistics are taken there only), "
+                 "ticks mark the sleepers, the dashed line the static wheel load.")
+    for note in notes:
+        section.text(note)
+    rows = []
+    for k, (channel, items) in enumerate(series.items()):
+        units_stored = str(ds[channel].attrs.get("units", "N" if "force" in channel else "m")
+                           ) if channel in ds else ("N" if "force" in channel else "m")
+        shown, factor = rd.shown_units(units_stored)
+        runs_data = [(label, position, values * factor) for label, position, values, _ in items]
+        static = items[0][3] * factor if shown == "kN" and np.isfinite(items[0][3]) else None
+        words = HISTORY_WORDS.get(channel, rd.words(channel))
+        section.figure(ctx.figures.history(runs_data, words, shown, window, sleepers, static,
+                                           f"history_{k:02d}.png"))
+        for label, position, values in runs_data:
+            step = max(1, position.shape[0] // 1500)
+            for w in range(values.shape[1]):
+                for t in range(0, position.shape[0], step):
+                    if np.isfinite(values[t, w]):
+                        rows.append({"run": label, "quantity": words, "wheel": w + 1,
+                                     "position_m": position[t, w], "value": values[t, w],
+                                     "units": shown})
+    if rows:
+        section.file(ctx.page.csv(pd.DataFrame(rows), "time_histories.csv"),
+                     "The plotted samples, decimated to <= 1500 per run and wheel:")
+
+
+def _resimulate(ctx: Context, study, index):
+    """Contact force and rail / wheel displacement of one run, simulated again."""
+    from railsweep.kernels import simulate
+
+    from .run import build_run
+    from .space import RunSpace
+    space = RunSpace(study, tuple(ctx.ds.attrs["batch_chunks"]))
+    track, vehicle, kwargs = build_run(study, space.point(index))
+    kwargs["record_every"] = 1
+    result = simulate(track, vehicle, **kwargs)
+    out = result.to_xarray()
+    data = {c: out[c].transpose("time", "wheel").values
+            for c in ("contact_force", "rail_displacement", "wheel_displacement") if c in out}
+    output = ctx.outputs[0]
+    stored = float(rd.values(ctx.ds, output).transpose(*ctx.ds["status"].dims).values[index])
+    again = float(np.nanmax(out["contact_force"].values)) * output.factor \
+        if output.name == rd.DERIVED_PEAK_FORCE else np.nan
+    check = (f" (peak force {again:.4g} vs stored {stored:.4g} {output.shown})"
+             if np.isfinite(again) else "")
+    return data, out["time"].values, "re-simulated from the study definition" + check
+
+
+def _irregularity(ctx: Context) -> None:
     import pandas as pd
     from railsweep.kernels import irregularity
     from railsweep.kernels.simulation import run_length
 
     from . import store as _store
     from .study import NO_PSD
-    report.heading("Irregularity check")
-    study = _study(ds)
+    plt = rf._pyplot()
+    section = ctx.section("irregularity")
+    study = rd.study_of(ctx.ds)
     mc, model = study.monte_carlo, study.model
-    names = [mc["psd"]]
-    if "psd" in ds.dims:
-        names = [str(v) for v in ds["psd"].values]
+    names = ([str(v) for v in ctx.ds["psd"].values] if "psd" in ctx.ds.dims else [mc["psd"]])
     names = [n for n in dict.fromkeys(names) if n != NO_PSD]
-    if not names:
-        report.text("The study uses a smooth rail (psd = none): no irregularity to check.")
-        return
     vehicle = _store.nominal_vehicle(study)
     length = run_length(vehicle, model["evaluation_length"], model["run_in"], model["boundary"])
-    n_real = min(PSD_REALISATIONS, ds.sizes.get("realisation", 1))
+    n_real = min(PSD_REALISATIONS, ctx.ds.sizes.get("realisation", 1))
     target_std = None if mc.get("target_std_mm") is None else mc["target_std_mm"] * 1e-3
     band = tuple(mc["band_m"])
     rows = []
@@ -638,131 +520,61 @@ def _psd_check(report: Report, ds: xr.Dataset) -> None:
                                         dx=mc["dx_m"], target_std=target_std)
                     for r in range(n_real)]
         omega, estimate, target = irregularity.welch_check(profiles, mc["dx_m"], spectrum, band)
-        ax.loglog(omega, target, "k--", label="target S(Omega)")
-        ax.loglog(omega, estimate, color="C0", label=f"Welch, {n_real} profile(s)")
-        ax.set_xlabel("Omega [rad/m]")
-        ax.set_ylabel("S [m^2/(rad/m)]")
-        ax.set_title(f"{name}, {length:g} m profiles")
+        ax.loglog(omega, target, "k--", label="target spectrum")
+        ax.loglog(omega, estimate, color="C0", label=f"Welch estimate, {n_real} profile(s)")
+        ax.set_xlabel("spatial angular frequency [rad/m]")
+        ax.set_ylabel("spectral density [m^2/(rad/m)]")
+        ax.set_title(f"{name.replace('_', ' ')} spectrum, {length:g} m profiles", fontsize=9)
         ax.legend(fontsize=8)
         sigma = np.sqrt(np.mean([np.var(p.values) for p in profiles]))
-        for o, e, t in zip(omega, estimate, target):
-            rows.append({"psd": name, "omega": o, "welch": e, "target": t})
-        report.text(f"{name}: sampled std {sigma * 1e3:.3f} mm vs band target "
-                    f"{irregularity.band_std(spectrum, band) * 1e3:.3f} mm"
-                    + (" (profiles rescaled to target_std_mm)" if target_std else "")
-                    + f"; band-mean Welch / target = "
-                      f"{np.mean(estimate) / np.mean(target):.3f}.")
-    fig.tight_layout()
-    fig.savefig(report.outdir / "psd_check.png", dpi=90)
-    plt.close(fig)
-    report.text(f"Profiles regenerated from the recorded study definition (seed {mc['seed']}, "
-                f"realisations 0..{n_real - 1}, band {band[0]:g}-{band[1]:g} m, dx "
-                f"{mc['dx_m']:g} m, rail length {length:g} m, as used by the runs).")
+        rows += [{"spectrum": name, "omega_rad_per_m": o, "welch": e, "target": t,
+                  "units": "m^2/(rad/m)"} for o, e, t in zip(omega, estimate, target)]
+        section.text(f"{name.replace('_', ' ')}: sampled standard deviation "
+                     f"{sigma * 1e3:.3f} mm vs band target "
+                     f"{irregularity.band_std(spectrum, band) * 1e3:.3f} mm"
+                     + (" (profiles rescaled to the target std)" if target_std else "")
+                     + f"; band-mean Welch / target = {np.mean(estimate) / np.mean(target):.3f}.")
+    section.text(f"Profiles regenerated from the recorded study definition (seed {mc['seed']}, "
+                 f"realisations 0..{n_real - 1}, band {band[0]:g}-{band[1]:g} m, sampled every "
+                 f"{mc['dx_m']:g} m, rail length {length:g} m, as used by the runs).")
     if length < 8 * band[1]:
-        report.text(f"Note: the runs' profiles ({length:g} m) are shorter than 8 x the longest "
-                    f"band wavelength ({band[1]:g} m): their Welch estimate and std "
-                    f"under-represent the long wavelengths, which a run this short cannot see.")
-    report.figure("psd_check.png")
-    report.table(pd.DataFrame(rows), "psd_check.csv", show_rows=10)
+        section.text(f"Note: the runs' profiles ({length:g} m) are shorter than 8 x the longest "
+                     f"wavelength of the band ({band[1]:g} m): their Welch estimate and standard "
+                     f"deviation under-represent the long wavelengths, which a run this short "
+                     f"cannot see.")
+    section.figure(ctx.figures.save(fig, "psd_check.png", "Irregularity: Welch estimate of "
+                                                          "the regenerated profiles vs the "
+                                                          "target spectrum"))
+    ctx.page.csv(pd.DataFrame(rows), "psd_check.csv")
 
 
-def _history_runs(ds: xr.Dataset) -> list:
-    """[(label, grid index)] of the worst (max DAF) run and the run nearest the median."""
-    daf = _load(ds, "dynamic_amplification")
-    values = daf.values
-    if not np.isfinite(values).any():
-        return []
-    worst = np.unravel_index(np.nanargmax(values), values.shape)
-    median = np.nanmedian(values)
-    nearest = np.unravel_index(np.nanargmin(np.abs(values - median)), values.shape)
-    return [("worst (max DAF)", tuple(int(i) for i in worst)),
-            ("median DAF", tuple(int(i) for i in nearest))]
-
-
-def _histories(report: Report, ds: xr.Dataset) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import pandas as pd
-    report.heading("Example time histories")
-    runs = _history_runs(ds)
-    if not runs:
-        report.text("No successful run in the store.")
-        return
-    dims = list(ds["status"].dims)
-    stored = all(c in ds for c in ("contact_force", "rail_displacement"))
-    space = None
-    if not stored:
-        from .space import RunSpace
-        study = _study(ds)
-        space = RunSpace(study, tuple(ds.attrs["batch_chunks"]))
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    rows, notes = [], []
-    for label, index in runs:
-        where = dict(zip(dims, index))
-        point_label = ", ".join(f"{d}={ds[d].values[i]}" for d, i in where.items())
-        daf_stored = float(ds["dynamic_amplification"].isel(where).values)
-        if stored:
-            sel = ds.isel(where)
-            time = ds["time"].values
-            force = sel["contact_force"].values
-            rail = sel["rail_displacement"].values
-            source = "stored histories"
-        else:
-            from railsweep.kernels import simulate
-
-            from .run import build_run
-            track, vehicle, kwargs = build_run(space.study, space.point(index))
-            kwargs["record_every"] = 1
-            result = simulate(track, vehicle, **kwargs)
-            out = result.to_xarray()
-            time = out["time"].values
-            force = out["contact_force"].values
-            rail = out["rail_displacement"].values
-            daf_new = float(np.nanmax(np.asarray(result.summaries()["dynamic_amplification"])))
-            source = f"re-simulated (DAF {daf_new:.4f} vs stored {daf_stored:.4f})"
-        notes.append(f"{label}: {point_label}; {source}.")
-        for w in range(force.shape[1]):
-            axes[0].plot(time, force[:, w] / 1e3, lw=0.8, label=f"{label}, wheel {w}")
-            axes[1].plot(time, rail[:, w] * 1e3, lw=0.8, label=f"{label}, wheel {w}")
-        step = max(1, time.size // 2000)
-        for k in range(0, time.size, step):
-            rows.append({"run": label, "time": time[k],
-                         **{f"contact_force_w{w}": force[k, w] for w in range(force.shape[1])},
-                         **{f"rail_displacement_w{w}": rail[k, w]
-                            for w in range(rail.shape[1])}})
-    axes[0].set_ylabel("contact force [kN]")
-    axes[1].set_ylabel("rail displacement under wheel [mm, down +]")
-    axes[1].set_xlabel("time [s]")
-    axes[0].legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(report.outdir / "time_histories.png", dpi=90)
-    plt.close(fig)
-    for note in notes:
-        report.text(note)
-    report.figure("time_histories.png")
-    report.table(pd.DataFrame(rows), "time_histories.csv", show_rows=5)
+SECTIONS = {"header": _header, "outputs": _outputs, "envelopes": _envelopes,
+            "convergence": _convergence, "values": _values, "main-effects": _main_effects,
+            "sobol": _sobol, "contact-loss": _contact_loss, "histories": _histories,
+            "irregularity": _irregularity}
 
 
 def write_report(store_path, outdir) -> Path:
     """Write the report of a store into ``outdir``; returns the path of index.html."""
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
     ds = xr.open_zarr(store_path)
     if "status" not in ds or "study" not in ds.attrs:
         raise ValueError(f"{store_path}: not a railsweep study store (no status / study attr)")
-    report = Report(outdir)
-    _header(report, ds)
-    if not (ds["status"].values == 0).any():
-        report.text("No successful run in the store yet: nothing else to report.")
-    else:
-        _envelopes(report, ds)
-        _convergence(report, ds)
-        _sensitivity(report, ds)
-        _psd_check(report, ds)
-        _histories(report, ds)
-    report.write(f"railsweep report: {ds.attrs.get('study_name', '?')}")
-    return outdir / "index.html"
+    outdir.mkdir(parents=True, exist_ok=True)
+    ctx = Context(ds, outdir)
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.filterwarnings("ignore", message=".*(All-NaN|Mean of empty|Degrees of "
+                                          "freedom|invalid value).*", category=RuntimeWarning)
+        ids = ctx.design.sections()
+        if ctx.ok == 0:
+            ids = ["header", "outputs"]
+        for id_ in ids:
+            SECTIONS[id_](ctx)
+        if ctx.ok == 0:
+            ctx.page.sections[0].note("No successful run in the store yet: nothing else to "
+                                      "report.")
+    ctx.figures.write_index()
+    return ctx.page.render(f"railsweep report: {ds.attrs.get('study_name', '?')}")
 
 
 def main(store_path, outdir) -> int:

@@ -1,0 +1,323 @@
+"""Figures of the report (seaborn FacetGrid / matplotlib, PNG).
+
+One colour per level of the hue axis in every figure: the hue axis is the stiffness ratio, else
+the PSD, else the first other sweep axis with more than one level (never speed, which is the
+x axis); numeric levels take seaborn's "viridis" palette, named levels its "colorblind"
+palette, in axis order (:func:`hue_colours`; the analysis notebook uses the same rule).
+Titles and labels are words with units; every text drawn is recorded for the HTML and tests.
+"""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+from . import report_data as rd
+from . import report_stats as rs
+
+DPI = 80
+SPEED = "speed_kmh"
+STATIC_COLOUR = "0.35"
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def hue_dim(design: rd.Design) -> str | None:
+    others = [d for d in design.sweep if d != SPEED and design.sizes[d] > 1]
+    for preferred in ("stiffness_ratio", "psd"):
+        if preferred in others:
+            return preferred
+    return others[0] if others else None
+
+
+def hue_colours(ds, design: rd.Design) -> dict:
+    """level text -> colour of the hue axis (empty without a hue axis)."""
+    import seaborn as sns
+    dim = hue_dim(design)
+    if dim is None:
+        return {}
+    levels = list(ds[dim].values)
+    numeric = np.issubdtype(np.asarray(levels).dtype, np.number)
+    palette = sns.color_palette("viridis" if numeric else "colorblind", len(levels))
+    return {rd.level_text(v): palette[i] for i, v in enumerate(levels)}
+
+
+def wrap(text: str, width: int = 60) -> str:
+    return "\n".join(textwrap.wrap(text, width)) or text
+
+
+class Figures:
+    """Saves figures into a directory and records their texts (title, labels, legends)."""
+
+    def __init__(self, outdir: Path, ds, design: rd.Design):
+        self.outdir = Path(outdir)
+        self.ds = ds
+        self.design = design
+        self.hue = hue_dim(design)
+        self.colours = hue_colours(ds, design)
+        self.hue_label = rd.axis_label(ds, self.hue) if self.hue else None
+        self.records = []
+
+    # -- helpers ------------------------------------------------------------------------------
+    def save(self, fig, filename: str, title: str) -> dict:
+        lines = wrap(title, 110)
+        height = fig.get_size_inches()[1]
+        fig.suptitle(lines, y=1.0 + (0.12 + 0.2 * lines.count("\n")) / height, va="bottom",
+                     fontsize=11)
+        texts = [title]
+        for ax in fig.axes:
+            texts += [ax.get_title(), ax.get_xlabel(), ax.get_ylabel()]
+            legend = ax.get_legend()
+            if legend is not None:
+                texts.append(legend.get_title().get_text())
+        for legend in fig.legends:
+            texts.append(legend.get_title().get_text())
+        fig.savefig(self.outdir / filename, dpi=DPI, bbox_inches="tight")
+        _pyplot().close(fig)
+        record = {"file": filename, "title": title, "texts": [t for t in texts if t]}
+        self.records.append(record)
+        return record
+
+    def write_index(self) -> str:
+        (self.outdir / "figures.json").write_text(json.dumps(self.records, indent=1),
+                                                  encoding="utf-8")
+        return "figures.json"
+
+    def facet_columns(self, frame, exclude=()) -> list:
+        """Dims of a tidy table shown as facets (not speed, not the hue axis)."""
+        dims = [d for d in self.design.sweep if d != SPEED and d != self.hue and d in frame]
+        extra = [c for c in frame.columns if c in ("wheel", "rail") or (
+            c in self.ds.dims and c not in self.design.sweep and c not in rd.REPLICATION_DIMS)]
+        return [d for d in dims + extra if d not in exclude and frame[d].nunique() > 1]
+
+    def with_labels(self, frame):
+        """A copy with 'hue' (level text) and 'facet' (words) columns."""
+        frame = frame.copy()
+        frame["hue"] = frame[self.hue].map(rd.level_text) if self.hue else "all"
+        facets = self.facet_columns(frame)
+        if facets:
+            frame["facet"] = frame.apply(lambda r: ", ".join(
+                f"{self._dim_words(d)} {rd.level_text(r[d])}" for d in facets), axis=1)
+        else:
+            frame["facet"] = ""
+        return frame
+
+    def _dim_words(self, dim: str) -> str:
+        if dim in ("wheel",):
+            return "wheel"
+        return rd.axis_label(self.ds, dim).split(" [")[0]
+
+    def _palette(self, frame):
+        if not self.hue:
+            return {"all": "C0"}
+        return {k: v for k, v in self.colours.items() if k in set(frame["hue"])}
+
+    def _legend(self, grid):
+        if self.hue:
+            grid.add_legend(title=wrap(self.hue_label, 28))
+
+    # -- figures ------------------------------------------------------------------------------
+    def envelope(self, table, output: rd.Output, confidence: float, filename: str) -> dict:
+        import seaborn as sns
+        plt = _pyplot()
+        frame = self.with_labels(table)
+        order = list(dict.fromkeys(frame["statistic"]))
+        grid = sns.FacetGrid(frame, row="facet" if frame["facet"].nunique() > 1 else None,
+                             col="statistic", col_order=order, hue="hue",
+                             palette=self._palette(frame), height=2.9, aspect=1.25,
+                             sharey=False, margin_titles=True)
+        xs = SPEED in frame
+
+        def draw(data, color=None, label=None, **kwargs):
+            ax = plt.gca()
+            data = data.sort_values(SPEED) if xs else data
+            x = data[SPEED] if xs else np.arange(len(data))
+            both = np.isfinite(data["lower"]) & np.isfinite(data["upper"])
+            ax.fill_between(x, data["lower"].where(both), data["upper"].where(both),
+                            color=color, alpha=0.2, lw=0)
+            lone = np.isfinite(data["lower"]) & ~both & np.isfinite(data["estimate"])
+            if lone.any():
+                ax.plot(x, data["lower"].where(lone), ls=":", color=color, lw=1.2)
+            ax.plot(x, data["estimate"], marker="o", ms=3.5, color=color, label=label)
+            if data["estimate"].isna().all() and len(data):
+                note = data["note"].iloc[0]
+                ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center",
+                        fontsize=9, color="0.3", wrap=True)
+
+        grid.map_dataframe(draw)
+        self._legend(grid)
+        grid.set_titles(row_template="{row_name}", col_template="{col_name}")
+        grid.set_axis_labels("speed [km/h]" if xs else "", wrap(output.label, 34))
+        title = (f"{output.title} [{output.shown}] vs speed: quantiles over the realisations "
+                 f"with {confidence:.0%} distribution-free intervals (shaded; dotted: lower "
+                 f"bound only)")
+        return self.save(grid.figure, filename, title)
+
+    def values(self, table, output: rd.Output, filename: str) -> dict:
+        import seaborn as sns
+        frame = self.with_labels(table)
+        xs = SPEED in frame and frame[SPEED].nunique() > 1
+        grid = sns.FacetGrid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
+                             col_wrap=3 if frame["facet"].nunique() > 3 else None, hue="hue",
+                             palette=self._palette(frame), height=3.2, aspect=1.35,
+                             sharey=False)
+        if xs:
+            grid.map_dataframe(sns.lineplot, x=SPEED, y="value", marker="o",
+                               estimator=None)
+        else:
+            grid.map_dataframe(sns.scatterplot, x=SPEED, y="value")
+        self._legend(grid)
+        grid.set_titles(col_template="{col_name}")
+        grid.set_axis_labels("speed [km/h]", wrap(output.label, 38))
+        return self.save(grid.figure, filename, f"{output.title} [{output.shown}] vs speed")
+
+    def convergence(self, table, outputs: list, target: float, confidence: float,
+                    filename: str) -> dict:
+        import seaborn as sns
+        frame = self.with_labels(table)
+        frame["curve"] = frame.apply(lambda r: " ".join(
+            rd.level_text(r[d]) for d in self.design.sweep if d in r), axis=1)
+        frame["row"] = frame["quantity"] + " [%]"
+        columns = [c for c in rd.QUANTILE_COLUMNS if c in set(frame["column"])]
+        grid = sns.FacetGrid(frame, row="quantity", col="column", col_order=columns, hue="hue",
+                             palette=self._palette(frame), height=2.2, aspect=1.7,
+                             sharey=False, margin_titles=True,
+                             row_order=[o.title for o in outputs])
+
+        def draw(data, color=None, label=None, **kwargs):
+            ax = _pyplot().gca()
+            for k, (_, curve) in enumerate(data.groupby("curve", sort=False)):
+                curve = curve.sort_values("n")
+                free = curve["half_width_percent"]
+                ax.plot(curve["n"], free, marker=".", lw=0.9, color=color,
+                        label=label if k == 0 else None)
+                large = curve["large_sample_half_width_percent"].where(free.isna())
+                ax.plot(curve["n"], large, ls="--", lw=0.8, color=color)
+
+        grid.map_dataframe(draw)
+        for ax in grid.axes.flat:
+            ax.axhline(100 * target, color=STATIC_COLOUR, ls="--", lw=0.8)
+        self._legend(grid)
+        grid.set_titles(row_template="{row_name}", col_template="{col_name}")
+        grid.set_axis_labels("realisations", "half-width [% of estimate]")
+        title = (f"Monte-Carlo convergence: half-width of the {confidence:.0%} interval of each "
+                 f"quantile in % of its estimate vs the number of realisations, one line per "
+                 f"grid cell (every speed); solid: distribution-free interval, dashed: "
+                 f"large-sample estimate where n cannot bound it yet; grey: the "
+                 f"+-{100 * target:g} % target")
+        return self.save(grid.figure, filename, title)
+
+    def anova(self, frame, filename: str) -> dict:
+        import seaborn as sns
+        plt = _pyplot()
+        pivot = frame.pivot(index="quantity", columns="source", values="share")
+        sources = [s for s in dict.fromkeys(frame["source"]) if s in pivot.columns]
+        pivot = pivot.loc[list(dict.fromkeys(frame["quantity"])), sources]
+        fig, ax = plt.subplots(figsize=(2.0 + 1.6 * len(sources), 0.9 + 0.42 * len(pivot)))
+        sns.heatmap(pivot * 100, annot=True, fmt=".0f", vmin=0, vmax=100, cmap="viridis",
+                    ax=ax, cbar_kws={"label": "share of the variance [%]"})
+        ax.set_xlabel("source of variation")
+        ax.set_ylabel("output")
+        ax.set_xticklabels([wrap(t.get_text(), 18) for t in ax.get_xticklabels()], rotation=0)
+        return self.save(fig, filename, "Main effects: share of each output's variance "
+                                        "explained by each swept axis alone (ANOVA of the "
+                                        "full factorial) [%]")
+
+    def sobol(self, frame, filename: str) -> dict:
+        import seaborn as sns
+        plt = _pyplot()
+        frame = frame.copy()
+        frame["parameter words"] = frame["parameter"].map(rd.words)
+        cols = [d for d in self.design.sweep if d in frame]
+        frame["cell"] = frame.apply(lambda r: ", ".join(
+            f"{self._dim_words(d)} {rd.level_text(r[d])}" for d in cols), axis=1) if cols \
+            else ""
+        long = frame.melt(id_vars=["quantity", "cell", "parameter words"],
+                          value_vars=["S1", "ST"], var_name="index", value_name="value")
+        long["conf"] = frame.melt(id_vars=["quantity"], value_vars=["S1_conf", "ST_conf"])[
+            "value"].values
+        long["index"] = long["index"].map({"S1": "first order S1", "ST": "total ST"})
+        grid = sns.FacetGrid(long, row="quantity", col="cell" if cols else None, height=2.6,
+                             aspect=1.5, sharey=False, margin_titles=True)
+        colours = dict(zip(["first order S1", "total ST"], sns.color_palette("dark", 2)))
+
+        def bars(data, **kwargs):
+            ax = plt.gca()
+            params = list(dict.fromkeys(data["parameter words"]))
+            x = np.arange(len(params))
+            for idx, offset in (("first order S1", -0.2), ("total ST", 0.2)):
+                part = data[data["index"] == idx].set_index("parameter words").reindex(params)
+                ax.bar(x + offset, part["value"], 0.4, yerr=part["conf"], capsize=2,
+                       color=colours[idx], label=idx)
+            ax.set_xticks(x, [wrap(p, 14) for p in params], rotation=60, fontsize=7)
+            ax.axhline(0, color="0.5", lw=0.6)
+
+        grid.map_dataframe(bars)
+        grid.add_legend(title="Sobol index")
+        grid.set_titles(row_template="{row_name}", col_template="{col_name}")
+        grid.set_axis_labels("uncertain parameter", "index [-]")
+        return self.save(grid.figure, filename, "Sobol indices with 95 % bootstrap intervals "
+                                                "(error bars), per output and speed")
+
+    def contact_loss(self, table, confidence: float, filename: str) -> dict:
+        import seaborn as sns
+        plt = _pyplot()
+        frame = self.with_labels(table)
+        grid = sns.FacetGrid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
+                             hue="hue", palette=self._palette(frame), height=3.0, aspect=1.4)
+
+        def draw(data, color=None, label=None, **kwargs):
+            data = data.sort_values(SPEED)
+            ax = plt.gca()
+            ax.errorbar(data[SPEED], 100 * data["probability"],
+                        yerr=[100 * (data["probability"] - data["lower"]),
+                              100 * (data["upper"] - data["probability"])],
+                        marker="o", ms=4, capsize=3, color=color, label=label)
+
+        grid.map_dataframe(draw)
+        self._legend(grid)
+        grid.set_titles(col_template="{col_name}")
+        grid.set_axis_labels("speed [km/h]", "runs with loss of contact [%]")
+        return self.save(grid.figure, filename, f"Probability of loss of wheel-rail contact "
+                                                f"per run with {confidence:.0%} Clopper-Pearson"
+                                                f" intervals")
+
+    def history(self, runs: list, quantity: str, units: str, window: tuple, sleepers,
+                static_kn, filename: str) -> dict:
+        """runs: [(label, position [m] (time, wheel), values (time, wheel))]."""
+        import seaborn as sns
+        plt = _pyplot()
+        fig, axes = plt.subplots(len(runs), 1, figsize=(11, 2.9 * len(runs)), sharex=True,
+                                 squeeze=False)
+        n_wheels = runs[0][2].shape[1]
+        colours = sns.color_palette("dark", max(n_wheels, 2))
+        for ax, (label, position, data) in zip(axes[:, 0], runs):
+            ax.axvspan(*window, color="0.92", zorder=0, label="evaluation window")
+            for w in range(data.shape[1]):
+                ax.plot(position[:, w], data[:, w], lw=0.8, color=colours[w],
+                        label=f"wheel {w + 1}")
+            if static_kn is not None:
+                ax.axhline(static_kn, color=STATIC_COLOUR, ls="--", lw=0.9,
+                           label="static wheel load")
+            finite = np.isfinite(data)
+            if finite.any():
+                low = np.nanmin(data)
+                ax.plot(sleepers, np.full(len(sleepers), low), "|", color="0.45", ms=6,
+                        label="sleepers")
+            ax.set_title(wrap(label, 120), fontsize=9)
+            ax.set_ylabel(f"{quantity} [{units}]")
+        axes[-1, 0].set_xlabel("position of the wheel along the track [m]")
+        lo, hi = window
+        axes[-1, 0].set_xlim(lo - 0.25 * (hi - lo), hi + 0.05 * (hi - lo))
+        axes[0, 0].legend(fontsize=8, ncol=min(4, n_wheels + 3), loc="upper right")
+        return self.save(fig, filename, f"{quantity[0].upper() + quantity[1:]} [{units}] of "
+                                        f"the worst and the median run vs position along the "
+                                        f"track")
