@@ -145,15 +145,24 @@ def _missing_cells(ctx: Context, section: rh.Section) -> None:
 def _outputs(ctx: Context) -> None:
     import pandas as pd
     section = ctx.section("outputs")
-    section.text(DAF_WORDS + " Forces are shown in kN, displacements in mm and times in ms; "
-                 "an output named 'min ...' is critical at its low end (its low quantiles are "
-                 "reported), every other output at its high end.")
+    section.text(DAF_WORDS + " Forces are shown in kN, displacements in mm and times in ms."
+                 + (" An output named 'minimum ...' is critical at its low end (its low "
+                    "quantiles are reported), every other output at its high end."
+                    if ctx.design.random else ""))
     rows = []
     for o in ctx.outputs:
         rows.append({"quantity": o.long_name, "variable": o.name, "stored units": o.units,
                      "shown in": o.shown,
                      "per": ", ".join(o.extra_dims) if o.extra_dims else "run",
                      "critical": "low values" if o.tail == "low" else "high values"})
+    if "static_wheel_load" in ctx.ds:
+        var = ctx.ds["static_wheel_load"]
+        load = var.values[np.isfinite(var.values)]
+        rows.append({"quantity": var.attrs.get("long_name", "static wheel load"),
+                     "variable": "static_wheel_load", "stored units": var.attrs.get("units", "N"),
+                     "shown in": "kN", "per": "run, wheel",
+                     "critical": "reference: " + (f"{load.mean() / 1e3:.2f} kN" if load.size
+                                                  else "no run yet")})
     section.table(pd.DataFrame(rows), caption="Every per-run output of the store"
                                               " (the peak contact force is derived).")
 
@@ -337,12 +346,16 @@ def _sobol(ctx: Context) -> None:
                  "share through interactions."
                  + (f" {skipped} output/speed combination(s) skipped: missing samples or a "
                     f"constant output." if skipped else ""))
-    if not frames:
-        return
-    table = pd.concat(frames, ignore_index=True)
-    table["units"] = "-"
-    section.figure(ctx.figures.sobol(table, "sobol_indices.png"))
-    section.table(table.drop(columns=["output"]), ctx.page.csv(table, "sobol_indices.csv"))
+    if frames:
+        table = pd.concat(frames, ignore_index=True)
+        table["units"] = "-"
+        section.figure(ctx.figures.sobol(table, "sobol_indices.png"))
+        section.table(table.drop(columns=["output"]), ctx.page.csv(table, "sobol_indices.csv"))
+    spread = pd.concat([rd.spread_table(ctx.ds, o) for o in ctx.outputs], ignore_index=True)
+    section.text("Spread of every output over the sampled parameters and the realisations "
+                 "(the propagated uncertainty; Saltelli samples are not independent draws, so "
+                 "no quantile intervals are given).")
+    section.table(spread.drop(columns=["output"]), ctx.page.csv(spread, "sobol_spread.csv"))
 
 
 # === contact loss, histories, irregularity ==================================================

@@ -378,7 +378,8 @@ def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
                 worst = (needed, relative, n, ", ".join(
                     f"{d} {level_text(v)}" for d, v in _point(array, lead, index).items()))
         row = {"output": output.name, "quantity": output.title,
-               "statistic": rs.quantile_label(q), "target_percent": 100 * target}
+               "statistic": rs.quantile_label(q), "target_percent": 100 * target,
+               "units": "% of the estimate (widths), realisations (counts)"}
         if worst is None:
             row.update(n=int(count.max()) if count.size else 0,
                        half_width_percent=np.nan, realisations_needed=np.nan, worst_cell="",
@@ -439,6 +440,27 @@ def sobol_table(ds: xr.Dataset, output: Output):
                          "S1_conf": result["S1_conf"][j], "ST": result["ST"][j],
                          "ST_conf": result["ST_conf"][j]})
     return pd.DataFrame(rows), skipped
+
+
+def spread_table(ds: xr.Dataset, output: Output):
+    """Mean, standard deviation, min and max of an output over the replications (Sobol samples
+    and realisations) per grid cell and extra dim: output, quantity, <dims>, runs, mean, std,
+    min, max, units."""
+    import pandas as pd
+    array = values(ds, output)
+    reps = [d for d in REPLICATION_DIMS if d in array.dims]
+    lead, stacked, array = _cells(array, reps)
+    rows = []
+    for index in itertools.product(*(range(s) for s in stacked.shape[:-1])):
+        cell = stacked[index]
+        cell = cell[np.isfinite(cell)]
+        stats_ = ((float(cell.mean()), float(cell.std(ddof=1)) if cell.size > 1 else np.nan,
+                   float(cell.min()), float(cell.max())) if cell.size else (np.nan,) * 4)
+        rows.append({"output": output.name, "quantity": output.title,
+                     **_point(array, lead, index), "runs": int(cell.size),
+                     **dict(zip(("mean", "std", "min", "max"), stats_)),
+                     "units": output.shown})
+    return pd.DataFrame(rows)
 
 
 def contact_loss(ds: xr.Dataset, confidence: float = rs.CONFIDENCE):

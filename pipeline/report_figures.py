@@ -189,8 +189,7 @@ class Figures:
         columns = [c for c in rd.QUANTILE_COLUMNS if c in set(frame["column"])]
         grid = sns.FacetGrid(frame, row="quantity", col="column", col_order=columns, hue="hue",
                              palette=self._palette(frame), height=2.2, aspect=1.7,
-                             sharey=False, margin_titles=True,
-                             row_order=[o.title for o in outputs])
+                             sharey=False, row_order=[o.title for o in outputs])
 
         def draw(data, color=None, label=None, **kwargs):
             ax = _pyplot().gca()
@@ -200,13 +199,14 @@ class Figures:
                 ax.plot(curve["n"], free, marker=".", lw=0.9, color=color,
                         label=label if k == 0 else None)
                 large = curve["large_sample_half_width_percent"].where(free.isna())
-                ax.plot(curve["n"], large, ls="--", lw=0.8, color=color)
+                ax.plot(curve["n"], large, ls="--", marker="x", ms=4, lw=0.8, color=color)
 
         grid.map_dataframe(draw)
         for ax in grid.axes.flat:
-            ax.axhline(100 * target, color=STATIC_COLOUR, ls="--", lw=0.8)
+            ax.axhline(100 * target, color=STATIC_COLOUR, ls="-", lw=1.2, alpha=0.6)
+            ax.set_ylim(bottom=0)
         self._legend(grid)
-        grid.set_titles(row_template="{row_name}", col_template="{col_name}")
+        grid.set_titles(template="{row_name}: {col_name}", size=9)
         grid.set_axis_labels("realisations", "half-width [% of estimate]")
         title = (f"Monte-Carlo convergence: half-width of the {confidence:.0%} interval of each "
                  f"quantile in % of its estimate vs the number of realisations, one line per "

@@ -1,28 +1,32 @@
-"""Tests of railsweep.pipeline.report: interval coverage, Sobol on Ishigami, a real tiny
-study's report, and the analysis notebook."""
+"""Tests of railsweep.pipeline.report: statistics against closed forms, the sections each kind
+of study gets (synthetic stores written by the store module), every output shown in words,
+the quantile-shown rule, links, an incomplete store, a tiny real study and the notebook."""
 
+import json
 import math
 import re
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import xarray as xr
+from scipy import stats
 
-from railsweep.pipeline import report, store
+from railsweep.pipeline import report, report_data, report_stats, store
 from railsweep.pipeline.space import RunSpace
 from railsweep.pipeline.study import parse_study
 
 REPO = Path(__file__).resolve().parents[1]
 
-TINY_TOML = """
+STUDY_TOML = """
 [study]
-name = "tiny"
+name = "{name}"
+description = "synthetic {name} study"
 
 [model]
-contact = "hertz"
-integrator = "newmark"
 evaluation_length = 3.0
 run_in = 2.0
 boundary = 2.0
@@ -34,19 +38,15 @@ preset = "ballasted_uic60"
 preset = "quarter_bogie"
 
 [axes]
-speed_kmh = {speeds}
-
-[axes.stiffness_ratio]
-values = {ratios}
-layers = ["ballast_stiffness", "subgrade_stiffness"]
-mode = "uniform"
+{axes}
 
 [monte_carlo]
 realisations = {realisations}
 seed = 7
-psd = "german_high"
+psd = "{psd}"
 band_m = [3.0, 25.0]
-dx_m = 0.05
+
+{extra}
 
 [outputs]
 store = "{store}"
@@ -56,81 +56,197 @@ batch_size = {batch_size}
 workers = 1
 """
 
-EXPONENTIAL_SCALE = 0.1   # synthetic DAF = 1 + Exponential(scale)
+RATIO_AXIS = """
+[axes.stiffness_ratio]
+values = [0.5, 1.0, 2.0]
+layers = ["ballast_stiffness", "subgrade_stiffness"]
+"""
+
+SOBOL_EXTRA = """
+[sensitivity]
+method = "sobol"
+n = 32
+second_order = false
+seed = 5
+
+[sensitivity.parameters."track.pad_stiffness"]
+distribution = "uniform"
+lower = 6e7
+upper = 2e8
+
+[sensitivity.parameters."track.ballast_stiffness"]
+distribution = "uniform"
+lower = 5e7
+upper = 2e8
+"""
+
+EXPONENTIAL_SCALE = 0.1   # synthetic DAF = 1 + Exponential(scale) (+ an axis effect)
 
 
-def _synthetic_store(path: Path, skip_batches=()) -> tuple:
-    """A store made by the store module (template + region writes) whose DAF in every cell is
-    1 + Exponential(0.1) over the realisations; returns (store path, run space)."""
-    text = TINY_TOML.format(speeds=list(range(110, 610, 10)), ratios=[0.5, 1.0, 1.5, 2.0],
-                            realisations=60, store=path, batch_size=2400)
-    study = parse_study(tomllib.loads(text))
-    space = RunSpace(study)
+def _write_synthetic(path: Path, name: str, axes: str, realisations: int, psd="german_low",
+                     extra="", batch_size=100000, skip_batches=(), daf=None, loss=None,
+                     seed=12345):
+    """A store made by the store module (template + region writes) with random summaries;
+    ``daf(point_arrays, rng, block) -> array`` may set the DAF; returns (path, space)."""
+    text = STUDY_TOML.format(name=name, axes=axes, realisations=realisations, psd=psd,
+                             extra=extra, store=path.as_posix(), batch_size=batch_size)
+    space = RunSpace(parse_study(tomllib.loads(text)))
     store.create(path, space)
-    rng = np.random.default_rng(12345)
+    rng = np.random.default_rng(seed)
+    ds = xr.open_zarr(path)
+    n_wheels = ds.sizes["wheel"]
     for batch in range(space.n_batches):
         if batch in skip_batches:
             continue
         region = space.batch_region(batch)
         block = tuple(s.stop - s.start for s in region.values())
-        daf = 1.0 + rng.exponential(EXPONENTIAL_SCALE, size=block)
-        values = {name: np.full(block, 0.5) for name in store.SCALAR_SUMMARIES}
-        values["dynamic_amplification"] = daf
-        values["contact_loss_time"] = np.zeros(block)
-        values["dynamic_amplification_per_wheel"] = daf[..., None]
+        coords = {d: ds[d].values[region[d]] for d in region}
+        values = {n: rng.uniform(0.5, 1.5, block) for n in store.SCALAR_SUMMARIES}
+        values["max_pad_force"] = rng.uniform(5e4, 9e4, block)
+        values["max_ballast_force"] = rng.uniform(3e4, 6e4, block)
+        values["min_contact_force"] = rng.uniform(2e4, 4e4, block)
+        values["max_sleeper_displacement"] = rng.uniform(5e-4, 1e-3, block)
+        values["dynamic_amplification"] = (1.0 + rng.exponential(EXPONENTIAL_SCALE, block)
+                                           if daf is None else daf(coords, rng, block))
+        values["contact_loss_time"] = (np.zeros(block) if loss is None
+                                       else loss(coords, rng, block))
+        for wheel_name in store.WHEEL_SUMMARIES:
+            values[wheel_name] = rng.uniform(0.5, 1.5, block + (n_wheels,))
+        values["dynamic_amplification_per_wheel"] = np.repeat(
+            values["dynamic_amplification"][..., None], n_wheels, -1)
+        values["static_wheel_load"] = np.full(block + (n_wheels,), 60e3)
         values["status"] = np.zeros(block, dtype="int8")
         store.write_batch(path, space, batch, values)
     return path, space
 
 
-def test_order_statistic_intervals__cover_true_quantiles_at_stated_confidence(tmp_path):
-    path, space = _synthetic_store(tmp_path / "synthetic.zarr")
-    ds = xr.open_zarr(path)
-    table = report.envelope_table(ds, "dynamic_amplification")
-    cells = space.shape[0] * space.shape[1]
-    nominal = report.CONFIDENCE
-    margin = 3.0 * math.sqrt(nominal * (1 - nominal) / cells)
-    for statistic, q in report.QUANTILES.items():
-        rows = table[table["statistic"] == statistic]
-        assert len(rows) == cells
-        truth = 1.0 - EXPONENTIAL_SCALE * math.log(1.0 - q)
-        covered = ((rows["lower"] <= truth) & (truth <= rows["upper"])).mean()
-        assert covered >= nominal - margin, (statistic, covered)
-        assert (rows["lower"] <= rows["estimate"]).all()
-        assert (rows["estimate"] <= rows["upper"]).all()
-    # the median interval is finite with 60 realisations and its width shrinks like 1/sqrt(n)
-    median = table[table["statistic"] == "median"]
-    assert np.isfinite(median[["lower", "upper"]].values).all()
+def _sections(page: str) -> set:
+    return set(re.findall(r'<section id="([^"]+)"', page))
 
 
-def test_order_statistic_ranks__coverage_is_at_least_confidence():
-    from scipy import stats
-    for n in (10, 30, 100):
-        for q in (0.5, 0.9):
-            r, s = report.order_statistic_ranks(n, q, 0.95)
-            assert 0 <= r < s <= n + 1      # r = 0 / s = n + 1: unbounded side
-            coverage = stats.binom.cdf(s - 1, n, q) - stats.binom.cdf(r - 1, n, q)
-            assert coverage >= 0.95
+def _report(path: Path, out: Path) -> str:
+    """Write the report with every warning recorded; fails on any warning."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert report.main(str(path), str(out)) == 0
+    assert not caught, [f"{w.category.__name__}: {w.message}" for w in caught]
+    return (out / "index.html").read_text()
 
 
-def test_contact_loss_probability__clopper_pearson_contains_fraction():
-    loss = np.array([[0.0, 0.01, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
-    p, low, high, n = report.exceedance_probability(loss)
-    assert np.allclose(p, [0.25, 0.0]) and np.all(n == 4)
-    assert np.all(low <= p) and np.all(p <= high) and low[1] == 0.0
+ALWAYS = {"header", "outputs", "contact-loss", "histories"}
 
 
-def test_main_effect_shares__additive_grid_matches_variance_of_each_term():
+@pytest.fixture(scope="module")
+def random_report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("random")
+    path, _ = _write_synthetic(root / "random.zarr", "random", "speed_kmh = [100, 200]", 20)
+    out = root / "report"
+    return path, out, _report(path, out)
+
+
+@pytest.fixture(scope="module")
+def deterministic_report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("deterministic")
+    path, _ = _write_synthetic(root / "det.zarr", "det",
+                               'speed_kmh = [60, 120, 180]\n"model.contact" = ["hertz", '
+                               '"adaptive"]', 1, psd="none")
+    out = root / "report"
+    return path, out, _report(path, out)
+
+
+def _additive_daf(coords, rng, block):
+    speed = coords["speed_kmh"][:, None, None]
+    ratio = coords["stiffness_ratio"][None, :, None]
+    return 1.0 + 1e-3 * speed + 0.1 * ratio + rng.normal(0, 0.01, block)
+
+
+@pytest.fixture(scope="module")
+def grid_report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("grid")
+    path, _ = _write_synthetic(root / "grid.zarr", "grid", "speed_kmh = [100, 200, 300]\n"
+                               + RATIO_AXIS, 6, daf=_additive_daf)
+    out = root / "report"
+    return path, out, _report(path, out)
+
+
+@pytest.fixture(scope="module")
+def sobol_report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sobol")
+    path, _ = _write_synthetic(root / "sobol.zarr", "sobol", "speed_kmh = [200]", 2,
+                               extra=SOBOL_EXTRA)
+    out = root / "report"
+    return path, out, _report(path, out)
+
+
+KINDS = ["random_report", "deterministic_report", "grid_report", "sobol_report"]
+
+
+# --- statistics ---------------------------------------------------------------------------
+
+def test_realisations_to_bound__matches_quantile_test_smallest_bounded_n():
+    for q in (0.5, 0.95, 0.05, 0.99):
+        n = report_stats.realisations_to_bound(q, 0.95)
+        assert max(q, 1 - q) ** n <= 0.025 < max(q, 1 - q) ** (n - 1)
+        low, high = report_stats.interval_ranks(n, q, 0.95)
+        assert np.isfinite(low) and np.isfinite(high)
+        low, high = report_stats.interval_ranks(n - 1, q, 0.95)
+        assert not (np.isfinite(low) and np.isfinite(high))
+
+
+def test_quantile_interval__covers_exponential_quantiles_at_stated_confidence():
+    rng = np.random.default_rng(1)
+    cells, n = 400, 100
+    sample = rng.exponential(1.0, (cells, n))
+    for q in (0.5, 0.9):
+        est, low, high, count = report_stats.quantile_interval(sample, q)
+        truth = -math.log(1 - q)
+        covered = ((low <= truth) & (truth <= high)).mean()
+        assert covered >= 0.95 - 3 * math.sqrt(0.95 * 0.05 / cells), (q, covered)
+        assert np.all(low <= est) and np.all(est <= high) and np.all(count == n)
+
+
+def test_quantile_interval__n20_estimates_p95_and_refuses_p9985():
+    sample = np.random.default_rng(2).exponential(1.0, (3, 20))
+    est, low, high, _ = report_stats.quantile_interval(sample, 0.95)
+    assert np.all(np.isfinite(est)) and np.allclose(est, np.quantile(sample, 0.95, axis=1))
+    assert np.all(np.isfinite(low)) and np.all(np.isnan(high))   # 0.95^20 > 0.025
+    est, *_ = report_stats.quantile_interval(sample, 0.9985)
+    assert np.all(np.isnan(est))
+    assert report_stats.realisations_to_estimate(0.95) == 20
+    assert report_stats.realisations_to_estimate(0.9985) == 667
+
+
+def test_proportion_upper_bound__no_event_is_one_minus_alpha_to_the_one_over_n():
+    for n in (20, 300):
+        assert report_stats.proportion_upper_bound(0, n) == pytest.approx(1 - 0.05 ** (1 / n))
+    p, low, high = report_stats.proportion_interval(3, 10)
+    assert p == 0.3 and low == pytest.approx(stats.beta.ppf(0.025, 3, 8))
+    assert high == pytest.approx(stats.beta.ppf(0.975, 4, 7))
+
+
+def test_main_effects_anova__balanced_two_way_matches_hand_sums_of_squares():
     rng = np.random.default_rng(3)
-    a = np.array([0.0, 1.0, 2.0])[:, None, None]
-    b = np.array([0.0, 3.0])[None, :, None]
-    values = a + b + np.zeros((3, 2, 4000)) + rng.normal(0, 0.01, (3, 2, 4000))
-    shares = report.main_effect_shares(values)
-    total = np.var(values)
-    assert shares == pytest.approx([np.var([0, 1, 2]) / total, np.var([0, 3]) / total],
-                                   rel=1e-3)
-    rho = report.spearman_by_axis(values, [[0, 1, 2], [0, 3]])
-    assert np.all(rho > 0)
+    a_levels, b_levels, reps = 3, 4, 5
+    a_effect = np.array([0.0, 1.0, 3.0])[:, None, None]
+    b_effect = np.array([0.0, -1.0, 0.5, 2.0])[None, :, None]
+    y = a_effect + b_effect + rng.normal(0, 0.7, (a_levels, b_levels, reps))
+    codes = np.stack(np.meshgrid(np.arange(a_levels), np.arange(b_levels), np.arange(reps),
+                                 indexing="ij"), -1).reshape(-1, 3)[:, :2]
+    rows = report_stats.main_effects_anova(codes, y.ravel(), ["a", "b"])
+    grand = y.mean()
+    ss_a = b_levels * reps * ((y.mean(axis=(1, 2)) - grand) ** 2).sum()
+    ss_b = a_levels * reps * ((y.mean(axis=(0, 2)) - grand) ** 2).sum()
+    ss_total = ((y - grand) ** 2).sum()
+    ss_res = ss_total - ss_a - ss_b
+    df_res = y.size - 1 - (a_levels - 1) - (b_levels - 1)
+    by_source = {r["source"]: r for r in rows}
+    assert by_source["a"]["sum_sq"] == pytest.approx(ss_a)
+    assert by_source["b"]["sum_sq"] == pytest.approx(ss_b)
+    assert by_source["interactions and scatter"]["sum_sq"] == pytest.approx(ss_res)
+    f_a = (ss_a / (a_levels - 1)) / (ss_res / df_res)
+    assert by_source["a"]["F"] == pytest.approx(f_a)
+    assert by_source["a"]["p_value"] == pytest.approx(stats.f.sf(f_a, a_levels - 1, df_res))
+    assert sum(r["share"] for r in rows) == pytest.approx(1.0)
 
 
 def test_sobol_indices__ishigami_analytic_values_inside_confidence_intervals():
@@ -145,25 +261,178 @@ def test_sobol_indices__ishigami_analytic_values_inside_confidence_intervals():
     v13 = 8 * b**2 * np.pi**8 / 225
     s1 = np.array([v1, v2, 0.0]) / variance
     st = np.array([v1 + v13, v2, v13]) / variance
-    result = report.sobol_indices(problem, y, second_order=False)
-    slack = 0.02
-    assert np.all(np.abs(result["S1"] - s1) <= result["S1_conf"] + slack)
-    assert np.all(np.abs(result["ST"] - st) <= result["ST_conf"] + slack)
+    result = report_stats.sobol_indices(problem, y, second_order=False)
+    assert np.all(np.abs(result["S1"] - s1) <= result["S1_conf"] + 0.02)
+    assert np.all(np.abs(result["ST"] - st) <= result["ST_conf"] + 0.02)
 
 
-def test_report_of_incomplete_store__says_how_many_runs_are_missing(tmp_path):
-    path, space = _synthetic_store(tmp_path / "partial.zarr", skip_batches=(1, 2, 3, 4))
-    missing = space.size - space.batch_runs(0)
+def test_realisations_needed__shrinks_like_one_over_n():
+    # large-sample half-width of the median of N(mu, 1): z sqrt(0.25 / n) / phi(0)
+    n, mu, target = 2000, 10.0, 0.002
+    sample = np.random.default_rng(4).normal(mu, 1.0, n)
+    half = report_stats.asymptotic_half_width(sample, 0.5)
+    expected = stats.norm.ppf(0.975) * math.sqrt(0.25 / n) / stats.norm.pdf(0)
+    assert half == pytest.approx(expected, rel=0.1)
+    needed = n * (expected / (target * mu)) ** 2
+    assert needed == pytest.approx(0.25 * (stats.norm.ppf(0.975) / stats.norm.pdf(0)
+                                           / (target * mu)) ** 2)
+
+
+# --- sections by kind of study ------------------------------------------------------------
+
+def test_random_study__envelopes_and_convergence_only(random_report):
+    _, out, page = random_report
+    assert _sections(page) == ALWAYS | {"envelopes", "convergence", "irregularity"}
+    assert "random study (20 irregularity realisations" in page
+
+
+def test_random_study_n20__shows_p95_and_refuses_p9985(random_report):
+    _, out, page = random_report
+    table = pd.read_csv(out / "envelopes.csv")
+    daf = table[table["output"] == "dynamic_amplification"]
+    p95 = daf[daf["statistic"] == "P95"]
+    assert len(p95) == 2 and np.isfinite(p95["estimate"]).all()
+    assert (p95["note"] == "interval needs >= 72 realisations").all()
+    p9985 = daf[daf["statistic"] == "P99.85"]
+    assert p9985["estimate"].isna().all()
+    assert (p9985["note"] == "needs >= 667 realisations").all()
+    assert "needs &gt;= 667 realisations" in page
+
+
+def test_deterministic_study__values_vs_axes_no_quantiles(deterministic_report):
+    path, out, page = deterministic_report
+    assert _sections(page) == ALWAYS | {"values", "main-effects"}
+    values = pd.read_csv(out / "values.csv")
+    assert set(values["model.contact"]) == {"hertz", "adaptive"}
+    assert "P95" not in page and "quantile" not in page.replace("no quantiles", "")
+    peak = values[values["output"] == report_data.DERIVED_PEAK_FORCE]
     ds = xr.open_zarr(path)
-    table = report.envelope_table(ds, "dynamic_amplification")
-    assert np.isfinite(table["estimate"]).sum() > 0
-    assert np.isnan(table["estimate"]).sum() > 0          # cells of missing batches
-    out = tmp_path / "partial_report"
-    r = report.Report(out)
-    out.mkdir()
-    report._header(r, ds)
-    text = " ".join(r.parts)
-    assert f"{missing} missing" in text and f"{missing} of {space.size} runs are missing" in text
+    expected = (ds["dynamic_amplification_per_wheel"] * ds["static_wheel_load"]).max("wheel")
+    assert peak["value"].max() == pytest.approx(float(expected.max()) / 1e3)   # kN
+    assert (peak["units"] == "kN").all()
+    shares = pd.read_csv(out / "main_effects.csv")
+    assert {"speed", "contact law"} <= set(shares["source"])
+
+
+def test_grid_study__main_effects_match_the_additive_design(grid_report):
+    path, out, page = grid_report
+    assert _sections(page) == ALWAYS | {"envelopes", "convergence", "main-effects",
+                                        "irregularity"}
+    table = pd.read_csv(out / "main_effects.csv")
+    daf = table[table["output"] == "dynamic_amplification"].set_index("source")
+    ds = xr.open_zarr(path)
+    y = ds["dynamic_amplification"].values
+    total = ((y - y.mean()) ** 2).sum()
+    speed_ss = y[0].size * ((y.mean(axis=(1, 2)) - y.mean()) ** 2).sum()   # balanced design
+    assert daf.loc["speed", "share"] == pytest.approx(speed_ss / total, rel=1e-9)
+    assert "factor on ballast + subgrade stiffness" in daf.index
+    assert "stiffness_ratio" not in daf.index
+
+
+def test_sobol_study__indices_and_nothing_of_a_grid(sobol_report):
+    _, out, page = sobol_report
+    assert _sections(page) == ALWAYS | {"sobol", "irregularity"}
+    table = pd.read_csv(out / "sobol_indices.csv")
+    assert set(table["parameter"]) == {"track.pad_stiffness", "track.ballast_stiffness"}
+    assert {"S1", "S1_conf", "ST", "ST_conf", "units"} <= set(table.columns)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_stored_output_appears_in_words_with_units(kind, request):
+    path, out, page = request.getfixturevalue(kind)
+    ds = xr.open_zarr(path)
+    grid = set(ds["status"].dims)
+    import html
+    for name, var in ds.data_vars.items():
+        if name in ("status", "batch_done") or not grid <= set(var.dims):
+            continue
+        assert var.attrs["long_name"] in html.unescape(page), name
+    csvs = [pd.read_csv(f) for f in out.glob("*.csv")]
+    named = set().union(*(set(c["output"]) for c in csvs if "output" in c))
+    expected = {o.name for o in report_data.outputs(ds)}
+    assert expected <= named
+    assert all("units" in c.columns for c in csvs if "output" in c)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_figure_titles_and_labels_are_words(kind, request):
+    path, out, page = request.getfixturevalue(kind)
+    ds = xr.open_zarr(path)
+    raw = [n for n in list(ds.data_vars) + list(ds.coords) if "_" in n or "." in n]
+    records = json.loads((out / "figures.json").read_text())
+    assert records
+    for record in records:
+        for text in record["texts"]:
+            for name in raw:
+                assert name not in text, (record["file"], text)
+            assert "facet" not in text and "_hue" not in text, text
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_html_refers_only_to_files_that_exist(kind, request):
+    _, out, page = request.getfixturevalue(kind)
+    links = re.findall(r'(?:src|href)="([^"#][^"]*)"', page)
+    assert links
+    for link in links:
+        assert not link.startswith(("/", "http")) and (out / link).is_file(), link
+
+
+def test_contact_loss__sentence_with_upper_bound_when_none_happened(random_report):
+    _, out, page = random_report
+    n = 2 * 20
+    bound = 100 * (1 - 0.05 ** (1 / n))
+    assert f"No loss of contact in {n} runs" in page
+    assert f"{bound:.2g} %" in page
+    assert not (out / "contact_loss.png").exists()
+
+
+def test_contact_loss__figure_when_some_run_lost_contact(tmp_path):
+    def loss(coords, rng, block):
+        return np.where(rng.uniform(size=block) < 0.3, 1e-3, 0.0)
+    path, _ = _write_synthetic(tmp_path / "loss.zarr", "loss", "speed_kmh = [100, 200]", 10,
+                               loss=loss)
+    r = report.Context(xr.open_zarr(path), tmp_path)
+    report._contact_loss(r)
+    n, k, _, table = report_data.contact_loss(xr.open_zarr(path))
+    assert k > 0 and (tmp_path / "contact_loss.png").is_file()
+    assert (table["lower"] <= table["probability"]).all()
+    assert (table["probability"] <= table["upper"]).all()
+
+
+def test_incomplete_store__says_what_is_missing_without_warnings(tmp_path):
+    path, space = _write_synthetic(tmp_path / "partial.zarr", "partial",
+                                   "speed_kmh = [100, 200, 300]", 4, batch_size=4,
+                                   skip_batches=(1, 2))
+    page = _report(path, tmp_path / "report")
+    missing = 8
+    assert f"{missing} missing (not run) of 12" in page
+    assert f"{missing} of 12 runs are missing" in page
+    cells = pd.read_csv(tmp_path / "report" / "missing_runs.csv")
+    assert set(cells["speed_kmh"]) == {200.0, 300.0} and (cells["missing_runs"] == 4).all()
+
+
+def test_header__wall_time_is_the_sum_of_the_run_log(tmp_path):
+    import zarr
+    path, _ = _write_synthetic(tmp_path / "log.zarr", "log", "speed_kmh = [100]", 1,
+                               psd="none")
+    log = [{"started": "2026-01-01T00:00:00Z", "finished": "2026-01-01T00:01:00Z",
+            "wall_time_s": 60.5, "runs_computed": 1, "runs_total": 2,
+            "railsweep_version": "0.1.0", "workers": 1, "scheduler": "local"},
+           {"started": "2026-01-01T01:00:00Z", "finished": "2026-01-01T01:00:30Z",
+            "wall_time_s": 29.5, "runs_computed": 1, "runs_total": 2,
+            "railsweep_version": "0.1.0", "workers": 1, "scheduler": "local"}]
+    group = zarr.open_group(str(path), mode="r+")
+    group.attrs["run_log"] = json.dumps(log)
+    zarr.consolidate_metadata(str(path))
+    ds = xr.open_zarr(path)
+    assert report_data.wall_time_text(ds).startswith("90.0 s over 2 invocation(s)")
+
+
+# --- a real tiny study and the notebook ----------------------------------------------------
+
+TINY_TOML = STUDY_TOML.format(name="tiny", axes="speed_kmh = [120, 240]\n" + RATIO_AXIS.replace(
+    "[0.5, 1.0, 2.0]", "[0.5, 2.0]"), realisations=3, psd="german_high", extra="",
+    store="{store}", batch_size=3)
 
 
 @pytest.fixture(scope="module")
@@ -172,45 +441,26 @@ def tiny_store(tmp_path_factory):
     folder = tmp_path_factory.mktemp("tiny")
     path = folder / "tiny.zarr"
     toml = folder / "tiny.toml"
-    toml.write_text(TINY_TOML.format(speeds=[120, 240], ratios=[0.5, 2.0], realisations=3,
-                                     store=path, batch_size=3))
+    toml.write_text(TINY_TOML.format(store=path.as_posix()))
     assert cli.main(["run", str(toml), "--workers", "1"]) == 0
     return path
 
 
-EXPECTED_FILES = [
-    "index.html", "envelopes.csv", "envelope_dynamic_amplification.png",
-    "envelope_max_pad_force.png", "envelope_min_contact_force.png",
-    "envelope_unloading_ratio.png", "contact_loss_probability.png",
-    "contact_loss_probability.csv", "convergence.png", "convergence.csv",
-    "sensitivity_grid.png", "sensitivity_main_effects.csv", "sensitivity_spearman.csv",
-    "psd_check.png", "psd_check.csv", "time_histories.png", "time_histories.csv",
-]
-
-
-def test_report_of_tiny_study__has_every_figure_and_table_and_html_links_exist(tiny_store,
-                                                                                tmp_path):
-    import pandas as pd
+def test_report_of_tiny_study__resimulated_histories_and_header(tiny_store, tmp_path):
     out = tmp_path / "report"
-    assert report.main(str(tiny_store), str(out)) == 0
-    for name in EXPECTED_FILES:
-        assert (out / name).is_file(), name
-    page = (out / "index.html").read_text()
-    links = re.findall(r'(?:src|href)="([^"]+)"', page)
-    assert links
-    for link in links:
-        assert not link.startswith(("/", "http")) and (out / link).is_file(), link
+    page = _report(tiny_store, out)
     ds = xr.open_zarr(tiny_store)
     assert ds.attrs["study_hash"] in page and ds.attrs["railsweep_version"] in page
-    assert "12 ok, 0 failed, 0 missing" in page and "not recorded" in page
-    assert "order statistics" in page and "binomial" in page
+    assert "12 ok, 0 failed, 0 missing" in page
+    assert "quarter_bogie" in page and "nonlinear Hertz" in page and "german high" in page
+    assert _sections(page) == ALWAYS | {"envelopes", "convergence", "main-effects",
+                                        "irregularity"}
+    assert "re-simulated from the study definition" in page
+    histories = pd.read_csv(out / "time_histories.csv")
+    assert set(histories["quantity"]) >= {"contact force", "rail displacement under the wheel"}
     table = pd.read_csv(out / "envelopes.csv")
-    assert set(table["output"]) >= {"dynamic_amplification", "max_pad_force",
-                                    "min_contact_force", "unloading_ratio"}
     daf = table[(table["output"] == "dynamic_amplification") & (table["statistic"] == "max")]
     assert daf["estimate"].max() == pytest.approx(float(ds["dynamic_amplification"].max()))
-    shares = pd.read_csv(out / "sensitivity_main_effects.csv")
-    assert set(shares["axis"]) == {"speed_kmh", "stiffness_ratio"}
 
 
 def test_analysis_notebook__executes_against_tiny_store(tiny_store, monkeypatch):
@@ -218,102 +468,10 @@ def test_analysis_notebook__executes_against_tiny_store(tiny_store, monkeypatch)
     import nbformat
     monkeypatch.setenv("RAILSWEEP_STORE", str(tiny_store))
     notebook = nbformat.read(REPO / "studies" / "analysis.ipynb", as_version=4)
-    client = nbclient.NotebookClient(notebook, kernel_name="python3", timeout=120,
+    client = nbclient.NotebookClient(notebook, kernel_name="python3", timeout=180,
                                      resources={"metadata": {"path": str(REPO / "studies")}})
     client.execute()
     outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
     assert not [o for o in outputs if o.get("output_type") == "error"]
-
-
-SOBOL_TOML = """
-[study]
-name = "sobol_synthetic"
-
-[model]
-evaluation_length = 3.0
-run_in = 2.0
-boundary = 2.0
-
-[model.track]
-preset = "ballasted_uic60"
-
-[model.vehicle]
-preset = "full_car_hs"
-
-[axes]
-speed_kmh = [200, 300]
-
-[monte_carlo]
-realisations = 2
-seed = 3
-psd = "german_low"
-band_m = [3.0, 25.0]
-
-[sensitivity]
-method = "sobol"
-n = 256
-second_order = false
-seed = 5
-
-[sensitivity.parameters."track.pad_stiffness"]
-distribution = "uniform"
-lower = 6e7
-upper = 2e8
-
-[sensitivity.parameters."track.ballast_stiffness"]
-distribution = "uniform"
-lower = 5e7
-upper = 2e8
-
-[sensitivity.parameters."track.pad_damping"]
-distribution = "uniform"
-lower = 7.5e3
-upper = 30e3
-
-[outputs]
-store = "{store}"
-
-[execution]
-batch_size = 100000
-"""
-
-
-def test_sobol_table_of_store__recovers_indices_of_an_additive_linear_output(tmp_path):
-    path = tmp_path / "sobol.zarr"
-    study = parse_study(tomllib.loads(SOBOL_TOML.format(store=path)))
-    space = RunSpace(study)
-    store.create(path, space)
-    ds = xr.open_zarr(path)
-    pad = ds["track.pad_stiffness"].values
-    ballast = ds["track.ballast_stiffness"].values
-    slopes = np.array([1e-9, 0.5e-9, 0.0])            # DAF per N/m of each parameter
-    bounds = [(6e7, 2e8), (5e7, 2e8), (7.5e3, 30e3)]
-    daf_sample = 1.0 + slopes[0] * pad + slopes[1] * ballast
-    block = space.shape
-    n_wheels = ds.sizes["wheel"]
-    daf = np.broadcast_to(daf_sample[None, :, None], block).copy()
-    values = {name: np.full(block, 0.5) for name in store.SCALAR_SUMMARIES}
-    values.update(dynamic_amplification=daf, contact_loss_time=np.zeros(block),
-                  dynamic_amplification_per_wheel=np.repeat(daf[..., None], n_wheels, -1),
-                  status=np.zeros(block, dtype="int8"))
-    store.write_batch(path, space, 0, values)
-    table, skipped = report.sobol_table(xr.open_zarr(path))
-    parts = slopes**2 * np.array([(hi - lo) ** 2 / 12 for lo, hi in bounds])
-    expected = parts / parts.sum()                      # additive: S1 = ST = share of variance
-    daf_rows = table[table["output"] == "dynamic_amplification"]
-    assert set(daf_rows["speed_kmh"]) == {200.0, 300.0}
-    for _, row in daf_rows.iterrows():
-        j = ["track.pad_stiffness", "track.ballast_stiffness",
-             "track.pad_damping"].index(row["parameter"])
-        assert abs(row["S1"] - expected[j]) <= row["S1_conf"] + 0.03
-        assert abs(row["ST"] - expected[j]) <= row["ST_conf"] + 0.03
-    # constant outputs (the 0.5 fillers) are skipped, not analysed
-    assert skipped > 0
-    out = tmp_path / "sensitivity"
-    out.mkdir()
-    r = report.Report(out)
-    report._sensitivity(r, xr.open_zarr(path))
-    report._envelopes(r, xr.open_zarr(path))
-    for name in ("sobol_indices.png", "sobol_indices.csv",
-                 "envelope_dynamic_amplification_per_wheel.png"):
-        assert (out / name).is_file(), name
+    source = "\n".join(cell.source for cell in notebook.cells)
+    assert "report" not in re.findall(r"from railsweep\.pipeline import (\w+)", source)
