@@ -423,7 +423,9 @@ def test_header__wall_time_is_the_sum_of_the_run_log(tmp_path):
             "railsweep_version": "0.1.0", "workers": 1, "scheduler": "local"}]
     group = zarr.open_group(str(path), mode="r+")
     group.attrs["run_log"] = json.dumps(log)
-    zarr.consolidate_metadata(str(path))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")    # zarr: consolidated metadata is not in format 3
+        zarr.consolidate_metadata(str(path))
     ds = xr.open_zarr(path)
     assert report_data.wall_time_text(ds).startswith("90.0 s over 2 invocation(s)")
 
