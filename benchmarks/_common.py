@@ -1,7 +1,8 @@
 """Shared pieces of the benchmark scripts: the standard case, a kernel timer, the K0 factor,
 result merging into ``benchmarks/results.json`` and table printing.
 
-Benchmarks print ratios measured in one run (docs/design.md, section 7, rule 8); nothing here asserts a timing.
+Benchmarks print ratios measured in one run (docs/design.md, section 7);
+nothing here asserts a timing.
 """
 
 from __future__ import annotations
