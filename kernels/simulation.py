@@ -195,14 +195,16 @@ def _check_positive(name, value, unit, allow_zero=False):
 MAX_SPEED = 600.0 / 3.6   # [m/s] 600 km/h, the study files' limit (a larger value is a unit slip)
 
 
-def _check_speed(speed) -> float:
-    """speed [m/s] in [0, MAX_SPEED]; the message gives km/h too (study files use km/h)."""
+def _check_speed(speed, limit: float = MAX_SPEED) -> float:
+    """speed [m/s] in [0, limit] (default MAX_SPEED); the message gives km/h too (study files
+    use km/h)."""
     if isinstance(speed, bool) or not isinstance(speed, (int, float, np.integer, np.floating)):
         raise ValueError(f"speed: expected a number in m/s, got {speed!r}")
     speed = float(speed)
-    if not (np.isfinite(speed) and 0.0 <= speed <= MAX_SPEED):
+    if not (np.isfinite(speed) and 0.0 <= speed <= limit):
         raise ValueError(f"speed: {speed:g} m/s ({speed * 3.6:g} km/h) is outside "
-                         f"[0, {MAX_SPEED:.6g}] m/s (0 to 600 km/h; simulate takes m/s)")
+                         f"[0, {limit:.6g}] m/s (0 to {limit * 3.6:g} km/h; simulate takes m/s; "
+                         f"speed_limit raises the bound for theoretical checks)")
     return speed
 
 
@@ -213,13 +215,14 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
             run_in: float = 20.0, boundary: float = 10.0, start: float | None = None,
             travel: float | None = None, duration: float | None = None,
             window: tuple | None = None, record_every: int = 1, probes=(),
-            cache_columns: int | None = None, lowpass_cutoff: float = 100.0) -> RunSetup:
+            cache_columns: int | None = None, lowpass_cutoff: float = 100.0,
+            speed_limit: float = MAX_SPEED) -> RunSetup:
     """Validate the inputs of one run and build its :class:`RunSetup` (see :func:`simulate`)."""
     if not isinstance(track, Track):
         raise ValueError(f"track must be a railsweep Track, got {type(track).__name__}")
     if not isinstance(vehicle, Vehicle):
         raise ValueError(f"vehicle must be a railsweep Vehicle, got {type(vehicle).__name__}")
-    speed = _check_speed(speed)
+    speed = _check_speed(speed, float(speed_limit))
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
     alpha = float(alpha) if integrator == "hht" else 0.0
@@ -822,7 +825,9 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     moving force may then leave the track and the span vibrates freely, a vehicle's wheels must
     stay on it), window, record_every, probes, cache_columns: the number of K0^-1 columns kept,
     default enough for every rail DOF between the trailing and leading wheel within 256 MB,
-    lowpass_cutoff [Hz]: cut-off of ``contact_force_lowpass``, default 100 Hz).
+    lowpass_cutoff [Hz]: cut-off of ``contact_force_lowpass``, default 100 Hz, speed_limit [m/s]:
+    speeds above it are refused as a likely unit slip, default 600 km/h; raise it for
+    theoretical checks such as a load near a beam's critical speed).
 
     The contact compliance is exact for a static point load anywhere in an element: the
     compression is delta = c^T u - G p - r with G the clamped-element flexibility under the
