@@ -22,11 +22,12 @@ Datasets say so in ``attrs["x_origin"]``.
 A point inside an element. The element's interpolation N(xi) is exact at the nodes but misses
 the kink of the rail under a point load between them, so a load or response point inside an
 element adds the element's own flexibility: the deflection of the element clamped at its two
-nodes under the unit load, :func:`clamped_element_deflection` (exact in statics for both beam
-types, because the Hermite and the interdependent Timoshenko interpolations are exact static
-solutions between point loads; quasi-static in the frequency domain, which is accurate far below
-the first clamped-element frequency, > 10 kHz for a UIC60 rail and h = 0.15 m). Loads at nodes
-(supports, and mid-span with an even ``elements_per_bay``) need no correction.
+nodes under the unit load, :func:`railsweep.kernels.track.clamped_element_response` (exact in
+statics for both beam types, because the Hermite and the interdependent Timoshenko
+interpolations are exact static solutions between point loads; quasi-static in the frequency
+domain, which is accurate far below the first clamped-element frequency, > 10 kHz for a UIC60
+rail and h = 0.15 m). Loads at nodes (supports, and mid-span with an even ``elements_per_bay``)
+need no correction.
 
 References
 ----------
@@ -48,7 +49,7 @@ import xarray as xr
 from scipy.signal import find_peaks
 
 from . import contact as _contact
-from .track import Track, TrackModel, assemble, beam_element_matrices, beam_shape
+from .track import Track, TrackModel, assemble, beam_element_matrices, clamped_element_response
 from .vehicle import Vehicle
 
 DEFAULT_MARGIN = 30.0      # [m] of track beyond the outermost position on an unsized track
@@ -93,43 +94,19 @@ def _sized(track: Track, positions: np.ndarray, margin: float) -> tuple[Track, f
     return track.replace(length=(left + right) * step), left * step
 
 
-def clamped_element_deflection(rail, beam: str, element_length: float, load_offset: float,
-                               response_offset: float) -> float:
-    """Deflection [m/N] at ``response_offset`` of one rail element clamped at both nodes
-    (w = theta = 0) under a unit point load at ``load_offset`` (both [m] from its left node).
-
-    Splitting the element at the load into two elements of lengths a and h - a, the split node
-    carries K_mid = K_left[w2, theta2] + K_right[w1, theta1]; its displacements are
-    K_mid^-1 (1, 0) and the deflection at any point follows from the sub-element's own shape
-    functions. Both steps are exact in statics for the Euler-Bernoulli Hermite element and the
-    interdependent Timoshenko element, whose interpolations solve the homogeneous beam equations
-    (e.g. Euler-Bernoulli under the load: a^3 (h - a)^3 / (3 E I h^3)). Zero at the nodes.
-    """
-    h = float(element_length)
-    tolerance = 1e-9 * h
-    a, x = float(load_offset), float(response_offset)
-    if min(a, h - a, x, h - x) <= tolerance:
-        return 0.0
-    k_left, _, _, phi_left = beam_element_matrices(rail, a, beam)
-    k_right, _, _, phi_right = beam_element_matrices(rail, h - a, beam)
-    w_load, theta_load = np.linalg.solve(k_left[2:, 2:] + k_right[:2, :2], [1.0, 0.0])
-    if abs(x - a) <= tolerance:
-        return float(w_load)
-    if x < a:
-        return float(beam_shape(x / a, a, phi_left) @ [0.0, 0.0, w_load, theta_load])
-    return float(beam_shape((x - a) / (h - a), h - a, phi_right) @ [w_load, theta_load, 0.0, 0.0])
-
-
 def _element_flexibility(model: TrackModel, x_load: float, x_response: float) -> float:
-    """Clamped-element deflection at x_response [m] under a unit load at x_load [m] (model x);
-    zero unless both lie strictly inside the same element."""
-    (e_load, e_resp), _ = model.element_at(np.array([x_load, x_response]))
-    if e_load != e_resp:
+    """Deflection [m/N] at x_response of the element clamped at its nodes under a unit load at
+    x_load (model x; :func:`railsweep.kernels.track.clamped_element_response`, exact for both
+    beam types); zero unless both lie strictly inside the same element."""
+    (e_load, e_resp), (xi_load, xi_resp) = model.element_at(np.array([x_load, x_response]))
+    tolerance = 1e-9
+    if e_load != e_resp or min(xi_load, 1 - xi_load, xi_resp, 1 - xi_resp) <= tolerance:
         return 0.0
-    left = model.node_x[e_load]
     track = model.track
-    return clamped_element_deflection(track.rail, track.beam, model.element_length,
-                                      x_load - left, x_response - left)
+    deflection, _ = clamped_element_response(float(xi_resp), float(xi_load), model.element_length,
+                                             track.rail.bending_stiffness,
+                                             track.shear_flexibility)
+    return float(deflection)
 
 
 def _point_matrix(model: TrackModel, x: np.ndarray) -> sp.csr_matrix:
@@ -489,7 +466,7 @@ def pinned_pinned_frequency(track: Track, rotary_inertia: bool | None = None) ->
     """
     rail = track.rail
     if rotary_inertia is None:
-        rotary_inertia = _uses_rotary_inertia(track)
+        rotary_inertia = track.has_rotary_inertia
     k = np.pi / track.sleeper_spacing
     m, ei = rail.mass_per_length, rail.bending_stiffness
     j = rail.rotary_inertia_per_length if rotary_inertia else 0.0
@@ -500,11 +477,6 @@ def pinned_pinned_frequency(track: Track, rotary_inertia: bool | None = None) ->
         a2, a1, a0 = m * j, -(m * (ei * k * k + s) + j * s * k * k), s * ei * k**4
         omega2 = a0 / -a1 if a2 == 0 else (-a1 - np.sqrt(a1 * a1 - 4 * a2 * a0)) / (2 * a2)
     return float(np.sqrt(omega2) / (2 * np.pi))
-
-
-def _uses_rotary_inertia(track: Track) -> bool:
-    """Whether the assembled rail mass carries rho I theta^2 (the track's setting)."""
-    return bool(getattr(track, "has_rotary_inertia", True))
 
 
 # --- modes ----------------------------------------------------------------------------------------

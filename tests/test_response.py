@@ -17,7 +17,7 @@ MASS = RAIL.mass_per_length           # rho A
 
 def _rotary(track: Track) -> float:
     """rho I of the track's rail mass: the beam's rotary inertia setting."""
-    return RAIL.rotary_inertia_per_length if getattr(track, "has_rotary_inertia", True) else 0.0
+    return RAIL.rotary_inertia_per_length if track.has_rotary_inertia else 0.0
 
 
 # --- closed forms ------------------------------------------------------------------------------
@@ -130,23 +130,6 @@ def test_static_deflection_simply_supported_span__matches_closed_form_anywhere(b
                                                      else 0.0)
         ds = response.static_deflection(track, {a: 1.0})
         assert float(ds.deflection_under_load[0]) == pytest.approx(closed, rel=1e-9), a
-
-
-def test_clamped_element_deflection__matches_clamped_beam_closed_forms():
-    h = 0.15
-    for a in (0.015, 0.05, 0.075, 0.12):
-        b = h - a
-        eb = response.clamped_element_deflection(RAIL, "euler_bernoulli", h, a, a)
-        assert eb == pytest.approx(a**3 * b**3 / (3 * EI * h**3), rel=1e-8)
-        # away from the load, x < a: w = b^2 x^2 (3 a h - x (3 a + b)) / (6 EI h^3)
-        x = 0.5 * a
-        eb_x = response.clamped_element_deflection(RAIL, "euler_bernoulli", h, a, x)
-        closed = b * b * x * x * (3 * a * h - x * (3 * a + b)) / (6 * EI * h**3)
-        assert eb_x == pytest.approx(closed, rel=1e-8)
-    # Timoshenko, central load: bending P h^3 / (192 EI) plus shear P h / (4 kappa G A)
-    timo = response.clamped_element_deflection(RAIL, "timoshenko", h, h / 2, h / 2)
-    assert timo == pytest.approx(h**3 / (192 * EI) + h / (4 * SHEAR), rel=1e-8)
-    assert response.clamped_element_deflection(RAIL, "timoshenko", h, 0.0, 0.0) == 0.0
 
 
 def test_static_deflection__support_forces_carry_the_loads():
