@@ -1011,9 +1011,18 @@ class StoreLock:
 
 # --- consistency check ----------------------------------------------------------------------------
 
-def _finite_counts(ds: xr.Dataset, name: str, grid: tuple) -> np.ndarray:
-    """Finite values per run (grid shape) of one variable, computed chunk by chunk."""
+IN_MEMORY_VALUES = 50_000_000   # verify reads a variable at once up to this many values
+
+
+def _finite_counts(ds: xr.Dataset, name: str, grid: tuple, path=None) -> np.ndarray:
+    """Finite values per run (grid shape) of one variable: read at once through zarr when it
+    holds at most IN_MEMORY_VALUES (fast for many chunks), else chunk by chunk through dask."""
     var = ds[name]
+    if path is not None and var.size <= IN_MEMORY_VALUES:
+        import zarr
+        finite = np.isfinite(np.asarray(zarr.open_array(Path(path) / name, mode="r")[...]))
+        axes = tuple(range(len(grid), finite.ndim))
+        return finite.sum(axis=axes) if axes else finite.astype(int)
     extra = [d for d in var.dims if d not in grid]
     finite = np.isfinite(var)
     return (finite.sum(extra) if extra else finite.astype(int)).values
@@ -1060,6 +1069,45 @@ def verify(path) -> list:
         return _verify(path)
     except Exception as error:   # noqa: BLE001 - a damaged store is a finding, not a crash
         return [f"cannot check the store ({describe_error(error)})"]
+
+
+def _run_batch_ids(space: RunSpace) -> np.ndarray:
+    """Batch index of every run (grid shape), without a loop over the batches."""
+    ids = np.zeros(space.shape, np.int64)
+    stride = 1
+    for d in range(len(space.shape) - 1, -1, -1):
+        block = np.arange(space.shape[d]) // space.chunks[d]
+        shape = [1] * len(space.shape)
+        shape[d] = space.shape[d]
+        ids += block.reshape(shape) * stride
+        stride *= space.batch_grid[d]
+    return ids
+
+
+def _suspect_batches(space, status, done, codes, finite, sizes, summaries, histories, names,
+                     extra) -> list:
+    """Batches that may break a rule of :func:`verify`, found with whole-array operations (so
+    ``verify`` scales to millions of runs); only these are then examined batch by batch."""
+    ids = _run_batch_ids(space)
+    done_run = np.asarray(done)[ids]
+    ok, failed = status == OK, status > OK
+    unknown = ~np.isin(status, list(codes)) & (status != NOT_RUN)
+    bad_done = status == NOT_RUN
+    bad_done |= unknown
+    holds = np.zeros(status.shape, bool)
+    for name in names:
+        holds |= finite[name] > 0
+    for name in summaries:
+        bad_done |= ok & (finite[name] < sizes[name])
+    for name in histories:
+        bad_done |= ok & (finite[name] == 0)
+    bad_done |= failed & holds
+    bad_not_done = (status != NOT_RUN) | holds
+    anomaly = ((done_run == 1) & bad_done) | ((done_run == 0) & bad_not_done) | (
+        (done_run != 0) & (done_run != 1))
+    suspects = set(np.unique(ids[anomaly]).tolist()) | set(extra)
+    suspects |= set(np.flatnonzero((np.asarray(done) != 0) & (np.asarray(done) != 1)).tolist())
+    return sorted(int(b) for b in suspects)
 
 
 def _verify(path) -> list:
@@ -1115,7 +1163,7 @@ def _verify(path) -> list:
     for name in names:
         sizes[name] = int(np.prod([ds.sizes[d] for d in ds[name].dims[len(grid):]]))
         try:
-            finite[name] = _finite_counts(ds, name, grid)
+            finite[name] = _finite_counts(ds, name, grid, path)
         except Exception:   # noqa: BLE001 - find the batches whose chunks do not read
             counts = np.zeros(space.shape, int)
             for b in range(space.n_batches):
@@ -1127,7 +1175,8 @@ def _verify(path) -> list:
             finite[name] = counts
     summaries = [n for n in names if n in SCALAR_SUMMARIES or n in WHEEL_SUMMARIES]
     histories = [n for n in names if n in HISTORY_ATTRS]
-    for b in range(space.n_batches):
+    for b in _suspect_batches(space, status, done, codes, finite, sizes, summaries, histories,
+                              names, set(unreadable)):
         where = f"batch {b} ({_region_text(space, b)})"
         index = tuple(space.batch_region(b).values())
         s = status[index]
