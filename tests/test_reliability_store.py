@@ -523,3 +523,27 @@ def test_run_log__one_history_line_and_entry_per_invocation_and_status_counts_wa
     assert main(["status", str(store_path)]) == 0
     out = capsys.readouterr().out
     assert "1  dynamic amplification above the sanity bound" in out, out
+
+
+ABSURD = STUDY.replace('contact = "hertz"', 'contact = "rigid"\nintegrator = "hht"').replace(
+    'psd = "german_low"', 'psd = "german_low"\ntarget_std_mm = 60.0')
+
+
+def test_rigid_contact_on_a_60_mm_irregularity__absurd_runs_flagged(root):
+    """The issue's case: a 60 mm std profile under rigid contact throws the wheel off the rail
+    (DAF 0 or ~100 were stored as plain "ok"): such runs carry a warning, each for its reason
+    (window duration = evaluation_length / speed)."""
+    study = load_study(write(root, "absurd", realisations=2, text=ABSURD))
+    space = RunSpace(study)
+    flagged = 0
+    for batch in range(space.n_batches):
+        arrays, _ = pipeline_run.compute_batch(study, space, batch)
+        flags = pipeline_run.plausibility(study, space, batch, arrays)
+        speed = space.point(space.batch_indices(batch)[0])["speed_kmh"] / 3.6
+        ok = arrays["status"] == store.OK
+        off = arrays["contact_loss_time_per_wheel"].max(axis=-1) > 0.5 * 5.0 / speed
+        high = arrays["dynamic_amplification"] > pipeline_run.DAF_SANITY_BOUND
+        np.testing.assert_array_equal((flags & store.OUT_OF_CONTACT) != 0, ok & off)
+        np.testing.assert_array_equal((flags & store.DAF_ABOVE_BOUND) != 0, ok & high)
+        flagged += int((flags != 0).sum())
+    assert flagged >= 2
