@@ -539,7 +539,8 @@ def test_rigid_contact_on_a_60_mm_irregularity__absurd_runs_flagged(root):
     for batch in range(space.n_batches):
         arrays, _ = pipeline_run.compute_batch(study, space, batch)
         flags = pipeline_run.plausibility(study, space, batch, arrays)
-        speed = space.point(space.batch_indices(batch)[0])["speed_kmh"] / 3.6
+        region = space.batch_region(batch)
+        speed = space.dims[0].values[region["speed_kmh"]][:, None] / 3.6   # [m/s] per run
         ok = arrays["status"] == store.OK
         off = arrays["contact_loss_time_per_wheel"].max(axis=-1) > 0.5 * 5.0 / speed
         high = arrays["dynamic_amplification"] > pipeline_run.DAF_SANITY_BOUND
