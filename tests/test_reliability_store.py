@@ -548,3 +548,33 @@ def test_rigid_contact_on_a_60_mm_irregularity__absurd_runs_flagged(root):
         np.testing.assert_array_equal((flags & store.DAF_ABOVE_BOUND) != 0, ok & high)
         flagged += int((flags != 0).sum())
     assert flagged >= 2
+
+
+# --- smaller items ------------------------------------------------------------------------------
+
+def test_fresh_on_a_zarr_store_railsweep_did_not_write__refused_unless_forced(root, capsys):
+    store_path = root / "foreign.zarr"
+    xr.Dataset({"precious": ("x", np.arange(3.0))}).to_zarr(store_path, mode="w")
+    path = write(root, "foreign")
+    before = sorted(p.name for p in store_path.rglob("*"))
+    assert main(["run", str(path), "--no-progress", "--fresh"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "a Zarr store that railsweep did not write" in err and "--force" in err, err
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "railsweep did not write" in err and "use --fresh" not in err, err
+    assert sorted(p.name for p in store_path.rglob("*")) == before
+
+
+def test_local_cluster_dashboard__listens_on_127_0_0_1_only():
+    import inspect
+    assert inspect.signature(pipeline_run.run_study).parameters[
+        "dashboard_address"].default.startswith("127.0.0.1:")
+    cluster = pipeline_run._cluster(1, "127.0.0.1:0")
+    try:
+        sockets = cluster.scheduler.http_server._sockets.values()
+        hosts = {sock.getsockname()[0] for sock in sockets}
+        assert hosts == {"127.0.0.1"}, hosts
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+    finally:
+        cluster.close()
