@@ -1,6 +1,6 @@
 """The ``railsweep`` command line.
 
-    railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh] [--batch-size N]
+    railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh [--force]] [--batch-size N]
     railsweep status STORE [--verify]
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \
         [--contact hertz] [--irregularity-psd german_low --seed 1] --out run.nc

@@ -17,7 +17,11 @@ A run that fails (``res.ok`` False, or an exception inside the run) is recorded 
 code and NaN summaries; the study goes on.
 
 Faults: one ``railsweep run`` writes a store at a time (``store.StoreLock``, taken before
-anything else; a killed run's lock is taken over). A batch that raises is retried by Dask
+anything else; a killed run's lock is taken over). Every batch carries the study hash and the
+lock's token, and writes nothing once its run is over (see ``store``); an existing store is
+checked against the study's identity (resumed, grown, or refused naming what changed) and its
+completed batches for damage (rerun) before anything is computed. With ``--scheduler`` the
+whole connection is bounded (``CONNECT_TIMEOUT_S``, handshake included). A batch that raises is retried by Dask
 (``BATCH_RETRIES``), and a batch whose worker dies is rerun by the scheduler: batches are pure
 and rewrite their whole region, so a rerun gives the same bytes. A batch whose write fails
 (full disk, ...) resets its region and is reported in one line; the study goes on and a rerun

@@ -13,11 +13,32 @@ Layout (``xr.open_zarr(path)`` opens it):
   ``max_sleeper_displacement``, ``max_ballast_force``; ``status`` (int8: 0 ok, > 0 failure code,
   -1 not run; codes in ``flag_values`` / ``flag_meanings`` and the ``failure_reasons`` attr).
 * optional histories (grid dims, time, wheel), resampled to ``outputs.history_dt``.
+* ``run_warnings`` (grid dims, int8 bit flags, 0 none): an ok run whose numbers are physically
+  implausible (``WARNING_FLAGS``: a wheel out of contact for most of the window, a DAF above
+  the sanity bound; computed by ``run.plausibility`` from the run's summaries).
 * ``batch_done(batch)`` int8: 1 once a batch's data are written (written after the data).
-* attrs: ``study`` (canonical JSON of the parsed study), ``study_hash``, ``study_name``,
-  ``railsweep_version``, ``batch_chunks`` / ``batch_dims`` (the batch = chunk shape),
-  ``failure_reasons`` (JSON code table), ``realisation_role``, ``sobol_problem`` (JSON SALib
-  problem, Sobol studies only).
+* attrs: ``study`` (canonical JSON of the parsed study), ``study_hash`` (of the definition),
+  ``identity`` / ``identity_hash`` (JSON of what the results depend on: the definition, the
+  resolved model - every value of the preset track, vehicle and PSDs after the overrides -,
+  ``railsweep_version`` and ``kernel_version``; ``study.identity``), ``study_name``,
+  ``railsweep_version``, ``kernel_version``, ``batch_chunks`` / ``batch_dims`` (the batch =
+  chunk shape), ``failure_reasons`` (JSON code table), ``realisation_role``,
+  ``sobol_problem`` (JSON SALib problem, Sobol studies only), ``Conventions``, and the run log
+  (``LOG_ATTRS``, not data: never compared): ``history`` (CF: one line per ``railsweep run``
+  invocation) and ``run_log`` (JSON list of {started, finished, wall_time_s, runs_computed,
+  runs_total, railsweep_version, workers, scheduler, outcome}).
+
+Identity (:func:`growth_of`): a run on an existing store compares identities field by field.
+Equal: resume. Only ``monte_carlo.realisations`` larger and/or the speed list extended after
+its existing values: the store grows (:func:`grow`). Anything else: refused, naming every
+differing field with its old and new value.
+
+Whole or absent: a template is written to ``.NAME.partial-TOKEN`` beside the store and renamed
+into place; a grown store is built beside the old one (the old chunks hard-linked), then
+swapped in by two renames; ``--fresh`` renames the old store to ``.NAME.deleting-TOKEN`` before
+deleting it. The next run (holding the lock) removes leftovers and puts back a store moved
+aside by a killed growth (:func:`recover`). Every data chunk is zstd-compressed with its frame
+checksum (``CHUNK_CHECKSUM``), so a flipped bit fails the decode instead of reading as a number.
 
 Chunks: per-run variables are chunked exactly by the batch shape along the grid dims (whole
 ``wheel`` and ``time``), so each batch writes one chunk per variable and no two batches share a
@@ -31,10 +52,22 @@ run; the kernel drops the flock when the process dies, so the lock of a killed r
 the next run takes it over (with a note naming the dead pid). A lock file naming another host
 is never taken over: flock is not shared by every network file system.
 
+Writes belong to one run: the lock file also holds the run's random ``token``. A batch writes
+only after announcing itself in ``STORE.writing/TOKEN-BATCH`` and checking that the lock file
+still holds its token and the store its study hash (:func:`write_batch`); otherwise its results
+are discarded (:class:`StaleBatch`). A run ending (normally, interrupted or failing) revokes its
+token and then waits, at most ``WRITE_DRAIN_S``, for its announced writes to finish before it
+removes the lock, saying so if some did not; so no batch of a finished run (still running on an
+external cluster, say) can write into the store of the next one.
+
 Consistency (:func:`verify`): a batch marked done holds a status >= 0 for every run, finite
 summaries for the ok runs and NaN for the failed ones; a batch not marked done holds nothing
 (status -1, every value the NaN fill). A batch whose write fails removes what it wrote, so a
 full disk or an unwritable chunk leaves the batch "not run", never half there and marked done.
+Every variable the study needs must be present. Damage (:func:`damaged_batches`, checked by
+every ``railsweep run`` before it computes anything): a done batch whose chunk files are missing
+or do not decode is reset and rerun. ``verify`` and ``progress`` read around damaged chunks and
+never raise.
 """
 
 from __future__ import annotations
