@@ -511,10 +511,11 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
     old_time, new_time = history_time(old_study), history_time(study)
     if (old_time is None) != (new_time is None) or (
             old_time is not None and not np.array_equal(old_time, new_time)):
-        raise StoreError(f"{path}: the new speeds change the history time grid (the slowest "
-                         f"speed sets its length): axes.speed_kmh.values "
-                         f"{old_study.axes[0]['values'] if old_study.axes else '?'} -> new "
-                         f"values slower than the slowest; use --fresh")
+        speeds = [next(a["values"] for a in st.axes if a["kind"] == "speed")
+                  for st in (old_study, study)]
+        raise StoreError(f"{path}: axes.speed_kmh.values {canonical_json(speeds[0])} -> "
+                         f"{canonical_json(speeds[1])} adds a speed below the slowest, which "
+                         f"lengthens the history time grid of every run; use --fresh")
     done_old = read_batch_done(path, old_space.n_batches)
     kept = np.zeros(new_space.n_batches, bool)
     moves = []   # (old batch, new batch, block coords)
