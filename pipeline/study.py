@@ -1504,6 +1504,17 @@ def _nested_too_deep(value, limit: int = MAX_NESTING) -> bool:
     return False
 
 
+def _check_store_text(text: str) -> None:
+    """``outputs.store`` must name a directory of its own: no NUL byte, not a file system root,
+    not '.' or '..' (the study's own directory or its parent)."""
+    where = f"outputs.store {text!r}"
+    if "\0" in text:
+        raise StudyError(f"{where}: contains a NUL byte; give a file system path")
+    if Path(text).name in ("", ".", ".."):
+        raise StudyError(f"{where}: names no directory of its own (a root, '.' or '..'); give "
+                         f"a path such as results/NAME.zarr")
+
+
 def load_study(path) -> Study:
     """Read and validate a study file (TOML, UTF-8).
 
@@ -1540,4 +1551,6 @@ def load_study(path) -> Study:
         raise StudyError(f"{path}: tables nested deeper than {MAX_NESTING} levels; a study "
                          f"file needs at most 4")
     from .plan import resolve_store
-    return resolve_store(parse_study(raw), path)   # a relative store: from the file's directory
+    study = parse_study(raw)
+    _check_store_text(study.outputs["store"])
+    return resolve_store(study, path)   # a relative store: from the file's directory
