@@ -733,7 +733,10 @@ def _begin_write(path: Path, batch: int, study_hash: str, token: str) -> Path:
     marker = writing_dir(path) / f"{token}-{batch}"
     try:
         fd = os.open(marker, os.O_WRONLY | os.O_CREAT, 0o644)
-        os.close(fd)
+        try:
+            os.write(fd, f"{socket.gethostname()} {os.getpid()}".encode())
+        finally:
+            os.close(fd)
     except OSError:
         raise StaleBatch(f"batch {batch}: no run holds {path} any more (no "
                          f"{writing_dir(path).name}); its results are discarded") from None
@@ -898,6 +901,15 @@ def lock_holder(path) -> dict | None:
     return None
 
 
+def _writer_gone(marker: str) -> bool:
+    """A write marker whose writer (host and pid written in it) is a dead process here."""
+    try:
+        host, pid = Path(marker).read_text().split()
+    except (OSError, ValueError):
+        return False   # being written, or from an older writer: left to the age bound
+    return host == socket.gethostname() and not _pid_alive(int(pid))
+
+
 class StoreLock:
     """The exclusive writer lock of a store (see the module docstring). ``acquire`` creates the
     store's parent directories if needed; ``release`` removes the lock file and any of those
@@ -999,8 +1011,8 @@ class StoreLock:
 
     def _drain(self, mine, whose: str, timeout: float = WRITE_DRAIN_S) -> None:
         """Wait (at most ``timeout`` s) until no batch write announced in ``writing_dir`` and
-        selected by ``mine`` (marker name -> bool) is going on; markers older than the bound
-        are of writers that died."""
+        selected by ``mine`` (marker name -> bool) is going on; a marker whose writer process
+        is dead (same host) or older than the bound is removed."""
         directory = writing_dir(self.store)
         deadline = time.monotonic() + timeout
         while True:
@@ -1012,7 +1024,7 @@ class StoreLock:
             live = []
             for entry in entries:
                 try:
-                    if now - entry.stat().st_mtime > timeout:
+                    if now - entry.stat().st_mtime > timeout or _writer_gone(entry.path):
                         os.unlink(entry.path)
                         continue
                 except OSError:

@@ -578,3 +578,17 @@ def test_local_cluster_dashboard__listens_on_127_0_0_1_only():
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
     finally:
         cluster.close()
+
+
+def test_lock_release__does_not_wait_for_a_dead_writer(root):
+    store_path = root / "dead_writer.zarr"
+    lock = store.StoreLock(store_path).acquire()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    import socket
+    (store.writing_dir(store_path) / f"{lock.token}-0").write_text(
+        f"{socket.gethostname()} {dead}")
+    started = time.monotonic()
+    lock.release()
+    assert time.monotonic() - started < 5.0 and not lock.drain_note
+    assert not store.writing_dir(store_path).exists()
