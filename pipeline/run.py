@@ -472,20 +472,20 @@ def _create_store(path: Path, space: RunSpace, fresh: bool, ident: dict | None =
                                 f"({_store.describe_error(error)})") from None
 
 
-def _repair(path: Path, space: RunSpace, done: np.ndarray, out) -> np.ndarray:
-    """Check the completed batches of an existing store (``store.damaged_batches``); reset the
-    damaged ones so they are rerun, saying which and why. Returns the corrected done mask."""
+def _damage(path: Path, space: RunSpace, done: np.ndarray, out) -> tuple[np.ndarray, dict]:
+    """Check the completed batches of an existing store (``store.damaged_batches``), saying
+    which are damaged and why: (done mask without them, {batch: reason}). Nothing is written
+    here; ``store.mark_not_done`` resets them once the cluster is reached."""
     damaged = _store.damaged_batches(path, space, done)
     if not damaged:
-        return done
+        return done, damaged
     shown = ", ".join(f"{b} ({why})" for b, why in list(damaged.items())[:5])
     more = f" and {len(damaged) - 5} more" if len(damaged) > 5 else ""
     print(f"repairing: {len(damaged)} completed batch(es) damaged, rerunning them: "
           f"{shown}{more}", file=out)
-    _store.mark_not_done(path, space, damaged)
     done = done.copy()
     done[list(damaged)] = False
-    return done
+    return done, damaged
 
 
 def _utc_now() -> str:
@@ -544,8 +544,9 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
             print(f"note: resuming with the store's batch shape {space.chunks} "
                   f"(batch size {math.prod(space.chunks)}); use --fresh for batch size "
                   f"{batch_size}", file=out)
+        damaged = {}
         if plan.action == "resume":
-            done = _repair(path, space, done, out)
+            done, damaged = _damage(path, space, done, out)
         client = cluster = None
         futures = []
         store_ready = False   # the store is this run's: the run log may be appended to it
@@ -560,6 +561,8 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
             if plan.new:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 _create_store(path, space, fresh, ident, force)
+            elif damaged:
+                _store.mark_not_done(path, space, damaged)
             elif plan.action == "grow":
                 space, done, notes = _store.grow(path, study, ident, plan.grows)
                 for note in notes:
