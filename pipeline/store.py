@@ -517,6 +517,8 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
                          f"{canonical_json(speeds[1])} adds a speed below the slowest, which "
                          f"lengthens the history time grid of every run; use --fresh")
     done_old = read_batch_done(path, old_space.n_batches)
+    damaged = damaged_batches(path, old_space, done_old)
+    done_old[list(damaged)] = False   # not carried over: rerun in the grown store
     kept = np.zeros(new_space.n_batches, bool)
     moves = []   # (old batch, new batch, block coords)
     for b in np.flatnonzero(done_old):
@@ -562,6 +564,9 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
     what = ", ".join(f"{k} {canonical_json(o)} -> {canonical_json(n)}" for k, o, n in grows)
     notes = [f"growing the study ({what}): {int(kept.sum())} of {new_space.n_batches} batches "
              f"kept, {new_space.n_batches - int(kept.sum())} to run"]
+    if damaged:
+        notes.append(f"repairing: {len(damaged)} damaged batch(es) of the old store not kept: "
+                     + ", ".join(f"{b} ({why})" for b, why in list(damaged.items())[:5]))
     return new_space, kept, notes
 
 
