@@ -1,6 +1,6 @@
 """The ``railsweep`` command line.
 
-    railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh] [--batch-size N]
+    railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh [--force]] [--batch-size N]
         [--dry-run] [-q]     (railsweep.pipeline.plan: the plan, store path, Ctrl-C line)
     railsweep status STORE [--verify]
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \

@@ -13,11 +13,32 @@ Layout (``xr.open_zarr(path)`` opens it):
   ``max_sleeper_displacement``, ``max_ballast_force``; ``status`` (int8: 0 ok, > 0 failure code,
   -1 not run; codes in ``flag_values`` / ``flag_meanings`` and the ``failure_reasons`` attr).
 * optional histories (grid dims, time, wheel), resampled to ``outputs.history_dt``.
+* ``run_warnings`` (grid dims, int8 bit flags, 0 none): an ok run whose numbers are physically
+  implausible (``WARNING_FLAGS``: a wheel out of contact for most of the window, a DAF above
+  the sanity bound; computed by ``run.plausibility`` from the run's summaries).
 * ``batch_done(batch)`` int8: 1 once a batch's data are written (written after the data).
-* attrs: ``study`` (canonical JSON of the parsed study), ``study_hash``, ``study_name``,
-  ``railsweep_version``, ``batch_chunks`` / ``batch_dims`` (the batch = chunk shape),
-  ``failure_reasons`` (JSON code table), ``realisation_role``, ``sobol_problem`` (JSON SALib
-  problem, Sobol studies only).
+* attrs: ``study`` (canonical JSON of the parsed study), ``study_hash`` (of the definition),
+  ``identity`` / ``identity_hash`` (JSON of what the results depend on: the definition, the
+  resolved model - every value of the preset track, vehicle and PSDs after the overrides -,
+  ``railsweep_version`` and ``kernel_version``; ``study.identity``), ``study_name``,
+  ``railsweep_version``, ``kernel_version``, ``batch_chunks`` / ``batch_dims`` (the batch =
+  chunk shape), ``failure_reasons`` (JSON code table), ``realisation_role``,
+  ``sobol_problem`` (JSON SALib problem, Sobol studies only), ``Conventions``, and the run log
+  (``LOG_ATTRS``, not data: never compared): ``history`` (CF: one line per ``railsweep run``
+  invocation) and ``run_log`` (JSON list of {started, finished, wall_time_s, runs_computed,
+  runs_total, railsweep_version, workers, scheduler, outcome}).
+
+Identity (:func:`growth_of`): a run on an existing store compares identities field by field.
+Equal: resume. Only ``monte_carlo.realisations`` larger and/or the speed list extended after
+its existing values: the store grows (:func:`grow`). Anything else: refused, naming every
+differing field with its old and new value.
+
+Whole or absent: a template is written to ``.NAME.partial-TOKEN`` beside the store and renamed
+into place; a grown store is built beside the old one (the old chunks hard-linked), then
+swapped in by two renames; ``--fresh`` renames the old store to ``.NAME.deleting-TOKEN`` before
+deleting it. The next run (holding the lock) removes leftovers and puts back a store moved
+aside by a killed growth (:func:`recover`). Every data chunk is zstd-compressed with its frame
+checksum (``CHUNK_CHECKSUM``), so a flipped bit fails the decode instead of reading as a number.
 
 Chunks: per-run variables are chunked exactly by the batch shape along the grid dims (whole
 ``wheel`` and ``time``), so each batch writes one chunk per variable and no two batches share a
@@ -31,10 +52,22 @@ run; the kernel drops the flock when the process dies, so the lock of a killed r
 the next run takes it over (with a note naming the dead pid). A lock file naming another host
 is never taken over: flock is not shared by every network file system.
 
+Writes belong to one run: the lock file also holds the run's random ``token``. A batch writes
+only after announcing itself in ``STORE.writing/TOKEN-BATCH`` and checking that the lock file
+still holds its token and the store its study hash (:func:`write_batch`); otherwise its results
+are discarded (:class:`StaleBatch`). A run ending (normally, interrupted or failing) revokes its
+token and then waits, at most ``WRITE_DRAIN_S``, for its announced writes to finish before it
+removes the lock, saying so if some did not; so no batch of a finished run (still running on an
+external cluster, say) can write into the store of the next one.
+
 Consistency (:func:`verify`): a batch marked done holds a status >= 0 for every run, finite
 summaries for the ok runs and NaN for the failed ones; a batch not marked done holds nothing
 (status -1, every value the NaN fill). A batch whose write fails removes what it wrote, so a
 full disk or an unwritable chunk leaves the batch "not run", never half there and marked done.
+Every variable the study needs must be present. Damage (:func:`damaged_batches`, checked by
+every ``railsweep run`` before it computes anything): a done batch whose chunk files are missing
+or do not decode is reset and rerun. ``verify`` and ``progress`` read around damaged chunks and
+never raise.
 """
 
 from __future__ import annotations
@@ -478,11 +511,14 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
     old_time, new_time = history_time(old_study), history_time(study)
     if (old_time is None) != (new_time is None) or (
             old_time is not None and not np.array_equal(old_time, new_time)):
-        raise StoreError(f"{path}: the new speeds change the history time grid (the slowest "
-                         f"speed sets its length): axes.speed_kmh.values "
-                         f"{old_study.axes[0]['values'] if old_study.axes else '?'} -> new "
-                         f"values slower than the slowest; use --fresh")
+        speeds = [next(a["values"] for a in st.axes if a["kind"] == "speed")
+                  for st in (old_study, study)]
+        raise StoreError(f"{path}: axes.speed_kmh.values {canonical_json(speeds[0])} -> "
+                         f"{canonical_json(speeds[1])} adds a speed below the slowest, which "
+                         f"lengthens the history time grid of every run; use --fresh")
     done_old = read_batch_done(path, old_space.n_batches)
+    damaged = damaged_batches(path, old_space, done_old)
+    done_old[list(damaged)] = False   # not carried over: rerun in the grown store
     kept = np.zeros(new_space.n_batches, bool)
     moves = []   # (old batch, new batch, block coords)
     for b in np.flatnonzero(done_old):
@@ -528,6 +564,9 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
     what = ", ".join(f"{k} {canonical_json(o)} -> {canonical_json(n)}" for k, o, n in grows)
     notes = [f"growing the study ({what}): {int(kept.sum())} of {new_space.n_batches} batches "
              f"kept, {new_space.n_batches - int(kept.sum())} to run"]
+    if damaged:
+        notes.append(f"repairing: {len(damaged)} damaged batch(es) of the old store not kept: "
+                     + ", ".join(f"{b} ({why})" for b, why in list(damaged.items())[:5]))
     return new_space, kept, notes
 
 
@@ -699,7 +738,10 @@ def _begin_write(path: Path, batch: int, study_hash: str, token: str) -> Path:
     marker = writing_dir(path) / f"{token}-{batch}"
     try:
         fd = os.open(marker, os.O_WRONLY | os.O_CREAT, 0o644)
-        os.close(fd)
+        try:
+            os.write(fd, f"{socket.gethostname()} {os.getpid()}".encode())
+        finally:
+            os.close(fd)
     except OSError:
         raise StaleBatch(f"batch {batch}: no run holds {path} any more (no "
                          f"{writing_dir(path).name}); its results are discarded") from None
@@ -864,6 +906,15 @@ def lock_holder(path) -> dict | None:
     return None
 
 
+def _writer_gone(marker: str) -> bool:
+    """A write marker whose writer (host and pid written in it) is a dead process here."""
+    try:
+        host, pid = Path(marker).read_text().split()
+    except (OSError, ValueError):
+        return False   # being written, or from an older writer: left to the age bound
+    return host == socket.gethostname() and not _pid_alive(int(pid))
+
+
 class StoreLock:
     """The exclusive writer lock of a store (see the module docstring). ``acquire`` creates the
     store's parent directories if needed; ``release`` removes the lock file and any of those
@@ -965,8 +1016,8 @@ class StoreLock:
 
     def _drain(self, mine, whose: str, timeout: float = WRITE_DRAIN_S) -> None:
         """Wait (at most ``timeout`` s) until no batch write announced in ``writing_dir`` and
-        selected by ``mine`` (marker name -> bool) is going on; markers older than the bound
-        are of writers that died."""
+        selected by ``mine`` (marker name -> bool) is going on; a marker whose writer process
+        is dead (same host) or older than the bound is removed."""
         directory = writing_dir(self.store)
         deadline = time.monotonic() + timeout
         while True:
@@ -978,7 +1029,7 @@ class StoreLock:
             live = []
             for entry in entries:
                 try:
-                    if now - entry.stat().st_mtime > timeout:
+                    if now - entry.stat().st_mtime > timeout or _writer_gone(entry.path):
                         os.unlink(entry.path)
                         continue
                 except OSError:
@@ -1025,9 +1076,18 @@ class StoreLock:
 
 # --- consistency check ----------------------------------------------------------------------------
 
-def _finite_counts(ds: xr.Dataset, name: str, grid: tuple) -> np.ndarray:
-    """Finite values per run (grid shape) of one variable, computed chunk by chunk."""
+IN_MEMORY_VALUES = 50_000_000   # verify reads a variable at once up to this many values
+
+
+def _finite_counts(ds: xr.Dataset, name: str, grid: tuple, path=None) -> np.ndarray:
+    """Finite values per run (grid shape) of one variable: read at once through zarr when it
+    holds at most IN_MEMORY_VALUES (fast for many chunks), else chunk by chunk through dask."""
     var = ds[name]
+    if path is not None and var.size <= IN_MEMORY_VALUES:
+        import zarr
+        finite = np.isfinite(np.asarray(zarr.open_array(Path(path) / name, mode="r")[...]))
+        axes = tuple(range(len(grid), finite.ndim))
+        return finite.sum(axis=axes) if axes else finite.astype(int)
     extra = [d for d in var.dims if d not in grid]
     finite = np.isfinite(var)
     return (finite.sum(extra) if extra else finite.astype(int)).values
@@ -1074,6 +1134,45 @@ def verify(path) -> list:
         return _verify(path)
     except Exception as error:   # noqa: BLE001 - a damaged store is a finding, not a crash
         return [f"cannot check the store ({describe_error(error)})"]
+
+
+def _run_batch_ids(space: RunSpace) -> np.ndarray:
+    """Batch index of every run (grid shape), without a loop over the batches."""
+    ids = np.zeros(space.shape, np.int64)
+    stride = 1
+    for d in range(len(space.shape) - 1, -1, -1):
+        block = np.arange(space.shape[d]) // space.chunks[d]
+        shape = [1] * len(space.shape)
+        shape[d] = space.shape[d]
+        ids += block.reshape(shape) * stride
+        stride *= space.batch_grid[d]
+    return ids
+
+
+def _suspect_batches(space, status, done, codes, finite, sizes, summaries, histories, names,
+                     extra) -> list:
+    """Batches that may break a rule of :func:`verify`, found with whole-array operations (so
+    ``verify`` scales to millions of runs); only these are then examined batch by batch."""
+    ids = _run_batch_ids(space)
+    done_run = np.asarray(done)[ids]
+    ok, failed = status == OK, status > OK
+    unknown = ~np.isin(status, list(codes)) & (status != NOT_RUN)
+    bad_done = status == NOT_RUN
+    bad_done |= unknown
+    holds = np.zeros(status.shape, bool)
+    for name in names:
+        holds |= finite[name] > 0
+    for name in summaries:
+        bad_done |= ok & (finite[name] < sizes[name])
+    for name in histories:
+        bad_done |= ok & (finite[name] == 0)
+    bad_done |= failed & holds
+    bad_not_done = (status != NOT_RUN) | holds
+    anomaly = ((done_run == 1) & bad_done) | ((done_run == 0) & bad_not_done) | (
+        (done_run != 0) & (done_run != 1))
+    suspects = set(np.unique(ids[anomaly]).tolist()) | set(extra)
+    suspects |= set(np.flatnonzero((np.asarray(done) != 0) & (np.asarray(done) != 1)).tolist())
+    return sorted(int(b) for b in suspects)
 
 
 def _verify(path) -> list:
@@ -1129,7 +1228,7 @@ def _verify(path) -> list:
     for name in names:
         sizes[name] = int(np.prod([ds.sizes[d] for d in ds[name].dims[len(grid):]]))
         try:
-            finite[name] = _finite_counts(ds, name, grid)
+            finite[name] = _finite_counts(ds, name, grid, path)
         except Exception:   # noqa: BLE001 - find the batches whose chunks do not read
             counts = np.zeros(space.shape, int)
             for b in range(space.n_batches):
@@ -1141,7 +1240,8 @@ def _verify(path) -> list:
             finite[name] = counts
     summaries = [n for n in names if n in SCALAR_SUMMARIES or n in WHEEL_SUMMARIES]
     histories = [n for n in names if n in HISTORY_ATTRS]
-    for b in range(space.n_batches):
+    for b in _suspect_batches(space, status, done, codes, finite, sizes, summaries, histories,
+                              names, set(unreadable)):
         where = f"batch {b} ({_region_text(space, b)})"
         index = tuple(space.batch_region(b).values())
         s = status[index]
