@@ -461,6 +461,7 @@ def test_bad_custom_model__one_line_error_and_no_store(case, tmp_path, capsys):
 FLAT = '[model.wheel_flat]\nwheel = 0\nlength_m = 0.06\nkind = "chord"\ndepth_m = 0.4e-3\n'
 
 
+@pytest.mark.filterwarnings("ignore::railsweep.pipeline.study.StudyWarning")   # 60 km/h
 def test_wheel_flat_kind_length_depth_position__are_axes_matching_the_api(tmp_path):
     axes = ('speed_kmh = [60]\n"wheel_flat.kind" = ["chord", "haversine"]\n'
             '"wheel_flat.length_m" = [0.04, 0.06]\n"wheel_flat.position_m" = [0.5, 1.0]\n')
@@ -487,6 +488,7 @@ def test_wheel_flat_kind_length_depth_position__are_axes_matching_the_api(tmp_pa
     assert kwargs["wheel_flats"][0].depth == 0.6e-3
 
 
+@pytest.mark.filterwarnings("ignore::railsweep.pipeline.study.StudyWarning")
 @pytest.mark.parametrize("sections, axes, expected", [
     (FLAT.replace("depth_m = 0.4e-3\n", ""), '"wheel_flat.kind" = ["haversine"]',
      "model.wheel_flat.depth_m: missing; a haversine flat needs its depth [m]"),
@@ -586,3 +588,48 @@ def test_quiet_run__prints_only_the_summary_line(tmp_path, capsys):
     assert main(["run", str(path), "-q"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 1 and out[0].startswith("runs: 1/1 done (1 this session), 0 failed")
+
+
+@pytest.mark.slow
+def test_ctrl_c__one_line_with_runs_kept_and_no_traceback_or_dask_noise(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import zarr
+    text = study_text(axes="speed_kmh = [120, 160, 200, 240]\n").replace(
+        'realisations = 1\npsd = "none"', 'realisations = 60\nseed = 3\npsd = "german_low"')
+    path = write(tmp_path, text.replace("batch_size = 2", "batch_size = 4"))
+    store_path = tmp_path / "sections.zarr"
+    railsweep = Path(sys.executable).parent / "railsweep"
+    command = [str(railsweep)] if railsweep.exists() else [sys.executable, "-m",
+                                                          "railsweep.pipeline.cli"]
+    proc = subprocess.Popen(command + ["run", str(path), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:
+            assert proc.poll() is None, "the study ended before it could be interrupted"
+            if (store_path / "batch_done" / "zarr.json").exists() and \
+                    zarr.open_array(store_path / "batch_done", mode="r")[:].sum() >= 1:
+                break
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)   # as Ctrl-C: the whole process group
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+    assert proc.returncode == 130
+    assert out.splitlines()[0] == f"store: {store_path}"
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    kept = int(lines[0].split()[1])
+    assert lines[0] == (f"interrupted: {kept} of 240 runs kept in {store_path}; run again to "
+                        f"resume")
+    done = zarr.open_array(store_path / "batch_done", mode="r")[:]
+    assert kept == 4 * int(done.sum()) and 1 <= done.sum() < done.size
