@@ -626,6 +626,9 @@ def test_ctrl_c__one_line_with_runs_kept_and_no_traceback_or_dask_noise(tmp_path
             proc.wait(timeout=30)
     assert proc.returncode == 130
     assert out.splitlines()[0] == f"store: {store_path}"
+    # (a dashboard port taken by another cluster on this machine is said at start-up)
+    err = err.split("Hosting the HTTP server on port")[-1].partition("warnings.warn(")[2] \
+        if "Port 8787 is already in use" in err else err
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1, err
     kept = int(lines[0].split()[1])
