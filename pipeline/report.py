@@ -412,8 +412,9 @@ HISTORY_WORDS = {"contact_force": "contact force", "rail_displacement":
 
 def _histories(ctx: Context) -> None:
     import pandas as pd
-    from railsweep.kernels import presets
     from railsweep.kernels.simulation import evaluation_window, run_length
+
+    from .model import build_track, build_vehicle
     section = ctx.section("histories")
     runs = _pick_runs(ctx)
     if not runs:
@@ -424,11 +425,11 @@ def _histories(ctx: Context) -> None:
     model = study.model
     dims = list(ds["status"].dims)
     channels = _history_channels(ds)
-    vehicle = presets.vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    vehicle = build_vehicle(model["vehicle"])   # preset or custom
     length = run_length(vehicle, model["evaluation_length"], model["run_in"], model["boundary"])
     window = evaluation_window(vehicle, model["evaluation_length"], model["run_in"],
                                model["boundary"])
-    track = presets.track(model["track"]["preset"], **model["track"]["overrides"])
+    track = build_track(model["track"])
     sleepers = (track.sized_for(length).support_positions() if track.foundation == "discrete"
                 else np.zeros(0))
     lo, hi = window

@@ -542,17 +542,21 @@ def _overrides(spec: dict) -> str:
 
 def model_rows(ds: xr.Dataset) -> list:
     """(item, description) rows of the model in words, from the recorded study."""
-    from railsweep.kernels import presets
+    from .model import build_track, build_vehicle
     study = study_of(ds)
     model, mc = study.model, study.monte_carlo
     track_spec, vehicle_spec = model["track"], model["vehicle"]
+    track_name = (track_spec["preset"] or "custom track") + _overrides(track_spec)
+    vehicle_name = (vehicle_spec["preset"] or f"custom {vehicle_spec.get('type')} vehicle") + (
+        " (given as matrices)" if vehicle_spec.get("type") == "matrices"
+        else _overrides(vehicle_spec))
     rows = []
     try:
-        track = presets.track(track_spec["preset"], **track_spec["overrides"])
+        track = build_track(track_spec)   # preset or custom
         rail = track.rail
         rails = int(getattr(track, "rails", 1) or 1) if not isinstance(
             getattr(track, "rails", 1), (list, tuple)) else len(track.rails)
-        rows.append(("track", f"{track_spec['preset']}{_overrides(track_spec)}: "
+        rows.append(("track", f"{track_name}: "
                               f"{rail.name} rail, {track.beam} beam, {track.foundation} "
                               f"supports every {track.sleeper_spacing:g} m (pad "
                               f"{track.pad_stiffness / 1e6:g} MN/m, sleeper "
@@ -560,15 +564,15 @@ def model_rows(ds: xr.Dataset) -> list:
                               f"{track.ballast_stiffness / 1e6:g} MN/m), "
                               f"{'one rail' if rails == 1 else f'{rails} rails'}"))
     except Exception:    # a preset this version does not know: name it only
-        rows.append(("track", f"{track_spec['preset']}{_overrides(track_spec)}"))
+        rows.append(("track", f"{track_name}"))
     try:
-        vehicle = presets.vehicle(vehicle_spec["preset"], **vehicle_spec["overrides"])
+        vehicle = build_vehicle(vehicle_spec)
         loads = np.asarray(vehicle.wheel_loads, float)
-        rows.append(("vehicle", f"{vehicle_spec['preset']}{_overrides(vehicle_spec)}: "
+        rows.append(("vehicle", f"{vehicle_name}: "
                                 f"{vehicle.n_wheels} wheel(s), static wheel load "
                                 f"{loads.mean() / 1e3:.1f} kN, length {vehicle.length:g} m"))
     except Exception:
-        rows.append(("vehicle", f"{vehicle_spec['preset']}{_overrides(vehicle_spec)}"))
+        rows.append(("vehicle", f"{vehicle_name}"))
     contact = {"linear": "linearised Hertz spring", "hertz": "nonlinear Hertz (loss of "
                "contact allowed)", "rigid": "rigid unilateral contact",
                "adaptive": "adaptive radial-spring contact"}

@@ -710,7 +710,8 @@ def _check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
     if all(name == NO_PSD for name in psd_names):
         return
     from railsweep.kernels import irregularity, simulation
-    vehicle = _presets().vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    from .model import build_vehicle
+    vehicle = build_vehicle(model["vehicle"])
     length = simulation.run_length(vehicle, model["evaluation_length"], model["run_in"],
                                    model["boundary"])
     dx, longest = monte_carlo["dx_m"], monte_carlo["band_m"][1]
@@ -1313,12 +1314,11 @@ def resolved_model(study: Study) -> dict:
     import numpy as np
 
     from railsweep.kernels import irregularity
-    presets = _presets()
+    from .model import build_track, build_vehicle
     model = study.model
     out = {
-        "track": _plain(presets.track(model["track"]["preset"], **model["track"]["overrides"])),
-        "vehicle": _plain(presets.vehicle(model["vehicle"]["preset"],
-                                          **model["vehicle"]["overrides"])),
+        "track": _plain(build_track(model["track"])),        # preset or custom
+        "vehicle": _plain(build_vehicle(model["vehicle"])),
     }
     names = next((a["values"] for a in study.axes if a["kind"] == "psd"),
                  [study.monte_carlo["psd"]])
