@@ -195,14 +195,18 @@ def _check_positive(name, value, unit, allow_zero=False):
 MAX_SPEED = 600.0 / 3.6   # [m/s] 600 km/h, the study files' limit (a larger value is a unit slip)
 
 
-def _check_speed(speed) -> float:
-    """speed [m/s] in [0, MAX_SPEED]; the message gives km/h too (study files use km/h)."""
+def _check_speed(speed, limit: float | None = MAX_SPEED) -> float:
+    """speed [m/s] in [0, limit]; the message gives km/h too (study files use km/h)."""
     if isinstance(speed, bool) or not isinstance(speed, (int, float, np.integer, np.floating)):
         raise ValueError(f"speed: expected a number in m/s, got {speed!r}")
     speed = float(speed)
-    if not (np.isfinite(speed) and 0.0 <= speed <= MAX_SPEED):
+    if not np.isfinite(speed) or speed < 0:
         raise ValueError(f"speed: {speed:g} m/s ({speed * 3.6:g} km/h) is outside "
                          f"[0, {MAX_SPEED:.6g}] m/s (0 to 600 km/h; simulate takes m/s)")
+    if limit is not None and speed > limit:
+        raise ValueError(f"speed: {speed:g} m/s ({speed * 3.6:g} km/h) is outside "
+                         f"[0, {limit:.6g}] m/s (0 to {limit * 3.6:g} km/h; simulate takes "
+                         f"m/s; speed_limit=None for a theoretical check beyond it)")
     return speed
 
 
@@ -213,13 +217,18 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
             run_in: float = 20.0, boundary: float = 10.0, start: float | None = None,
             travel: float | None = None, duration: float | None = None,
             window: tuple | None = None, record_every: int = 1, probes=(),
-            cache_columns: int | None = None, lowpass_cutoff: float = 100.0) -> RunSetup:
-    """Validate the inputs of one run and build its :class:`RunSetup` (see :func:`simulate`)."""
+            cache_columns: int | None = None, lowpass_cutoff: float = 100.0,
+            speed_limit: float | None = MAX_SPEED) -> RunSetup:
+    """Validate the inputs of one run and build its :class:`RunSetup` (see :func:`simulate`).
+
+    speed [m/s] must lie in [0, speed_limit]; the default limit is 600 km/h (a larger value
+    is a km/h / m/s slip); ``speed_limit=None`` lifts it for theoretical checks (critical and
+    supercritical speeds of a beam)."""
     if not isinstance(track, Track):
         raise ValueError(f"track must be a railsweep Track, got {type(track).__name__}")
     if not isinstance(vehicle, Vehicle):
         raise ValueError(f"vehicle must be a railsweep Vehicle, got {type(vehicle).__name__}")
-    speed = _check_speed(speed)
+    speed = _check_speed(speed, speed_limit)
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
     alpha = float(alpha) if integrator == "hht" else 0.0

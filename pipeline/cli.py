@@ -149,7 +149,8 @@ def cmd_run(args) -> int:
     for line in warnings:
         print(line, file=sys.stderr)
     if args.dry_run:
-        return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size)
+        return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size,
+                            fresh=args.fresh)
     out = io.StringIO() if args.quiet else sys.stdout
     for line in plan.header_lines(study):
         print(line, file=out, flush=True)

@@ -6,7 +6,8 @@
 - :func:`grid_lines`: every dim of the run grid with its values and units.
 - :func:`estimate`: runs, batches, disk size (uncompressed upper bound of the store's
   variables) and the wall time from probe runs timed on this machine (the grid's first, middle
-  and last points, after the Numba cache is warm), divided over the workers.
+  and last points, each timed on its second call so compilation is not counted), divided over
+  the workers, plus the fixed start-up cost.
 - :func:`dry_run`: all of the above, printed; nothing is written (no store, no lock).
 - :func:`run_label`: a run named by its coordinate values (``speed_kmh=120,
   track.pad_stiffness=1e+08 N/m, realisation=0``), for failure lines.
@@ -174,6 +175,7 @@ def estimate(study: Study, workers: int | None = None) -> dict:
     warm_numba_cache(study)
     seconds = []
     for index in probe_indices(space):
+        run_point(study, space.point(index))   # first call: compiles what this kind of run needs
         start = time.perf_counter()
         run_point(study, space.point(index))
         seconds.append(time.perf_counter() - start)
@@ -186,32 +188,49 @@ def estimate(study: Study, workers: int | None = None) -> dict:
             "wall_seconds": wall}
 
 
-def dry_run(study: Study, workers: int | None = None, batch_size: int | None = None,
-            out=None) -> int:
-    """Print the plan of a study (see module docstring); writes nothing. Returns 0."""
+def store_state(study: Study, path: Path, fresh: bool = False) -> tuple[str, int | None]:
+    """(what ``railsweep run`` would do with the store, runs it would compute or None when
+    refused), from ``run.plan_store`` (read-only)."""
     from . import store as _store
+    from .run import plan_store
+    total = RunSpace(study).size
+    if fresh and path.exists():
+        return "exists; --fresh deletes it and starts over", total
+    try:
+        plan = plan_store(study, path, fresh)
+    except _store.StoreError as error:
+        return f"refused: {' '.join(str(error).split())}", None
+    if plan.action == "new":
+        return "does not exist yet (a run creates it)", total
+    if plan.action == "grow":
+        changes = "; ".join(f"{name}: {old} -> {new}" for name, old, new in plan.grows)
+        kept = plan.space.size
+        return (f"exists with {kept} runs; the run grows it ({changes})",
+                max(total - kept, 0))
+    done = sum(plan.space.batch_runs(b) for b in range(plan.space.n_batches) if plan.done[b])
+    return (f"exists: {done} of {plan.space.size} runs done (`railsweep run` resumes it)",
+            plan.space.size - done)
+
+
+def dry_run(study: Study, workers: int | None = None, batch_size: int | None = None,
+            out=None, fresh: bool = False) -> int:
+    """Print the plan of a study (see module docstring); writes nothing. Returns 0."""
     out = sys.stdout if out is None else out
     study = study.with_execution(batch_size=batch_size, workers=workers)
     path = Path(study.store)
     for line in header_lines(study):
         print(line, file=out)
-    state = "does not exist yet (a run creates it)"
-    if path.exists():
-        try:
-            ds = _store.check_compatible(path, study)
-            info = _store.progress(ds)
-            state = (f"exists: {info['runs_done']} of {info['runs_total']} runs done "
-                     f"(`railsweep run` resumes it)")
-        except _store.StoreError as error:
-            state = f"exists but cannot be resumed: {' '.join(str(error).split())}"
+    state, pending = store_state(study, path, fresh)
     print(f"store state: {state}", file=out)
     print("timing probe runs on this machine ...", file=out, flush=True)
     plan = estimate(study)
     probes = ", ".join(f"{s:.2f}" for s in plan["probe_seconds"])
-    print(f"runs: {plan['runs']} in {plan['batches']} batches of up to {plan['batch_runs']}",
-          file=out)
+    print(f"runs: {plan['runs']} in {plan['batches']} batches of up to {plan['batch_runs']}"
+          + ("" if pending in (None, plan["runs"]) else f"; {pending} still to run"), file=out)
     print(f"disk: at most {_size_text(plan['bytes'])} (uncompressed)", file=out)
-    print(f"time: about {_time_text(plan['wall_seconds'])} on {plan['workers']} worker(s) "
+    wall = plan["wall_seconds"] if pending is None else (
+        FIXED_COST_S + (plan["wall_seconds"] - FIXED_COST_S) * pending / max(plan["runs"], 1))
+    print(f"time: about {_time_text(wall)} on {plan['workers']} worker(s) "
           f"({plan['seconds_per_run']:.2f} s per run from {len(plan['probe_seconds'])} probe "
           f"runs here: {probes} s; plus ~{FIXED_COST_S:g} s start-up)", file=out)
     print("dry run: nothing written", file=out)

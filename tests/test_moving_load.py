@@ -71,7 +71,8 @@ def test_steady_moving_force_on_damped_winkler_beam__matches_fourier_solution(sp
                   winkler_damping=c, length=200.0, sleeper_spacing=0.6, elements_per_bay=4,
                   self_weight=False)
     res = simulate(track, presets.vehicle("moving_force", load=LOAD), speed, start=20.0,
-                   travel=150.0, window=(0.0, 200.0), dt=2e-5, probes=[140.0])
+                   travel=150.0, window=(0.0, 200.0), dt=2e-5, probes=[140.0],
+                   speed_limit=None)   # up to 0.7 x 515 m/s: beyond the 600 km/h check
     simulated_peak = res.to_xarray().probe_displacement.isel(probe=0).values.max()
     static = LOAD * beta / (2 * k)
     daf_closed = _steady_state_peak(ei, mu, k, c, speed) / static
@@ -111,7 +112,8 @@ def test_moving_force_leaving_a_simply_supported_beam__matches_fryba_free_vibrat
                   length=span, sleeper_spacing=0.5, elements_per_bay=2, self_weight=False)
     duration = span / speed + 1.5 * period
     res = simulate(track, presets.vehicle("moving_force", load=LOAD), speed, start=0.0,
-                   duration=duration, window=(0.0, span), dt=period / 4000, probes=[span / 2])
+                   duration=duration, window=(0.0, span), dt=period / 4000, probes=[span / 2],
+                   speed_limit=None)   # 2.5 x the critical 103 m/s: beyond the 600 km/h check
     assert res.ok
     ds = res.to_xarray()
     assert ds.time.values[-1] == pytest.approx(duration, abs=res.setup.dt)

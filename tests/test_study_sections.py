@@ -546,6 +546,9 @@ def test_python_api_speed__m_per_s_within_0_to_600_kmh():
                                   f"[0, 166.667] m/s (0 to 600 km/h")
     assert simulate(track, vehicle, speed=600 / 3.6, evaluation_length=0.6, run_in=0.0,
                     boundary=1.0).ok
+    from railsweep.kernels.simulation import prepare   # theoretical checks lift the limit
+    assert prepare(track, vehicle, 200.0, evaluation_length=1.0, run_in=0.0,
+                   speed_limit=None).speed == 200.0
 
 
 def test_speed_list_that_looks_like_m_per_s__warns_naming_speed_kmh(tmp_path, capsys):
@@ -588,6 +591,15 @@ def test_quiet_run__prints_only_the_summary_line(tmp_path, capsys):
     assert main(["run", str(path), "-q"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 1 and out[0].startswith("runs: 1/1 done (1 this session), 0 failed")
+    store = tmp_path / "sections.zarr"
+    listing = sorted((p.relative_to(tmp_path), p.stat().st_mtime_ns) for p in tmp_path.rglob("*"))
+    assert main(["run", str(path), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "store state: exists: 1 of 1 runs done (`railsweep run` resumes it)" in out
+    assert "runs: 1 in 1 batches of up to 1; 0 still to run" in out
+    assert sorted((p.relative_to(tmp_path), p.stat().st_mtime_ns)
+                  for p in tmp_path.rglob("*")) == listing
+    assert store.exists()
 
 
 @pytest.mark.slow
