@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -34,12 +35,17 @@ UNIT_SUFFIXES = {"_kmh": "km/h", "_m": "m", "_mm": "mm", "_mrad": "mrad"}   # sa
 
 
 def resolve_store(study: Study, study_file) -> Study:
-    """The study with ``outputs.store`` made absolute, relative to the study file's directory."""
-    store = Path(study.outputs["store"]).expanduser()
+    """The study with a relative ``outputs.store`` joined to the study file's directory (and
+    normalised). A path that names no store of its own ('.', '..', a root, a NUL byte) is left
+    as given for ``store.check_store_path`` to refuse by name."""
+    text = study.outputs["store"]
+    if "\0" in text or Path(text).name in ("", ".", ".."):
+        return study
+    store = Path(text).expanduser()
     if not store.is_absolute():
         store = Path(study_file).resolve().parent / store
     data = study.to_dict()
-    data["outputs"]["store"] = str(Path(store).resolve())
+    data["outputs"]["store"] = os.path.abspath(store)
     return Study(data)
 
 
