@@ -710,7 +710,6 @@ def _check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
     if all(name == NO_PSD for name in psd_names):
         return
     from railsweep.kernels import irregularity, simulation
-
     from .model import build_vehicle
     vehicle = build_vehicle(model["vehicle"])
     length = simulation.run_length(vehicle, model["evaluation_length"], model["run_in"],
@@ -1316,11 +1315,10 @@ def resolved_model(study: Study) -> dict:
     import numpy as np
 
     from railsweep.kernels import irregularity
-
     from .model import build_track, build_vehicle
     model = study.model
     out = {
-        "track": _plain(build_track(model["track"])),
+        "track": _plain(build_track(model["track"])),        # preset or custom
         "vehicle": _plain(build_vehicle(model["vehicle"])),
     }
     names = next((a["values"] for a in study.axes if a["kind"] == "psd"),
