@@ -66,6 +66,7 @@ class Context:
         self.outputs = rd.outputs(ds)
         self.page = rh.Page(outdir)
         self.figures = rf.Figures(outdir, ds, self.design)
+        self.page.labels.update({d: rd.axis_label(ds, d) for d in ds["status"].dims})
         status = ds["status"].values
         self.ok = int((status == 0).sum())
         self.failed = int((status > 0).sum())
@@ -196,10 +197,13 @@ def _envelopes(ctx: Context) -> None:
             section.text(f"{output.title}: no finite values in the store.")
             continue
         tables.append(table)
-        summary.append(_worst_rows(table, output))
-        if not output.extra_dims or table.get("wheel") is not None:
-            record = ctx.figures.envelope(table, output, CONFIDENCE, f"envelope_{k:02d}.png")
-            section.figure(record)
+        summary.append(_worst_rows(ctx.ds, table, output))
+        if rd.is_constant(ctx.ds, output):
+            value = float(table["estimate"].dropna().iloc[0])
+            section.text(f"{output.title}: {value:.4g} {output.shown} in every run (no "
+                         f"figure).")
+            continue
+        section.figure(ctx.figures.envelope(table, output, CONFIDENCE, f"envelope_{k:02d}.png"))
     if tables:
         full = pd.concat(tables, ignore_index=True)
         ctx.envelope = full
@@ -209,7 +213,7 @@ def _envelopes(ctx: Context) -> None:
                               "'min' outputs), with its interval and where it occurs.")
 
 
-def _worst_rows(table, output: rd.Output):
+def _worst_rows(ds, table, output: rd.Output):
     import pandas as pd
     dims = [c for c in table.columns if c not in ("output", "quantity", "statistic", "q",
                                                   "estimate", "lower", "upper", "n", "units",
@@ -227,7 +231,7 @@ def _worst_rows(table, output: rd.Output):
         rows.append({"quantity": output.title, "statistic": statistic,
                      "estimate": row["estimate"], "lower": row["lower"], "upper": row["upper"],
                      "units": output.shown,
-                     "where": ", ".join(f"{d} {rd.level_text(row[d])}" for d in dims),
+                     "where": rd.point_words(ds, {d: row[d] for d in dims}),
                      "note": row["note"]})
     return pd.DataFrame(rows)
 
@@ -257,8 +261,9 @@ def _convergence(ctx: Context) -> None:
                  f"large-sample width z sqrt(q(1-q)/n)/f with a kernel density f), "
                  f"n x (half-width / target)^2 realisations bring it within "
                  f"+-{100 * TARGET_HALF_WIDTH:g} % of the estimate in the worst cell."
-                 + (f" Across outputs that is at most {int(finite.max())} realisations"
-                    f" for the quantiles that have an interval." if len(finite) else ""))
+                 + (f" For the quantiles estimated, that is at most {int(finite.max())} "
+                    f"realisations ({needed.loc[finite.idxmax(), 'quantity'].lower()}, "
+                    f"{needed.loc[finite.idxmax(), 'statistic']})." if len(finite) else ""))
     section.figure(record)
     section.table(needed.drop(columns=["output"]), ctx.page.csv(table, "convergence.csv"),
                   caption=f"Realisations needed for +-{100 * TARGET_HALF_WIDTH:g} % per "
@@ -281,15 +286,20 @@ def _values(ctx: Context) -> None:
             section.text(f"{output.title}: no finite values in the store.")
             continue
         tables.append(table)
+        if rd.is_constant(ctx.ds, output):
+            value = float(table["value"].dropna().iloc[0])
+            section.text(f"{output.title}: {value:.4g} {output.shown} in every run (no "
+                         f"figure).")
         finite = table[np.isfinite(table["value"])]
         dims = [c for c in table.columns if c not in ("output", "quantity", "value", "units")]
         lo, hi = finite.loc[finite["value"].idxmin()], finite.loc[finite["value"].idxmax()]
         summary.append({"quantity": output.title, "smallest": lo["value"],
-                        "at": ", ".join(f"{d} {rd.level_text(lo[d])}" for d in dims),
+                        "at": rd.point_words(ctx.ds, {d: lo[d] for d in dims}),
                         "largest": hi["value"],
-                        "at ": ", ".join(f"{d} {rd.level_text(hi[d])}" for d in dims),
+                        "at ": rd.point_words(ctx.ds, {d: hi[d] for d in dims}),
                         "units": output.shown})
-        section.figure(ctx.figures.values(table, output, f"values_{k:02d}.png"))
+        if not rd.is_constant(ctx.ds, output):
+            section.figure(ctx.figures.values(table, output, f"values_{k:02d}.png"))
     if tables:
         section.table(pd.DataFrame(summary),
                       ctx.page.csv(pd.concat(tables, ignore_index=True), "values.csv"),
@@ -439,8 +449,8 @@ def _histories(ctx: Context) -> None:
     series, notes = {}, []
     for label, index in runs:
         where = dict(zip(dims, index))
-        point = ", ".join(f"{rd.axis_label(ds, d).split(' [')[0]} {rd.level_text(ds[d].values[i])}"
-                          for d, i in where.items())
+        point = rd.point_words(ds, {d: ds[d].values[i] for d, i in where.items()
+                                    if ds.sizes[d] > 1})
         speed = float(ds["speed_kmh"].values[where["speed_kmh"]]) / 3.6
         static = float(np.nanmean(ds["static_wheel_load"].isel(where).values)) \
             if "static_wheel_load" in ds else np.nan
@@ -477,7 +487,7 @@ def _histories(ctx: Context) -> None:
             for w in range(values.shape[1]):
                 for t in range(0, position.shape[0], step):
                     if np.isfinite(values[t, w]):
-                        rows.append({"run": label, "quantity": words, "wheel": w + 1,
+                        rows.append({"run": label, "quantity": words, "wheel": w,
                                      "position_m": position[t, w], "value": values[t, w],
                                      "units": shown})
     if rows:

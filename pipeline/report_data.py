@@ -191,6 +191,18 @@ def axis_label(ds: xr.Dataset, dim: str) -> str:
     return f"{text} [{units}]"
 
 
+def point_words(ds: xr.Dataset, point: dict) -> str:
+    """A grid point in words: 'speed 360 km/h, factor on ballast + subgrade stiffness 2'."""
+    parts = []
+    for dim, value in point.items():
+        label = axis_label(ds, dim) if dim in ds.dims else words(dim)
+        name, _, units = label.partition(" [")
+        units = units.rstrip("]")
+        parts.append(f"{name} {level_text(value)}" + (f" {units}" if units and units != "-"
+                                                       else ""))
+    return ", ".join(parts)
+
+
 def level_text(value) -> str:
     if isinstance(value, (float, np.floating)):
         return f"{float(value):g}"
@@ -354,6 +366,16 @@ def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
     rows = []
     for q in output.quantiles:
         est, low, high, count = rs.quantile_interval(stacked, q, confidence)
+        if stacked.shape[-1] < rs.realisations_to_estimate(q):
+            rows.append({"output": output.name, "quantity": output.title,
+                         "statistic": rs.quantile_label(q), "target_percent": 100 * target,
+                         "units": "% of the estimate (widths), realisations (counts)",
+                         "n": stacked.shape[-1], "half_width_percent": np.nan,
+                         "realisations_needed": np.nan, "worst_cell": "",
+                         "method": f"not estimated: needs >= {rs.realisations_to_estimate(q)} "
+                                   f"realisations for an estimate, >= "
+                                   f"{rs.realisations_to_bound(q, confidence)} for an interval"})
+            continue
         worst = None
         methods = set()
         for index in itertools.product(*(range(s) for s in stacked.shape[:-1])):
@@ -375,8 +397,7 @@ def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
                          rs.realisations_to_estimate(q))
             methods.add(method)
             if worst is None or needed > worst[0]:
-                worst = (needed, relative, n, ", ".join(
-                    f"{d} {level_text(v)}" for d, v in _point(array, lead, index).items()))
+                worst = (needed, relative, n, point_words(ds, _point(array, lead, index)))
         row = {"output": output.name, "quantity": output.title,
                "statistic": rs.quantile_label(q), "target_percent": 100 * target,
                "units": "% of the estimate (widths), realisations (counts)"}

@@ -151,6 +151,7 @@ class Figures:
                 note = data["note"].iloc[0]
                 ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center",
                         fontsize=9, color="0.3", wrap=True)
+                ax.set_yticks([])
 
         grid.map_dataframe(draw)
         self._legend(grid)
@@ -298,12 +299,12 @@ class Figures:
         fig, axes = plt.subplots(len(runs), 1, figsize=(11, 2.9 * len(runs)), sharex=True,
                                  squeeze=False)
         n_wheels = runs[0][2].shape[1]
-        colours = sns.color_palette("dark", max(n_wheels, 2))
+        colours = sns.color_palette("dark", max(n_wheels, 2))   # wheel index from the front
         for ax, (label, position, data) in zip(axes[:, 0], runs):
             ax.axvspan(*window, color="0.92", zorder=0, label="evaluation window")
             for w in range(data.shape[1]):
                 ax.plot(position[:, w], data[:, w], lw=0.8, color=colours[w],
-                        label=f"wheel {w + 1}")
+                        label=f"wheel {w}")
             if static_kn is not None:
                 ax.axhline(static_kn, color=STATIC_COLOUR, ls="--", lw=0.9,
                            label="static wheel load")

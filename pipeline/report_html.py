@@ -34,6 +34,7 @@ class Section:
     id: str
     title: str
     blocks: list = field(default_factory=list)
+    labels: dict = field(default_factory=dict)     # column name -> header in words
 
     def text(self, text: str) -> None:
         self.blocks.append({"kind": "text", "text": text})
@@ -55,7 +56,8 @@ class Section:
         shown = frame.head(MAX_ROWS)
         rows = [[cell_text(v) for v in row] for row in shown.itertuples(index=False)]
         self.blocks.append({"kind": "table", "id": f"{self.id}-t{len(self.blocks)}",
-                            "columns": [str(c).replace("_", " ") for c in frame.columns],
+                            "columns": [self.labels.get(c, str(c).replace("_", " "))
+                                        for c in frame.columns],
                             "rows": rows, "paged": total > PAGE_ROWS, "csv": csv,
                             "caption": caption, "truncated": total > MAX_ROWS,
                             "total": total})
@@ -66,9 +68,10 @@ class Page:
         self.outdir = Path(outdir)
         self.sections = []
         self.files = []
+        self.labels = {}
 
     def section(self, id_: str, title: str) -> Section:
-        section = Section(id_, title)
+        section = Section(id_, title, labels=self.labels)
         self.sections.append(section)
         return section
 
