@@ -1,10 +1,12 @@
 """The ``railsweep`` command line.
 
     railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh] [--batch-size N]
+        [--dry-run] [-q]     (railsweep.pipeline.plan: the plan, store path, Ctrl-C line)
     railsweep status STORE [--verify]
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \
         [--contact hertz] [--irregularity-psd german_low --seed 1] --out run.nc
-    railsweep report STORE -o DIR
+    railsweep report STORE [-o DIR]  (default DIR: NAME_report next to the store NAME.zarr)
+    railsweep --version
     railsweep irregularity ...        (PSD check, railsweep.pipeline.psdcheck)
 
 Errors (a bad argument, study file, store, lock or cluster) print one line on stderr and exit
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import io
 import math
 import signal
 import sys
@@ -62,6 +65,46 @@ def _integer_at_least(minimum: int):
 
 _positive_int = _integer_at_least(1)
 _count = _integer_at_least(0)
+MAX_INDEX = 2**63 - 1   # seeds and realisation indices: int64 (they are stored as attributes)
+MAX_RESULT_BYTES = 2e9  # one `simulate` run's recorded histories and profile [bytes]
+
+
+def _index(text: str) -> int:
+    """argparse type: an integer in [0, 2**63 - 1]."""
+    value = _count(text)
+    if value > MAX_INDEX:
+        raise argparse.ArgumentTypeError(f"{value:.3g} is outside [0, 2**63 - 1]")
+    return value
+
+
+def _simulate_size(track, vehicle, args) -> None:
+    """Refuse a `simulate` run whose profile or recorded histories would not fit in memory,
+    with the estimate, before anything is allocated: the profile's FFT length
+    (irregularity.sampling_grid) and the recorder's rows (kernel ``prepare``: steps /
+    record_every) x (4 wheel channels + window supports)."""
+    from railsweep.kernels import irregularity
+    from railsweep.kernels.simulation import prepare, run_length
+    if args.irregularity_psd:
+        length = run_length(vehicle, args.evaluation_length, args.run_in, args.boundary)
+        _, n_period = irregularity.sampling_grid(length, tuple(args.band), args.dx)
+        size = 32.0 * n_period   # values, complex spectrum and phases
+        if size > MAX_RESULT_BYTES:
+            raise CommandError(f"--dx: {args.dx:g} m needs an irregularity FFT of {n_period:.3g} "
+                               f"samples (~{size / 1e9:.3g} GB); accepted: at most "
+                               f"{MAX_RESULT_BYTES / 1e9:g} GB (a coarser --dx)")
+    setup = prepare(track, vehicle, speed=args.speed_kmh / 3.6, contact=args.contact,
+                    evaluation_length=args.evaluation_length, run_in=args.run_in,
+                    boundary=args.boundary)
+    rows = setup.n_steps // setup.record_every + 1
+    columns = 4 * vehicle.n_wheels + (setup.window_supports.size if hasattr(
+        setup, "window_supports") else 0)
+    size = 8.0 * rows * columns
+    if size > MAX_RESULT_BYTES:
+        raise CommandError(f"--speed-kmh {args.speed_kmh:g} with --evaluation-length "
+                           f"{args.evaluation_length:g} m: {setup.n_steps:.3g} time steps of "
+                           f"{setup.dt:.3g} s recording {columns} channels need "
+                           f"~{size / 1e9:.3g} GB; accepted: at most "
+                           f"{MAX_RESULT_BYTES / 1e9:g} GB (a faster speed or a shorter window)")
 
 
 def _scheduler_address(text: str) -> str:
@@ -100,19 +143,35 @@ def _terminate(signum, frame):
 
 
 def cmd_run(args) -> int:
+    from . import plan
     from .run import run_study
-    from .study import load_study
-    study = load_study(args.study)
-    previous = None
+    study, warnings = plan.load(args.study)
+    for line in warnings:
+        print(line, file=sys.stderr)
+    if args.dry_run:
+        return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size)
+    out = io.StringIO() if args.quiet else sys.stdout
+    for line in plan.header_lines(study):
+        print(line, file=out, flush=True)
+    previous = previous_int = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
+        previous_int = signal.signal(signal.SIGINT, plan.interrupt_quietly)
     try:
-        summary = run_study(study, scheduler=args.scheduler, workers=args.workers,
-                            fresh=args.fresh, batch_size=args.batch_size,
-                            progress=not args.no_progress)
+        with plan.quiet_worker_config():
+            summary = run_study(study, scheduler=args.scheduler, workers=args.workers,
+                                fresh=args.fresh, batch_size=args.batch_size,
+                                progress=not (args.no_progress or args.quiet), out=out,
+                                force=args.force, study_file=args.study)
+    except KeyboardInterrupt:
+        print(plan.interrupted_line(study), file=sys.stderr)
+        return 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
+    if args.quiet:
+        print(summary.lines()[0])
     return 1 if summary.batches_failed else 0
 
 
@@ -124,7 +183,12 @@ def cmd_status(args) -> int:
     ds = _store.open_store(path)
     if "study_hash" not in ds.attrs:
         raise CommandError(f"{path}: not a railsweep study store")
-    info = _store.progress(ds)
+    try:
+        info = _store.progress(ds, path)
+    except Exception as error:   # noqa: BLE001 - a damaged store: say so in one line
+        raise CommandError(f"{path}: cannot read the run status "
+                           f"({_store.describe_error(error)}); `railsweep run` repairs "
+                           f"damaged batches") from None
     dims = {d: int(ds.sizes[d]) for d in ds.attrs["batch_dims"]}
     print(f"store: {path}")
     print(f"study: {info['study_name']} (hash {info['study_hash'][:12]}, railsweep "
@@ -137,6 +201,13 @@ def cmd_status(args) -> int:
         print("failures by reason:")
         for reason, count in sorted(info["failures"].items(), key=lambda kv: -kv[1]):
             print(f"  {count:6d}  {reason}")
+    if info.get("warnings"):
+        print("warnings (ok runs that look physically implausible):")
+        for meaning, count in sorted(info["warnings"].items(), key=lambda kv: -kv[1]):
+            print(f"  {count:6d}  {meaning}")
+    if info.get("unreadable_batches"):
+        print(f"damaged: {info['unreadable_batches']} batch(es) with unreadable chunks "
+              f"(`railsweep run` reruns them)")
     holder = _store.lock_holder(path)
     if holder is not None:
         print(f"lock: a `railsweep run` is writing this store (pid {holder.get('pid', '?')} on "
@@ -181,6 +252,32 @@ def _plot_contact_force(ds, path: Path, title: str) -> None:
     figure.savefig(path, dpi=110)
 
 
+def _write_result(ds, out: Path) -> None:
+    """Write a result under a hidden temporary name, then rename it into place: a failed write
+    leaves nothing at ``out``."""
+    import os
+    import shutil
+    import warnings
+    temp = out.with_name(f".{out.name}.partial-{os.getpid()}")
+    try:
+        if out.suffix == ".nc":
+            ds.to_netcdf(temp)
+        else:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Consolidated metadata is currently")
+                ds.to_zarr(temp, mode="w-", consolidated=True)
+        os.rename(temp, out)
+    except BaseException as error:
+        if temp.is_dir():
+            shutil.rmtree(temp, ignore_errors=True)
+        else:
+            temp.unlink(missing_ok=True)
+        if isinstance(error, Exception):
+            raise CommandError(f"--out: cannot write {out} ({type(error).__name__}: "
+                               f"{' '.join(str(error).split())})") from None
+        raise
+
+
 def cmd_simulate(args) -> int:
     from railsweep.kernels import irregularity, presets, simulate
     from railsweep.kernels.simulation import run_length
@@ -211,6 +308,7 @@ def cmd_simulate(args) -> int:
     try:
         track = presets.track(args.track)
         vehicle = presets.vehicle(args.vehicle)
+        _simulate_size(track, vehicle, args)
         profile = None
         if args.irregularity_psd:
             length = run_length(vehicle, args.evaluation_length, args.run_in, args.boundary)
@@ -227,13 +325,7 @@ def cmd_simulate(args) -> int:
                     seed=args.seed if args.irregularity_psd else -1,
                     realisation=args.realisation if args.irregularity_psd else -1)
     png = out.with_suffix(".png")
-    if out.suffix == ".nc":
-        ds.to_netcdf(out)
-    else:
-        import warnings
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Consolidated metadata is currently")
-            ds.to_zarr(out, mode="w-", consolidated=True)
+    _write_result(ds, out)
     _plot_contact_force(ds, png, f"{args.vehicle} on {args.track} at {args.speed_kmh:g} km/h, "
                                  f"{args.contact}")
     summaries = result.summaries()
@@ -255,13 +347,26 @@ def cmd_report(args) -> int:
             raise
         print("report not built yet", file=sys.stderr)
         return EXIT_ERROR
-    result = report.main(args.store, args.outdir)
+    from . import store as _store
+    from .plan import default_report_dir
+    outdir = args.outdir if args.outdir is not None else str(default_report_dir(args.store))
+    try:
+        result = report.main(args.store, outdir)
+    except (CommandError, _store.StoreError):
+        raise
+    except Exception as error:   # noqa: BLE001 - a damaged store: one line, no traceback
+        from .study import StudyError
+        if isinstance(error, StudyError):
+            raise
+        raise CommandError(f"{args.store}: cannot make the report "
+                           f"({_store.describe_error(error)}); `railsweep status --verify` "
+                           f"lists damage and `railsweep run` repairs it") from None
     return int(result or 0)
 
 
 # --- parser ---------------------------------------------------------------------------------------
 
-_COMMANDS = ("run", "status", "simulate", "report", "irregularity")
+_COMMANDS = ("run", "status", "simulate", "report", "irregularity", "track")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -269,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="railsweep",
         description="Vehicle-track interaction studies: run them on Dask, check their stores, "
                     "run single simulations, write reports.")
+    from .plan import version
+    parser.add_argument("--version", action="version", version=f"railsweep {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -282,10 +389,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--workers", type=_positive_int, default=None,
                      help="LocalCluster worker processes (default: execution.workers, 2)")
     run.add_argument("--fresh", action="store_true",
-                     help="delete an existing store and start again")
+                     help="delete an existing railsweep store and start again")
+    run.add_argument("--force", action="store_true",
+                     help="with --fresh: delete the Zarr store at the path even if railsweep "
+                          "did not write it")
     run.add_argument("--batch-size", type=_positive_int, default=None,
                      help="runs per Dask task / Zarr chunk (default: execution.batch_size)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--dry-run", action="store_true",
+                     help="print the store path, the run grid, runs, batches, disk size and a "
+                          "wall-time estimate from probe runs timed here; write nothing")
+    run.add_argument("-q", "--quiet", action="store_true",
+                     help="no progress bar and only the final summary line (errors and "
+                          "failures still go to stderr)")
     run.set_defaults(func=cmd_run)
 
     status = sub.add_parser("status", help="runs done/total and failures of a study store",
@@ -311,8 +427,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="contact law (default hertz)")
     simulate.add_argument("--irregularity-psd", default=None, metavar="PSD",
                           help="sample a random rail profile from this PSD (default: smooth)")
-    simulate.add_argument("--seed", type=_count, default=1, help="irregularity seed (default 1)")
-    simulate.add_argument("--realisation", type=_count, default=0,
+    simulate.add_argument("--seed", type=_index, default=1, help="irregularity seed (default 1)")
+    simulate.add_argument("--realisation", type=_index, default=0,
                           help="irregularity realisation index (default 0)")
     simulate.add_argument("--band", type=_finite_float, nargs=2, default=[3.0, 25.0],
                           metavar=("LAMBDA_MIN", "LAMBDA_MAX"),
@@ -330,7 +446,9 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="envelope / sensitivity report of a study store",
                             description="Write the report of a study store to a directory.")
     report.add_argument("store", metavar="STORE", help="study Zarr store")
-    report.add_argument("-o", "--outdir", required=True, metavar="DIR", help="output directory")
+    report.add_argument("-o", "--outdir", default=None, metavar="DIR",
+                        help="output directory (default: NAME_report next to the store "
+                             "NAME.zarr)")
     report.set_defaults(func=cmd_report)
 
     try:
@@ -339,6 +457,8 @@ def build_parser() -> argparse.ArgumentParser:
         psdcheck = None
     if psdcheck is not None:
         psdcheck.add_parser(sub)
+    from railsweep.pipeline import trackcheck
+    trackcheck.add_parser(sub)
     return parser
 
 

@@ -28,12 +28,47 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     kind = "haversine"                  # chord (depth from the length) | haversine
     depth_m = 1.5e-3                    # haversine only: depth [m]
     position_m = 1.0                    # distance rolled before the flat first meets the rail
+    [model.irregularity.sinusoid]       # optional deterministic defects (railsweep.pipeline.model);
+    amplitude_mm = 0.5                  #   positions [m] from the evaluation window start, in
+    wavelength_m = 2.0                  #   [-run_in, evaluation_length]
+    start_m = -20.0                     # omit start_m / length_m: the whole rail
+    length_m = 60.0
+    taper_m = 5.0                       # Hann fade-in and fade-out [m]
+    [model.irregularity.dipped_joint]
+    total_angle_mrad = 10.0             # 2 alpha, (0, 200] mrad
+    length_m = 1.0
+    position_m = 10.0
+    [model.irregularity.joint_step]
+    height_mm = 1.0                     # > 0: the rail beyond is lower
+    position_m = 10.0
+    ramp_m = 0.01                       # the step rises over this length
+    [model.irregularity.hanging_sleepers]   # discrete supports only
+    position_m = 10.0                   # the first voided sleeper: the support nearest here
+    count = 1
+    factor = 0.0                        # layers times factor, [0, 1]
+    layers = ["ballast_stiffness"]
+    [model.irregularity.stiffness_transition]   # discrete supports only
+    ratio = 4.0
+    position_m = 30.0
+    ramp_length_m = 5.0
+    layers = ["ballast_stiffness", "subgrade_stiffness"]
+
+A custom track (no ``preset``) gives ``foundation`` and the fields
+``railsweep.pipeline.model.CUSTOM_TRACK_REQUIRED`` names for it (the rail section as
+``rail_*``; the other Track fields keep the class defaults). A custom vehicle (no ``preset``)
+gives ``type`` = "full_car" | "quarter_bogie" | "moving_mass" | "moving_force" and every
+parameter of that kernel builder (``full_car`` with ``cars`` and ``spacing`` for a train), or
+``type = "matrices"`` with the Vehicle fields ``mass``, ``damping``, ``stiffness`` (n x n),
+``gravity_load`` (n), ``wheel_dofs``, ``wheel_offsets`` and optionally ``wheel_radius``,
+``wheel_loads``, ``unsprung_mass``, ``dof_names``.
 
     [axes]                              # the sweep; dims in this order, then `realisation`
     speed_kmh = { start = 200, stop = 360, step = 40 }      # or a list; required
     psd = ["german_low", "german_high"]                     # PSD names or "none"
     "track.pad_stiffness" = [6e7, 1e8, 2e8]                 # any model field by dotted name
     "model.contact" = ["hertz", "adaptive"]
+    "wheel_flat.kind" = ["chord", "haversine"]              # length_m, depth_m, position_m too
+    "irregularity.sinusoid.wavelength_m" = [0.5, 1, 2, 4, 8]   # any numeric defect field
     [axes.stiffness_ratio]
     values = [0.5, 1.0, 2.0]            # or start/stop/step
     layers = ["ballast_stiffness", "subgrade_stiffness"]
@@ -60,7 +95,7 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     upper = 2e8                         # truncated_normal: mean, std, lower, upper
 
     [outputs]
-    store = "results/quick.zarr"        # relative to the current directory
+    store = "../results/quick.zarr"     # relative to this file's directory
     histories = ["contact_force"]       # optional: contact_force, wheel_displacement,
     history_dt = 1e-3                   #   rail_displacement, irregularity; grid step [s]
 
@@ -108,7 +143,8 @@ CONTACT_LAWS = ("linear", "hertz", "rigid", "adaptive")
 INTEGRATORS = ("newmark", "hht")
 STIFFNESS_MODES = ("uniform", "transition")
 FLAT_KINDS = ("chord", "haversine")
-HISTORY_CHANNELS = ("contact_force", "wheel_displacement", "rail_displacement", "irregularity")
+HISTORY_CHANNELS = ("contact_force", "wheel_displacement", "rail_displacement", "irregularity",
+                    "rail_bending_moment", "rail_foot_stress", "contact_force_lowpass")
 DISTRIBUTIONS = {
     "uniform": ("lower", "upper"),
     "normal": ("mean", "std"),
@@ -119,7 +155,8 @@ NO_PSD = "none"   # a smooth rail; other PSD names: railsweep.kernels.irregulari
 # model settings that may be swept or made uncertain by the dotted name "model.<key>"
 MODEL_FIELDS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant")
 NUMERIC_MODEL_FIELDS = ("hht_alpha", "dt", "hertz_constant")
-WHEEL_FLAT_FIELDS = ("length_m", "depth_m", "position_m")
+WHEEL_FLAT_FIELDS = ("length_m", "depth_m", "position_m", "kind")
+WHEEL_FLAT_NUMBERS = ("length_m", "depth_m", "position_m")
 DEFAULT_LAYERS = ("ballast_stiffness", "subgrade_stiffness")
 MAX_RUNS = 10_000_000
 MAX_HISTORY_SAMPLES = 1_000_000   # history samples per run and channel (one run's time grid)
@@ -177,6 +214,7 @@ FIELD_LIMITS = {
     "wheel_radius": (0.1, 2.0, "m"),
     "extra_load": (0.0, 1e7, "N"),
     "load": (1.0, 1e7, "N"),
+    "mass": (1.0, 1e6, "kg"),
     "cars": (1, 20, "cars"),
     "spacing": (0.0, 100.0, "m"),
 }
@@ -186,6 +224,24 @@ _NUMPY_SCALAR = re.compile(r"\bnp\.(?:float|int|uint)\d*\(([^()]*)\)")
 
 class StudyError(ValueError):
     """A study definition that cannot be run; the message is one line naming the field."""
+
+
+class StudyWarning(UserWarning):
+    """A study that runs but probably not as meant (e.g. a km/h speed list that looks like
+    m/s); the message is one line naming the field."""
+
+
+MS_LOOKALIKE_KMH = 100.0   # a km/h speed list entirely below this looks like m/s
+
+
+def _warn_speeds(axes: list) -> None:
+    import warnings
+    speeds = [v for a in axes if a["kind"] == "speed" for v in a["values"]]
+    if speeds and max(speeds) < MS_LOOKALIKE_KMH:
+        shown = ", ".join(f"{v:g}" for v in speeds[:8]) + (", ..." if len(speeds) > 8 else "")
+        warnings.warn(f"axes.speed_kmh: every value is below {MS_LOOKALIKE_KMH:g} km/h "
+                      f"({shown}); speed_kmh is in km/h: if these are m/s, multiply by 3.6",
+                      StudyWarning, stacklevel=3)
 
 
 # --- small validators ---------------------------------------------------------------------------
@@ -282,16 +338,18 @@ def _track_fields() -> tuple:
     return tuple(track + rail)
 
 
-def _check_track(where: str, preset: str, overrides: dict):
+def _check_track(where: str, spec: dict, changes: dict | None = None):
+    from .model import build_track
     try:
-        return _presets().track(preset, **overrides)
+        return build_track(spec, changes)
     except (ValueError, TypeError) as error:
         raise StudyError(f"{where}: {_one_line(error)}") from None
 
 
-def _check_vehicle(where: str, preset: str, overrides: dict):
+def _check_vehicle(where: str, spec: dict, changes: dict | None = None):
+    from .model import build_vehicle
     try:
-        return _presets().vehicle(preset, **overrides)
+        return build_vehicle(spec, changes)
     except (ValueError, TypeError) as error:
         raise StudyError(f"{where}: {_one_line(error)}") from None
 
@@ -340,6 +398,180 @@ def _parse_preset_table(where: str, raw, names, fields=None) -> dict:
     return {"preset": preset, "overrides": overrides}
 
 
+def _parse_custom_track(where: str, raw) -> dict:
+    """A track given in full (no preset): its foundation and the fields it needs."""
+    from .model import CUSTOM_TRACK_REQUIRED
+    raw = dict(raw)
+    fields = _track_fields()
+    for key in raw:
+        if key not in fields:
+            raise StudyError(f"{where}: unknown key {key!r}; accepted: preset, "
+                             f"{', '.join(fields)}")
+    if "foundation" not in raw:
+        raise StudyError(f"{where}.preset: missing; give a preset ({', '.join(_presets().TRACK_NAMES)}) "
+                         f"or a custom track with foundation = "
+                         f"{' | '.join(repr(f) for f in CUSTOM_TRACK_REQUIRED)}")
+    foundation = _string(f"{where}.foundation", raw["foundation"], tuple(CUSTOM_TRACK_REQUIRED))
+    missing = [k for k in CUSTOM_TRACK_REQUIRED[foundation] if k not in raw]
+    if missing:
+        raise StudyError(f"{where}.{missing[0]}: missing; a custom {foundation} track (no "
+                         f"preset) needs {', '.join(CUSTOM_TRACK_REQUIRED[foundation])}")
+    fields = {key: _field_type(f"{where}.{key}", key, value) for key, value in raw.items()}
+    return {"preset": None, "overrides": fields}
+
+
+def _parse_custom_vehicle(where: str, raw) -> dict:
+    """A vehicle given in full (no preset): a kernel builder ``type`` and its parameters, or
+    ``type = "matrices"`` and the Vehicle fields."""
+    from .model import VEHICLE_TYPES, builder_parameters
+    raw = dict(raw)
+    if "type" not in raw:
+        raise StudyError(f"{where}.preset: missing; give a preset "
+                         f"({', '.join(_presets().VEHICLE_NAMES)}) or a custom vehicle with "
+                         f"type = {' | '.join(repr(t) for t in VEHICLE_TYPES)}")
+    kind = _string(f"{where}.type", raw.pop("type"), VEHICLE_TYPES)
+    required, optional = builder_parameters(kind)
+    _known(where, raw, required + optional)
+    missing = [k for k in required if k not in raw]
+    if missing:
+        raise StudyError(f"{where}.{missing[0]}: missing; a custom {kind} vehicle needs "
+                         f"{', '.join(required)}")
+    if kind == "matrices":
+        fields = _parse_vehicle_matrices(where, raw)
+    else:
+        fields = {key: _field_type(f"{where}.{key}", key, value) for key, value in raw.items()}
+    return {"preset": None, "type": kind, "overrides": fields}
+
+
+def _number_list(where: str, value) -> list:
+    if not isinstance(value, list) or not value:
+        raise StudyError(f"{where}: expected a non-empty list of numbers, got {_kind(value)} "
+                         f"{_show(value)}")
+    return [_number(f"{where}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _parse_vehicle_matrices(where: str, raw: dict) -> dict:
+    """The Vehicle fields of a ``type = "matrices"`` vehicle, shapes checked (n DOFs)."""
+    fields = {}
+    n = None
+    for key in ("mass", "damping", "stiffness"):
+        rows = raw[key]
+        if not isinstance(rows, list) or not rows:
+            raise StudyError(f"{where}.{key}: expected a square matrix (a list of rows) "
+                             f"[SI], got {_kind(rows)} {_show(rows)}")
+        n = len(rows) if n is None else n
+        matrix = [_number_list(f"{where}.{key}[{i}]", row) for i, row in enumerate(rows)]
+        if len(matrix) != n or any(len(row) != n for row in matrix):
+            raise StudyError(f"{where}.{key}: expected {n} x {n} (as mass), got "
+                             f"{len(matrix)} rows of {sorted({len(r) for r in matrix})} values")
+        fields[key] = matrix
+    fields["gravity_load"] = _number_list(f"{where}.gravity_load", raw["gravity_load"])
+    if len(fields["gravity_load"]) != n:
+        raise StudyError(f"{where}.gravity_load: expected {n} values (one per DOF) [N], got "
+                         f"{len(fields['gravity_load'])}")
+    dofs = raw["wheel_dofs"]
+    if not isinstance(dofs, list) or not dofs:
+        raise StudyError(f"{where}.wheel_dofs: expected a list of DOF indices, got {_show(dofs)}")
+    fields["wheel_dofs"] = [_number(f"{where}.wheel_dofs[{i}]", d, -1, n - 1, low_open=False,
+                                    integer=True) for i, d in enumerate(dofs)]
+    n_wheels = len(dofs)
+    for key in ("wheel_offsets", "wheel_loads", "unsprung_mass"):
+        if key in raw:
+            fields[key] = _number_list(f"{where}.{key}", raw[key])
+            if len(fields[key]) != n_wheels:
+                raise StudyError(f"{where}.{key}: expected {n_wheels} values (one per wheel), "
+                                 f"got {len(fields[key])}")
+    if "wheel_radius" in raw:
+        fields["wheel_radius"] = _field_type(f"{where}.wheel_radius", "wheel_radius",
+                                             raw["wheel_radius"])
+        _field_range(f"{where}.wheel_radius", "wheel_radius", fields["wheel_radius"])
+    if "dof_names" in raw:
+        names = raw["dof_names"]
+        if not isinstance(names, list) or len(names) != n:
+            raise StudyError(f"{where}.dof_names: expected {n} names (one per DOF), got "
+                             f"{_show(names)}")
+        fields["dof_names"] = [_string(f"{where}.dof_names[{i}]", v)
+                               for i, v in enumerate(names)]
+    return fields
+
+
+def _parse_track_table(where: str, raw) -> dict:
+    raw = _table(where, raw)
+    if "preset" in raw:
+        return _parse_preset_table(where, raw, _presets().TRACK_NAMES, _track_fields())
+    return _parse_custom_track(where, raw)
+
+
+def _parse_vehicle_table(where: str, raw) -> dict:
+    raw = _table(where, raw)
+    if "preset" in raw:
+        if "type" in raw:
+            raise StudyError(f"{where}.type: give a preset or a custom type, not both")
+        return _parse_preset_table(where, raw, _presets().VEHICLE_NAMES)
+    return _parse_custom_vehicle(where, raw)
+
+
+def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
+    """[model.irregularity]: the deterministic defects (see railsweep.pipeline.model)."""
+    from railsweep.kernels.irregularity import SUPPORT_SPRING_LAYERS
+
+    from .model import (IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED,
+                        SUPPORT_DEFECTS)
+    raw = _table(where, raw)
+    _known(where, raw, tuple(IRREGULARITY_FIELDS))
+    if not raw:
+        raise StudyError(f"{where}: empty; give one or more of "
+                         f"{', '.join(IRREGULARITY_FIELDS)}")
+    sections = {}
+    for section, table in raw.items():
+        at = f"{where}.{section}"
+        table = _table(at, table)
+        _known(at, table, tuple(IRREGULARITY_FIELDS[section]))
+        for key in IRREGULARITY_REQUIRED[section]:
+            if key not in table:
+                raise StudyError(f"{at}.{key}: missing; {section} needs "
+                                 f"{', '.join(IRREGULARITY_REQUIRED[section])}")
+        if section in SUPPORT_DEFECTS and track.foundation != "discrete":
+            raise StudyError(f"{at}: needs a discrete-support track, model.track has "
+                             f"foundation {track.foundation!r} (its Winkler stiffness is one "
+                             f"value along the track)")
+        values = dict(IRREGULARITY_DEFAULTS[section])
+        for key, value in table.items():
+            if IRREGULARITY_FIELDS[section][key][3] == "layers":
+                if not isinstance(value, list) or not value:
+                    raise StudyError(f"{at}.{key}: expected a non-empty list of layer names "
+                                     f"({', '.join(SUPPORT_SPRING_LAYERS)}), got {_show(value)}")
+                values[key] = [_string(f"{at}.{key}[{i}]", v, SUPPORT_SPRING_LAYERS)
+                               for i, v in enumerate(value)]
+            else:
+                values[key] = irregularity_value(f"{at}.{key}", section, key, value, model)
+        sections[section] = values
+    if "sinusoid" in sections:
+        s = sections["sinusoid"]
+        if s["length_m"] is not None and 2 * s["taper_m"] > s["length_m"]:
+            raise StudyError(f"{where}.sinusoid.taper_m: {s['taper_m']:g} m is outside "
+                             f"[0, {s['length_m'] / 2:g}] m (half of length_m)")
+    return sections
+
+
+def irregularity_value(where: str, section: str, key: str, value, model: dict):
+    """Type and range of one deterministic-defect field (file value, axis value or sample).
+
+    Positions must lie where the wheels roll in the window or its run-in:
+    [-run_in, evaluation_length] m from the window start."""
+    from .model import IRREGULARITY_FIELDS, IRREGULARITY_OPEN_LOW
+    low, high, unit, kind = IRREGULARITY_FIELDS[section][key]
+    if kind == "layers":
+        raise StudyError(f"{where}: the layer list cannot vary; sweep the numeric fields")
+    if key in ("position_m", "start_m"):
+        low, high = -model["run_in"], model["evaluation_length"]
+    value = _number(where, value, low, high, unit, low_open=(section, key) in
+                    IRREGULARITY_OPEN_LOW, integer=kind == "integer")
+    if section == "joint_step" and key == "height_mm" and value == 0:
+        raise StudyError(f"{where}: 0 mm is no step; accepted: [-50, 0) or (0, 50] mm")
+    return value
+
+
 def _override_ranges(where: str, table: dict) -> None:
     for key, value in table["overrides"].items():
         _field_range(f"{where}.{key}", key, value)
@@ -356,14 +588,9 @@ def _parse_wheel_flat(where: str, raw, vehicle) -> dict:
                     integer=True)
     length = _number(f"{where}.length_m", raw["length_m"], 0.0, 0.5, "m")
     kind = _string(f"{where}.kind", raw["kind"], FLAT_KINDS)
-    depth = None
-    if kind == "haversine":
-        if "depth_m" not in raw:
-            raise StudyError(f"{where}.depth_m: missing; a haversine flat needs its depth [m]")
+    depth = None   # required / refused by _check_flat_kinds once the kind axis is known
+    if "depth_m" in raw:
         depth = _number(f"{where}.depth_m", raw["depth_m"], 0.0, 0.05, "m")
-    elif "depth_m" in raw:
-        raise StudyError(f"{where}.depth_m: a chord flat's depth follows from its length; "
-                         f"give depth_m only with kind = \"haversine\"")
     position = _number(f"{where}.position_m", raw.get("position_m", 1.0), 0.0, 1000.0, "m",
                        low_open=False)
     return {"wheel": wheel, "length_m": length, "kind": kind, "depth_m": depth,
@@ -374,18 +601,18 @@ def _parse_model(raw) -> dict:
     raw = _table("model", raw)
     _known("model", raw, ("track", "vehicle", "contact", "integrator", "hht_alpha", "dt",
                           "hertz_constant", "evaluation_length", "run_in", "boundary",
-                          "wheel_flat"))
-    presets = _presets()
+                          "wheel_flat", "irregularity"))
     for key in ("track", "vehicle"):
         if key not in raw:
-            raise StudyError(f"model.{key}: missing; give a [model.{key}] table with a preset")
-    track = _parse_preset_table("model.track", raw["track"], presets.TRACK_NAMES,
-                                _track_fields())
-    _check_track("model.track", track["preset"], track["overrides"])
+            raise StudyError(f"model.{key}: missing; give a [model.{key}] table with a preset "
+                             f"(or a custom {key})")
+    track = _parse_track_table("model.track", raw["track"])
+    built_track = _check_track("model.track", track)
     _override_ranges("model.track", track)
-    vehicle = _parse_preset_table("model.vehicle", raw["vehicle"], presets.VEHICLE_NAMES)
-    built = _check_vehicle("model.vehicle", vehicle["preset"], vehicle["overrides"])
-    _override_ranges("model.vehicle", vehicle)
+    vehicle = _parse_vehicle_table("model.vehicle", raw["vehicle"])
+    built = _check_vehicle("model.vehicle", vehicle)
+    if vehicle.get("type") != "matrices":   # matrices: shapes checked by the parser
+        _override_ranges("model.vehicle", vehicle)
     model = {
         "track": track,
         "vehicle": vehicle,
@@ -406,6 +633,9 @@ def _parse_model(raw) -> dict:
     }
     if "wheel_flat" in raw:
         model["wheel_flat"] = _parse_wheel_flat("model.wheel_flat", raw["wheel_flat"], built)
+    if "irregularity" in raw:   # only present when given: older studies keep their hash
+        model["irregularity"] = _parse_irregularity("model.irregularity", raw["irregularity"],
+                                                    model, built_track)
     return model
 
 
@@ -423,9 +653,10 @@ def _values(where: str, raw, check) -> list:
         step = _number(f"{where}.step", raw["step"], 0.0)
         if stop < start:
             raise StudyError(f"{where}: stop {stop:g} is below start {start:g}")
-        count = int(math.floor((stop - start) / step + 1e-9)) + 1
-        if count > 100_000:
-            raise StudyError(f"{where}: {count} values is outside [1, 100000]")
+        span = (stop - start) / step   # inf when stop - start overflows
+        if not span < 100_000:
+            raise StudyError(f"{where}: {span + 1:.3g} values is outside [1, 100000]")
+        count = int(math.floor(span + 1e-9)) + 1
         values = [round(start + i * step, 10) for i in range(count)]
     elif isinstance(raw, list):
         values = list(raw)
@@ -467,6 +698,33 @@ def _check_sampling(psd_names, monte_carlo: dict) -> None:
             raise StudyError(f"monte_carlo: band_m {monte_carlo['band_m']} / dx_m "
                              f"{monte_carlo['dx_m']:g} with psd {name!r}: "
                              f"{_one_line(error)}") from None
+
+
+MAX_PROFILE_SAMPLES = 2**25   # FFT length of one run's profile (~1 GB of working arrays)
+
+
+def _check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
+    """Refuse, with the estimate, a profile step that makes one run's irregularity FFT too large
+    to allocate (before anything is sampled): the FFT length of ``irregularity.sampling_grid``
+    over the run's rail length must stay within MAX_PROFILE_SAMPLES."""
+    if all(name == NO_PSD for name in psd_names):
+        return
+    from railsweep.kernels import irregularity, simulation
+    vehicle = _presets().vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    length = simulation.run_length(vehicle, model["evaluation_length"], model["run_in"],
+                                   model["boundary"])
+    dx, longest = monte_carlo["dx_m"], monte_carlo["band_m"][1]
+    estimate = max(length, 2.0 * longest) / dx   # lower bound of the FFT length, no allocation
+    if estimate > MAX_PROFILE_SAMPLES:
+        smallest = max(length, 2.0 * longest) / MAX_PROFILE_SAMPLES
+        raise StudyError(f"monte_carlo.dx_m: {dx:g} m gives >= {estimate:.3g} profile samples "
+                         f"per run (~{32 * estimate / 1e9:.3g} GB for a {length:.3g} m rail); "
+                         f"accepted: >= {smallest:.3g} m (at most {MAX_PROFILE_SAMPLES} samples)")
+    _, n_period = irregularity.sampling_grid(length, tuple(monte_carlo["band_m"]), dx)
+    if n_period > MAX_PROFILE_SAMPLES:
+        raise StudyError(f"monte_carlo.dx_m: {dx:g} m gives {n_period:.3g} profile samples per "
+                         f"run (~{32 * n_period / 1e9:.3g} GB); accepted: at most "
+                         f"{MAX_PROFILE_SAMPLES} samples")
 
 
 def _parse_stiffness_axis(raw, model) -> dict:
@@ -524,13 +782,30 @@ def _field_target(where: str, name: str, model: dict, numeric: bool):
     elif root == "wheel_flat":
         if model["wheel_flat"] is None:
             raise StudyError(f"{where}: needs a [model.wheel_flat] table")
-        if key not in WHEEL_FLAT_FIELDS:
-            raise StudyError(f"{where}: unknown wheel_flat field {key!r}; known: "
-                             f"{', '.join(WHEEL_FLAT_FIELDS)}")
+        allowed = WHEEL_FLAT_NUMBERS if numeric else WHEEL_FLAT_FIELDS
+        if key not in allowed:
+            raise StudyError(f"{where}: unknown {'numeric ' if numeric else ''}wheel_flat field "
+                             f"{key!r}; known: {', '.join(allowed)}")
+    elif root == "irregularity":
+        from .model import IRREGULARITY_FIELDS
+        section, _, field = key.partition(".")
+        given = model.get("irregularity", {})
+        if section not in given:
+            known = ", ".join(IRREGULARITY_FIELDS)
+            raise StudyError(f"{where}: needs a [model.irregularity.{section}] table"
+                             if section in IRREGULARITY_FIELDS else
+                             f"{where}: unknown defect {section!r}; known: {known}")
+        fields = IRREGULARITY_FIELDS[section]
+        allowed = [f for f, spec in fields.items() if spec[3] == "number"
+                   or (spec[3] == "integer" and not numeric)]
+        if field not in allowed:
+            raise StudyError(f"{where}: {section} field {field!r} cannot vary"
+                             f"{' as a continuous parameter' if numeric else ''}; accepted: "
+                             f"{', '.join(f'irregularity.{section}.' + f for f in allowed)}")
     else:
         raise StudyError(f"{where}: unknown axis {name!r}; axes are speed_kmh, "
                          f"stiffness_ratio, psd or a dotted field name track.*, vehicle.*, "
-                         f"model.*, wheel_flat.*")
+                         f"model.*, wheel_flat.*, irregularity.*")
     return root, key
 
 
@@ -538,13 +813,11 @@ def _check_field_value(where: str, root: str, key: str, value, model: dict):
     """Check type and range of one value, then build the model with it to validate it."""
     if root == "track":
         _field_type(where, key, value)
-        overrides = {**model["track"]["overrides"], key: value}
-        _check_track(where, model["track"]["preset"], overrides)
+        _check_track(where, model["track"], {key: value})
         _field_range(where, key, value)
     elif root == "vehicle":
         _field_type(where, key, value)
-        overrides = {**model["vehicle"]["overrides"], key: value}
-        _check_vehicle(where, model["vehicle"]["preset"], overrides)
+        _check_vehicle(where, model["vehicle"], {key: value})
         _field_range(where, key, value)
     elif root == "model":
         if key == "contact":
@@ -561,12 +834,32 @@ def _check_field_value(where: str, root: str, key: str, value, model: dict):
         if key == "length_m":
             _number(where, value, 0.0, 0.5, "m")
         elif key == "depth_m":
-            if model["wheel_flat"]["kind"] != "haversine":
-                raise StudyError(f"{where}: only a haversine flat has a depth to vary")
             _number(where, value, 0.0, 0.05, "m")
+        elif key == "kind":
+            _string(where, value, FLAT_KINDS)
         else:
             _number(where, value, 0.0, 1000.0, "m", low_open=False)
+    elif root == "irregularity":
+        section, _, field = key.partition(".")
+        value = irregularity_value(where, section, field, value, model)
     return value
+
+
+def _check_flat_kinds(model: dict, axes: list) -> None:
+    """A haversine run needs a depth (table or axis); chord-only studies take none."""
+    flat = model["wheel_flat"]
+    if flat is None:
+        return
+    names = {a["name"]: a["values"] for a in axes}
+    kinds = names.get("wheel_flat.kind", [flat["kind"]])
+    where = "model.wheel_flat"
+    if "haversine" in kinds:
+        if flat["depth_m"] is None and "wheel_flat.depth_m" not in names:
+            raise StudyError(f"{where}.depth_m: missing; a haversine flat needs its depth [m]")
+    elif flat["depth_m"] is not None or "wheel_flat.depth_m" in names:
+        at = f"{where}.depth_m" if flat["depth_m"] is not None else 'axes."wheel_flat.depth_m"'
+        raise StudyError(f"{at}: a chord flat's depth follows from its length; "
+                         f"give depth_m only with kind = \"haversine\"")
 
 
 def _parse_axes(raw, model) -> list:
@@ -588,6 +881,7 @@ def _parse_axes(raw, model) -> list:
             values = _values(where, value, lambda w, v: _check_field_value(
                 w, root, key, v, model))
             axes.append({"name": name, "kind": "field", "values": values})
+    _check_flat_kinds(model, axes)
     return axes
 
 
@@ -670,7 +964,11 @@ def _parse_sensitivity(raw, model, axes) -> dict:
             raise StudyError(f"{where}: {name!r} is also a sweep axis; it can be one or the other")
         root, key = _field_target(where, name, model, numeric=True)
         dist = _parse_distribution(where, spec)
-        if root in ("track", "vehicle", "wheel_flat") or key in ("dt", "hertz_constant"):
+        if root == "irregularity":
+            for probe in _support(dist):
+                if math.isfinite(probe):
+                    _check_field_value(where, root, key, probe, model)
+        elif root in ("track", "vehicle", "wheel_flat") or key in ("dt", "hertz_constant"):
             low, high = _support(dist)
             if low < 0 or (low == 0 and dist["distribution"] != "lognormal"):
                 raise StudyError(f"{where}: the {dist['distribution']} distribution reaches "
@@ -781,47 +1079,52 @@ def _probe_runs(model: dict, axes: list, sampled: dict) -> list:
                  f"{setting['integrator']!r}")
         if setting["integrator"] == "hht":
             where += f" (hht_alpha {model['hht_alpha']:g})"
-        where += f", vehicle {model['vehicle']['preset']!r}"
+        where += f", vehicle {_vehicle_label(model)}"
         if model["wheel_flat"] is not None:
             where += " and model.wheel_flat"
         probes.append((where, fields))
     return probes + numeric
 
 
+def _vehicle_label(model: dict) -> str:
+    vehicle = model["vehicle"]
+    if vehicle["preset"] is not None:
+        return repr(vehicle["preset"])
+    return f"custom {vehicle['type']!r}"
+
+
+def _stiffness_axis(axes: list) -> dict | None:
+    return next((a for a in axes if a["kind"] == "stiffness_ratio"), None)
+
+
 def _build_probe(model: dict, axes: list, fields: dict, speed: float):
-    """The kernel's RunSetup of one probe run (a short window; the time step from the rule)."""
-    from railsweep.kernels import contact, simulation
-    groups = {"track": {}, "vehicle": {}, "model": {}, "wheel_flat": {}}
-    ratio = fields.get("stiffness_ratio")
-    for name, value in fields.items():
-        if name != "stiffness_ratio":
-            root, _, key = name.partition(".")
-            groups[root][key] = value
-    presets = _presets()
-    vehicle = presets.vehicle(model["vehicle"]["preset"],
-                              **{**model["vehicle"]["overrides"], **groups["vehicle"]})
-    settings = {key: model[key] for key in MODEL_FIELDS}
-    settings.update(groups["model"])
+    """The kernel's RunSetup of one probe run (a short window; the time step from the rule).
+    The defects are built on the study's own geometry (``_check_defects``), not here."""
+    from railsweep.kernels import simulation
+    from .model import build_model
+    fields = dict(fields)
+    ratio = fields.pop("stiffness_ratio", None)
     evaluation_length = min(model["evaluation_length"], 1.0)
-    length = simulation.run_length(vehicle, evaluation_length, 0.0, model["boundary"])
-    track = presets.track(model["track"]["preset"],
-                          **{**model["track"]["overrides"], **groups["track"]})
-    track = track.sized_for(length)
-    if ratio is not None:
-        axis = next(a for a in axes if a["kind"] == "stiffness_ratio")
-        track = track.scale_layers(axis["layers"], ratio)
-    flats = ()
-    if model["wheel_flat"] is not None:
-        flat = {**model["wheel_flat"], **groups["wheel_flat"]}
-        flats = (contact.WheelFlat(wheel=flat["wheel"], length=flat["length_m"],
-                                   kind=flat["kind"], depth=flat["depth_m"],
-                                   position=flat["position_m"]),)
+    track, vehicle, settings, _, _, _ = build_model(
+        model, fields, _stiffness_axis(axes), ratio, evaluation_length=evaluation_length,
+        run_in=0.0, defects=False)
+    flats = () if settings["wheel_flat"] is None else (settings["wheel_flat"],)
     setup = simulation.prepare(
         track, vehicle, speed=speed, contact=settings["contact"],
         integrator=settings["integrator"], alpha=settings["hht_alpha"], dt=None,
         wheel_flats=flats, hertz_constant=settings["hertz_constant"],
         evaluation_length=evaluation_length, run_in=0.0, boundary=model["boundary"])
     return setup
+
+
+def _check_defects(model: dict, axes: list, fields: dict) -> None:
+    """Build the support defects and the rail profile of one run on its real geometry."""
+    from .model import build_model, rail_profile
+    fields = dict(fields)
+    ratio = fields.pop("stiffness_ratio", None)
+    _, _, _, window_start, length, sections = build_model(model, fields, _stiffness_axis(axes),
+                                                          ratio)
+    rail_profile(None, sections, window_start, length)
 
 
 def _check_runs(model: dict, axes: list, sampled: dict) -> None:
@@ -835,6 +1138,12 @@ def _check_runs(model: dict, axes: list, sampled: dict) -> None:
             setup = _build_probe(model, axes, fields, speed)
         except (ValueError, TypeError) as error:
             raise StudyError(f"{where}: the kernel refuses the run: {_one_line(error)}") from None
+        if "irregularity" in model:
+            try:
+                _check_defects(model, axes, fields)
+            except (ValueError, TypeError) as error:
+                raise StudyError(f"model.irregularity with {where}: the kernel refuses the "
+                                 f"defect: {_one_line(error)}") from None
         if setup.dt < rule:
             rule, rule_where = setup.dt, ("" if i == 0 else f" with {where}")
     steps = []
@@ -859,7 +1168,8 @@ def _check_histories(model: dict, axes: list, outputs: dict) -> None:
     """The history time grid (0 .. the slowest run) must stay within MAX_HISTORY_SAMPLES."""
     if not outputs["histories"]:
         return
-    vehicle = _presets().vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    from .model import build_vehicle
+    vehicle = build_vehicle(model["vehicle"])
     slowest = min(v for a in axes if a["kind"] == "speed" for v in a["values"]) / 3.6
     duration = (vehicle.length + model["run_in"] + model["evaluation_length"]) / slowest
     samples = duration / outputs["history_dt"]
@@ -923,10 +1233,12 @@ class Study:
         return canonical_json(self.data)
 
     def definition(self) -> dict:
-        """Everything that determines the results (no execution settings, no store path)."""
+        """Everything that determines the results: no execution settings, no store path and
+        no ``study.description`` (free text; changing it keeps the study the same)."""
         data = self.to_dict()
         data.pop("execution")
         data["outputs"].pop("store")
+        data["study"].pop("description", None)
         return data
 
     @property
@@ -950,6 +1262,159 @@ class Study:
         return cls(json.loads(text))
 
 
+# --- identity: what a store's results depend on --------------------------------------------------
+
+GROWABLE = ("monte_carlo.realisations", "axes.speed_kmh.values")
+PSD_PROBE_POINTS = 16   # wavenumbers at which each PSD's density enters the identity
+
+
+def _plain(value):
+    """A JSON-able copy of a kernel object's value: dataclasses by field, arrays as lists,
+    numpy scalars as Python numbers; callables (e.g. a PSD's density) are left out."""
+    import dataclasses
+
+    import numpy as np
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out = {}
+        for f in dataclasses.fields(value):
+            item = getattr(value, f.name)
+            if callable(item) and not dataclasses.is_dataclass(item):
+                continue
+            out[f.name] = _plain(item)
+        return out
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()] if value.ndim else _plain(value.item())
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    return value
+
+
+def kernel_version() -> str:
+    """sha256 (first 16 hex digits) of the source of ``railsweep.kernels``: any change to the
+    physics or numerics code changes it."""
+    import railsweep.kernels as kernels
+    digest = hashlib.sha256()
+    for source in sorted(Path(kernels.__file__).parent.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def resolved_model(study: Study) -> dict:
+    """Every value of the nominal model that reaches the kernel: the track and the vehicle as
+    built from their presets with the overrides (all fields, matrices included), and each PSD
+    the study samples (its density at PSD_PROBE_POINTS log-spaced wavenumbers of its valid band
+    and its source). Axis and sampled values are in the definition itself."""
+    import numpy as np
+
+    from railsweep.kernels import irregularity
+    presets = _presets()
+    model = study.model
+    out = {
+        "track": _plain(presets.track(model["track"]["preset"], **model["track"]["overrides"])),
+        "vehicle": _plain(presets.vehicle(model["vehicle"]["preset"],
+                                          **model["vehicle"]["overrides"])),
+    }
+    names = next((a["values"] for a in study.axes if a["kind"] == "psd"),
+                 [study.monte_carlo["psd"]])
+    psds = {}
+    for name in names:
+        if name == NO_PSD:
+            continue
+        spectrum = irregularity.psd(name)
+        low, high = spectrum.valid_band
+        omega = np.geomspace(low, high, PSD_PROBE_POINTS)
+        psds[name] = {"valid_band": [low, high], "source": spectrum.source,
+                      "density_at_probe_points": _plain(np.asarray(spectrum(omega), float))}
+    out["psd"] = psds
+    return out
+
+
+def identity(study: Study) -> dict:
+    """What a store's results depend on: the definition, the resolved model, the railsweep
+    version and the kernel version (see :func:`identity_differences`)."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        railsweep_version = version("railsweep")
+    except PackageNotFoundError:
+        railsweep_version = "unknown"
+    return json.loads(canonical_json({
+        "definition": study.definition(),
+        "resolved": resolved_model(study),
+        "railsweep_version": railsweep_version,
+        "kernel_version": kernel_version(),
+    }))
+
+
+def identity_hash(ident: dict) -> str:
+    return hashlib.sha256(canonical_json(ident).encode()).hexdigest()
+
+
+def _flatten(value, prefix: str, out: dict) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(item, f"{prefix}.{key}" if prefix else str(key), out)
+    elif (isinstance(value, list) and value and all(isinstance(v, dict) for v in value)
+          and all("name" in v for v in value)):
+        for item in value:   # axes and uncertain parameters: by name
+            _flatten({k: v for k, v in item.items() if k != "name"},
+                     f"{prefix}.{item['name']}", out)
+    else:
+        out[prefix] = value
+
+
+def flat_identity(ident: dict) -> dict:
+    """{dotted field: value} of an identity; the definition's fields keep their study-file
+    names (``monte_carlo.seed``, ``axes.speed_kmh.values``), the rest are ``resolved.*``,
+    ``railsweep_version`` and ``kernel_version``."""
+    out = {}
+    _flatten(ident.get("definition", {}), "", out)
+    rest = {k: v for k, v in ident.items() if k != "definition"}
+    _flatten(rest, "", out)
+    return out
+
+
+def _short(value, limit: int = 60) -> str:
+    text = "(absent)" if value is _ABSENT else canonical_json(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+_ABSENT = object()
+
+
+def identity_differences(old: dict, new: dict) -> list:
+    """[(field, old value, new value)] of every field that differs, in field order."""
+    a, b = flat_identity(old), flat_identity(new)
+    return [(key, a.get(key, _ABSENT), b.get(key, _ABSENT)) for key in sorted(set(a) | set(b))
+            if a.get(key, _ABSENT) != b.get(key, _ABSENT)]
+
+
+def describe_differences(differences: list) -> str:
+    """One line: ``field old -> new; field old -> new``."""
+    return "; ".join(f"{key} {_short(old)} -> {_short(new)}" for key, old, new in differences)
+
+
+def growth(old: dict, new: dict) -> tuple[list, list]:
+    """(growable differences, other differences) between two identities. A difference is
+    growable when ``monte_carlo.realisations`` grows or the speed list gains values after its
+    existing ones (the old values a prefix of the new); both keep every existing run."""
+    grows, others = [], []
+    for key, before, after in identity_differences(old, new):
+        ok = False
+        if key == "monte_carlo.realisations":
+            ok = isinstance(before, int) and isinstance(after, int) and after > before
+        elif key == "axes.speed_kmh.values":
+            ok = (isinstance(before, list) and isinstance(after, list)
+                  and len(after) > len(before) and after[:len(before)] == before)
+        (grows if ok else others).append((key, before, after))
+    return grows, others
+
+
 def parse_study(raw: dict) -> Study:
     """Validate a study table (as read from TOML) and return the parsed :class:`Study`."""
     raw = _table("study file", raw)
@@ -964,7 +1429,7 @@ def parse_study(raw: dict) -> Study:
     if "name" not in header:
         raise StudyError("study.name: missing")
     name = _string("study.name", header["name"])
-    if not _NAME.match(name):
+    if not _NAME.fullmatch(name):
         raise StudyError(f"study.name: {name!r} may only hold letters, digits, '_' and '-'")
     description = _string("study.description", header.get("description", ""))
     model = _parse_model(raw["model"])
@@ -974,6 +1439,7 @@ def parse_study(raw: dict) -> Study:
     if monte_carlo["realisations"] > 1 and all(v == NO_PSD for v in psd_values):
         raise StudyError(f"monte_carlo.realisations: {monte_carlo['realisations']} identical "
                          f"runs on a smooth rail (psd \"none\"); use 1 or name a PSD")
+    _check_profile_size(psd_values, monte_carlo, model)   # before anything is sampled
     _check_sampling(psd_values, monte_carlo)
     sensitivity = None
     if "sensitivity" in raw:
@@ -997,18 +1463,78 @@ def parse_study(raw: dict) -> Study:
     sampled = {} if sensitivity is None else _sampled_ranges(sensitivity, model)
     _check_runs(model, axes, sampled)
     _check_histories(model, axes, data["outputs"])
+    _warn_speeds(axes)
     return study
 
 
+MAX_STUDY_FILE_BYTES = 10_000_000   # a study file is a page of TOML; 10 MB is not one
+MAX_NESTING = 32                     # tables / arrays inside each other (the schema needs <= 4)
+
+
+def _nesting_depth(text: str) -> int:
+    """Upper bound of the nesting of inline tables / arrays, counted on the text before the
+    TOML parser recurses into them (brackets inside strings and comments count too, which only
+    errs on the safe side for the bound MAX_NESTING)."""
+    depth = deepest = 0
+    for char in text:
+        if char in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > MAX_NESTING:
+                    return deepest
+        elif char in "]}":
+            depth = max(depth - 1, 0)
+    return deepest
+
+
+def _nested_too_deep(value, limit: int = MAX_NESTING) -> bool:
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > limit:
+            return True
+        if isinstance(item, dict):
+            stack += [(v, depth + 1) for v in item.values()]
+        elif isinstance(item, list):
+            stack += [(v, depth + 1) for v in item]
+    return False
+
+
 def load_study(path) -> Study:
-    """Read and validate a study file (TOML)."""
+    """Read and validate a study file (TOML, UTF-8).
+
+    Every failure to read it (missing, unreadable, too large, not UTF-8, not TOML, nested
+    beyond MAX_NESTING) is a one-line :class:`StudyError`."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        size = path.stat().st_size
+        if size > MAX_STUDY_FILE_BYTES:
+            raise StudyError(f"{path}: {size} bytes is outside [0, {MAX_STUDY_FILE_BYTES}] for a "
+                             f"study file")
+        data = path.read_bytes()
     except OSError as error:
-        raise StudyError(f"{path}: cannot read the study file ({error.strerror})") from None
+        raise StudyError(f"{path}: cannot read the study file "
+                         f"({error.strerror or type(error).__name__})") from None
+    except ValueError as error:   # e.g. an embedded NUL byte in the path
+        raise StudyError(f"study file path {str(path)!r}: {_one_line(error)}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = data[:error.start].count(b"\n") + 1
+        raise StudyError(f"{path}: not UTF-8 text (byte 0x{data[error.start]:02x} at offset "
+                         f"{error.start}, line {line}); save the study file as UTF-8") from None
+    if _nesting_depth(text) > MAX_NESTING:
+        raise StudyError(f"{path}: tables or arrays nested deeper than {MAX_NESTING} levels; a "
+                         f"study file needs at most 4")
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise StudyError(f"{path}: not valid TOML: {_one_line(error)}") from None
-    return parse_study(raw)
+    except RecursionError:
+        raise StudyError(f"{path}: tables or arrays nested too deeply") from None
+    if _nested_too_deep(raw):
+        raise StudyError(f"{path}: tables nested deeper than {MAX_NESTING} levels; a study "
+                         f"file needs at most 4")
+    from .plan import resolve_store
+    return resolve_store(parse_study(raw), path)   # a relative store: from the file's directory
