@@ -236,10 +236,19 @@ def _worst_rows(ds, table, output: rd.Output):
     return pd.DataFrame(rows)
 
 
+def _no_values(ctx: Context, section: rh.Section, outputs: list) -> None:
+    empty = [o.plain for o in outputs if not rd.has_values(ctx.ds, o)]
+    if empty:
+        section.text("No finite value in any run (not computed for this model): "
+                     + ", ".join(empty) + ".")
+
+
 def _convergence(ctx: Context) -> None:
     import pandas as pd
     section = ctx.section("convergence")
-    main = [o for o in rd.primary(ctx.outputs) if not rd.is_constant(ctx.ds, o)]
+    _no_values(ctx, section, rd.primary(ctx.outputs))
+    main = [o for o in rd.primary(ctx.outputs)
+            if rd.has_values(ctx.ds, o) and not rd.is_constant(ctx.ds, o)]
     constant = [o.plain for o in rd.primary(ctx.outputs) if rd.is_constant(ctx.ds, o)]
     if constant:
         section.text("The same value in every run (nothing to converge): " + ", ".join(constant)
@@ -319,8 +328,10 @@ def _main_effects(ctx: Context) -> None:
                      o.extra_dims for o in ctx.outputs) else "")
                  + (" and the realisation-to-realisation scatter" if ctx.design.realisations > 1
                     else "") + "). F tests against that residual (scipy.stats.f).")
-    varying = [o for o in ctx.outputs if not rd.is_constant(ctx.ds, o)]
-    constant = [o.plain for o in ctx.outputs if o not in varying]
+    _no_values(ctx, section, ctx.outputs)
+    present = [o for o in ctx.outputs if rd.has_values(ctx.ds, o)]
+    varying = [o for o in present if not rd.is_constant(ctx.ds, o)]
+    constant = [o.plain for o in present if o not in varying]
     if constant:
         section.text("The same value in every run (no variance to share): " + ", ".join(constant)
                      + ".")
@@ -344,7 +355,7 @@ def _sobol(ctx: Context) -> None:
     import pandas as pd
     section = ctx.section("sobol")
     frames, skipped = [], 0
-    for output in rd.primary(ctx.outputs):
+    for output in [o for o in rd.primary(ctx.outputs) if rd.has_values(ctx.ds, o)]:
         table, skip = rd.sobol_table(ctx.ds, output)
         skipped += skip
         if not table.empty:
@@ -417,7 +428,10 @@ def _pick_runs(ctx: Context) -> list:
 
 HISTORY_WORDS = {"contact_force": "contact force", "rail_displacement":
                  "rail displacement under the wheel", "wheel_displacement":
-                 "wheel displacement", "irregularity": "irregularity seen by the wheel"}
+                 "wheel displacement", "irregularity": "irregularity seen by the wheel",
+                 "rail_bending_moment": "rail bending moment under the wheel",
+                 "rail_foot_stress": "rail-foot stress under the wheel",
+                 "contact_force_lowpass": "low-passed (P2-type) contact force"}
 
 
 def _histories(ctx: Context) -> None:

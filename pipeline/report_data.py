@@ -27,7 +27,7 @@ DERIVED_PEAK_FORCE = "max_contact_force"
 # stored units -> (shown units, factor)
 SHOWN_UNITS = {
     "N": ("kN", 1e-3), "N m": ("kN m", 1e-3), "N*m": ("kN m", 1e-3), "Nm": ("kN m", 1e-3),
-    "N/m": ("MN/m", 1e-6), "m": ("mm", 1e3), "s": ("ms", 1e3), "1": ("-", 1.0),
+    "N/m": ("MN/m", 1e-6), "Pa": ("MPa", 1e-6), "m": ("mm", 1e3), "s": ("ms", 1e3), "1": ("-", 1.0),
     "": ("-", 1.0),
 }
 # axis names -> words (others: the coordinate's long_name)
@@ -46,6 +46,12 @@ SHORT_TITLES = {
     "max_pad_force": "peak rail pad force",
     "max_ballast_force": "peak ballast force",
     "max_sleeper_displacement": "peak sleeper displacement",
+    "max_sleeper_acceleration": "peak sleeper acceleration",
+    "max_rail_bending_moment": "peak rail bending moment",
+    "max_rail_foot_stress": "peak rail-foot stress",
+    "max_contact_force_lowpass": "peak low-passed (P2-type) contact force",
+    "max_suspension_force": "peak suspension force",
+    "max_body_acceleration": "peak body and bogie acceleration",
     "dynamic_amplification_per_wheel": "DAF per wheel",
     "min_contact_force_per_wheel": "minimum contact force per wheel",
     "unloading_ratio_per_wheel": "unloading ratio per wheel",
@@ -347,10 +353,15 @@ def convergence_table(ds: xr.Dataset, output: Output, confidence: float = rs.CON
 
 
 def is_constant(ds: xr.Dataset, output: Output) -> bool:
-    """True when the output has one value (or none) over all ok runs."""
+    """True when the output has one finite value over all ok runs (False when none)."""
     data = values(ds, output).values
     data = data[np.isfinite(data)]
-    return data.size == 0 or bool(np.ptp(data) == 0)
+    return data.size > 0 and bool(np.ptp(data) == 0)
+
+
+def has_values(ds: xr.Dataset, output: Output) -> bool:
+    """True when some ok run holds a finite value of the output."""
+    return bool(np.isfinite(values(ds, output).values).any())
 
 
 def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
