@@ -238,16 +238,15 @@ class Figures:
         frame = frame.copy()
         frame["parameter words"] = frame["parameter"].map(rd.words)
         cols = [d for d in self.design.sweep if d in frame]
-        frame["cell"] = frame.apply(lambda r: ", ".join(
-            f"{self._dim_words(d)} {rd.level_text(r[d])}" for d in cols), axis=1) if cols \
-            else ""
+        frame["cell"] = frame.apply(lambda r: rd.point_words(self.ds, {d: r[d] for d in cols}),
+                                    axis=1) if cols else ""
         long = frame.melt(id_vars=["quantity", "cell", "parameter words"],
                           value_vars=["S1", "ST"], var_name="index", value_name="value")
         long["conf"] = frame.melt(id_vars=["quantity"], value_vars=["S1_conf", "ST_conf"])[
             "value"].values
         long["index"] = long["index"].map({"S1": "first order S1", "ST": "total ST"})
-        grid = sns.FacetGrid(long, row="quantity", col="cell" if cols else None, height=2.6,
-                             aspect=1.5, sharey=False, margin_titles=True)
+        grid = sns.FacetGrid(long, row="quantity", col="cell" if cols else None, height=2.4,
+                             aspect=1.6, sharey=False)
         colours = dict(zip(["first order S1", "total ST"], sns.color_palette("dark", 2)))
 
         def bars(data, **kwargs):
@@ -263,7 +262,7 @@ class Figures:
 
         grid.map_dataframe(bars)
         grid.add_legend(title="Sobol index")
-        grid.set_titles(row_template="{row_name}", col_template="{col_name}")
+        grid.set_titles(template="{row_name}: {col_name}" if cols else "{row_name}", size=9)
         grid.set_axis_labels("uncertain parameter", "index [-]")
         return self.save(grid.figure, filename, "Sobol indices with 95 % bootstrap intervals "
                                                 "(error bars), per output and speed")
