@@ -191,7 +191,7 @@ def _envelopes(ctx: Context) -> None:
                  f"{_quantile_rule(CONFIDENCE)}. Elsewhere the table says 'needs >= N "
                  f"realisations'. The max (min) row is the observed extreme.")
     tables, summary = [], []
-    for k, output in enumerate(ctx.outputs):
+    for output in ctx.outputs:
         table = rd.envelope_table(ctx.ds, output)
         if not np.isfinite(table["estimate"]).any():
             section.text(f"{output.title}: no finite values in the store.")
@@ -203,7 +203,7 @@ def _envelopes(ctx: Context) -> None:
             section.text(f"{output.title}: {value:.4g} {output.shown} in every run (no "
                          f"figure).")
             continue
-        section.figure(ctx.figures.envelope(table, output, CONFIDENCE, f"envelope_{k:02d}.png"))
+        section.figure(ctx.figures.envelope(table, output, CONFIDENCE, f"envelope_{output.name}.png"))
     if tables:
         full = pd.concat(tables, ignore_index=True)
         ctx.envelope = full
@@ -289,7 +289,7 @@ def _values(ctx: Context) -> None:
     section.text("One run per grid point: the outputs themselves (no quantiles) against "
                  "speed, one line per level of " + (ctx.figures.hue_label or "the study") + ".")
     tables, summary = [], []
-    for k, output in enumerate(ctx.outputs):
+    for output in ctx.outputs:
         table = rd.value_table(ctx.ds, output)
         if not np.isfinite(table["value"]).any():
             section.text(f"{output.title}: no finite values in the store.")
@@ -308,7 +308,7 @@ def _values(ctx: Context) -> None:
                         "at ": rd.point_words(ctx.ds, {d: hi[d] for d in dims}),
                         "units": output.shown})
         if not rd.is_constant(ctx.ds, output):
-            section.figure(ctx.figures.values(table, output, f"values_{k:02d}.png"))
+            section.figure(ctx.figures.values(table, output, f"values_{output.name}.png"))
     if tables:
         section.table(pd.DataFrame(summary),
                       ctx.page.csv(pd.concat(tables, ignore_index=True), "values.csv"),
@@ -487,7 +487,7 @@ def _histories(ctx: Context) -> None:
     for note in notes:
         section.text(note)
     rows = []
-    for k, (channel, items) in enumerate(series.items()):
+    for channel, items in series.items():
         units_stored = str(ds[channel].attrs.get("units", "N" if "force" in channel else "m")
                            ) if channel in ds else ("N" if "force" in channel else "m")
         shown, factor = rd.shown_units(units_stored)
@@ -495,7 +495,7 @@ def _histories(ctx: Context) -> None:
         static = items[0][3] * factor if shown == "kN" and np.isfinite(items[0][3]) else None
         words = HISTORY_WORDS.get(channel, rd.words(channel))
         section.figure(ctx.figures.history(runs_data, words, shown, window, sleepers, static,
-                                           f"history_{k:02d}.png"))
+                                           f"history_{channel}.png"))
         for label, position, values in runs_data:
             step = max(1, position.shape[0] // 1500)
             for w in range(values.shape[1]):
@@ -599,6 +599,8 @@ def write_report(store_path, outdir) -> Path:
         raise ValueError(f"{store_path}: not a railsweep study store (no status / study attr)")
     outdir.mkdir(parents=True, exist_ok=True)
     ctx = Context(ds, outdir)
+    # cells without an ok run are NaN by design (missing or failed runs); numpy's notes on
+    # all-NaN slices and empty means are about those cells, which the tables show as empty
     with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
         warnings.filterwarnings("ignore", message=".*(All-NaN|Mean of empty|Degrees of "
                                           "freedom|invalid value).*", category=RuntimeWarning)

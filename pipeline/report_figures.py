@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from . import report_data as rd
-from . import report_stats as rs
 
 DPI = 80
 SPEED = "speed_kmh"
@@ -186,7 +185,6 @@ class Figures:
         frame = self.with_labels(table)
         frame["curve"] = frame.apply(lambda r: " ".join(
             rd.level_text(r[d]) for d in self.design.sweep if d in r), axis=1)
-        frame["row"] = frame["quantity"] + " [%]"
         columns = [c for c in rd.QUANTILE_COLUMNS if c in set(frame["column"])]
         grid = sns.FacetGrid(frame, row="quantity", col="column", col_order=columns, hue="hue",
                              palette=self._palette(frame), height=2.2, aspect=1.7,
