@@ -436,7 +436,6 @@ HISTORY_WORDS = {"contact_force": "contact force", "rail_displacement":
 
 def _histories(ctx: Context) -> None:
     import pandas as pd
-    from railsweep.kernels import presets
     from railsweep.kernels.simulation import evaluation_window, run_length
     section = ctx.section("histories")
     runs = _pick_runs(ctx)
@@ -448,11 +447,11 @@ def _histories(ctx: Context) -> None:
     model = study.model
     dims = list(ds["status"].dims)
     channels = _history_channels(ds)
-    vehicle = presets.vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    vehicle = rd.nominal_vehicle(study)
     length = run_length(vehicle, model["evaluation_length"], model["run_in"], model["boundary"])
     window = evaluation_window(vehicle, model["evaluation_length"], model["run_in"],
                                model["boundary"])
-    track = presets.track(model["track"]["preset"], **model["track"]["overrides"])
+    track = rd.nominal_track(study)
     sleepers = (track.sized_for(length).support_positions() if track.foundation == "discrete"
                 else np.zeros(0))
     lo, hi = window

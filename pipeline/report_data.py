@@ -565,8 +565,26 @@ def today() -> str:
     return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
 
 
+def nominal_track(study):
+    """The study's track without swept or sampled changes (preset or custom)."""
+    spec = study.model["track"]
+    try:
+        from .model import build_track
+        return build_track(spec)
+    except ImportError:
+        from railsweep.kernels import presets
+        return presets.track(spec["preset"], **spec["overrides"])
+
+
+def nominal_vehicle(study):
+    """The study's vehicle without swept or sampled changes (preset or custom)."""
+    from .store import nominal_vehicle as vehicle
+    return vehicle(study)
+
+
 def _overrides(spec: dict) -> str:
-    items = spec.get("overrides") or {}
+    items = {k: v for k, v in (spec.get("overrides") or {}).items()
+             if not isinstance(v, (list, dict))}
     return "" if not items else " with " + ", ".join(
         f"{words(k)} = {v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool)
         else f"{words(k)} = {v}" for k, v in items.items())
@@ -574,17 +592,18 @@ def _overrides(spec: dict) -> str:
 
 def model_rows(ds: xr.Dataset) -> list:
     """(item, description) rows of the model in words, from the recorded study."""
-    from railsweep.kernels import presets
     study = study_of(ds)
     model, mc = study.model, study.monte_carlo
     track_spec, vehicle_spec = model["track"], model["vehicle"]
+    track_name = track_spec.get("preset") or "custom track"
+    vehicle_name = vehicle_spec.get("preset") or f"custom {vehicle_spec.get('type', 'vehicle')}"
     rows = []
     try:
-        track = presets.track(track_spec["preset"], **track_spec["overrides"])
+        track = nominal_track(study)
         rail = track.rail
         rails = int(getattr(track, "rails", 1) or 1) if not isinstance(
             getattr(track, "rails", 1), (list, tuple)) else len(track.rails)
-        rows.append(("track", f"{track_spec['preset']}{_overrides(track_spec)}: "
+        rows.append(("track", f"{track_name}{_overrides(track_spec)}: "
                               f"{rail.name} rail, {track.beam} beam, {track.foundation} "
                               f"supports every {track.sleeper_spacing:g} m (pad "
                               f"{track.pad_stiffness / 1e6:g} MN/m, sleeper "
@@ -592,15 +611,17 @@ def model_rows(ds: xr.Dataset) -> list:
                               f"{track.ballast_stiffness / 1e6:g} MN/m), "
                               f"{'one rail' if rails == 1 else f'{rails} rails'}"))
     except Exception:    # a preset this version does not know: name it only
-        rows.append(("track", f"{track_spec['preset']}{_overrides(track_spec)}"))
+        rows.append(("track", f"{track_name}{_overrides(track_spec)}"))
     try:
-        vehicle = presets.vehicle(vehicle_spec["preset"], **vehicle_spec["overrides"])
+        vehicle = nominal_vehicle(study)
         loads = np.asarray(vehicle.wheel_loads, float)
-        rows.append(("vehicle", f"{vehicle_spec['preset']}{_overrides(vehicle_spec)}: "
+        rows.append(("vehicle", f"{vehicle_name}{_overrides(vehicle_spec)}: "
                                 f"{vehicle.n_wheels} wheel(s), static wheel load "
-                                f"{loads.mean() / 1e3:.1f} kN, length {vehicle.length:g} m"))
+                                f"{loads.mean() / 1e3:.1f} kN"
+                                + (f", length {vehicle.length:g} m" if vehicle.length > 0
+                                   else "")))
     except Exception:
-        rows.append(("vehicle", f"{vehicle_spec['preset']}{_overrides(vehicle_spec)}"))
+        rows.append(("vehicle", f"{vehicle_name}{_overrides(vehicle_spec)}"))
     contact = {"linear": "linearised Hertz spring", "hertz": "nonlinear Hertz (loss of "
                "contact allowed)", "rigid": "rigid unilateral contact",
                "adaptive": "adaptive radial-spring contact"}
@@ -630,6 +651,12 @@ def model_rows(ds: xr.Dataset) -> list:
         depth = "" if flat.get("depth_m") is None else f", depth {flat['depth_m'] * 1e3:g} mm"
         rows.append(("wheel defect", f"{flat['kind']} wheel flat of {flat['length_m'] * 1e3:g}"
                                      f" mm on wheel {flat['wheel']}{depth}"))
+    for kind, fields in (model.get("irregularity") or {}).items():
+        if fields:
+            rows.append((f"deterministic defect: {words(kind)}", ", ".join(
+                f"{words(k)} {v:g}" if isinstance(v, (int, float)) else f"{words(k)} {v}"
+                for k, v in fields.items() if v is not None and not isinstance(v, (list, dict)))
+                + " (positions from the evaluation window start)"))
     rows.append(("evaluation window", f"{model['evaluation_length']:g} m after a "
                                       f"{model['run_in']:g} m run-in ({model['boundary']:g} m "
                                       f"free rail at both ends)"))
