@@ -558,6 +558,8 @@ def _irregularity(ctx: Context) -> None:
         omega, estimate, target = irregularity.welch_check(profiles, mc["dx_m"], spectrum, band)
         ax.loglog(omega, target, "k--", label="target spectrum")
         ax.loglog(omega, estimate, color="C0", label=f"Welch estimate, {n_real} profile(s)")
+        from matplotlib.ticker import NullFormatter
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("spatial angular frequency [rad/m]")
         ax.set_ylabel("spectral density [m^2/(rad/m)]")
         ax.set_title(f"{name.replace('_', ' ')} spectrum, {length:g} m profiles", fontsize=9)

@@ -272,10 +272,15 @@ class Figures:
         grid = sns.FacetGrid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
                              hue="hue", palette=self._palette(frame), height=3.0, aspect=1.4)
 
+        levels = list(self._palette(frame))
+        span = float(np.ptp(frame[SPEED])) or 1.0
+
         def draw(data, color=None, label=None, **kwargs):
             data = data.sort_values(SPEED)
             ax = plt.gca()
-            ax.errorbar(data[SPEED], 100 * data["probability"],
+            k = levels.index(label) if label in levels else 0
+            dodge = (k - (len(levels) - 1) / 2) * 0.012 * span     # bars side by side
+            ax.errorbar(data[SPEED] + dodge, 100 * data["probability"],
                         yerr=[100 * (data["probability"] - data["lower"]),
                               100 * (data["upper"] - data["probability"])],
                         marker="o", ms=4, capsize=3, color=color, label=label)
