@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from . import report_data as rd
-from . import report_stats as rs
 
 DPI = 80
 SPEED = "speed_kmh"
@@ -151,6 +150,7 @@ class Figures:
                 note = data["note"].iloc[0]
                 ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center",
                         fontsize=9, color="0.3", wrap=True)
+                ax.set_yticks([])
 
         grid.map_dataframe(draw)
         self._legend(grid)
@@ -185,7 +185,6 @@ class Figures:
         frame = self.with_labels(table)
         frame["curve"] = frame.apply(lambda r: " ".join(
             rd.level_text(r[d]) for d in self.design.sweep if d in r), axis=1)
-        frame["row"] = frame["quantity"] + " [%]"
         columns = [c for c in rd.QUANTILE_COLUMNS if c in set(frame["column"])]
         grid = sns.FacetGrid(frame, row="quantity", col="column", col_order=columns, hue="hue",
                              palette=self._palette(frame), height=2.2, aspect=1.7,
@@ -237,16 +236,15 @@ class Figures:
         frame = frame.copy()
         frame["parameter words"] = frame["parameter"].map(rd.words)
         cols = [d for d in self.design.sweep if d in frame]
-        frame["cell"] = frame.apply(lambda r: ", ".join(
-            f"{self._dim_words(d)} {rd.level_text(r[d])}" for d in cols), axis=1) if cols \
-            else ""
+        frame["cell"] = frame.apply(lambda r: rd.point_words(self.ds, {d: r[d] for d in cols}),
+                                    axis=1) if cols else ""
         long = frame.melt(id_vars=["quantity", "cell", "parameter words"],
                           value_vars=["S1", "ST"], var_name="index", value_name="value")
         long["conf"] = frame.melt(id_vars=["quantity"], value_vars=["S1_conf", "ST_conf"])[
             "value"].values
         long["index"] = long["index"].map({"S1": "first order S1", "ST": "total ST"})
-        grid = sns.FacetGrid(long, row="quantity", col="cell" if cols else None, height=2.6,
-                             aspect=1.5, sharey=False, margin_titles=True)
+        grid = sns.FacetGrid(long, row="quantity", col="cell" if cols else None, height=2.4,
+                             aspect=1.6, sharey=False)
         colours = dict(zip(["first order S1", "total ST"], sns.color_palette("dark", 2)))
 
         def bars(data, **kwargs):
@@ -262,7 +260,7 @@ class Figures:
 
         grid.map_dataframe(bars)
         grid.add_legend(title="Sobol index")
-        grid.set_titles(row_template="{row_name}", col_template="{col_name}")
+        grid.set_titles(template="{row_name}: {col_name}" if cols else "{row_name}", size=9)
         grid.set_axis_labels("uncertain parameter", "index [-]")
         return self.save(grid.figure, filename, "Sobol indices with 95 % bootstrap intervals "
                                                 "(error bars), per output and speed")
@@ -274,10 +272,15 @@ class Figures:
         grid = sns.FacetGrid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
                              hue="hue", palette=self._palette(frame), height=3.0, aspect=1.4)
 
+        levels = list(self._palette(frame))
+        span = float(np.ptp(frame[SPEED])) or 1.0
+
         def draw(data, color=None, label=None, **kwargs):
             data = data.sort_values(SPEED)
             ax = plt.gca()
-            ax.errorbar(data[SPEED], 100 * data["probability"],
+            k = levels.index(label) if label in levels else 0
+            dodge = (k - (len(levels) - 1) / 2) * 0.012 * span     # bars side by side
+            ax.errorbar(data[SPEED] + dodge, 100 * data["probability"],
                         yerr=[100 * (data["probability"] - data["lower"]),
                               100 * (data["upper"] - data["probability"])],
                         marker="o", ms=4, capsize=3, color=color, label=label)
@@ -298,12 +301,12 @@ class Figures:
         fig, axes = plt.subplots(len(runs), 1, figsize=(11, 2.9 * len(runs)), sharex=True,
                                  squeeze=False)
         n_wheels = runs[0][2].shape[1]
-        colours = sns.color_palette("dark", max(n_wheels, 2))
+        colours = sns.color_palette("dark", max(n_wheels, 2))   # wheel index from the front
         for ax, (label, position, data) in zip(axes[:, 0], runs):
             ax.axvspan(*window, color="0.92", zorder=0, label="evaluation window")
             for w in range(data.shape[1]):
                 ax.plot(position[:, w], data[:, w], lw=0.8, color=colours[w],
-                        label=f"wheel {w + 1}")
+                        label=f"wheel {w}")
             if static_kn is not None:
                 ax.axhline(static_kn, color=STATIC_COLOUR, ls="--", lw=0.9,
                            label="static wheel load")
