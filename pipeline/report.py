@@ -437,8 +437,6 @@ HISTORY_WORDS = {"contact_force": "contact force", "rail_displacement":
 def _histories(ctx: Context) -> None:
     import pandas as pd
     from railsweep.kernels.simulation import evaluation_window, run_length
-
-    from .model import build_track, build_vehicle
     section = ctx.section("histories")
     runs = _pick_runs(ctx)
     if not runs:
