@@ -832,7 +832,7 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     stay on it), window, record_every, probes, cache_columns: the number of K0^-1 columns kept,
     default enough for every rail DOF between the trailing and leading wheel within 256 MB,
     lowpass_cutoff [Hz]: cut-off of ``contact_force_lowpass``, default 100 Hz, speed_limit [m/s]:
-    speeds above it are refused as a likely unit slip, default 600 km/h; raise it for
+    speeds above it are refused as a likely unit slip, default 600 km/h; None lifts it for
     theoretical checks such as a load near a beam's critical speed).
 
     The contact compliance is exact for a static point load anywhere in an element: the

@@ -41,7 +41,7 @@ def test_moving_force_on_simply_supported_beam__matches_fryba_series(speed_param
     dt = 2 * np.pi / omega1 / 4000
     res = simulate(track, presets.vehicle("moving_force", load=LOAD), speed, start=0.0,
                    travel=span, window=(0.0, span), dt=dt, probes=[span / 2],
-                   speed_limit=np.inf)
+                   speed_limit=None)
     ds = res.to_xarray()
     simulated = ds.probe_displacement.isel(probe=0).values
     series = _fryba_midspan(span, speed, ds.time.values)
