@@ -877,13 +877,10 @@ def track_step_factor(setup: RunSetup) -> tuple[np.ndarray, int]:
     return factor, bandwidth
 
 
-def run_fast(setup: RunSetup) -> SimulationResult:
-    """The SMW Numba kernel on a prepared run."""
-    try:
-        u_t, u_v, p = initial_state(setup)
-    except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
-        return failed_result(setup, _integrate.STATIC_FAILED, "smw")
-    static_rail = setup.model.rail_displacement(u_t)
+def kernel_arrays(setup: RunSetup):
+    """(TrackArrays, VehicleArrays) of a prepared run for the SMW kernels: the banded
+    factor of the step matrix K0, the banded / sparse track matrices and the vehicle's
+    dense step-matrix inverse (shared by every run with the same K0)."""
     model, vehicle = setup.model, setup.vehicle
     beta, gamma = setup.beta_gamma
     c0, c3 = 1.0 / (beta * setup.dt**2), gamma / (beta * setup.dt)
@@ -916,6 +913,19 @@ def run_fast(setup: RunSetup) -> SimulationResult:
         mass=np.ascontiguousarray(vehicle.mass), stiffness=np.ascontiguousarray(vehicle.stiffness),
         damping=np.ascontiguousarray(vehicle.damping), gravity=vehicle.gravity_load.copy(),
     )
+    return track_arrays, vehicle_arrays
+
+
+def run_fast(setup: RunSetup) -> SimulationResult:
+    """The SMW Numba kernel on a prepared run."""
+    try:
+        u_t, u_v, p = initial_state(setup)
+    except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+        return failed_result(setup, _integrate.STATIC_FAILED, "smw")
+    static_rail = setup.model.rail_displacement(u_t)
+    model, vehicle = setup.model, setup.vehicle
+    n_v = vehicle.n_dof
+    track_arrays, vehicle_arrays = kernel_arrays(setup)
     pool = np.zeros((_pool_slots(setup), model.n_dof))
     record = setup.new_recorder()
     time = np.zeros(record.contact_force.shape[0])

@@ -1,0 +1,641 @@
+"""Batched realisations: R runs that share one step matrix K0 advanced in one kernel call.
+
+Monte-Carlo studies repeat one track, vehicle, speed, time step and contact law with different
+irregularity profiles and wheel defects. Those runs share the constant track step matrix
+K0 = c0 M + (1 + alpha) c3 C + (1 + alpha) K (:func:`railsweep.kernels.simulation.track_step_factor`)
+and the wheel positions at every step, hence also the influence columns Z = K0^-1 U of the rail
+DOFs under the wheels and the condensed flexibility S = (1 + alpha) U^T Z + G. Per step
+(the algorithm of :func:`railsweep.kernels.integrate.run_smw`, DESIGN.md):
+
+    F^ (R right-hand sides)  ->  y = K0^-1 F^          one pass forward, one backward
+    Z columns, S = (1 + alpha) U^T Z + G               once for all runs
+    delta_free, p = law(delta)                         per run (solve_contact)
+    u1 = y - (1 + alpha) Z p, Newmark update           R columns at once
+
+The track vectors are stored (n_dofs, R) with the realisation as the inner, contiguous index, so
+the substitutions' carried dependence runs along the rows while the R independent runs fill the
+SIMD lanes. The right-hand side (mass product, damping, HHT stiffness term, the HHT contact
+force of the previous step) and the forward substitution are one fused row pass: row i is
+assembled in the same order of additions as the single-run kernel and eliminated at once, so
+every run of a batch is bit-identical to its single run.
+
+A run that fails (contact Newton / complementarity failure, non-finite state, divergence,
+energy growth) stops alone: its status is kept, its state and record frozen at the failure
+(exactly what :func:`run_smw` returns), the other runs go on.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from numba import njit
+from numba.typed import List
+
+from . import integrate as _integrate
+from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, _acquire_column,
+                        _add_element_flexibility, _record, _step_constants, _wheel_elements,
+                        interp_periodic, interp_profile, kinetic_energy, solve_contact)
+from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
+                         _pool_slots, contact_flexibility, contact_vectors, failed_result,
+                         initial_state, kernel_arrays, prepare)
+
+__all__ = ["damping_gather", "run_smw_batch", "simulate_batch"]
+
+
+def damping_gather(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, n: int):
+    """Row-wise form (row_start, source, value) of the symmetric COO product
+    :func:`railsweep.kernels.integrate.coo_symv_add`: row i receives value[q] * x[source[q]]
+    for q in [row_start[i], row_start[i + 1]) in the order the COO loop adds them (by entry,
+    the lower entry before its mirror), so a fused row pass reproduces it bit for bit."""
+    target = np.concatenate([rows, cols[rows != cols]])
+    source = np.concatenate([cols, rows[rows != cols]])
+    value = np.concatenate([values, values[rows != cols]])
+    entry = np.concatenate([np.arange(rows.size), np.flatnonzero(rows != cols)])
+    order = np.lexsort((entry, target))
+    start = np.zeros(n + 1, np.int64)
+    np.add.at(start, target + 1, 1)
+    return (np.cumsum(start).astype(np.int64), source[order].astype(np.int64),
+            value[order].astype(float))
+
+
+@njit(cache=True)
+def _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t, a_t,
+                     q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc):
+    """One row pass: F^ of every run (mass by diagonals, damping by rows, HHT stiffness, the
+    HHT contact forces scatter_force[s, r] at scatter_row[s]) and the forward substitution
+    L x = F^ (x left in y_t), in the single-run kernel's order of additions per row."""
+    n_t, n_r = u_t.shape
+    factor = track.factor
+    width = factor.shape[1]
+    diagonals = track.mass_diagonals
+    mass_width = diagonals.shape[0]
+    stiffness = track.stiffness
+    stiffness_width = stiffness.shape[1]
+    lookahead = max(width, mass_width, stiffness_width)     # damping lies inside K0's band
+    one_a = 1.0 + alpha
+    hht = alpha != 0.0
+    ahead = 0           # rows of q_m / q_c computed so far
+    s_ptr = 0
+    for i in range(n_t):
+        last = min(i + lookahead, n_t)
+        while ahead < last:
+            j = ahead
+            for r in range(n_r):
+                u = u_t[j, r]
+                v = v_t[j, r]
+                a = a_t[j, r]
+                q_m[j, r] = c[0] * u + c[1] * v + c[2] * a
+                q_c[j, r] = one_a * (c[3] * u + c[4] * v + c[5] * a) + alpha * v
+            ahead += 1
+        # mass (diagonal_symv_add: d0, then per k the upper term before the lower one)
+        g = track.gravity[i]
+        d0 = diagonals[0, i]
+        for r in range(n_r):
+            y_t[i, r] = g + d0 * q_m[i, r]
+        for k in range(1, mass_width):
+            if i + k < n_t:
+                dk = diagonals[k, i]
+                for r in range(n_r):
+                    y_t[i, r] += dk * q_m[i + k, r]
+            if i - k >= 0:
+                dk = diagonals[k, i - k]
+                for r in range(n_r):
+                    y_t[i, r] += dk * q_m[i - k, r]
+        # damping (coo_symv_add in entry order)
+        for q in range(row_start[i], row_start[i + 1]):
+            value = gather_value[q]
+            src = gather_source[q]
+            for r in range(n_r):
+                y_t[i, r] += value * q_c[src, r]
+        # alpha K u (band_symv_add: the rows above first, then the row's own accumulation)
+        if hht:
+            for j in range(max(0, i - stiffness_width + 1), i):
+                w = alpha * stiffness[j, i - j]
+                for r in range(n_r):
+                    y_t[i, r] += w * u_t[j, r]
+            top = min(stiffness_width, n_t - i)
+            b0 = stiffness[i, 0]
+            for r in range(n_r):
+                acc[r] = b0 * u_t[i, r]
+            for k in range(1, top):
+                bk = stiffness[i, k]
+                for r in range(n_r):
+                    acc[r] += bk * u_t[i + k, r]
+            for r in range(n_r):
+                y_t[i, r] += alpha * acc[r]
+        # alpha U(t0) p0 on the rail (wheel order, DOF order)
+        while s_ptr < n_scatter and scatter_row[s_ptr] == i:
+            for r in range(n_r):
+                y_t[i, r] -= scatter_force[s_ptr, r]
+            s_ptr += 1
+        # forward substitution of row i (band_solve's updates, gathered in the same order)
+        for j in range(max(0, i - width + 1), i):
+            f = factor[j, i - j]
+            for r in range(n_r):
+                y_t[i, r] -= f * y_t[j, r]
+        f0 = factor[i, 0]
+        for r in range(n_r):
+            y_t[i, r] = y_t[i, r] * f0
+
+
+@njit(cache=True)
+def _backward(factor, b):
+    """Back substitution L^T x = b of R right-hand sides b (n, R) in place."""
+    n, width = factor.shape
+    n_r = b.shape[1]
+    for j in range(n - 1, -1, -1):
+        top = min(width, n - j)
+        for k in range(1, top):
+            f = factor[j, k]
+            for r in range(n_r):
+                b[j, r] -= f * b[j + k, r]
+        f0 = factor[j, 0]
+        for r in range(n_r):
+            b[j, r] = b[j, r] * f0
+
+
+@njit(cache=True)
+def _advance_batch(u_new, u, v, a, c, dt, gamma):
+    """Newmark update of v, a and then u <- u_new for R runs (integrate._advance per column)."""
+    n, n_r = u.shape
+    for i in range(n):
+        for r in range(n_r):
+            a_new = c[0] * (u_new[i, r] - u[i, r]) - c[1] * v[i, r] - c[2] * a[i, r]
+            v[i, r] = v[i, r] + dt * ((1.0 - gamma) * a[i, r] + gamma * a_new)
+            a[i, r] = a_new
+            u[i, r] = u_new[i, r]
+
+
+@njit(cache=True)
+def _freeze(r, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, frozen_p):
+    """Keep run r's state at its failure and reset its columns to rest (no contact), so the
+    shared passes go on with finite numbers; :func:`_thaw` writes the kept state back."""
+    for j in range(u_t.shape[0]):
+        frozen_t[0, j, r] = u_t[j, r]
+        frozen_t[1, j, r] = v_t[j, r]
+        frozen_t[2, j, r] = a_t[j, r]
+        u_t[j, r] = 0.0
+        v_t[j, r] = 0.0
+        a_t[j, r] = 0.0
+    for j in range(u_v.shape[0]):
+        frozen_v[0, j, r] = u_v[j, r]
+        frozen_v[1, j, r] = v_v[j, r]
+        frozen_v[2, j, r] = a_v[j, r]
+        u_v[j, r] = 0.0
+        v_v[j, r] = 0.0
+        a_v[j, r] = 0.0
+    for i in range(p.shape[1]):
+        frozen_p[0, r, i] = p[r, i]
+        frozen_p[1, r, i] = delta[r, i]
+        p[r, i] = 0.0
+        delta[r, i] = 0.0
+
+
+@njit(cache=True)
+def _thaw(status, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, frozen_p):
+    for r in range(status.size):
+        if status[r] == OK:
+            continue
+        for j in range(u_t.shape[0]):
+            u_t[j, r] = frozen_t[0, j, r]
+            v_t[j, r] = frozen_t[1, j, r]
+            a_t[j, r] = frozen_t[2, j, r]
+        for j in range(u_v.shape[0]):
+            u_v[j, r] = frozen_v[0, j, r]
+            v_v[j, r] = frozen_v[1, j, r]
+            a_v[j, r] = frozen_v[2, j, r]
+        for i in range(p.shape[1]):
+            p[r, i] = frozen_p[0, r, i]
+            delta[r, i] = frozen_p[1, r, i]
+
+
+@njit(cache=True)
+def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_source,
+                  gather_value, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, pool, records, times,
+                  status):
+    """March R runs sharing one step matrix ctrl.n_steps steps from their states (in place).
+
+    track, vehicle, supports, ctrl: shared (as for :func:`railsweep.kernels.integrate.run_smw`);
+    wheels, records: typed lists of each run's WheelArrays / Recorder; (row_start,
+    gather_source, gather_value): :func:`damping_gather` of the track damping; u_t, v_t, a_t
+    (n_track, R), u_v, v_v, a_v (n_vehicle, R); p, delta (R, n_wheels); pool: the shared
+    influence-column cache; times (R, n_rows); status (R,) int64, OK on entry (a run entering
+    with another code is left alone). Each run's status, state and record end as
+    :func:`run_smw` leaves them. Returns the number of runs that finished OK.
+    """
+    n_t, n_r = u_t.shape
+    n_v = u_v.shape[0]
+    n_w = p.shape[1]
+    dt = ctrl.dt
+    alpha = ctrl.alpha
+    one_a = 1.0 + alpha
+    c = _step_constants(dt, ctrl.beta, ctrl.gamma)
+    q_m = np.empty((n_t, n_r))
+    q_c = np.empty((n_t, n_r))
+    y_t = np.empty((n_t, n_r))
+    y_v = np.empty((n_v, n_r))
+    r_v = np.empty((n_v, n_r))
+    q_mv = np.empty((n_v, n_r))
+    q_cv = np.empty((n_v, n_r))
+    acc = np.empty(n_r)
+    weight = np.empty(n_r)
+    shape = np.zeros((n_w, 4))
+    dofs = -np.ones((n_w, 4), np.int64)
+    shape_old = np.zeros((n_w, 4))
+    dofs_old = -np.ones((n_w, 4), np.int64)
+    wheel_el = np.zeros(n_w, np.int64)
+    wheel_xi = np.zeros(n_w)
+    if alpha != 0.0:
+        _wheel_elements(track, wheels[0], ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
+    slots = -np.ones((n_w, 4), np.int64)
+    s_mat = np.empty((n_w, n_w))
+    work_matrices = np.empty((n_r, 2, n_w, n_w))
+    work_vectors = np.empty((n_r, 5, n_w))
+    work_index = np.empty((n_r, n_w), np.int64)
+    tmp4 = np.empty(4)
+    delta_free = np.empty((n_r, n_w))
+    rolled = np.empty(n_w)
+    irr = np.empty((n_r, n_w))
+    active = np.ones((n_r, n_w), np.bool_)
+    for r in range(n_r):
+        for i in range(n_w):
+            active[r, i] = p[r, i] > 0.0
+    p_old = p.copy()
+    scatter_row = np.empty(4 * n_w, np.int64)
+    scatter_force = np.empty((4 * n_w, n_r))
+    frozen_t = np.zeros((3, n_t, n_r))
+    frozen_v = np.zeros((3, n_v, n_r))
+    frozen_p = np.zeros((2, n_r, n_w))
+    slot_dof = -np.ones(pool.shape[0], np.int64)
+    slot_used = -np.ones(pool.shape[0], np.int64)
+    slot_range = np.zeros((pool.shape[0], 4), np.int64)
+    dof_slot = -np.ones(n_t, np.int64)
+    wheels0 = wheels[0]
+
+    for r in range(n_r):
+        if status[r] == OK:
+            _record(0, 0.0, track, wheels[r], supports, ctrl, u_t[:, r], v_t[:, r], a_t[:, r],
+                    u_v[:, r], v_v[:, r], a_v[:, r], p[r], records[r], times[r], True, tmp4)
+        else:
+            _freeze(r, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, frozen_p)
+            p_old[r, :] = 0.0
+    alive = 0
+    for r in range(n_r):
+        alive += status[r] == OK
+    for n in range(ctrl.n_steps):
+        if alive == 0:
+            break
+        t1 = (n + 1) * dt
+        # --- vehicle right-hand side (dense) -------------------------------------------------
+        for k in range(n_v):
+            for r in range(n_r):
+                q_mv[k, r] = c[0] * u_v[k, r] + c[1] * v_v[k, r] + c[2] * a_v[k, r]
+                q_cv[k, r] = (one_a * (c[3] * u_v[k, r] + c[4] * v_v[k, r] + c[5] * a_v[k, r])
+                              + alpha * v_v[k, r])
+        for row in range(n_v):
+            for r in range(n_r):
+                acc[r] = vehicle.gravity[row]
+            for k in range(n_v):
+                m_rk = vehicle.mass[row, k]
+                c_rk = vehicle.damping[row, k]
+                k_rk = alpha * vehicle.stiffness[row, k]
+                for r in range(n_r):
+                    acc[r] += m_rk * q_mv[k, r]
+                    acc[r] += c_rk * q_cv[k, r]
+                    acc[r] += k_rk * u_v[k, r]
+            for r in range(n_r):
+                r_v[row, r] = acc[r]
+        # alpha U(t0) p0 (HHT): +alpha p0 on the wheel DOF here, -alpha p0 N(t0) on the rail
+        # in the row pass (sorted by row, wheel order kept within a row)
+        n_scatter = 0
+        if alpha != 0.0:
+            for i in range(n_w):
+                wd = wheels0.dof[i]
+                if wd >= 0:
+                    for r in range(n_r):
+                        r_v[wd, r] += alpha * p_old[r, i]
+                for m in range(4):
+                    d = dofs_old[i, m]
+                    if d < 0:
+                        continue
+                    pos = n_scatter
+                    while pos > 0 and scatter_row[pos - 1] > d:
+                        scatter_row[pos] = scatter_row[pos - 1]
+                        for r in range(n_r):
+                            scatter_force[pos, r] = scatter_force[pos - 1, r]
+                        pos -= 1
+                    scatter_row[pos] = d
+                    for r in range(n_r):
+                        scatter_force[pos, r] = (alpha * p_old[r, i]) * shape_old[i, m]
+                    n_scatter += 1
+        x_behind = _wheel_elements(track, wheels0, ctrl, t1, shape, dofs, wheel_el, wheel_xi)
+        for i in range(n_w):
+            rolled[i] = ctrl.speed * t1
+        for r in range(n_r):
+            wr = wheels[r]
+            for i in range(n_w):
+                x = wr.x_start[i] + ctrl.speed * t1
+                irr[r, i] = interp_profile(wr.profile_x0, wr.profile_dx, wr.profile, x)
+                if wr.has_defect[i]:
+                    irr[r, i] += interp_periodic(wr.defect[i], wr.defect_circ[i],
+                                                 rolled[i] + wr.defect_start[i])
+        # --- track: F^ and y = K0^-1 F^ ----------------------------------------------------------
+        _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t, a_t,
+                         q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc)
+        _backward(track.factor, y_t)
+        for row in range(n_v):
+            for r in range(n_r):
+                acc[r] = 0.0
+            for k in range(n_v):
+                inv = vehicle.inverse[row, k]
+                for r in range(n_r):
+                    acc[r] += inv * r_v[k, r]
+            for r in range(n_r):
+                y_v[row, r] = acc[r]
+        # --- influence columns (shared: they depend on K0 and the wheel positions only) ----
+        full = False
+        for i in range(n_w):
+            for m in range(4):
+                d = dofs[i, m]
+                if d >= 0:
+                    s = _acquire_column(d, n, track, pool, slot_dof, dof_slot, slot_used,
+                                        slot_range, x_behind)
+                    if s < 0:
+                        full = True
+                    slots[i, m] = s
+                else:
+                    slots[i, m] = -1
+        if full:
+            for r in range(n_r):
+                if status[r] == OK:
+                    status[r] = CACHE_FULL
+                    _freeze(r, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v,
+                            frozen_p)
+            alive = 0
+            break
+        # --- condensed contact problem: S shared, delta_free and the law per run -------------
+        for i in range(n_w):
+            wd = wheels0.dof[i]
+            for j in range(n_w):
+                wj = wheels0.dof[j]
+                total = vehicle.inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
+                for m in range(4):
+                    if dofs[i, m] < 0:
+                        continue
+                    for q in range(4):
+                        if slots[j, q] >= 0:
+                            total += shape[i, m] * shape[j, q] * pool[slots[j, q], dofs[i, m]]
+                s_mat[i, j] = one_a * total
+        _add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
+        for r in range(n_r):
+            if status[r] != OK:
+                continue
+            for i in range(n_w):
+                wd = wheels0.dof[i]
+                free = y_v[wd, r] if wd >= 0 else 0.0
+                for m in range(4):
+                    if dofs[i, m] >= 0:
+                        free -= shape[i, m] * y_t[dofs[i, m], r]
+                delta_free[r, i] = free - irr[r, i]
+            code = solve_contact(wheels[r].law, wheels[r], delta_free[r], s_mat, rolled, p[r],
+                                 delta[r], active[r], ctrl.tolerance, ctrl.max_iter,
+                                 (work_matrices[r], work_vectors[r], work_index[r]))
+            if code != OK:
+                status[r] = code
+                alive -= 1
+                _freeze(r, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v,
+                        frozen_p)
+                for j in range(n_t):
+                    y_t[j, r] = 0.0
+                for k in range(n_v):
+                    y_v[k, r] = 0.0
+                continue
+            for i in range(n_w):
+                if wheel_el[i] < 0:
+                    p[r, i] = 0.0
+        # --- u1 = y - (1 + alpha) Z p for every run ------------------------------------------
+        for i in range(n_w):
+            wd = wheels0.dof[i]
+            for r in range(n_r):
+                f = one_a * p[r, i]
+                if f != 0.0 and wd >= 0:
+                    for row in range(n_v):
+                        y_v[row, r] -= f * vehicle.inverse[row, wd]
+            for m in range(4):
+                slot = slots[i, m]
+                if slot < 0:
+                    continue
+                any_force = False
+                for r in range(n_r):
+                    f = one_a * p[r, i]
+                    weight[r] = f * shape[i, m] if f != 0.0 else 0.0
+                    any_force = any_force or f != 0.0
+                if not any_force:
+                    continue
+                col = pool[slot]
+                for j in range(slot_range[slot, 0], slot_range[slot, 1]):
+                    cj = col[j]
+                    for r in range(n_r):
+                        y_t[j, r] += weight[r] * cj
+        _advance_batch(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma)
+        _advance_batch(y_v, u_v, v_v, a_v, c, dt, ctrl.gamma)
+        for r in range(n_r):
+            for i in range(n_w):
+                p_old[r, i] = p[r, i]
+        for i in range(n_w):
+            for m in range(4):
+                shape_old[i, m] = shape[i, m]
+                dofs_old[i, m] = dofs[i, m]
+        # --- checks and records per run ---------------------------------------------------------
+        check = (n & 63) == 0 or n == ctrl.n_steps - 1
+        write = (n + 1) % ctrl.record_every == 0
+        for r in range(n_r):
+            if status[r] != OK:
+                continue
+            if check:
+                big = 0.0
+                for j in range(n_t):
+                    big = max(big, abs(u_t[j, r]))
+                for k in range(n_v):
+                    big = max(big, abs(u_v[k, r]))
+                code = OK
+                if not np.isfinite(big):
+                    code = NON_FINITE
+                elif big > 1.0:
+                    code = DIVERGED
+                elif kinetic_energy(track.mass, v_t[:, r], vehicle.mass,
+                                    v_v[:, r]) > ctrl.energy_cap:
+                    code = ENERGY_GROWTH
+                if code != OK:
+                    status[r] = code
+                    alive -= 1
+                    _freeze(r, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v,
+                            frozen_p)
+                    p_old[r, :] = 0.0
+                    continue
+            _record((n + 1) // ctrl.record_every, t1, track, wheels[r], supports, ctrl,
+                    u_t[:, r], v_t[:, r], a_t[:, r], u_v[:, r], v_v[:, r], a_v[:, r], p[r],
+                    records[r], times[r], write, tmp4)
+        for r in range(n_r):
+            if status[r] != OK:
+                p_old[r, :] = 0.0
+    _thaw(status, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, frozen_p)
+    finished = 0
+    for r in range(n_r):
+        finished += status[r] == OK
+    return finished
+
+
+# --- Python entry point ----------------------------------------------------------------------
+
+def _same_sparse(a, b) -> bool:
+    return a.shape == b.shape and (a != b).nnz == 0
+
+
+def check_shared_step_matrix(setups) -> None:
+    """Raise ValueError unless every prepared run has the first one's step matrix K0 (track
+    model, time step, integrator), vehicle, contact law, wheel positions, recording and
+    evaluation window: the batched kernel shares all of these and differs only in the
+    irregularity profile and the wheel defects."""
+    first = setups[0]
+    c0 = first.controls()
+    for r, setup in enumerate(setups[1:], start=1):
+        ctrl = setup.controls()
+        for name in c0._fields:
+            if getattr(ctrl, name) != getattr(c0, name):
+                raise ValueError(f"run {r}: {name} = {getattr(ctrl, name)!r} differs from run 0's "
+                                 f"{getattr(c0, name)!r}; a batch must share its step matrix")
+        for name in ("contact", "law", "integrator", "hertz_constant", "cache_columns",
+                     "lowpass_cutoff"):
+            if getattr(setup, name) != getattr(first, name):
+                raise ValueError(f"run {r}: {name} = {getattr(setup, name)!r} differs from run "
+                                 f"0's {getattr(first, name)!r}; a batch must share it")
+        for name in ("x_start", "probes", "law_param"):
+            if not np.array_equal(getattr(setup, name), getattr(first, name)):
+                raise ValueError(f"run {r}: {name} differs from run 0's; a batch must share it")
+        if setup.vehicle is not first.vehicle:
+            for name in ("mass", "stiffness", "damping", "gravity_load", "wheel_dofs"):
+                if not np.array_equal(getattr(setup.vehicle, name), getattr(first.vehicle, name)):
+                    raise ValueError(f"run {r}: vehicle {name} differs from run 0's; a batch "
+                                     f"must share the vehicle")
+        m, m0 = setup.model, first.model
+        if m is not m0:
+            for name in ("mass", "stiffness", "damping"):
+                if not _same_sparse(getattr(m, name), getattr(m0, name)):
+                    raise ValueError(f"run {r}: track {name} matrix differs from run 0's; a "
+                                     f"batch must share the step matrix K0")
+            for name in ("gravity_load", "node_w_dof", "node_theta_dof", "support_x",
+                         "support_rail_dof", "sleeper_dof", "ballast_dof"):
+                if not np.array_equal(getattr(m, name), getattr(m0, name)):
+                    raise ValueError(f"run {r}: track {name} differs from run 0's; a batch "
+                                     f"must share the track")
+
+
+def _per_run(name, values, n_runs):
+    if values is None:
+        return [None] * n_runs if name == "irregularities" else [()] * n_runs
+    values = list(values)
+    if len(values) != n_runs:
+        raise ValueError(f"{name} must have one entry per run ({n_runs}), got {len(values)}")
+    return values
+
+
+def simulate_batch(track, vehicle, speed: float, contact: str = "hertz", irregularities=None,
+                   integrator: str = "newmark", dt: float | None = None, wheel_flats=None,
+                   wheel_defects=None, **options) -> list[SimulationResult]:
+    """Run R realisations that share one track, vehicle, speed, time step and contact law in
+    one batched kernel call; returns one :class:`SimulationResult` per run, identical in
+    content to ``simulate(track, vehicle, speed, contact, irregularities[r], integrator, dt,
+    wheel_flats=wheel_flats[r], wheel_defects=wheel_defects[r], **options)``.
+
+    irregularities: list of R :class:`~railsweep.kernels.irregularity.RailProfile` (or None
+    entries); wheel_flats, wheel_defects: None or R lists (one per run) of
+    :class:`~railsweep.kernels.contact.WheelFlat` / :class:`WheelDefect`; R is the length of
+    whichever is given (all given lists must agree). Other options as :func:`simulate` (the
+    solver is always "smw"). The runs must share the step matrix (checked: ValueError
+    otherwise). A run whose static equilibrium fails gets the same failed result as
+    :func:`simulate`; one that fails during the march stops alone with its own status.
+    """
+    if "solver" in options:
+        if options.pop("solver") != "smw":
+            raise ValueError("simulate_batch runs the smw kernel only (solver='smw')")
+    lengths = {len(v) for v in (irregularities, wheel_flats, wheel_defects) if v is not None}
+    if not lengths:
+        raise ValueError("simulate_batch needs irregularities, wheel_flats or wheel_defects as "
+                         "one entry per run")
+    if len(lengths) > 1:
+        raise ValueError(f"irregularities, wheel_flats and wheel_defects must have the same "
+                         f"number of runs, got {sorted(lengths)}")
+    n_runs = lengths.pop()
+    if n_runs < 1:
+        raise ValueError("simulate_batch needs at least one run, got 0")
+    profiles = _per_run("irregularities", irregularities, n_runs)
+    flats = _per_run("wheel_flats", wheel_flats, n_runs)
+    defects = _per_run("wheel_defects", wheel_defects, n_runs)
+    setups = [prepare(track, vehicle, speed, contact=contact, irregularity=profiles[r],
+                      integrator=integrator, dt=dt, wheel_flats=flats[r],
+                      wheel_defects=defects[r], **options) for r in range(n_runs)]
+    check_shared_step_matrix(setups)
+    results = run_batch_fast(setups)
+    for result in results:
+        if result.setup.contact == "rigid" and result.ok and np.any(result.record.loss_episodes > 1):
+            warnings.warn(
+                f"rigid contact lost contact {int(result.record.loss_episodes.max())} times on one "
+                f"wheel: the re-contact impacts depend on dt and are chaotic ({RIGID_CONTACT_NOTE})",
+                RuntimeWarning, stacklevel=2)
+    return results
+
+
+def run_batch_fast(setups) -> list[SimulationResult]:
+    """The batched kernel on prepared runs that share their step matrix (see
+    :func:`check_shared_step_matrix`, not repeated here); one result per setup."""
+    results = [None] * len(setups)
+    starts = []
+    for r, setup in enumerate(setups):
+        try:
+            starts.append((r, *initial_state(setup)))
+        except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+            results[r] = failed_result(setup, _integrate.STATIC_FAILED, "smw")
+    if not starts:
+        return results
+    first = setups[starts[0][0]]
+    track_arrays, vehicle_arrays = kernel_arrays(first)
+    n_t = first.model.n_dof
+    row_start, gather_source, gather_value = damping_gather(
+        track_arrays.damping_rows, track_arrays.damping_cols, track_arrays.damping_values, n_t)
+    target = np.repeat(np.arange(n_t), np.diff(row_start))
+    width = track_arrays.factor.shape[1]
+    if gather_source.size and np.abs(gather_source - target).max() >= width:
+        raise RuntimeError("track damping reaches beyond the step matrix's band")
+    n_r = len(starts)
+    n_v = first.vehicle.n_dof
+    n_w = first.vehicle.n_wheels
+    u_t = np.empty((n_t, n_r))
+    u_v = np.empty((n_v, n_r))
+    p = np.empty((n_r, n_w))
+    delta = np.empty((n_r, n_w))
+    wheels, records = List(), List()
+    for column, (r, u_t_r, u_v_r, p_r) in enumerate(starts):
+        setup = setups[r]
+        u_t[:, column] = u_t_r
+        u_v[:, column] = u_v_r
+        p[column] = p_r
+        # compression consistent with the static forces (the Newton start of the first step)
+        delta[column] = (contact_vectors(setup, 0.0).T @ np.concatenate([u_t_r, u_v_r])
+                         - contact_flexibility(setup, 0.0) @ p_r - setup.irregularity_at(0.0))
+        wheels.append(setup.wheel_arrays())
+        records.append(setup.new_recorder())
+    static_rail = [setups[r].model.rail_displacement(u_t[:, column].copy())
+                   for column, (r, *_) in enumerate(starts)]
+    times = np.zeros((n_r, records[0].contact_force.shape[0]))
+    status = np.zeros(n_r, np.int64)
+    pool = np.zeros((_pool_slots(first), n_t))
+    run_smw_batch(track_arrays, vehicle_arrays, wheels, first.support_arrays(), first.controls(),
+                  row_start, gather_source, gather_value, u_t, np.zeros_like(u_t),
+                  np.zeros_like(u_t), u_v, np.zeros_like(u_v), np.zeros_like(u_v), p, delta,
+                  pool, records, times, status)
+    for column, (r, *_) in enumerate(starts):
+        results[r] = SimulationResult(setups[r], int(status[column]), times[column].copy(),
+                                      records[column], static_rail[column], "smw")
+    return results
