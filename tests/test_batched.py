@@ -1,0 +1,136 @@
+"""Batched realisations (kernels/batched.py): every run of a batch equals its single run."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from railsweep.kernels import integrate, irregularity, presets, simulate
+from railsweep.kernels.batched import check_shared_step_matrix, run_batch_fast, simulate_batch
+from railsweep.kernels.contact import WheelFlat
+from railsweep.kernels.simulation import prepare, run_fast, run_length
+
+TRACK = presets.track("ballasted_uic60", elements_per_bay=2)
+VEHICLE = presets.vehicle("full_car_hs")
+SHORT = dict(evaluation_length=4.0, run_in=2.0, boundary=3.0)
+SPEED = 60.0
+LENGTH = run_length(VEHICLE, **SHORT)
+RTOL = 1e-12
+
+
+def _profiles(n, seed=11):
+    return [irregularity.sample(irregularity.psd("german_low"), LENGTH, seed, r, band=(3, 25))
+            for r in range(n)]
+
+
+def _assert_same_run(single, batched):
+    """Status, time, every recorded history and summary of two results agree to 1e-12."""
+    assert batched.status == single.status, (batched.reason, single.reason)
+    np.testing.assert_array_equal(batched.time, single.time)
+    for name in single.record._fields:
+        a, b = getattr(single.record, name), getattr(batched.record, name)
+        scale = float(np.nanmax(np.abs(a))) if np.size(a) and np.isfinite(a).any() else 1.0
+        np.testing.assert_allclose(b, a, rtol=RTOL, atol=RTOL * scale, err_msg=name)
+    single_summary, batched_summary = single.summaries(), batched.summaries()
+    assert single_summary.keys() == batched_summary.keys()
+    for name, value in single_summary.items():
+        np.testing.assert_allclose(batched_summary[name], value, rtol=RTOL, err_msg=name)
+
+
+@pytest.mark.parametrize("integrator", ["newmark", "hht"])
+@pytest.mark.parametrize("contact", ["hertz", "linear"])
+def test_every_run_of_a_batch__equals_its_single_run(contact, integrator):
+    profiles = _profiles(3)
+    batch = simulate_batch(TRACK, VEHICLE, SPEED, contact=contact, irregularities=profiles,
+                           integrator=integrator, **SHORT)
+    assert len(batch) == len(profiles)
+    for profile, batched in zip(profiles, batch):
+        single = simulate(TRACK, VEHICLE, SPEED, contact=contact, irregularity=profile,
+                          integrator=integrator, **SHORT)
+        assert single.ok
+        _assert_same_run(single, batched)
+        np.testing.assert_allclose(batched.to_xarray().pad_force.values,
+                                   single.to_xarray().pad_force.values, rtol=RTOL)
+    # the runs really differ (a batch that copied one run into all would pass the above)
+    assert not np.allclose(batch[0].record.contact_force, batch[1].record.contact_force)
+
+
+@pytest.mark.parametrize("contact,integrator", [("hertz", "newmark"), ("hertz", "hht"),
+                                                ("adaptive", "newmark")])
+def test_wheel_flat_batch__equals_single_runs(contact, integrator):
+    # per-run defects: a chord flat on wheel 0, none, a haversine flat on wheel 2
+    flats = [[WheelFlat(0, 0.05, position=2.0)], [],
+             [WheelFlat(2, 0.06, "haversine", depth=4e-4, position=1.5)]]
+    profiles = _profiles(3, seed=5)
+    batch = simulate_batch(TRACK, VEHICLE, SPEED, contact=contact, irregularities=profiles,
+                           wheel_flats=flats, integrator=integrator, **SHORT)
+    for profile, flat, batched in zip(profiles, flats, batch):
+        single = simulate(TRACK, VEHICLE, SPEED, contact=contact, irregularity=profile,
+                          wheel_flats=flat, integrator=integrator, **SHORT)
+        assert single.ok
+        _assert_same_run(single, batched)
+    impact = batch[0].record.contact_force[:, 0].max() / batch[1].record.contact_force[:, 0].max()
+    assert impact > 1.2          # the flat's impact is in run 0 only
+
+
+def test_single_run_batch__equals_simulate():
+    profile = _profiles(1)[0]
+    (batched,) = simulate_batch(TRACK, VEHICLE, SPEED, irregularities=[profile], **SHORT)
+    _assert_same_run(simulate(TRACK, VEHICLE, SPEED, irregularity=profile, **SHORT), batched)
+
+
+@pytest.mark.parametrize("contact", ["hertz", "linear"])
+def test_failing_runs__stop_alone_and_keep_their_status(contact):
+    setup = prepare(TRACK, VEHICLE, SPEED, **SHORT)
+    bump = dict(start=setup.window[0] - 1.0, extent=2.0)
+    profiles = _profiles(4)
+    # run 1 gains energy without bound, run 3 is thrown beyond 1 m
+    profiles[1] = irregularity.sinusoid(0.5, 0.5, LENGTH, dx=0.01, **bump)
+    profiles[3] = irregularity.sinusoid(2.0, 0.2, LENGTH, dx=0.01, **bump)
+    batch = simulate_batch(TRACK, VEHICLE, SPEED, contact=contact, irregularities=profiles,
+                           integrator="hht", **SHORT)
+    singles = [simulate(TRACK, VEHICLE, SPEED, contact=contact, irregularity=profile,
+                        integrator="hht", **SHORT) for profile in profiles]
+    assert [s.ok for s in singles] == [True, False, True, False]
+    assert singles[3].status == integrate.DIVERGED
+    for single, batched in zip(singles, batch):
+        _assert_same_run(single, batched)
+    assert [b.reason for b in batch] == [s.reason for s in singles]
+
+
+def test_contact_newton_failure__stops_only_that_run():
+    # few Newton iterations: the smooth runs converge, the rough ones fail at different steps
+    def setup(amplitude):
+        profile = (irregularity.sinusoid(amplitude, 0.5, LENGTH, dx=0.01, start=24.0, extent=2.0)
+                   if amplitude else None)
+        return dataclasses.replace(prepare(TRACK, VEHICLE, SPEED, irregularity=profile, **SHORT),
+                                   max_iter=4)
+
+    setups = [setup(a) for a in (0.0, 1e-3, 1e-5, 1e-2)]
+    batch = run_batch_fast(setups)
+    singles = [run_fast(s) for s in setups]
+    assert [s.status for s in singles] == [integrate.OK, integrate.NEWTON_FAILED, integrate.OK,
+                                           integrate.NEWTON_FAILED]
+    assert singles[1].time.max() != singles[3].time.max()     # they fail at different steps
+    for single, batched in zip(singles, batch):
+        _assert_same_run(single, batched)
+
+
+def test_batch_sharing_check__refuses_runs_with_different_step_matrices():
+    base = prepare(TRACK, VEHICLE, SPEED, **SHORT)
+    other_dt = prepare(TRACK, VEHICLE, SPEED, dt=base.dt / 2, **SHORT)
+    with pytest.raises(ValueError, match="dt"):
+        check_shared_step_matrix([base, other_dt])
+    stiffer = TRACK.replace(pad_stiffness=2 * np.max(TRACK.pad_stiffness))
+    with pytest.raises(ValueError, match="step matrix K0"):
+        check_shared_step_matrix([base, prepare(stiffer, VEHICLE, SPEED, dt=base.dt, **SHORT)])
+    check_shared_step_matrix([base, prepare(TRACK, VEHICLE, SPEED, irregularity=_profiles(1)[0],
+                                            **SHORT)])
+
+
+def test_simulate_batch__refuses_inconsistent_run_lists():
+    with pytest.raises(ValueError, match="same number of runs"):
+        simulate_batch(TRACK, VEHICLE, SPEED, irregularities=_profiles(2), wheel_flats=[[]],
+                       **SHORT)
+    with pytest.raises(ValueError, match="one entry per run"):
+        simulate_batch(TRACK, VEHICLE, SPEED, **SHORT)
