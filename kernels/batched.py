@@ -139,6 +139,184 @@ def _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_
             y_t[i, r] = y_t[i, r] * f0
 
 
+FAST_WIDTH = 6       # band width (half bandwidth + 1) of the fused row pass' unrolled fast path
+FAST_DAMPING = 4     # damping entries per row it takes
+RING = 16            # rows of the q_m / q_c rings (>= 2 FAST_WIDTH + 1, a power of two)
+
+
+def fast_row_arrays(track, row_start, gather_source, gather_value):
+    """Per-row coefficients of the unrolled row pass, or None when the band is wider than
+    FAST_WIDTH or a row has more than FAST_DAMPING damping entries (the general pass then runs).
+
+    mass (n, 2 FAST_WIDTH - 1): [d0(i), d1(i), d1(i-1), d2(i), d2(i-2), ...] for the sources
+    q(i), q(i+1), q(i-1), q(i+2), q(i-2), ... (diagonal_symv_add's order of additions);
+    damping_source / damping_value (n, FAST_DAMPING): the row's entries in entry order;
+    forward (n, FAST_WIDTH - 1): L[i, j] for j = i - FAST_WIDTH + 1 ... i - 1 ascending. Missing
+    entries are zeros (adding 0 * finite leaves a sum unchanged), sources inside the array."""
+    factor, diagonals = track.factor, track.mass_diagonals
+    n, width = factor.shape
+    counts = np.diff(row_start)
+    reach = np.abs(gather_source - np.repeat(np.arange(n), counts)).max(initial=0)
+    if width > FAST_WIDTH or diagonals.shape[0] > FAST_WIDTH or (counts.size and
+                                                                  counts.max() > FAST_DAMPING) \
+            or reach > FAST_WIDTH - 1:
+        return None
+    rows = np.arange(n)
+    mass = np.zeros((n, 2 * FAST_WIDTH - 1))
+    mass[:, 0] = diagonals[0]
+    for k in range(1, diagonals.shape[0]):
+        mass[: n - k, 2 * k - 1] = diagonals[k, : n - k]
+        mass[k:, 2 * k] = diagonals[k, : n - k]
+    damping_source = np.repeat(rows[:, None], FAST_DAMPING, axis=1).astype(np.int64)
+    damping_value = np.zeros((n, FAST_DAMPING))
+    for d in range(FAST_DAMPING):
+        has = counts > d
+        damping_source[has, d] = gather_source[row_start[:-1][has] + d]
+        damping_value[has, d] = gather_value[row_start[:-1][has] + d]
+    forward = np.zeros((n, FAST_WIDTH - 1))
+    for m in range(FAST_WIDTH - 1):
+        j = rows - (FAST_WIDTH - 1) + m
+        offset = rows - j
+        ok = (j >= 0) & (offset < width)
+        forward[ok, m] = factor[j[ok], offset[ok]]
+    return mass, damping_source, damping_value, forward
+
+
+@njit(cache=True)
+def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, c, alpha,
+                          u_t, v_t, a_t, q_m, q_c, y_pad, scatter_row, scatter_force, n_scatter,
+                          acc):
+    """:func:`_rhs_and_forward` unrolled for a band of FAST_WIDTH: q_m, q_c are rings of
+    RING rows (track row j in ring row (j + FAST_WIDTH - 1) & (RING - 1), zero beyond the
+    track), y_pad has FAST_WIDTH - 1 zero rows above and below the track rows, so every row
+    takes the same straight-line code and the loop over the runs vectorises while the working
+    set stays u, v, a and y. Same additions, same order."""
+    n_t, n_r = u_t.shape
+    pad = FAST_WIDTH - 1
+    mask = RING - 1
+    one_a = 1.0 + alpha
+    hht = alpha != 0.0
+    stiffness = track.stiffness
+    stiffness_width = stiffness.shape[1]
+    factor = track.factor
+    for j in range(RING):
+        for r in range(n_r):
+            q_m[j, r] = 0.0
+            q_c[j, r] = 0.0
+    ahead = 0
+    s_ptr = 0
+    for i in range(n_t):
+        while ahead <= i + pad:
+            out = (ahead + pad) & mask
+            if ahead < n_t:
+                for r in range(n_r):
+                    u = u_t[ahead, r]
+                    v = v_t[ahead, r]
+                    a = a_t[ahead, r]
+                    q_m[out, r] = c[0] * u + c[1] * v + c[2] * a
+                    q_c[out, r] = one_a * (c[3] * u + c[4] * v + c[5] * a) + alpha * v
+            else:
+                for r in range(n_r):
+                    q_m[out, r] = 0.0
+                    q_c[out, r] = 0.0
+            ahead += 1
+        g = track.gravity[i]
+        m0, m1, m2, m3, m4, m5 = (mass[i, 0], mass[i, 1], mass[i, 2], mass[i, 3], mass[i, 4],
+                                  mass[i, 5])
+        m6, m7, m8, m9, m10 = mass[i, 6], mass[i, 7], mass[i, 8], mass[i, 9], mass[i, 10]
+        e0, e1, e2, e3 = (damping_value[i, 0], damping_value[i, 1], damping_value[i, 2],
+                          damping_value[i, 3])
+        row = i + pad
+        k0 = row & mask
+        kp1, km1 = (row + 1) & mask, (row - 1) & mask
+        kp2, km2 = (row + 2) & mask, (row - 2) & mask
+        kp3, km3 = (row + 3) & mask, (row - 3) & mask
+        kp4, km4 = (row + 4) & mask, (row - 4) & mask
+        kp5, km5 = (row + 5) & mask, (row - 5) & mask
+        s0 = (damping_source[i, 0] + pad) & mask
+        s1 = (damping_source[i, 1] + pad) & mask
+        s2 = (damping_source[i, 2] + pad) & mask
+        s3 = (damping_source[i, 3] + pad) & mask
+        if not hht:
+            f0, f1, f2, f3, f4 = (forward[i, 0], forward[i, 1], forward[i, 2], forward[i, 3],
+                                  forward[i, 4])
+            inv = factor[i, 0]
+            for r in range(n_r):
+                s = g + m0 * q_m[k0, r]
+                s += m1 * q_m[kp1, r]
+                s += m2 * q_m[km1, r]
+                s += m3 * q_m[kp2, r]
+                s += m4 * q_m[km2, r]
+                s += m5 * q_m[kp3, r]
+                s += m6 * q_m[km3, r]
+                s += m7 * q_m[kp4, r]
+                s += m8 * q_m[km4, r]
+                s += m9 * q_m[kp5, r]
+                s += m10 * q_m[km5, r]
+                s += e0 * q_c[s0, r]
+                s += e1 * q_c[s1, r]
+                s += e2 * q_c[s2, r]
+                s += e3 * q_c[s3, r]
+                s -= f0 * y_pad[row - 5, r]
+                s -= f1 * y_pad[row - 4, r]
+                s -= f2 * y_pad[row - 3, r]
+                s -= f3 * y_pad[row - 2, r]
+                s -= f4 * y_pad[row - 1, r]
+                y_pad[row, r] = s * inv
+            continue
+        out = y_pad[row]
+        for r in range(n_r):
+            s = g + m0 * q_m[k0, r]
+            s += m1 * q_m[kp1, r]
+            s += m2 * q_m[km1, r]
+            s += m3 * q_m[kp2, r]
+            s += m4 * q_m[km2, r]
+            s += m5 * q_m[kp3, r]
+            s += m6 * q_m[km3, r]
+            s += m7 * q_m[kp4, r]
+            s += m8 * q_m[km4, r]
+            s += m9 * q_m[kp5, r]
+            s += m10 * q_m[km5, r]
+            s += e0 * q_c[s0, r]
+            s += e1 * q_c[s1, r]
+            s += e2 * q_c[s2, r]
+            s += e3 * q_c[s3, r]
+            out[r] = s
+        # alpha K u (band_symv_add's order), then the HHT contact forces
+        for j in range(max(0, i - stiffness_width + 1), i):
+            w = alpha * stiffness[j, i - j]
+            src = u_t[j]
+            for r in range(n_r):
+                out[r] += w * src[r]
+        top = min(stiffness_width, n_t - i)
+        b0 = stiffness[i, 0]
+        own = u_t[i]
+        for r in range(n_r):
+            acc[r] = b0 * own[r]
+        for k in range(1, top):
+            bk = stiffness[i, k]
+            src = u_t[i + k]
+            for r in range(n_r):
+                acc[r] += bk * src[r]
+        for r in range(n_r):
+            out[r] += alpha * acc[r]
+        while s_ptr < n_scatter and scatter_row[s_ptr] == i:
+            for r in range(n_r):
+                out[r] -= scatter_force[s_ptr, r]
+            s_ptr += 1
+        f0, f1, f2, f3, f4 = (forward[i, 0], forward[i, 1], forward[i, 2], forward[i, 3],
+                              forward[i, 4])
+        inv = factor[i, 0]
+        for r in range(n_r):
+            s = y_pad[row, r]
+            s -= f0 * y_pad[row - 5, r]
+            s -= f1 * y_pad[row - 4, r]
+            s -= f2 * y_pad[row - 3, r]
+            s -= f3 * y_pad[row - 2, r]
+            s -= f4 * y_pad[row - 1, r]
+            y_pad[row, r] = s * inv
+
+
 @njit(cache=True)
 def _backward(factor, b):
     """Back substitution L^T x = b of R right-hand sides b (n, R) in place."""
@@ -212,13 +390,14 @@ def _thaw(status, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, fr
 
 @njit(cache=True)
 def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_source,
-                  gather_value, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, pool, records, times,
-                  status):
+                  gather_value, fast, fast_rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, pool,
+                  records, times, status):
     """March R runs sharing one step matrix ctrl.n_steps steps from their states (in place).
 
     track, vehicle, supports, ctrl: shared (as for :func:`railsweep.kernels.integrate.run_smw`);
     wheels, records: typed lists of each run's WheelArrays / Recorder; (row_start,
-    gather_source, gather_value): :func:`damping_gather` of the track damping; u_t, v_t, a_t
+    gather_source, gather_value): :func:`damping_gather` of the track damping; fast: whether
+    ``fast_rows`` = :func:`fast_row_arrays` holds (the unrolled row pass), else dummies; u_t, v_t, a_t
     (n_track, R), u_v, v_v, a_v (n_vehicle, R); p, delta (R, n_wheels); pool: the shared
     influence-column cache; times (R, n_rows); status (R,) int64, OK on entry (a run entering
     with another code is left alone). Each run's status, state and record end as
@@ -231,9 +410,16 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     alpha = ctrl.alpha
     one_a = 1.0 + alpha
     c = _step_constants(dt, ctrl.beta, ctrl.gamma)
-    q_m = np.empty((n_t, n_r))
-    q_c = np.empty((n_t, n_r))
-    y_t = np.empty((n_t, n_r))
+    pad = FAST_WIDTH - 1
+    q_m_pad = np.zeros((n_t + 2 * pad, n_r))
+    q_c_pad = np.zeros((n_t + 2 * pad, n_r))
+    y_pad = np.zeros((n_t + 2 * pad, n_r))
+    q_m = q_m_pad[pad:pad + n_t]
+    q_c = q_c_pad[pad:pad + n_t]
+    y_t = y_pad[pad:pad + n_t]
+    mass_rows, damping_source, damping_value, forward_rows = fast_rows
+    q_m_ring = np.zeros((RING, n_r))
+    q_c_ring = np.zeros((RING, n_r))
     y_v = np.empty((n_v, n_r))
     r_v = np.empty((n_v, n_r))
     q_mv = np.empty((n_v, n_r))
@@ -341,8 +527,13 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                     irr[r, i] += interp_periodic(wr.defect[i], wr.defect_circ[i],
                                                  rolled[i] + wr.defect_start[i])
         # --- track: F^ and y = K0^-1 F^ ----------------------------------------------------------
-        _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t, a_t,
-                         q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc)
+        if fast:
+            _rhs_and_forward_fast(track, mass_rows, damping_source, damping_value, forward_rows,
+                                  c, alpha, u_t, v_t, a_t, q_m_ring, q_c_ring, y_pad, scatter_row,
+                                  scatter_force, n_scatter, acc)
+        else:
+            _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t,
+                             a_t, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc)
         _backward(track.factor, y_t)
         for row in range(n_v):
             for r in range(n_r):
@@ -587,9 +778,10 @@ def simulate_batch(track, vehicle, speed: float, contact: str = "hertz", irregul
     return results
 
 
-def run_batch_fast(setups) -> list[SimulationResult]:
+def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult]:
     """The batched kernel on prepared runs that share their step matrix (see
-    :func:`check_shared_step_matrix`, not repeated here); one result per setup."""
+    :func:`check_shared_step_matrix`, not repeated here); one result per setup.
+    force_general: use the general row pass even where the unrolled one applies (tests)."""
     results = [None] * len(setups)
     starts = []
     for r, setup in enumerate(setups):
@@ -631,8 +823,13 @@ def run_batch_fast(setups) -> list[SimulationResult]:
     times = np.zeros((n_r, records[0].contact_force.shape[0]))
     status = np.zeros(n_r, np.int64)
     pool = np.zeros((_pool_slots(first), n_t))
+    fast_rows = fast_row_arrays(track_arrays, row_start, gather_source, gather_value)
+    fast = fast_rows is not None and not force_general
+    if not fast:
+        fast_rows = (np.zeros((1, 2 * FAST_WIDTH - 1)), np.zeros((1, FAST_DAMPING), np.int64),
+                     np.zeros((1, FAST_DAMPING)), np.zeros((1, FAST_WIDTH - 1)))
     run_smw_batch(track_arrays, vehicle_arrays, wheels, first.support_arrays(), first.controls(),
-                  row_start, gather_source, gather_value, u_t, np.zeros_like(u_t),
+                  row_start, gather_source, gather_value, fast, fast_rows, u_t, np.zeros_like(u_t),
                   np.zeros_like(u_t), u_v, np.zeros_like(u_v), np.zeros_like(u_v), p, delta,
                   pool, records, times, status)
     for column, (r, *_) in enumerate(starts):

@@ -1,0 +1,152 @@
+"""Per realisation-step cost of the batched kernel (issue 16, section 1) against one bare banded
+solve of the full track and against the single-run SMW kernel.
+
+Standard case (README.md): ballasted_uic60, full_car_hs, nonlinear Hertz contact, German
+low-disturbance irregularity 3-25 m (realisation r of the benchmark seed for run r), 300 km/h,
+60 m evaluation window, dt = 5e-5 s. ``--quick`` runs 3 000 steps of it (same 140 m track)
+instead of the whole run.
+
+    python benchmarks/bench_batched.py [--quick] [--wait-quiet 300]
+
+Each round times, one after the other (so every ratio compares timings taken under the same
+machine state; the order of the batch sizes flips every round):
+
+* the floor: ``n_steps`` bare ``band_solve`` calls with the same K0 factor in one njit loop;
+* the single-run kernel ``integrate.run_smw`` on realisation 0;
+* the batched kernel ``batched.run_smw_batch`` on realisations 0 .. R-1 for R = 1, 4, 8, 16.
+
+Kernel time only (static equilibria, factorisation and result wrapping excluded). The verdicts
+use the median over the rounds of each round's ratio. Before timing, every batched run is
+checked against its single run (max |difference| of the contact force).
+
+Target: batched kernel at R = 16 <= 0.7x one bare banded solve per realisation-step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as common  # noqa: E402
+from bench_kernel import repeated_band_solves  # noqa: E402
+
+from railsweep.kernels import batched, prepare  # noqa: E402
+from railsweep.kernels.simulation import run_fast, run_length  # noqa: E402
+
+BATCH_SIZES = (1, 4, 8, 16)
+TARGET_FLOOR_RATIO = 0.7
+
+
+@contextlib.contextmanager
+def batch_timer():
+    """Wrap ``batched.run_smw_batch`` so every call's wall time [s] is appended to the list."""
+    original = batched.run_smw_batch
+    times = []
+
+    def timed(*args):
+        start = time.perf_counter()
+        finished = original(*args)
+        times.append(time.perf_counter() - start)
+        return finished
+
+    batched.run_smw_batch = timed
+    try:
+        yield times
+    finally:
+        batched.run_smw_batch = original
+
+
+def realisation_setups(n_runs: int, quick: bool):
+    track, vehicle, options, _ = common.standard_case()
+    length = run_length(vehicle, common.EVALUATION_LENGTH, 20.0)
+    track = prepare(track, vehicle, common.SPEED, **options).track      # the standard 140 m
+    if quick:
+        options = {**options, "travel": 3000 * common.DT * common.SPEED}
+    return [prepare(track, vehicle, common.SPEED,
+                    **{**options, "irregularity": common.irregularity_profile(
+                        length, realisation=r)[0]}) for r in range(n_runs)]
+
+
+def main(argv=None) -> dict:
+    args = common.start(__doc__, "bench_batched: batched realisations per realisation-step", argv)
+    quick = args.quick
+    out = {"environment": common.environment(), "quick": quick}
+    setups = realisation_setups(max(BATCH_SIZES), quick)
+    base = setups[0]
+    n_steps = base.n_steps
+    out["case"] = {"track": "ballasted_uic60", "vehicle": "full_car_hs", "contact": "hertz",
+                   "speed_kmh": common.SPEED_KMH, "dt": base.dt, "n_steps": n_steps,
+                   "track_dofs": base.model.n_dof, "track_length_m": base.track.total_length}
+    print(f"case: {base.model.n_dof} track DOFs ({base.track.total_length:.1f} m), "
+          f"{base.vehicle.n_wheels} wheels, {n_steps} steps of {base.dt:.1e} s")
+
+    # warm-up (compile / load) and the check that every batched run equals its single run
+    factor, bandwidth = common.step_factor(base)
+    rhs = base.model.gravity_load.copy()
+    repeated_band_solves(factor, rhs, 10)
+    singles = [run_fast(s) for s in setups[:4]]
+    with batch_timer():
+        check = batched.run_batch_fast(setups[:4])
+    deviation = max(float(np.abs(b.record.contact_force - s.record.contact_force).max())
+                    for b, s in zip(check, singles))
+    if not all(b.ok for b in check):
+        raise RuntimeError("a benchmark run failed")
+    print(f"batched vs single runs (4 realisations): max |contact force difference| "
+          f"{deviation:.3g} N")
+
+    rounds = 2 if quick else 3
+    floor, single, per_batch = [], [], {r: [] for r in BATCH_SIZES}
+    load = common.LoadMonitor().start()
+    with batch_timer() as times:
+        for round_index in range(rounds):
+            start = time.perf_counter()
+            repeated_band_solves(factor, rhs, n_steps)
+            floor.append((time.perf_counter() - start) / n_steps)
+            _, kernel_seconds, _ = common.time_fast(base, repeats=1)
+            single.append(kernel_seconds / n_steps)
+            order = BATCH_SIZES if round_index % 2 == 0 else BATCH_SIZES[::-1]
+            for n_runs in order:
+                batched.run_batch_fast(setups[:n_runs])
+                per_batch[n_runs].append(times[-1] / (n_runs * n_steps))
+    load.stop()
+    floor_a, single_a = np.array(floor), np.array(single)
+    rows, results = [], {}
+    rows.append(["bare band_solve (floor)", 1, np.median(floor_a) * 1e6, 1.0, ""])
+    rows.append(["single-run kernel run_smw", 1, np.median(single_a) * 1e6,
+                 float(np.median(single_a / floor_a)), 1.0])
+    for n_runs in BATCH_SIZES:
+        values = np.array(per_batch[n_runs])
+        over_floor = float(np.median(values / floor_a))
+        over_single = float(np.median(values / single_a))
+        rows.append([f"batched kernel, R = {n_runs}", n_runs, np.median(values) * 1e6,
+                     over_floor, over_single])
+        results[str(n_runs)] = {"us_per_realisation_step": values * 1e6,
+                                "over_floor_per_round": values / floor_a,
+                                "over_floor": over_floor, "over_single": over_single}
+    print(f"\nper realisation-step, median of {rounds} alternated rounds "
+          f"({base.model.n_dof} x {bandwidth + 1} band)")
+    common.table(["kernel", "R", "us / realisation-step", "x floor", "x single run"], rows)
+    ratio = results[str(max(BATCH_SIZES))]["over_floor"]
+    verdict = common.verdict(ratio <= TARGET_FLOOR_RATIO)
+    print(f"target batched R = {max(BATCH_SIZES)} <= {TARGET_FLOOR_RATIO}x one bare banded solve "
+          f"per realisation-step: {ratio:.2f}x -> {verdict}")
+    print(load.line())
+    out["floor_us_per_step"] = floor_a * 1e6
+    out["single_us_per_step"] = single_a * 1e6
+    out["single_over_floor"] = float(np.median(single_a / floor_a))
+    out["batched"] = results
+    out["max_contact_force_difference_N"] = deviation
+    out["target"] = f"R = 16 <= {TARGET_FLOOR_RATIO}x floor"
+    out["verdict"] = verdict
+    out["load"] = load.as_dict()
+    common.write_results("batched", out)
+    return out
+
+
+if __name__ == "__main__":
+    main()
