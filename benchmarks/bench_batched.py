@@ -3,7 +3,7 @@ solve of the full track and against the single-run SMW kernel.
 
 Standard case (README.md): ballasted_uic60, full_car_hs, nonlinear Hertz contact, German
 low-disturbance irregularity 3-25 m (realisation r of the benchmark seed for run r), 300 km/h,
-60 m evaluation window, dt = 5e-5 s. ``--quick`` runs 3 000 steps of it (same 140 m track)
+60 m evaluation window, dt = 5e-5 s. ``--quick`` runs 1 500 steps of it (same 140 m track)
 instead of the whole run.
 
     python benchmarks/bench_batched.py [--quick] [--wait-quiet 300]
@@ -66,7 +66,7 @@ def realisation_setups(n_runs: int, quick: bool):
     length = run_length(vehicle, common.EVALUATION_LENGTH, 20.0)
     track = prepare(track, vehicle, common.SPEED, **options).track      # the standard 140 m
     if quick:
-        options = {**options, "travel": 3000 * common.DT * common.SPEED}
+        options = {**options, "travel": 1500 * common.DT * common.SPEED}
     return [prepare(track, vehicle, common.SPEED,
                     **{**options, "irregularity": common.irregularity_profile(
                         length, realisation=r)[0]}) for r in range(n_runs)]
@@ -99,7 +99,7 @@ def main(argv=None) -> dict:
     print(f"batched vs single runs (4 realisations): max |contact force difference| "
           f"{deviation:.3g} N")
 
-    rounds = 2 if quick else 3
+    rounds = 4 if quick else 3
     floor, single, per_batch = [], [], {r: [] for r in BATCH_SIZES}
     load = common.LoadMonitor().start()
     with batch_timer() as times:

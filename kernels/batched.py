@@ -151,7 +151,8 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
     mass (n, 2 FAST_WIDTH - 1): [d0(i), d1(i), d1(i-1), d2(i), d2(i-2), ...] for the sources
     q(i), q(i+1), q(i-1), q(i+2), q(i-2), ... (diagonal_symv_add's order of additions);
     damping_source / damping_value (n, FAST_DAMPING): the row's entries in entry order;
-    forward (n, FAST_WIDTH - 1): L[i, j] for j = i - FAST_WIDTH + 1 ... i - 1 ascending. Missing
+    forward (n, FAST_WIDTH - 1): L[i, j] for j = i - FAST_WIDTH + 1 ... i - 1 ascending;
+    backward (n, FAST_WIDTH): the factor's rows padded to FAST_WIDTH. Missing
     entries are zeros (adding 0 * finite leaves a sum unchanged), sources inside the array."""
     factor, diagonals = track.factor, track.mass_diagonals
     n, width = factor.shape
@@ -173,13 +174,17 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
         has = counts > d
         damping_source[has, d] = gather_source[row_start[:-1][has] + d]
         damping_value[has, d] = gather_value[row_start[:-1][has] + d]
+    backward = np.zeros((n, FAST_WIDTH))
+    backward[:, :width] = factor
+    for k in range(1, width):
+        backward[n - k:, k] = 0.0          # beyond the last row (band_solve never reads them)
     forward = np.zeros((n, FAST_WIDTH - 1))
     for m in range(FAST_WIDTH - 1):
         j = rows - (FAST_WIDTH - 1) + m
         offset = rows - j
         ok = (j >= 0) & (offset < width)
         forward[ok, m] = factor[j[ok], offset[ok]]
-    return mass, damping_source, damping_value, forward
+    return mass, damping_source, damping_value, forward, backward
 
 
 @njit(cache=True)
@@ -334,6 +339,28 @@ def _backward(factor, b):
 
 
 @njit(cache=True)
+def _backward_fast(backward, y_pad):
+    """:func:`_backward` unrolled for a band of FAST_WIDTH on y_pad (FAST_WIDTH - 1 zero rows
+    above and below the track rows): one loop over the runs per row, same order."""
+    pad = FAST_WIDTH - 1
+    n = backward.shape[0]
+    n_r = y_pad.shape[1]
+    for j in range(n - 1, -1, -1):
+        row = j + pad
+        f1, f2, f3, f4, f5 = (backward[j, 1], backward[j, 2], backward[j, 3], backward[j, 4],
+                              backward[j, 5])
+        inv = backward[j, 0]
+        for r in range(n_r):
+            s = y_pad[row, r]
+            s -= f1 * y_pad[row + 1, r]
+            s -= f2 * y_pad[row + 2, r]
+            s -= f3 * y_pad[row + 3, r]
+            s -= f4 * y_pad[row + 4, r]
+            s -= f5 * y_pad[row + 5, r]
+            y_pad[row, r] = s * inv
+
+
+@njit(cache=True)
 def _advance_batch(u_new, u, v, a, c, dt, gamma):
     """Newmark update of v, a and then u <- u_new for R runs (integrate._advance per column)."""
     n, n_r = u.shape
@@ -417,7 +444,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     q_m = q_m_pad[pad:pad + n_t]
     q_c = q_c_pad[pad:pad + n_t]
     y_t = y_pad[pad:pad + n_t]
-    mass_rows, damping_source, damping_value, forward_rows = fast_rows
+    mass_rows, damping_source, damping_value, forward_rows, backward_rows = fast_rows
     q_m_ring = np.zeros((RING, n_r))
     q_c_ring = np.zeros((RING, n_r))
     y_v = np.empty((n_v, n_r))
@@ -534,7 +561,10 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         else:
             _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t,
                              a_t, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc)
-        _backward(track.factor, y_t)
+        if fast:
+            _backward_fast(backward_rows, y_pad)
+        else:
+            _backward(track.factor, y_t)
         for row in range(n_v):
             for r in range(n_r):
                 acc[r] = 0.0
@@ -827,7 +857,8 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     fast = fast_rows is not None and not force_general
     if not fast:
         fast_rows = (np.zeros((1, 2 * FAST_WIDTH - 1)), np.zeros((1, FAST_DAMPING), np.int64),
-                     np.zeros((1, FAST_DAMPING)), np.zeros((1, FAST_WIDTH - 1)))
+                     np.zeros((1, FAST_DAMPING)), np.zeros((1, FAST_WIDTH - 1)),
+                     np.zeros((1, FAST_WIDTH)))
     run_smw_batch(track_arrays, vehicle_arrays, wheels, first.support_arrays(), first.controls(),
                   row_start, gather_source, gather_value, fast, fast_rows, u_t, np.zeros_like(u_t),
                   np.zeros_like(u_t), u_v, np.zeros_like(u_v), np.zeros_like(u_v), p, delta,

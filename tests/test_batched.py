@@ -134,3 +134,12 @@ def test_simulate_batch__refuses_inconsistent_run_lists():
                        **SHORT)
     with pytest.raises(ValueError, match="one entry per run"):
         simulate_batch(TRACK, VEHICLE, SPEED, **SHORT)
+
+
+@pytest.mark.parametrize("integrator", ["newmark", "hht"])
+def test_general_row_pass__equals_single_runs(integrator):
+    # the pass for bands wider than the unrolled one (forced here on a 6-wide band)
+    setups = [prepare(TRACK, VEHICLE, SPEED, irregularity=profile, integrator=integrator,
+                      **SHORT) for profile in _profiles(2)]
+    for setup, batched in zip(setups, run_batch_fast(setups, force_general=True)):
+        _assert_same_run(run_fast(setup), batched)
