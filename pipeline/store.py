@@ -736,15 +736,21 @@ def _begin_write(path: Path, batch: int, study_hash: str, token: str) -> Path:
     made *before* the check and the owner revokes its token *before* it waits for markers to
     go, so a batch either sees the revocation (and discards its results) or is waited for."""
     marker = writing_dir(path) / f"{token}-{batch}"
+    if not marker.parent.is_dir():
+        raise StaleBatch(f"batch {batch}: no run holds {path} any more (no "
+                         f"{marker.parent.name}); its results are discarded")
     try:
         fd = os.open(marker, os.O_WRONLY | os.O_CREAT, 0o644)
-        try:
-            os.write(fd, f"{socket.gethostname()} {os.getpid()}".encode())
-        finally:
-            os.close(fd)
+    except OSError as error:   # e.g. a full disk: the batch cannot be written
+        raise BatchWriteError(f"batch {batch}: cannot write to {path}: {describe_error(error)}; "
+                              f"the batch is not marked done, its partial data removed (none "
+                              f"was written)") from None
+    try:
+        os.write(fd, f"{socket.gethostname()} {os.getpid()}".encode())
     except OSError:
-        raise StaleBatch(f"batch {batch}: no run holds {path} any more (no "
-                         f"{writing_dir(path).name}); its results are discarded") from None
+        pass   # an empty marker is still a marker (waited for up to the age bound)
+    finally:
+        os.close(fd)
     info = _read_lock(lock_path(path))
     reason = None
     if info.get("token") != token:
