@@ -66,6 +66,7 @@ class Context:
         self.outputs = rd.outputs(ds)
         self.page = rh.Page(outdir)
         self.figures = rf.Figures(outdir, ds, self.design)
+        self.page.labels.update({d: rd.axis_label(ds, d) for d in ds["status"].dims})
         status = ds["status"].values
         self.ok = int((status == 0).sum())
         self.failed = int((status > 0).sum())
@@ -190,16 +191,19 @@ def _envelopes(ctx: Context) -> None:
                  f"{_quantile_rule(CONFIDENCE)}. Elsewhere the table says 'needs >= N "
                  f"realisations'. The max (min) row is the observed extreme.")
     tables, summary = [], []
-    for k, output in enumerate(ctx.outputs):
+    for output in ctx.outputs:
         table = rd.envelope_table(ctx.ds, output)
         if not np.isfinite(table["estimate"]).any():
             section.text(f"{output.title}: no finite values in the store.")
             continue
         tables.append(table)
-        summary.append(_worst_rows(table, output))
-        if not output.extra_dims or table.get("wheel") is not None:
-            record = ctx.figures.envelope(table, output, CONFIDENCE, f"envelope_{k:02d}.png")
-            section.figure(record)
+        summary.append(_worst_rows(ctx.ds, table, output))
+        if rd.is_constant(ctx.ds, output):
+            value = float(table["estimate"].dropna().iloc[0])
+            section.text(f"{output.title}: {value:.4g} {output.shown} in every run (no "
+                         f"figure).")
+            continue
+        section.figure(ctx.figures.envelope(table, output, CONFIDENCE, f"envelope_{output.name}.png"))
     if tables:
         full = pd.concat(tables, ignore_index=True)
         ctx.envelope = full
@@ -209,7 +213,7 @@ def _envelopes(ctx: Context) -> None:
                               "'min' outputs), with its interval and where it occurs.")
 
 
-def _worst_rows(table, output: rd.Output):
+def _worst_rows(ds, table, output: rd.Output):
     import pandas as pd
     dims = [c for c in table.columns if c not in ("output", "quantity", "statistic", "q",
                                                   "estimate", "lower", "upper", "n", "units",
@@ -227,15 +231,24 @@ def _worst_rows(table, output: rd.Output):
         rows.append({"quantity": output.title, "statistic": statistic,
                      "estimate": row["estimate"], "lower": row["lower"], "upper": row["upper"],
                      "units": output.shown,
-                     "where": ", ".join(f"{d} {rd.level_text(row[d])}" for d in dims),
+                     "where": rd.point_words(ds, {d: row[d] for d in dims}),
                      "note": row["note"]})
     return pd.DataFrame(rows)
+
+
+def _no_values(ctx: Context, section: rh.Section, outputs: list) -> None:
+    empty = [o.plain for o in outputs if not rd.has_values(ctx.ds, o)]
+    if empty:
+        section.text("No finite value in any run (not computed for this model): "
+                     + ", ".join(empty) + ".")
 
 
 def _convergence(ctx: Context) -> None:
     import pandas as pd
     section = ctx.section("convergence")
-    main = [o for o in rd.primary(ctx.outputs) if not rd.is_constant(ctx.ds, o)]
+    _no_values(ctx, section, rd.primary(ctx.outputs))
+    main = [o for o in rd.primary(ctx.outputs)
+            if rd.has_values(ctx.ds, o) and not rd.is_constant(ctx.ds, o)]
     constant = [o.plain for o in rd.primary(ctx.outputs) if rd.is_constant(ctx.ds, o)]
     if constant:
         section.text("The same value in every run (nothing to converge): " + ", ".join(constant)
@@ -257,8 +270,9 @@ def _convergence(ctx: Context) -> None:
                  f"large-sample width z sqrt(q(1-q)/n)/f with a kernel density f), "
                  f"n x (half-width / target)^2 realisations bring it within "
                  f"+-{100 * TARGET_HALF_WIDTH:g} % of the estimate in the worst cell."
-                 + (f" Across outputs that is at most {int(finite.max())} realisations"
-                    f" for the quantiles that have an interval." if len(finite) else ""))
+                 + (f" For the quantiles estimated, that is at most {int(finite.max())} "
+                    f"realisations ({needed.loc[finite.idxmax(), 'quantity'].lower()}, "
+                    f"{needed.loc[finite.idxmax(), 'statistic']})." if len(finite) else ""))
     section.figure(record)
     section.table(needed.drop(columns=["output"]), ctx.page.csv(table, "convergence.csv"),
                   caption=f"Realisations needed for +-{100 * TARGET_HALF_WIDTH:g} % per "
@@ -275,21 +289,26 @@ def _values(ctx: Context) -> None:
     section.text("One run per grid point: the outputs themselves (no quantiles) against "
                  "speed, one line per level of " + (ctx.figures.hue_label or "the study") + ".")
     tables, summary = [], []
-    for k, output in enumerate(ctx.outputs):
+    for output in ctx.outputs:
         table = rd.value_table(ctx.ds, output)
         if not np.isfinite(table["value"]).any():
             section.text(f"{output.title}: no finite values in the store.")
             continue
         tables.append(table)
+        if rd.is_constant(ctx.ds, output):
+            value = float(table["value"].dropna().iloc[0])
+            section.text(f"{output.title}: {value:.4g} {output.shown} in every run (no "
+                         f"figure).")
         finite = table[np.isfinite(table["value"])]
         dims = [c for c in table.columns if c not in ("output", "quantity", "value", "units")]
         lo, hi = finite.loc[finite["value"].idxmin()], finite.loc[finite["value"].idxmax()]
         summary.append({"quantity": output.title, "smallest": lo["value"],
-                        "at": ", ".join(f"{d} {rd.level_text(lo[d])}" for d in dims),
+                        "at": rd.point_words(ctx.ds, {d: lo[d] for d in dims}),
                         "largest": hi["value"],
-                        "at ": ", ".join(f"{d} {rd.level_text(hi[d])}" for d in dims),
+                        "at ": rd.point_words(ctx.ds, {d: hi[d] for d in dims}),
                         "units": output.shown})
-        section.figure(ctx.figures.values(table, output, f"values_{k:02d}.png"))
+        if not rd.is_constant(ctx.ds, output):
+            section.figure(ctx.figures.values(table, output, f"values_{output.name}.png"))
     if tables:
         section.table(pd.DataFrame(summary),
                       ctx.page.csv(pd.concat(tables, ignore_index=True), "values.csv"),
@@ -309,8 +328,10 @@ def _main_effects(ctx: Context) -> None:
                      o.extra_dims for o in ctx.outputs) else "")
                  + (" and the realisation-to-realisation scatter" if ctx.design.realisations > 1
                     else "") + "). F tests against that residual (scipy.stats.f).")
-    varying = [o for o in ctx.outputs if not rd.is_constant(ctx.ds, o)]
-    constant = [o.plain for o in ctx.outputs if o not in varying]
+    _no_values(ctx, section, ctx.outputs)
+    present = [o for o in ctx.outputs if rd.has_values(ctx.ds, o)]
+    varying = [o for o in present if not rd.is_constant(ctx.ds, o)]
+    constant = [o.plain for o in present if o not in varying]
     if constant:
         section.text("The same value in every run (no variance to share): " + ", ".join(constant)
                      + ".")
@@ -334,7 +355,7 @@ def _sobol(ctx: Context) -> None:
     import pandas as pd
     section = ctx.section("sobol")
     frames, skipped = [], 0
-    for output in rd.primary(ctx.outputs):
+    for output in [o for o in rd.primary(ctx.outputs) if rd.has_values(ctx.ds, o)]:
         table, skip = rd.sobol_table(ctx.ds, output)
         skipped += skip
         if not table.empty:
@@ -407,12 +428,14 @@ def _pick_runs(ctx: Context) -> list:
 
 HISTORY_WORDS = {"contact_force": "contact force", "rail_displacement":
                  "rail displacement under the wheel", "wheel_displacement":
-                 "wheel displacement", "irregularity": "irregularity seen by the wheel"}
+                 "wheel displacement", "irregularity": "irregularity seen by the wheel",
+                 "rail_bending_moment": "rail bending moment under the wheel",
+                 "rail_foot_stress": "rail-foot stress under the wheel",
+                 "contact_force_lowpass": "low-passed (P2-type) contact force"}
 
 
 def _histories(ctx: Context) -> None:
     import pandas as pd
-    from railsweep.kernels import presets
     from railsweep.kernels.simulation import evaluation_window, run_length
     section = ctx.section("histories")
     runs = _pick_runs(ctx)
@@ -424,11 +447,11 @@ def _histories(ctx: Context) -> None:
     model = study.model
     dims = list(ds["status"].dims)
     channels = _history_channels(ds)
-    vehicle = presets.vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    vehicle = rd.nominal_vehicle(study)
     length = run_length(vehicle, model["evaluation_length"], model["run_in"], model["boundary"])
     window = evaluation_window(vehicle, model["evaluation_length"], model["run_in"],
                                model["boundary"])
-    track = presets.track(model["track"]["preset"], **model["track"]["overrides"])
+    track = rd.nominal_track(study)
     sleepers = (track.sized_for(length).support_positions() if track.foundation == "discrete"
                 else np.zeros(0))
     lo, hi = window
@@ -439,8 +462,8 @@ def _histories(ctx: Context) -> None:
     series, notes = {}, []
     for label, index in runs:
         where = dict(zip(dims, index))
-        point = ", ".join(f"{rd.axis_label(ds, d).split(' [')[0]} {rd.level_text(ds[d].values[i])}"
-                          for d, i in where.items())
+        point = rd.point_words(ds, {d: ds[d].values[i] for d, i in where.items()
+                                    if ds.sizes[d] > 1})
         speed = float(ds["speed_kmh"].values[where["speed_kmh"]]) / 3.6
         static = float(np.nanmean(ds["static_wheel_load"].isel(where).values)) \
             if "static_wheel_load" in ds else np.nan
@@ -463,7 +486,7 @@ def _histories(ctx: Context) -> None:
     for note in notes:
         section.text(note)
     rows = []
-    for k, (channel, items) in enumerate(series.items()):
+    for channel, items in series.items():
         units_stored = str(ds[channel].attrs.get("units", "N" if "force" in channel else "m")
                            ) if channel in ds else ("N" if "force" in channel else "m")
         shown, factor = rd.shown_units(units_stored)
@@ -471,13 +494,13 @@ def _histories(ctx: Context) -> None:
         static = items[0][3] * factor if shown == "kN" and np.isfinite(items[0][3]) else None
         words = HISTORY_WORDS.get(channel, rd.words(channel))
         section.figure(ctx.figures.history(runs_data, words, shown, window, sleepers, static,
-                                           f"history_{k:02d}.png"))
+                                           f"history_{channel}.png"))
         for label, position, values in runs_data:
             step = max(1, position.shape[0] // 1500)
             for w in range(values.shape[1]):
                 for t in range(0, position.shape[0], step):
                     if np.isfinite(values[t, w]):
-                        rows.append({"run": label, "quantity": words, "wheel": w + 1,
+                        rows.append({"run": label, "quantity": words, "wheel": w,
                                      "position_m": position[t, w], "value": values[t, w],
                                      "units": shown})
     if rows:
@@ -535,6 +558,8 @@ def _irregularity(ctx: Context) -> None:
         omega, estimate, target = irregularity.welch_check(profiles, mc["dx_m"], spectrum, band)
         ax.loglog(omega, target, "k--", label="target spectrum")
         ax.loglog(omega, estimate, color="C0", label=f"Welch estimate, {n_real} profile(s)")
+        from matplotlib.ticker import NullFormatter
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("spatial angular frequency [rad/m]")
         ax.set_ylabel("spectral density [m^2/(rad/m)]")
         ax.set_title(f"{name.replace('_', ' ')} spectrum, {length:g} m profiles", fontsize=9)
@@ -575,6 +600,8 @@ def write_report(store_path, outdir) -> Path:
         raise ValueError(f"{store_path}: not a railsweep study store (no status / study attr)")
     outdir.mkdir(parents=True, exist_ok=True)
     ctx = Context(ds, outdir)
+    # cells without an ok run are NaN by design (missing or failed runs); numpy's notes on
+    # all-NaN slices and empty means are about those cells, which the tables show as empty
     with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
         warnings.filterwarnings("ignore", message=".*(All-NaN|Mean of empty|Degrees of "
                                           "freedom|invalid value).*", category=RuntimeWarning)

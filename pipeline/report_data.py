@@ -27,7 +27,7 @@ DERIVED_PEAK_FORCE = "max_contact_force"
 # stored units -> (shown units, factor)
 SHOWN_UNITS = {
     "N": ("kN", 1e-3), "N m": ("kN m", 1e-3), "N*m": ("kN m", 1e-3), "Nm": ("kN m", 1e-3),
-    "N/m": ("MN/m", 1e-6), "m": ("mm", 1e3), "s": ("ms", 1e3), "1": ("-", 1.0),
+    "N/m": ("MN/m", 1e-6), "Pa": ("MPa", 1e-6), "m": ("mm", 1e3), "s": ("ms", 1e3), "1": ("-", 1.0),
     "": ("-", 1.0),
 }
 # axis names -> words (others: the coordinate's long_name)
@@ -46,6 +46,12 @@ SHORT_TITLES = {
     "max_pad_force": "peak rail pad force",
     "max_ballast_force": "peak ballast force",
     "max_sleeper_displacement": "peak sleeper displacement",
+    "max_sleeper_acceleration": "peak sleeper acceleration",
+    "max_rail_bending_moment": "peak rail bending moment",
+    "max_rail_foot_stress": "peak rail-foot stress",
+    "max_contact_force_lowpass": "peak low-passed (P2-type) contact force",
+    "max_suspension_force": "peak suspension force",
+    "max_body_acceleration": "peak body and bogie acceleration",
     "dynamic_amplification_per_wheel": "DAF per wheel",
     "min_contact_force_per_wheel": "minimum contact force per wheel",
     "unloading_ratio_per_wheel": "unloading ratio per wheel",
@@ -189,6 +195,18 @@ def axis_label(ds: xr.Dataset, dim: str) -> str:
     if not numeric or units in ("1", ""):
         return text
     return f"{text} [{units}]"
+
+
+def point_words(ds: xr.Dataset, point: dict) -> str:
+    """A grid point in words: 'speed 360 km/h, factor on ballast + subgrade stiffness 2'."""
+    parts = []
+    for dim, value in point.items():
+        label = axis_label(ds, dim) if dim in ds.dims else words(dim)
+        name, _, units = label.partition(" [")
+        units = units.rstrip("]")
+        parts.append(f"{name} {level_text(value)}" + (f" {units}" if units and units != "-"
+                                                       else ""))
+    return ", ".join(parts)
 
 
 def level_text(value) -> str:
@@ -335,10 +353,15 @@ def convergence_table(ds: xr.Dataset, output: Output, confidence: float = rs.CON
 
 
 def is_constant(ds: xr.Dataset, output: Output) -> bool:
-    """True when the output has one value (or none) over all ok runs."""
+    """True when the output has one finite value over all ok runs (False when none)."""
     data = values(ds, output).values
     data = data[np.isfinite(data)]
-    return data.size == 0 or bool(np.ptp(data) == 0)
+    return data.size > 0 and bool(np.ptp(data) == 0)
+
+
+def has_values(ds: xr.Dataset, output: Output) -> bool:
+    """True when some ok run holds a finite value of the output."""
+    return bool(np.isfinite(values(ds, output).values).any())
 
 
 def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
@@ -354,6 +377,16 @@ def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
     rows = []
     for q in output.quantiles:
         est, low, high, count = rs.quantile_interval(stacked, q, confidence)
+        if stacked.shape[-1] < rs.realisations_to_estimate(q):
+            rows.append({"output": output.name, "quantity": output.title,
+                         "statistic": rs.quantile_label(q), "target_percent": 100 * target,
+                         "units": "% of the estimate (widths), realisations (counts)",
+                         "n": stacked.shape[-1], "half_width_percent": np.nan,
+                         "realisations_needed": np.nan, "worst_cell": "",
+                         "method": f"not estimated: needs >= {rs.realisations_to_estimate(q)} "
+                                   f"realisations for an estimate, >= "
+                                   f"{rs.realisations_to_bound(q, confidence)} for an interval"})
+            continue
         worst = None
         methods = set()
         for index in itertools.product(*(range(s) for s in stacked.shape[:-1])):
@@ -375,8 +408,7 @@ def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
                          rs.realisations_to_estimate(q))
             methods.add(method)
             if worst is None or needed > worst[0]:
-                worst = (needed, relative, n, ", ".join(
-                    f"{d} {level_text(v)}" for d, v in _point(array, lead, index).items()))
+                worst = (needed, relative, n, point_words(ds, _point(array, lead, index)))
         row = {"output": output.name, "quantity": output.title,
                "statistic": rs.quantile_label(q), "target_percent": 100 * target,
                "units": "% of the estimate (widths), realisations (counts)"}
@@ -533,8 +565,22 @@ def today() -> str:
     return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
 
 
+def nominal_track(study):
+    """The study's track without swept or sampled changes (preset or custom)."""
+    spec = study.model["track"]
+    from .model import build_track
+    return build_track(spec)
+
+
+def nominal_vehicle(study):
+    """The study's vehicle without swept or sampled changes (preset or custom)."""
+    from .store import nominal_vehicle as vehicle
+    return vehicle(study)
+
+
 def _overrides(spec: dict) -> str:
-    items = spec.get("overrides") or {}
+    items = {k: v for k, v in (spec.get("overrides") or {}).items()
+             if not isinstance(v, (list, dict))}
     return "" if not items else " with " + ", ".join(
         f"{words(k)} = {v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool)
         else f"{words(k)} = {v}" for k, v in items.items())
@@ -542,17 +588,18 @@ def _overrides(spec: dict) -> str:
 
 def model_rows(ds: xr.Dataset) -> list:
     """(item, description) rows of the model in words, from the recorded study."""
-    from railsweep.kernels import presets
     study = study_of(ds)
     model, mc = study.model, study.monte_carlo
     track_spec, vehicle_spec = model["track"], model["vehicle"]
+    track_name = track_spec.get("preset") or "custom track"
+    vehicle_name = vehicle_spec.get("preset") or f"custom {vehicle_spec.get('type', 'vehicle')}"
     rows = []
     try:
-        track = presets.track(track_spec["preset"], **track_spec["overrides"])
+        track = nominal_track(study)
         rail = track.rail
         rails = int(getattr(track, "rails", 1) or 1) if not isinstance(
             getattr(track, "rails", 1), (list, tuple)) else len(track.rails)
-        rows.append(("track", f"{track_spec['preset']}{_overrides(track_spec)}: "
+        rows.append(("track", f"{track_name}{_overrides(track_spec)}: "
                               f"{rail.name} rail, {track.beam} beam, {track.foundation} "
                               f"supports every {track.sleeper_spacing:g} m (pad "
                               f"{track.pad_stiffness / 1e6:g} MN/m, sleeper "
@@ -560,15 +607,17 @@ def model_rows(ds: xr.Dataset) -> list:
                               f"{track.ballast_stiffness / 1e6:g} MN/m), "
                               f"{'one rail' if rails == 1 else f'{rails} rails'}"))
     except Exception:    # a preset this version does not know: name it only
-        rows.append(("track", f"{track_spec['preset']}{_overrides(track_spec)}"))
+        rows.append(("track", f"{track_name}{_overrides(track_spec)}"))
     try:
-        vehicle = presets.vehicle(vehicle_spec["preset"], **vehicle_spec["overrides"])
+        vehicle = nominal_vehicle(study)
         loads = np.asarray(vehicle.wheel_loads, float)
-        rows.append(("vehicle", f"{vehicle_spec['preset']}{_overrides(vehicle_spec)}: "
+        rows.append(("vehicle", f"{vehicle_name}{_overrides(vehicle_spec)}: "
                                 f"{vehicle.n_wheels} wheel(s), static wheel load "
-                                f"{loads.mean() / 1e3:.1f} kN, length {vehicle.length:g} m"))
+                                f"{loads.mean() / 1e3:.1f} kN"
+                                + (f", length {vehicle.length:g} m" if vehicle.length > 0
+                                   else "")))
     except Exception:
-        rows.append(("vehicle", f"{vehicle_spec['preset']}{_overrides(vehicle_spec)}"))
+        rows.append(("vehicle", f"{vehicle_name}{_overrides(vehicle_spec)}"))
     contact = {"linear": "linearised Hertz spring", "hertz": "nonlinear Hertz (loss of "
                "contact allowed)", "rigid": "rigid unilateral contact",
                "adaptive": "adaptive radial-spring contact"}
@@ -598,6 +647,12 @@ def model_rows(ds: xr.Dataset) -> list:
         depth = "" if flat.get("depth_m") is None else f", depth {flat['depth_m'] * 1e3:g} mm"
         rows.append(("wheel defect", f"{flat['kind']} wheel flat of {flat['length_m'] * 1e3:g}"
                                      f" mm on wheel {flat['wheel']}{depth}"))
+    for kind, fields in (model.get("irregularity") or {}).items():
+        if fields:
+            rows.append((f"deterministic defect: {words(kind)}", ", ".join(
+                f"{words(k)} {v:g}" if isinstance(v, (int, float)) else f"{words(k)} {v}"
+                for k, v in fields.items() if v is not None and not isinstance(v, (list, dict)))
+                + " (positions from the evaluation window start)"))
     rows.append(("evaluation window", f"{model['evaluation_length']:g} m after a "
                                       f"{model['run_in']:g} m run-in ({model['boundary']:g} m "
                                       f"free rail at both ends)"))
