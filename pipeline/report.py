@@ -523,8 +523,10 @@ def _resimulate(ctx: Context, study, index):
             for c in ("contact_force", "rail_displacement", "wheel_displacement") if c in out}
     output = ctx.outputs[0]
     stored = float(rd.values(ctx.ds, output).transpose(*ctx.ds["status"].dims).values[index])
-    again = float(np.nanmax(out["contact_force"].values)) * output.factor \
-        if output.name == rd.DERIVED_PEAK_FORCE else np.nan
+    again = np.nan
+    if output.name == rd.DERIVED_PEAK_FORCE:     # in the evaluation window, as stored
+        daf = np.asarray(result.summaries()["dynamic_amplification"], float)
+        again = float(np.nanmax(daf * np.asarray(vehicle.wheel_loads, float))) * output.factor
     check = (f" (peak force {again:.4g} vs stored {stored:.4g} {output.shown})"
              if np.isfinite(again) else "")
     return data, out["time"].values, "re-simulated from the study definition" + check

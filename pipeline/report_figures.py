@@ -298,7 +298,7 @@ class Figures:
         """runs: [(label, position [m] (time, wheel), values (time, wheel))]."""
         import seaborn as sns
         plt = _pyplot()
-        fig, axes = plt.subplots(len(runs), 1, figsize=(11, 2.9 * len(runs)), sharex=True,
+        fig, axes = plt.subplots(len(runs), 1, figsize=(11, 3.2 * len(runs)), sharex=True,
                                  squeeze=False)
         n_wheels = runs[0][2].shape[1]
         colours = sns.color_palette("dark", max(n_wheels, 2))   # wheel index from the front
@@ -316,7 +316,7 @@ class Figures:
                 ax.plot(sleepers, np.full(len(sleepers), low), "|", color="0.45", ms=6,
                         label="sleepers")
             ax.set_title(wrap(label, 120), fontsize=9)
-            ax.set_ylabel(f"{quantity} [{units}]")
+            ax.set_ylabel(wrap(f"{quantity} [{units}]", 24))
         axes[-1, 0].set_xlabel("position of the wheel along the track [m]")
         lo, hi = window
         axes[-1, 0].set_xlim(lo - 0.25 * (hi - lo), hi + 0.05 * (hi - lo))
