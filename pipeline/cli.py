@@ -1,6 +1,6 @@
 """The ``railsweep`` command line.
 
-    railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh] [--batch-size N]
+    railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh [--force]] [--batch-size N]
         [--dry-run] [-q]     (railsweep.pipeline.plan: the plan, store path, Ctrl-C line)
     railsweep status STORE [--verify]
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \
@@ -149,7 +149,8 @@ def cmd_run(args) -> int:
     for line in warnings:
         print(line, file=sys.stderr)
     if args.dry_run:
-        return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size)
+        return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size,
+                            fresh=args.fresh)
     out = io.StringIO() if args.quiet else sys.stdout
     for line in plan.header_lines(study):
         print(line, file=out, flush=True)

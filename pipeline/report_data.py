@@ -568,12 +568,8 @@ def today() -> str:
 def nominal_track(study):
     """The study's track without swept or sampled changes (preset or custom)."""
     spec = study.model["track"]
-    try:
-        from .model import build_track
-        return build_track(spec)
-    except ImportError:
-        from railsweep.kernels import presets
-        return presets.track(spec["preset"], **spec["overrides"])
+    from .model import build_track
+    return build_track(spec)
 
 
 def nominal_vehicle(study):

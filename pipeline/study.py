@@ -710,7 +710,8 @@ def _check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
     if all(name == NO_PSD for name in psd_names):
         return
     from railsweep.kernels import irregularity, simulation
-    vehicle = _presets().vehicle(model["vehicle"]["preset"], **model["vehicle"]["overrides"])
+    from .model import build_vehicle
+    vehicle = build_vehicle(model["vehicle"])
     length = simulation.run_length(vehicle, model["evaluation_length"], model["run_in"],
                                    model["boundary"])
     dx, longest = monte_carlo["dx_m"], monte_carlo["band_m"][1]
@@ -1307,18 +1308,18 @@ def kernel_version() -> str:
 
 def resolved_model(study: Study) -> dict:
     """Every value of the nominal model that reaches the kernel: the track and the vehicle as
-    built from their presets with the overrides (all fields, matrices included), and each PSD
+    built from their presets (or custom tables) with the overrides (all fields, matrices
+    included), and each PSD
     the study samples (its density at PSD_PROBE_POINTS log-spaced wavenumbers of its valid band
     and its source). Axis and sampled values are in the definition itself."""
     import numpy as np
 
     from railsweep.kernels import irregularity
-    presets = _presets()
+    from .model import build_track, build_vehicle
     model = study.model
     out = {
-        "track": _plain(presets.track(model["track"]["preset"], **model["track"]["overrides"])),
-        "vehicle": _plain(presets.vehicle(model["vehicle"]["preset"],
-                                          **model["vehicle"]["overrides"])),
+        "track": _plain(build_track(model["track"])),        # preset or custom
+        "vehicle": _plain(build_vehicle(model["vehicle"])),
     }
     names = next((a["values"] for a in study.axes if a["kind"] == "psd"),
                  [study.monte_carlo["psd"]])
@@ -1501,6 +1502,17 @@ def _nested_too_deep(value, limit: int = MAX_NESTING) -> bool:
     return False
 
 
+def _check_store_text(text: str) -> None:
+    """``outputs.store`` must name a directory of its own: no NUL byte, not a file system root,
+    not '.' or '..' (the study's own directory or its parent)."""
+    where = f"outputs.store {text!r}"
+    if "\0" in text:
+        raise StudyError(f"{where}: contains a NUL byte; give a file system path")
+    if Path(text).name in ("", ".", ".."):
+        raise StudyError(f"{where}: names no directory of its own (a root, '.' or '..'); give "
+                         f"a path such as results/NAME.zarr")
+
+
 def load_study(path) -> Study:
     """Read and validate a study file (TOML, UTF-8).
 
@@ -1537,4 +1549,6 @@ def load_study(path) -> Study:
         raise StudyError(f"{path}: tables nested deeper than {MAX_NESTING} levels; a study "
                          f"file needs at most 4")
     from .plan import resolve_store
-    return resolve_store(parse_study(raw), path)   # a relative store: from the file's directory
+    study = parse_study(raw)
+    _check_store_text(study.outputs["store"])
+    return resolve_store(study, path)   # a relative store: from the file's directory

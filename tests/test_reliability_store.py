@@ -523,3 +523,72 @@ def test_run_log__one_history_line_and_entry_per_invocation_and_status_counts_wa
     assert main(["status", str(store_path)]) == 0
     out = capsys.readouterr().out
     assert "1  dynamic amplification above the sanity bound" in out, out
+
+
+ABSURD = STUDY.replace('contact = "hertz"', 'contact = "rigid"\nintegrator = "hht"').replace(
+    'psd = "german_low"', 'psd = "german_low"\ntarget_std_mm = 60.0')
+
+
+def test_rigid_contact_on_a_60_mm_irregularity__absurd_runs_flagged(root):
+    """The issue's case: a 60 mm std profile under rigid contact throws the wheel off the rail
+    (DAF 0 or ~100 were stored as plain "ok"): such runs carry a warning, each for its reason
+    (window duration = evaluation_length / speed)."""
+    study = load_study(write(root, "absurd", realisations=2, text=ABSURD))
+    space = RunSpace(study)
+    flagged = 0
+    for batch in range(space.n_batches):
+        arrays, _ = pipeline_run.compute_batch(study, space, batch)
+        flags = pipeline_run.plausibility(study, space, batch, arrays)
+        region = space.batch_region(batch)
+        speed = space.dims[0].values[region["speed_kmh"]][:, None] / 3.6   # [m/s] per run
+        ok = arrays["status"] == store.OK
+        off = arrays["contact_loss_time_per_wheel"].max(axis=-1) > 0.5 * 5.0 / speed
+        high = arrays["dynamic_amplification"] > pipeline_run.DAF_SANITY_BOUND
+        np.testing.assert_array_equal((flags & store.OUT_OF_CONTACT) != 0, ok & off)
+        np.testing.assert_array_equal((flags & store.DAF_ABOVE_BOUND) != 0, ok & high)
+        flagged += int((flags != 0).sum())
+    assert flagged >= 2
+
+
+# --- smaller items ------------------------------------------------------------------------------
+
+def test_fresh_on_a_zarr_store_railsweep_did_not_write__refused_unless_forced(root, capsys):
+    store_path = root / "foreign.zarr"
+    xr.Dataset({"precious": ("x", np.arange(3.0))}).to_zarr(store_path, mode="w")
+    path = write(root, "foreign")
+    before = sorted(p.name for p in store_path.rglob("*"))
+    assert main(["run", str(path), "--no-progress", "--fresh"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "a Zarr store that railsweep did not write" in err and "--force" in err, err
+    assert main(["run", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "railsweep did not write" in err and "use --fresh" not in err, err
+    assert sorted(p.name for p in store_path.rglob("*")) == before
+
+
+def test_local_cluster_dashboard__listens_on_127_0_0_1_only():
+    import inspect
+    assert inspect.signature(pipeline_run.run_study).parameters[
+        "dashboard_address"].default.startswith("127.0.0.1:")
+    cluster = pipeline_run._cluster(1, "127.0.0.1:0")
+    try:
+        sockets = cluster.scheduler.http_server._sockets.values()
+        hosts = {sock.getsockname()[0] for sock in sockets}
+        assert hosts == {"127.0.0.1"}, hosts
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+    finally:
+        cluster.close()
+
+
+def test_lock_release__does_not_wait_for_a_dead_writer(root):
+    store_path = root / "dead_writer.zarr"
+    lock = store.StoreLock(store_path).acquire()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    import socket
+    (store.writing_dir(store_path) / f"{lock.token}-0").write_text(
+        f"{socket.gethostname()} {dead}")
+    started = time.monotonic()
+    lock.release()
+    assert time.monotonic() - started < 5.0 and not lock.drain_note
+    assert not store.writing_dir(store_path).exists()
