@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SCRIPTS = ("kernel", "scaling", "compile", "throughput")
+SCRIPTS = ("kernel", "batched", "scaling", "compile", "throughput")
 
 
 def main(argv=None) -> int:
