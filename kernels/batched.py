@@ -152,7 +152,10 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
     q(i), q(i+1), q(i-1), q(i+2), q(i-2), ... (diagonal_symv_add's order of additions);
     damping_source / damping_value (n, FAST_DAMPING): the row's entries in entry order;
     forward (n, FAST_WIDTH - 1): L[i, j] for j = i - FAST_WIDTH + 1 ... i - 1 ascending;
-    backward (n, FAST_WIDTH): the factor's rows padded to FAST_WIDTH. Missing
+    backward (n, FAST_WIDTH): the factor's rows padded to FAST_WIDTH; narrow, narrow_back (n,)
+    bool: rows whose mass terms beyond offset 3, forward terms beyond offset 3 and damping
+    entries beyond the second (back substitution: terms beyond offset 3) are all zero, which
+    the pass skips (adding 0 * finite changes no sum). Missing
     entries are zeros (adding 0 * finite leaves a sum unchanged), sources inside the array."""
     factor, diagonals = track.factor, track.mass_diagonals
     n, width = factor.shape
@@ -184,13 +187,16 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
         offset = rows - j
         ok = (j >= 0) & (offset < width)
         forward[ok, m] = factor[j[ok], offset[ok]]
-    return mass, damping_source, damping_value, forward, backward
+    narrow = ((mass[:, 7:] == 0.0).all(axis=1) & (forward[:, :2] == 0.0).all(axis=1)
+              & (counts <= 2))
+    narrow_back = (backward[:, 4:] == 0.0).all(axis=1)
+    return mass, damping_source, damping_value, forward, backward, narrow, narrow_back
 
 
 @njit(cache=True)
-def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, c, alpha,
-                          u_t, v_t, a_t, q_m, q_c, y_pad, scatter_row, scatter_force, n_scatter,
-                          acc):
+def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, narrow, c,
+                          alpha, u_t, v_t, a_t, q_m, q_c, y_pad, scatter_row, scatter_force,
+                          n_scatter, acc):
     """:func:`_rhs_and_forward` unrolled for a band of FAST_WIDTH: q_m, q_c are rings of
     RING rows (track row j in ring row (j + FAST_WIDTH - 1) & (RING - 1), zero beyond the
     track), y_pad has FAST_WIDTH - 1 zero rows above and below the track rows, so every row
@@ -242,6 +248,24 @@ def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, c
         s1 = (damping_source[i, 1] + pad) & mask
         s2 = (damping_source[i, 2] + pad) & mask
         s3 = (damping_source[i, 3] + pad) & mask
+        if not hht and narrow[i]:
+            f2, f3, f4 = forward[i, 2], forward[i, 3], forward[i, 4]
+            inv = factor[i, 0]
+            for r in range(n_r):
+                s = g + m0 * q_m[k0, r]
+                s += m1 * q_m[kp1, r]
+                s += m2 * q_m[km1, r]
+                s += m3 * q_m[kp2, r]
+                s += m4 * q_m[km2, r]
+                s += m5 * q_m[kp3, r]
+                s += m6 * q_m[km3, r]
+                s += e0 * q_c[s0, r]
+                s += e1 * q_c[s1, r]
+                s -= f2 * y_pad[row - 3, r]
+                s -= f3 * y_pad[row - 2, r]
+                s -= f4 * y_pad[row - 1, r]
+                y_pad[row, r] = s * inv
+            continue
         if not hht:
             f0, f1, f2, f3, f4 = (forward[i, 0], forward[i, 1], forward[i, 2], forward[i, 3],
                                   forward[i, 4])
@@ -339,7 +363,7 @@ def _backward(factor, b):
 
 
 @njit(cache=True)
-def _backward_fast(backward, y_pad):
+def _backward_fast(backward, narrow_back, y_pad):
     """:func:`_backward` unrolled for a band of FAST_WIDTH on y_pad (FAST_WIDTH - 1 zero rows
     above and below the track rows): one loop over the runs per row, same order."""
     pad = FAST_WIDTH - 1
@@ -350,6 +374,14 @@ def _backward_fast(backward, y_pad):
         f1, f2, f3, f4, f5 = (backward[j, 1], backward[j, 2], backward[j, 3], backward[j, 4],
                               backward[j, 5])
         inv = backward[j, 0]
+        if narrow_back[j]:
+            for r in range(n_r):
+                s = y_pad[row, r]
+                s -= f1 * y_pad[row + 1, r]
+                s -= f2 * y_pad[row + 2, r]
+                s -= f3 * y_pad[row + 3, r]
+                y_pad[row, r] = s * inv
+            continue
         for r in range(n_r):
             s = y_pad[row, r]
             s -= f1 * y_pad[row + 1, r]
@@ -444,7 +476,8 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     q_m = q_m_pad[pad:pad + n_t]
     q_c = q_c_pad[pad:pad + n_t]
     y_t = y_pad[pad:pad + n_t]
-    mass_rows, damping_source, damping_value, forward_rows, backward_rows = fast_rows
+    (mass_rows, damping_source, damping_value, forward_rows, backward_rows, narrow,
+     narrow_back) = fast_rows
     q_m_ring = np.zeros((RING, n_r))
     q_c_ring = np.zeros((RING, n_r))
     y_v = np.empty((n_v, n_r))
@@ -556,13 +589,13 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         # --- track: F^ and y = K0^-1 F^ ----------------------------------------------------------
         if fast:
             _rhs_and_forward_fast(track, mass_rows, damping_source, damping_value, forward_rows,
-                                  c, alpha, u_t, v_t, a_t, q_m_ring, q_c_ring, y_pad, scatter_row,
+                                  narrow, c, alpha, u_t, v_t, a_t, q_m_ring, q_c_ring, y_pad, scatter_row,
                                   scatter_force, n_scatter, acc)
         else:
             _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t,
                              a_t, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc)
         if fast:
-            _backward_fast(backward_rows, y_pad)
+            _backward_fast(backward_rows, narrow_back, y_pad)
         else:
             _backward(track.factor, y_t)
         for row in range(n_v):
@@ -858,7 +891,7 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     if not fast:
         fast_rows = (np.zeros((1, 2 * FAST_WIDTH - 1)), np.zeros((1, FAST_DAMPING), np.int64),
                      np.zeros((1, FAST_DAMPING)), np.zeros((1, FAST_WIDTH - 1)),
-                     np.zeros((1, FAST_WIDTH)))
+                     np.zeros((1, FAST_WIDTH)), np.zeros(1, np.bool_), np.zeros(1, np.bool_))
     run_smw_batch(track_arrays, vehicle_arrays, wheels, first.support_arrays(), first.controls(),
                   row_start, gather_source, gather_value, fast, fast_rows, u_t, np.zeros_like(u_t),
                   np.zeros_like(u_t), u_v, np.zeros_like(u_v), np.zeros_like(u_v), p, delta,
