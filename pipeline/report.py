@@ -124,6 +124,25 @@ def _header(ctx: Context) -> None:
                       caption=f"Failed runs ({n_bad}; the first {len(table)} shown).")
 
 
+    if "run_warnings" in ds:
+        section.text(_warnings_text(ds))
+
+
+def _warnings_text(ds: xr.Dataset) -> str:
+    """One sentence on the ok runs flagged as physically implausible (``run_warnings`` bits)."""
+    from .store import WARNING_FLAGS
+    flags = np.asarray(ds["run_warnings"].values)
+    ok = np.asarray(ds["status"].values) == 0
+    flagged = int(((flags != 0) & ok).sum())
+    if not flagged:
+        return (f"No ok run is flagged as implausible (checked: "
+                f"{'; '.join(WARNING_FLAGS.values())}; {int(ok.sum())} ok runs).")
+    parts = [f"{int(((flags & bit) != 0)[ok].sum())} with {text}"
+             for bit, text in sorted(WARNING_FLAGS.items())]
+    return (f"{flagged} of the {int(ok.sum())} ok runs are flagged as implausible: "
+            + "; ".join(parts) + ". They are kept in the statistics; check them before use.")
+
+
 def _missing_cells(ctx: Context, section: rh.Section) -> None:
     import pandas as pd
     status = ctx.ds["status"].load()

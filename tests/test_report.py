@@ -85,7 +85,7 @@ EXPONENTIAL_SCALE = 0.1   # synthetic DAF = 1 + Exponential(scale) (+ an axis ef
 
 def _write_synthetic(path: Path, name: str, axes: str, realisations: int, psd="german_low",
                      extra="", batch_size=100000, skip_batches=(), daf=None, loss=None,
-                     seed=12345):
+                     seed=12345, flags=None):
     """A store made by the store module (template + region writes) with random summaries;
     ``daf(point_arrays, rng, block) -> array`` may set the DAF; returns (path, space)."""
     text = STUDY_TOML.format(name=name, axes=axes, realisations=realisations, psd=psd,
@@ -116,6 +116,8 @@ def _write_synthetic(path: Path, name: str, axes: str, realisations: int, psd="g
             values["dynamic_amplification"][..., None], n_wheels, -1)
         values["static_wheel_load"] = np.full(block + (n_wheels,), 60e3)
         values["status"] = np.zeros(block, dtype="int8")
+        if flags is not None:
+            values["run_warnings"] = flags(block)
         store.write_batch(path, space, batch, values)
     return path, space
 
@@ -477,3 +479,23 @@ def test_analysis_notebook__executes_against_tiny_store(tiny_store, monkeypatch)
     assert not [o for o in outputs if o.get("output_type") == "error"]
     source = "\n".join(cell.source for cell in notebook.cells)
     assert "report" not in re.findall(r"from railsweep\.pipeline import (\w+)", source)
+
+
+def test_header__counts_runs_flagged_implausible(tmp_path):
+    def flags(block):
+        out = np.zeros(block, dtype="int8")
+        out.flat[:3] = store.DAF_ABOVE_BOUND
+        out.flat[3] = store.OUT_OF_CONTACT | store.DAF_ABOVE_BOUND
+        return out
+    path, space = _write_synthetic(tmp_path / "flagged.zarr", "flagged", "speed_kmh = [100]", 20,
+                                   flags=flags)
+    page = _report(path, tmp_path / "report")
+    total = space.size
+    assert f"4 of the {total} ok runs are flagged as implausible" in page
+    assert f"4 with {store.WARNING_FLAGS[store.DAF_ABOVE_BOUND]}" in page
+    assert f"1 with {store.WARNING_FLAGS[store.OUT_OF_CONTACT]}" in page
+
+
+def test_header__says_when_no_run_is_flagged(random_report):
+    _, _, page = random_report
+    assert "No ok run is flagged as implausible" in page
