@@ -25,6 +25,8 @@ from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import RunSpace
 from railsweep.pipeline.study import load_study
 
+from processes import free_port, start, stop, wait_for
+
 BIN = Path(sys.executable).parent
 RAILSWEEP = [str(BIN / "railsweep")] if (BIN / "railsweep").exists() else [
     sys.executable, "-m", "railsweep.pipeline.cli"]
@@ -137,38 +139,6 @@ def batch_chunk_files(path: Path, space: RunSpace, batch: int) -> dict:
             if file.is_file():
                 files[str(file.relative_to(path))] = (file.read_bytes(), file.stat().st_mtime_ns)
     return files
-
-
-def wait_for(condition, timeout: float, proc=None, what: str = "condition"):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"process ended (rc {proc.returncode}) before {what}")
-        time.sleep(0.01)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
-def start(args, log_path: Path, env=None):
-    log = open(log_path, "w")
-    proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env=env)
-    log.close()
-    return proc
-
-
-def stop(proc, sig=signal.SIGKILL):
-    if proc.poll() is None:
-        os.killpg(proc.pid, sig)
-    proc.wait(timeout=60)
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def one_line_error(capsys, command: str = "run") -> str:

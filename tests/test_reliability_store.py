@@ -24,6 +24,8 @@ from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import RunSpace
 from railsweep.pipeline.study import load_study
 
+from processes import free_port, start, stop, wait_for
+
 BIN = Path(sys.executable).parent
 RAILSWEEP = [str(BIN / "railsweep")] if (BIN / "railsweep").exists() else [
     sys.executable, "-m", "railsweep.pipeline.cli"]
@@ -369,42 +371,12 @@ def test_chunk_checksum__flipped_bit_fails_the_decode(root):
 
 # --- orphaned batches ---------------------------------------------------------------------------
 
-def _start(args, log_path: Path, env=None):
-    log = open(log_path, "w")
-    proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env=env)
-    log.close()
-    return proc
-
-
-def _stop(proc, sig=signal.SIGKILL):
-    if proc.poll() is None:
-        os.killpg(proc.pid, sig)
-    proc.wait(timeout=60)
-
-
-def _free_port() -> int:
-    import socket
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def _wait_for(condition, timeout, what):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 @pytest.mark.slow
 def test_orphaned_batch_of_an_interrupted_run__cannot_write_into_the_next_study(root):
     """Run A on an external cluster is interrupted while its batch still runs; study B then
     starts with --fresh on the same path. A's batch, released after B completed, must not
     write into B's store (before: it wrote its runs and marked them done)."""
-    port = _free_port()
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     hold = root / "hold"
     hold.mkdir()
@@ -416,14 +388,14 @@ def test_orphaned_batch_of_an_interrupted_run__cannot_write_into_the_next_study(
     study_b = write(root, "orphan_b", store_path=store_path, study_name="orphan_b")
     study_b.write_text(study_b.read_text().replace("seed = 7", "seed = 8"))
     (hold / "orphan_a").touch()
-    procs = [_start([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+    procs = [start([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port),
                      "--no-dashboard"], root / "orphan_scheduler.log", env)]
     try:
-        procs.append(_start([str(DASK), "worker", address, "--nthreads", "2", "--no-dashboard",
+        procs.append(start([str(DASK), "worker", address, "--nthreads", "2", "--no-dashboard",
                              "--host", "127.0.0.1"], root / "orphan_worker.log", env))
-        first = _start(RAILSWEEP + ["run", str(study_a), "--no-progress", "--scheduler",
+        first = start(RAILSWEEP + ["run", str(study_a), "--no-progress", "--scheduler",
                                     address], root / "orphan_a.log")
-        _wait_for(lambda: (hold / "orphan_a.0.waiting").exists(), 180, "A's batch")
+        wait_for(lambda: (hold / "orphan_a.0.waiting").exists(), 180, what="A's batch")
         os.killpg(first.pid, signal.SIGINT)
         assert first.wait(timeout=120) == 130, (root / "orphan_a.log").read_text()
         second = subprocess.run(RAILSWEEP + ["run", str(study_b), "--no-progress", "--fresh",
@@ -432,10 +404,10 @@ def test_orphaned_batch_of_an_interrupted_run__cannot_write_into_the_next_study(
         assert second.returncode == 0, second.stdout + second.stderr
         b_store = data_of(store_path)
         (hold / "orphan_a").unlink()            # A's batch goes on to its write
-        _wait_for(lambda: (hold / "orphan_a.0.ended").exists(), 60, "A's batch to end")
+        wait_for(lambda: (hold / "orphan_a.0.ended").exists(), 60, what="A's batch to end")
     finally:
         for proc in reversed(procs):
-            _stop(proc, signal.SIGTERM)
+            stop(proc, signal.SIGTERM)
     assert store.verify(store_path) == []
     after = data_of(store_path)
     for name in after.variables:
