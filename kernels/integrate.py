@@ -35,7 +35,8 @@ import numpy as np
 from numba import njit
 
 from .contact import adaptive_force
-from .track import clamped_element_response, curvature_shape_into, element_point_flexibility
+from .track import (clamped_element_response, curvature_shape_into, element_point_flexibility,
+                    winkler_element_response, winkler_shape_into)
 
 # status codes returned by the kernels
 OK = 0
@@ -62,7 +63,10 @@ LINEAR, HERTZ, RIGID, FORCE, ADAPTIVE = 0, 1, 2, 3, 4
 TrackArrays = namedtuple(
     "TrackArrays",
     "factor mass mass_diagonals stiffness damping_rows damping_cols damping_values gravity "
-    "node_w_dof node_theta_dof dof_x h phi bending_stiffness shear_flexibility",
+    "node_w_dof node_theta_dof dof_x h phi bending_stiffness shear_flexibility winkler_table",
+    # winkler_table: the exact Winkler element (railsweep.kernels.track.winkler_transfer_table);
+    # empty (0, 4, 4): the IIE / Hermite element
+    defaults=(np.zeros((0, 4, 4)),),
 )
 VehicleArrays = namedtuple("VehicleArrays", "inverse mass stiffness damping gravity")
 WheelArrays = namedtuple(
@@ -728,25 +732,39 @@ def _element_at(track, x, shape_out):
     """Index of the rail element under position x [m]; its shape functions go to shape_out."""
     n_el = track.node_w_dof.size - 1
     e = min(max(int(x / track.h), 0), n_el - 1)
-    beam_shape_into(x / track.h - e, track.h, track.phi, shape_out)
+    if track.winkler_table.shape[0]:
+        winkler_shape_into(x / track.h - e, track.winkler_table, 0, shape_out)
+    else:
+        beam_shape_into(x / track.h - e, track.h, track.phi, shape_out)
     return e
 
 
 @njit(cache=True)
 def _add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
     """s_mat += G: each wheel's clamped-element flexibility g(xi) on the diagonal, and the
-    cross flexibility of two wheels in the same element off it."""
+    cross flexibility of two wheels in the same element off it (on a Winkler foundation the
+    clamped element's Green's function of the beam on the foundation)."""
     n_w = wheel_el.size
+    winkler = track.winkler_table.shape[0] > 0
     for i in range(n_w):
         if wheel_el[i] < 0:
             continue
-        s_mat[i, i] += element_point_flexibility(wheel_xi[i], track.h, track.bending_stiffness,
-                                                 track.shear_flexibility)
+        if winkler:
+            s_mat[i, i] += winkler_element_response(wheel_xi[i], wheel_xi[i],
+                                                    track.winkler_table)[0]
+        else:
+            s_mat[i, i] += element_point_flexibility(wheel_xi[i], track.h,
+                                                     track.bending_stiffness,
+                                                     track.shear_flexibility)
         for j in range(n_w):
             if j != i and wheel_el[j] == wheel_el[i]:
-                s_mat[i, j] += clamped_element_response(
-                    wheel_xi[i], wheel_xi[j], track.h, track.bending_stiffness,
-                    track.shear_flexibility)[0]
+                if winkler:
+                    s_mat[i, j] += winkler_element_response(wheel_xi[i], wheel_xi[j],
+                                                            track.winkler_table)[0]
+                else:
+                    s_mat[i, j] += clamped_element_response(
+                        wheel_xi[i], wheel_xi[j], track.h, track.bending_stiffness,
+                        track.shear_flexibility)[0]
 
 
 @njit(cache=True)
@@ -797,12 +815,21 @@ def rail_response(track, u_t, x, wheel_x, p, tmp4):
     xi = x / track.h - e
     d = (track.node_w_dof[e], track.node_theta_dof[e], track.node_w_dof[e + 1],
          track.node_theta_dof[e + 1])
-    beam_shape_into(xi, track.h, track.phi, tmp4)
+    winkler = track.winkler_table.shape[0] > 0
+    if winkler:
+        winkler_shape_into(xi, track.winkler_table, 0, tmp4)
+    else:
+        beam_shape_into(xi, track.h, track.phi, tmp4)
     w = 0.0
     for m in range(4):
         if d[m] >= 0:
             w += tmp4[m] * u_t[d[m]]
-    curvature_shape_into(xi, track.h, track.phi, tmp4)
+    if winkler:
+        winkler_shape_into(xi, track.winkler_table, 2, tmp4)   # E I theta' per nodal value
+        for m in range(4):
+            tmp4[m] /= track.bending_stiffness
+    else:
+        curvature_shape_into(xi, track.h, track.phi, tmp4)
     moment = 0.0
     for m in range(4):
         if d[m] >= 0:
@@ -813,8 +840,11 @@ def rail_response(track, u_t, x, wheel_x, p, tmp4):
         ej = min(max(int(wheel_x[j] / track.h), 0), n_el - 1)
         if ej != e:
             continue
-        dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
-                                          track.bending_stiffness, track.shear_flexibility)
+        if winkler:
+            dw, dm = winkler_element_response(xi, wheel_x[j] / track.h - ej, track.winkler_table)
+        else:
+            dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
+                                              track.bending_stiffness, track.shear_flexibility)
         w += dw * p[j]
         moment += dm * p[j]
     return w, moment

@@ -49,7 +49,7 @@ import xarray as xr
 from scipy.signal import find_peaks
 
 from . import contact as _contact
-from .track import Track, TrackModel, assemble, beam_element_matrices, clamped_element_response
+from .track import Track, TrackModel, assemble, beam_element_matrices
 from .vehicle import Vehicle
 
 DEFAULT_MARGIN = 30.0      # [m] of track beyond the outermost position on an unsized track
@@ -96,17 +96,13 @@ def _sized(track: Track, positions: np.ndarray, margin: float) -> tuple[Track, f
 
 def _element_flexibility(model: TrackModel, x_load: float, x_response: float) -> float:
     """Deflection [m/N] at x_response of the element clamped at its nodes under a unit load at
-    x_load (model x; :func:`railsweep.kernels.track.clamped_element_response`, exact for both
+    x_load (model x; :meth:`railsweep.kernels.track.TrackModel.element_response`, exact for both
     beam types); zero unless both lie strictly inside the same element."""
     (e_load, e_resp), (xi_load, xi_resp) = model.element_at(np.array([x_load, x_response]))
     tolerance = 1e-9
     if e_load != e_resp or min(xi_load, 1 - xi_load, xi_resp, 1 - xi_resp) <= tolerance:
         return 0.0
-    track = model.track
-    deflection, _ = clamped_element_response(float(xi_resp), float(xi_load), model.element_length,
-                                             track.rail.bending_stiffness,
-                                             track.shear_flexibility)
-    return float(deflection)
+    return model.element_response(float(xi_resp), float(xi_load))[0]
 
 
 def _point_matrix(model: TrackModel, x: np.ndarray) -> sp.csr_matrix:

@@ -35,8 +35,7 @@ from scipy.optimize import brentq
 from . import contact as _contact
 from . import integrate as _integrate
 from .irregularity import RailProfile, WheelDefect
-from .track import (GRAVITY, Track, TrackModel, assemble, clamped_element_response,
-                    half_bandwidth, lower_band)
+from .track import GRAVITY, Track, TrackModel, assemble, half_bandwidth, lower_band
 from .vehicle import Vehicle
 
 INTEGRATORS = ("newmark", "hht")
@@ -415,15 +414,13 @@ def contact_flexibility(setup: RunSetup, t: float) -> np.ndarray:
     model = setup.model
     x = setup.x_start + setup.speed * t
     element, xi = model.element_at(x)
-    ei, shear = setup.track.rail.bending_stiffness, setup.track.shear_flexibility
     k = x.size
     flexibility = np.zeros((k, k))
     inside = [on_track(model, xx) for xx in x]
     for i in range(k):
         for j in range(k):
             if element[i] == element[j] and inside[i] and inside[j]:
-                flexibility[i, j] = clamped_element_response(
-                    float(xi[i]), float(xi[j]), model.element_length, ei, shear)[0]
+                flexibility[i, j] = model.element_response(float(xi[i]), float(xi[j]))[0]
     return flexibility
 
 
@@ -904,6 +901,7 @@ def run_fast(setup: RunSetup) -> SimulationResult:
         phi=float(model.phi),
         bending_stiffness=float(setup.track.rail.bending_stiffness),
         shear_flexibility=float(setup.track.shear_flexibility),
+        winkler_table=model.winkler_table,
     )
     n_v = vehicle.n_dof
     if n_v:

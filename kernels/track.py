@@ -342,6 +342,8 @@ class TrackModel:
     pad_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ballast_stiffness: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ballast_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # exact Winkler element (:func:`winkler_transfer_table`); empty: the IIE / Hermite element
+    winkler_table: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
     @property
     def n_dof(self) -> int:
@@ -370,18 +372,39 @@ class TrackModel:
     def point_vector(self, x: float) -> tuple[np.ndarray, np.ndarray]:
         """(dofs, weights): rail deflection at x is sum(weights * u[dofs]); fixed DOFs dropped."""
         element, xi = self.element_at(np.array([x]))
-        weights = beam_shape(float(xi[0]), self.element_length, self.phi)
+        if self.winkler_table.shape[0]:
+            weights = np.zeros(4)
+            winkler_shape_into(float(xi[0]), self.winkler_table, 0, weights)
+        else:
+            weights = beam_shape(float(xi[0]), self.element_length, self.phi)
         dofs = self.element_dofs(int(element[0]))
         keep = dofs >= 0
         return dofs[keep], weights[keep]
 
     def point_flexibility(self, x: float) -> float:
         """g [m/N]: the rail deflection at x under a unit load at x beyond the interpolation
-        (the element's own clamped-clamped flexibility, :func:`element_point_flexibility`)."""
+        (the element's own clamped-clamped flexibility, :func:`element_point_flexibility`, or
+        on a Winkler foundation :func:`winkler_element_response`)."""
         _, xi = self.element_at(np.array([x]))
+        if self.winkler_table.shape[0]:
+            return float(winkler_element_response(float(xi[0]), float(xi[0]),
+                                                  self.winkler_table)[0])
         return float(element_point_flexibility(float(xi[0]), self.element_length,
                                                self.track.rail.bending_stiffness,
                                                self.track.shear_flexibility))
+
+    def element_response(self, xi_eval: float, xi_load: float) -> tuple[float, float]:
+        """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of an element clamped
+        at its nodes under a unit load at xi_load: the rail response beyond the nodal
+        interpolation (:func:`clamped_element_response`, or :func:`winkler_element_response`
+        on a Winkler foundation)."""
+        if self.winkler_table.shape[0]:
+            w, m = winkler_element_response(float(xi_eval), float(xi_load), self.winkler_table)
+        else:
+            w, m = clamped_element_response(float(xi_eval), float(xi_load), self.element_length,
+                                            self.track.rail.bending_stiffness,
+                                            self.track.shear_flexibility)
+        return float(w), float(m)
 
     def rail_displacement(self, u: np.ndarray) -> np.ndarray:
         """w at every node [m] from a reduced track state vector."""
@@ -538,6 +561,138 @@ def beam_element_matrices(rail: RailSection, h: float, beam: str,
     return stiffness, mass, foundation, phi
 
 
+
+# -- exact static element of a beam on a Winkler foundation ----------------------------------
+
+WINKLER_SERIES_TOLERANCE = 1e-18   # Taylor remainder of the transfer matrix (scaled, relative)
+_WINKLER_MAX_TERMS = 120
+
+
+def winkler_transfer_table(rail: RailSection, h: float, beam: str, k: float) -> np.ndarray:
+    """Exact static element of a beam on a Winkler foundation k [N/m^2], packed for the kernels.
+
+    The static beam on the foundation is the first-order system y' = A y in
+    y = [w, theta, m, Q] (w downward [m], theta [rad], m = E I theta' [N m], the sagging bending
+    moment being -m, Q = kappa G A (w' - theta) [N]):
+
+        w' = theta + Q / (kappa G A),  theta' = m / (E I),  m' = -Q,  Q' = k w - q,
+
+    (Timoshenko; Euler-Bernoulli drops Q / (kappa G A)), so E I w'''' + k w = q for
+    Euler-Bernoulli. Its transfer matrix Phi(x) = expm(A x) is stored as the Taylor coefficients
+    of Phi(xi h) in the element coordinate xi in [0, 1], summed until the remainder is below
+    ``WINKLER_SERIES_TOLERANCE`` in the scaled state (w / h, theta, m h / E I, Q h^2 / E I): the
+    series is entire, and nothing is interpolated, so the kernels evaluate Phi to round-off.
+
+    Layout of the returned array (n_terms + 2, 4, 4):
+    ``[0]`` C, the initial state y(0) = C u of the nodal values u = (w1, theta1, w2, theta2);
+    ``[1][:2, :2]`` the inverse of Phi_{(w, theta), (m, Q)}(h) (clamped-element solves);
+    ``[2 + n]`` the coefficient of xi^n in Phi(xi h).
+
+    Refs: the transfer-matrix method for beams on elastic foundations, e.g. W.D. Pilkey,
+    "Formulas for Stress, Strain, and Structural Matrices", 2nd ed., Wiley 2005, ch. 11.
+    """
+    ei = rail.bending_stiffness
+    shear = 1.0 / rail.shear_stiffness if beam == "timoshenko" else 0.0
+    a_mat = np.array([[0.0, 1.0, 0.0, shear], [0.0, 0.0, 1.0 / ei, 0.0],
+                      [0.0, 0.0, 0.0, -1.0], [k, 0.0, 0.0, 0.0]]) * h
+    scale = np.array([h, 1.0, ei / h, ei / h**2])           # physical = scale * scaled
+    scaled = a_mat * scale[None, :] / scale[:, None]
+    terms = [np.eye(4)]
+    while True:
+        n = len(terms)
+        terms.append(terms[-1] @ scaled / n)
+        tail = max(np.abs(t).max() for t in terms[-4:])
+        if n >= 8 and tail < WINKLER_SERIES_TOLERANCE:
+            break
+        if n >= _WINKLER_MAX_TERMS:
+            raise ValueError(f"track element length {h:g} m is too long for the Winkler element "
+                             f"(winkler_stiffness {k:g} N/m^2): raise track.elements_per_bay")
+    series = np.array(terms) * scale[None, :, None] / scale[None, None, :]
+    transfer = series.sum(axis=0)
+    clamp = np.linalg.inv(transfer[:2, 2:])
+    from_nodes = np.zeros((4, 4))
+    from_nodes[0, 0] = from_nodes[1, 1] = 1.0
+    from_nodes[2:, :2] = -clamp @ transfer[:2, :2]
+    from_nodes[2:, 2:] = clamp
+    table = np.zeros((series.shape[0] + 2, 4, 4))
+    table[0] = from_nodes
+    table[1, :2, :2] = clamp
+    table[2:] = series
+    return table
+
+
+def winkler_element_stiffness(table: np.ndarray) -> np.ndarray:
+    """4x4 stiffness (beam and foundation together) of the exact Winkler element [N/m, N, N m].
+
+    The nodal forces are (-Q(0), -m(0), Q(h), m(h)) of the homogeneous solution through the
+    nodal values (virtual work of the element's end sections); symmetric to round-off (it is
+    symmetrised)."""
+    transfer = table[2:].sum(axis=0)
+    end_state = transfer @ table[0]
+    stiffness = np.vstack([-table[0][3], -table[0][2], end_state[3], end_state[2]])
+    return 0.5 * (stiffness + stiffness.T)
+
+
+def winkler_unit_load(table: np.ndarray, h: float) -> np.ndarray:
+    """Consistent nodal load int N_w dx [m, m^2] of a unit distributed load on the exact
+    Winkler element (12-point Gauss; the shape functions are entire, so the quadrature error
+    is far below round-off for the element lengths the series accepts)."""
+    points, weights = np.polynomial.legendre.leggauss(12)
+    load = np.zeros(4)
+    shape = np.zeros(4)
+    for xi, weight in zip(0.5 * (points + 1.0), 0.5 * weights):
+        winkler_shape_into(xi, table, 0, shape)
+        load += weight * h * shape
+    return load
+
+
+@njit(cache=True)
+def _transfer_entry(table, z, i, j):
+    """Phi(z h)[i, j] of a :func:`winkler_transfer_table` (Horner in z)."""
+    last = table.shape[0] - 1
+    acc = table[last, i, j]
+    for t in range(last - 1, 1, -1):
+        acc = acc * z + table[t, i, j]
+    return acc
+
+
+@njit(cache=True)
+def winkler_shape_into(xi, table, row, out):
+    """Row ``row`` of the exact Winkler element's interpolation at xi: out[k] such that
+    y_row(xi) = sum_k out[k] u_k (row 0: deflection shape functions N_w [-, m]; row 2:
+    m = E I theta' per nodal value, so out / E I is the curvature shape)."""
+    for k in range(4):
+        out[k] = 0.0
+    for j in range(4):
+        f = _transfer_entry(table, xi, row, j)
+        if f != 0.0:
+            for k in range(4):
+                out[k] += f * table[0, j, k]
+
+
+@njit(cache=True)
+def winkler_element_response(xi_eval, xi_load, table):
+    """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of the exact Winkler
+    element clamped at both nodes under a unit downward load at xi_load: the clamped-clamped
+    Green's function of the beam on the foundation.
+
+    From the left end y(0) = (0, 0, m0, Q0), the load makes Q jump by -1 at x0 = xi_load h, and
+    w(h) = theta(h) = 0 give (m0, Q0) = clamp Phi_{(w, theta), Q}(h - x0)."""
+    if xi_load <= 0.0 or xi_load >= 1.0:
+        return 0.0, 0.0
+    rest = 1.0 - xi_load
+    tail_w = _transfer_entry(table, rest, 0, 3)
+    tail_t = _transfer_entry(table, rest, 1, 3)
+    m0 = table[1, 0, 0] * tail_w + table[1, 0, 1] * tail_t
+    q0 = table[1, 1, 0] * tail_w + table[1, 1, 1] * tail_t
+    w = _transfer_entry(table, xi_eval, 0, 2) * m0 + _transfer_entry(table, xi_eval, 0, 3) * q0
+    m = _transfer_entry(table, xi_eval, 2, 2) * m0 + _transfer_entry(table, xi_eval, 2, 3) * q0
+    if xi_eval > xi_load:
+        w -= _transfer_entry(table, xi_eval - xi_load, 0, 3)
+        m -= _transfer_entry(table, xi_eval - xi_load, 2, 3)
+    return w, -m
+
+
 def assemble(track: Track) -> TrackModel:
     """Assemble the reduced sparse K, M, C and gravity load of a sized track."""
     if not track.is_sized:
@@ -589,12 +744,22 @@ def assemble(track: Track) -> TrackModel:
     element_dofs = np.stack([first[element], first[element] + 1, first[element + 1],
                              first[element + 1] + 1], axis=1)
     kw, cw = track.winkler_stiffness, track.winkler_damping
-    add(element_dofs, k_el + kw * f_el, m_el, cw * f_el)
+    # consistent load vector int N_w dx per unit distributed load (Hermite / IIE)
+    unit_load = np.array([h / 2, h * h / 12, h / 2, -h * h / 12])
+    winkler_table = np.zeros((0, 4, 4))
+    if track.foundation == "winkler":
+        # exact static element of the beam on the foundation (beam and foundation stiffness
+        # together), consistent mass and foundation damping of the IIE / Hermite element
+        winkler_table = winkler_transfer_table(track.rail, h, track.beam, kw)
+        k_el = winkler_element_stiffness(winkler_table)
+        unit_load = winkler_unit_load(winkler_table, h)
+        add(element_dofs, k_el, m_el, cw * f_el)
+    else:
+        add(element_dofs, k_el + kw * f_el, m_el, cw * f_el)
 
     gravity_full = np.zeros(n_full)
     if track.self_weight:
-        # consistent load vector int rho A g N_w dx of the Hermite interpolation
-        load_el = np.array([h / 2, h * h / 12, h / 2, -h * h / 12]) * track.rail.mass_per_length * GRAVITY
+        load_el = unit_load * track.rail.mass_per_length * GRAVITY
         gravity_full += np.bincount(element_dofs.ravel(), minlength=n_full,
                                     weights=np.tile(load_el, n_elements))
 
@@ -653,6 +818,7 @@ def assemble(track: Track) -> TrackModel:
         mass=build(m_vals),
         damping=build(c_vals),
         gravity_load=gravity_full[~fixed],
+        winkler_table=winkler_table,
         **extra,
     )
 
