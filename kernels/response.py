@@ -49,7 +49,7 @@ import xarray as xr
 from scipy.signal import find_peaks
 
 from . import contact as _contact
-from .track import Track, TrackModel, assemble, beam_element_matrices
+from .track import Track, TrackModel, assemble
 from .vehicle import Vehicle
 
 DEFAULT_MARGIN = 30.0      # [m] of track beyond the outermost position on an unsized track
@@ -154,8 +154,7 @@ def layer_matrices(model: TrackModel) -> dict:
             layers["ballast"] = (_springs(n, sleeper, ground, model.ballast_stiffness),
                                  _springs(n, sleeper, ground, model.ballast_damping))
     elif track.winkler_stiffness > 0 or track.winkler_damping > 0:
-        _, _, unit_foundation, _ = beam_element_matrices(track.rail, model.element_length,
-                                                         track.beam)
+        unit_foundation = model.unit_foundation
         element = np.arange(model.n_elements)
         dofs = np.stack([model.node_w_dof[element], model.node_theta_dof[element],
                          model.node_w_dof[element + 1], model.node_theta_dof[element + 1]], 1)
@@ -285,9 +284,8 @@ def static_deflection(track: Track, loads, margin: float = DEFAULT_MARGIN) -> xr
     elif sized.winkler_stiffness > 0:
         data["foundation_pressure"] = ("x", sized.winkler_stiffness * rail,
                                        _attrs("N/m", "Winkler foundation reaction per metre"))
-        carried = layer_matrices(model)["winkler"][0] @ u
-        data["total_foundation_reaction"] = ((), float(carried[model.node_w_dof[
-            model.node_w_dof >= 0]].sum()), _attrs("N", "force carried by the Winkler foundation"))
+        data["total_foundation_reaction"] = ((), model.foundation_reaction(u, x_loads, forces),
+                                             _attrs("N", "force carried by the Winkler foundation"))
     return xr.Dataset(data, coords=coords, attrs=_track_attrs(sized, origin))
 
 

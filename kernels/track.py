@@ -344,6 +344,9 @@ class TrackModel:
     ballast_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
     # exact Winkler element (:func:`winkler_transfer_table`); empty: the IIE / Hermite element
     winkler_table: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    # per element: unit foundation matrix int N^T N dx and unit distributed load int N dx
+    unit_foundation: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
+    unit_load: np.ndarray = field(default_factory=lambda: np.zeros(4))
 
     @property
     def n_dof(self) -> int:
@@ -392,6 +395,24 @@ class TrackModel:
         return float(element_point_flexibility(float(xi[0]), self.element_length,
                                                self.track.rail.bending_stiffness,
                                                self.track.shear_flexibility))
+
+    def foundation_reaction(self, u: np.ndarray, positions, forces) -> float:
+        """Total continuous-foundation reaction k int w dx [N] of a static state u under point
+        loads ``forces`` [N] at ``positions`` [m, model x]: the nodal interpolation's share
+        plus, with the exact Winkler element, the share of each loaded clamped element,
+        k int G dx = 1 - N_w1(xi) - N_w3(xi) per unit load (its vertical equilibrium)."""
+        element = np.arange(self.n_elements)
+        dofs = np.stack([self.node_w_dof[element], self.node_theta_dof[element],
+                         self.node_w_dof[element + 1], self.node_theta_dof[element + 1]], 1)
+        values = np.where(dofs >= 0, u[np.maximum(dofs, 0)], 0.0)
+        total = self.track.winkler_stiffness * float(np.sum(values @ self.unit_load))
+        if self.winkler_table.shape[0]:
+            shape = np.zeros(4)
+            for x, p in zip(np.atleast_1d(positions), np.atleast_1d(forces)):
+                _, xi = self.element_at(np.array([x]))
+                winkler_shape_into(float(xi[0]), self.winkler_table, 0, shape)
+                total += float(p) * (1.0 - shape[0] - shape[2])
+        return total
 
     def element_response(self, xi_eval: float, xi_load: float) -> tuple[float, float]:
         """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of an element clamped
@@ -633,17 +654,20 @@ def winkler_element_stiffness(table: np.ndarray) -> np.ndarray:
     return 0.5 * (stiffness + stiffness.T)
 
 
-def winkler_unit_load(table: np.ndarray, h: float) -> np.ndarray:
-    """Consistent nodal load int N_w dx [m, m^2] of a unit distributed load on the exact
-    Winkler element (12-point Gauss; the shape functions are entire, so the quadrature error
-    is far below round-off for the element lengths the series accepts)."""
+def winkler_element_integrals(table: np.ndarray, h: float):
+    """(int N_w dx [m, m^2], int N_w^T N_w dx) of the exact Winkler element: the consistent
+    load of a unit distributed load and the unit foundation matrix (d K / d k, the
+    foundation's share of the element energy). 12-point Gauss: the shape functions are entire
+    and within 1e-3 of cubics, so the quadrature error is far below round-off."""
     points, weights = np.polynomial.legendre.leggauss(12)
     load = np.zeros(4)
+    foundation = np.zeros((4, 4))
     shape = np.zeros(4)
     for xi, weight in zip(0.5 * (points + 1.0), 0.5 * weights):
         winkler_shape_into(xi, table, 0, shape)
         load += weight * h * shape
-    return load
+        foundation += weight * h * np.outer(shape, shape)
+    return load, foundation
 
 
 @njit(cache=True)
@@ -749,10 +773,11 @@ def assemble(track: Track) -> TrackModel:
     winkler_table = np.zeros((0, 4, 4))
     if track.foundation == "winkler":
         # exact static element of the beam on the foundation (beam and foundation stiffness
-        # together), consistent mass and foundation damping of the IIE / Hermite element
+        # together); its shape functions give the foundation damping, the mass stays the
+        # IIE / Hermite element's consistent mass
         winkler_table = winkler_transfer_table(track.rail, h, track.beam, kw)
         k_el = winkler_element_stiffness(winkler_table)
-        unit_load = winkler_unit_load(winkler_table, h)
+        unit_load, f_el = winkler_element_integrals(winkler_table, h)
         add(element_dofs, k_el, m_el, cw * f_el)
     else:
         add(element_dofs, k_el + kw * f_el, m_el, cw * f_el)
@@ -819,6 +844,8 @@ def assemble(track: Track) -> TrackModel:
         damping=build(c_vals),
         gravity_load=gravity_full[~fixed],
         winkler_table=winkler_table,
+        unit_foundation=f_el,
+        unit_load=unit_load,
         **extra,
     )
 

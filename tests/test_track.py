@@ -163,13 +163,6 @@ def _deflection_under_moving_force_at_rest(track, load, position):
     return float(res.record.rail_displacement[0, 0])
 
 
-# IIE / Hermite interpolation of the distributed Winkler reaction is the limit here, not the point
-# load: Timoshenko's IIE converges O(h^2) under a distributed load (phi = 3.4 at h = 0.3 m): up to
-# 3.6e-3 (2 per bay), 8.6e-4 (4 per bay) and 2.1e-4 (8 per bay) off the continuous beam; Hermite O(h^4): 2.6e-4 at
-# 2 per bay. On discrete supports (no distributed load) the answer is exact for any mesh.
-_WINKLER_LIMITED = {("timoshenko", 2), ("timoshenko", 4), ("timoshenko", 8), ("euler_bernoulli", 2)}
-
-
 @pytest.mark.parametrize("elements_per_bay", [2, 4, 8])
 @pytest.mark.parametrize("beam", ["timoshenko", "euler_bernoulli"])
 def test_point_load_anywhere_in_element__matches_continuous_winkler_beam(beam, elements_per_bay):
@@ -179,17 +172,9 @@ def test_point_load_anywhere_in_element__matches_continuous_winkler_beam(beam, e
     h = track.element_length
     values = np.array([_deflection_under_moving_force_at_rest(track, load, 15.0 + xi * h)
                        for xi in np.arange(10) / 10])
-    errors = np.abs(values / exact - 1)
-    if (beam, elements_per_bay) in _WINKLER_LIMITED:
-        # the spread over xi (what a moving wheel feels) is a fraction of the interpolation
-        # artefact without the clamped-element term (~ P h / (4 kappa G A) for Timoshenko)
-        spread = (values.max() - values.min()) / exact
-        if beam == "timoshenko":
-            assert spread < 0.25 * load * h / (4 * RAIL.shear_stiffness) / exact
-        assert errors.max() < 5e-3
-        pytest.xfail(f"Winkler foundation interpolation limits {beam} at {elements_per_bay} "
-                     f"elements per bay to {errors.max():.1e} relative (target 1e-4)")
-    assert errors.max() <= 1e-4
+    # issue target 1e-4; the exact Winkler element (nodal values and the clamped-element Green's
+    # function of the beam on the foundation) leaves only the ends of the 30 m track and round-off
+    assert np.abs(values / exact - 1).max() <= 1e-8
 
 
 @pytest.mark.parametrize("beam", ["timoshenko", "euler_bernoulli"])

@@ -1,0 +1,222 @@
+"""The exact static element of a beam on a Winkler foundation (issue 11, section 1).
+
+On ``foundation="winkler"`` the rail element is the homogeneous solution of the Timoshenko /
+Euler-Bernoulli beam on the foundation (transfer matrix expm(A x) of y = [w, theta, E I theta',
+Q]), so the nodal values are exact for nodal loads and the clamped element's Green's function
+gives the deflection and moment anywhere in an element. References: scipy's expm, the plain beam
+element (k -> 0) and the continuous infinite beam on a Winkler foundation (Fourier integrals and
+Hetenyi's closed forms, computed here)."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse.linalg as spla
+from scipy.integrate import quad
+
+from railsweep.kernels import integrate, irregularity, presets, simulate
+from railsweep.kernels.track import (Track, assemble, beam_element_matrices, beam_shape,
+                                     clamped_element_response, curvature_shape_into,
+                                     winkler_element_response, winkler_element_stiffness,
+                                     winkler_shape_into, winkler_transfer_table)
+
+RAIL = presets.UIC60
+EI = RAIL.bending_stiffness
+BEAMS = ["timoshenko", "euler_bernoulli"]
+
+
+def _shear(beam):
+    """E I / (kappa G A) [m^2] (0 for Euler-Bernoulli)."""
+    return EI / RAIL.shear_stiffness if beam == "timoshenko" else 0.0
+
+
+@pytest.mark.parametrize("beam", BEAMS)
+@pytest.mark.parametrize("h", [0.6, 0.15, 0.0375])
+@pytest.mark.parametrize("k", [50e6, 1e9])
+def test_transfer_series__matches_matrix_exponential(beam, h, k):
+    table = winkler_transfer_table(RAIL, h, beam, k)
+    a_mat = np.array([[0.0, 1.0, 0.0, _shear(beam) / EI], [0.0, 0.0, 1.0 / EI, 0.0],
+                      [0.0, 0.0, 0.0, -1.0], [k, 0.0, 0.0, 0.0]])
+    scale = np.array([h, 1.0, EI / h, EI / h**2])          # w, theta, m, Q of one element
+    for xi in (0.3, 1.0):
+        exact = sla.expm(a_mat * xi * h)
+        series = np.polynomial.polynomial.polyval(xi, table[2:])
+        np.testing.assert_allclose(series / scale[:, None] * scale[None, :],
+                                   exact / scale[:, None] * scale[None, :], rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("beam", BEAMS)
+@pytest.mark.parametrize("h", [0.3, 0.075])
+def test_winkler_element_without_foundation__is_the_plain_beam_element(beam, h):
+    table = winkler_transfer_table(RAIL, h, beam, 0.0)
+    stiffness, _, _, phi = beam_element_matrices(RAIL, h, beam)
+    # the closed-form IIE / Hermite stiffness (Friedman & Kosmatka 1993)
+    closed = EI / ((1 + phi) * h**3) * np.array([
+        [12, 6 * h, -12, 6 * h], [6 * h, (4 + phi) * h * h, -6 * h, (2 - phi) * h * h],
+        [-12, -6 * h, 12, -6 * h], [6 * h, (2 - phi) * h * h, -6 * h, (4 + phi) * h * h]])
+    exact = winkler_element_stiffness(table)
+    np.testing.assert_allclose(exact, closed, rtol=0, atol=1e-12 * np.abs(closed).max())
+    np.testing.assert_allclose(exact, stiffness, rtol=0, atol=1e-9 * np.abs(closed).max())
+    shape, curvature = np.zeros(4), np.zeros(4)
+    for xi in (0.0, 0.2, 0.5, 0.85, 1.0):
+        winkler_shape_into(xi, table, 0, shape)
+        np.testing.assert_allclose(shape, beam_shape(xi, h, phi), rtol=0, atol=1e-14)
+        winkler_shape_into(xi, table, 2, shape)
+        curvature_shape_into(xi, h, phi, curvature)
+        np.testing.assert_allclose(shape / EI, curvature, rtol=0, atol=1e-12 / h**2)
+        for xi_load in (0.1, 0.5, 0.7):
+            w, moment = winkler_element_response(xi, xi_load, table)
+            w0, moment0 = clamped_element_response(xi, xi_load, h, EI, _shear(beam))
+            assert w == pytest.approx(w0, rel=1e-12, abs=1e-21)
+            assert moment == pytest.approx(moment0, rel=1e-12, abs=1e-12 * h)
+
+
+@pytest.mark.parametrize("beam", BEAMS)
+def test_winkler_element__stiffness_grows_by_the_consistent_foundation_matrix(beam):
+    # d K / d k = int N^T N dx at k = 0 (envelope of the element's minimum energy)
+    h, k = 0.15, 1e4
+    _, _, foundation, _ = beam_element_matrices(RAIL, h, beam)
+    plain = winkler_element_stiffness(winkler_transfer_table(RAIL, h, beam, 0.0))
+    loaded = winkler_element_stiffness(winkler_transfer_table(RAIL, h, beam, k))
+    np.testing.assert_allclose((loaded - plain) / k, foundation, rtol=0,
+                               atol=1e-6 * np.abs(foundation).max())
+
+
+def test_winkler_green_function__is_symmetric_and_vanishes_at_the_nodes():
+    table = winkler_transfer_table(RAIL, 0.3, "timoshenko", 50e6)
+    for a, b in ((0.2, 0.7), (0.45, 0.5), (0.1, 0.95)):
+        assert winkler_element_response(a, b, table)[0] == pytest.approx(
+            winkler_element_response(b, a, table)[0], rel=1e-12)          # Maxwell-Betti
+        assert abs(winkler_element_response(0.0, a, table)[0]) < 1e-21
+        assert abs(winkler_element_response(1.0, a, table)[0]) < 1e-21
+    assert winkler_element_response(0.5, 0.0, table) == (0.0, 0.0)
+
+
+# --- static point loads against the continuous beam on the foundation ------------------------
+
+def _continuous(beam, k, load, distance=0.0, moment=False):
+    """Infinite beam on a Winkler foundation k [N/m^2] under a point load P at 0: deflection
+    w(d) = 1/pi int_0^inf P (1 + s q^2) cos(q d) / (E I q^4 + k (1 + s q^2)) dq, s = E I /
+    (kappa G A) (0 for Euler-Bernoulli), or (moment=True) the sagging moment at the load,
+    1/pi int_0^inf P E I q^2 / (E I q^4 + k (1 + s q^2)) dq."""
+    s = _shear(beam)
+
+    def denominator(q):
+        return EI * q**4 + k * (1 + s * q * q)
+
+    if moment:
+        value = quad(lambda q: load * EI * q * q / denominator(q) / np.pi, 0.0, np.inf,
+                     epsabs=0.0, epsrel=1e-13, limit=500)[0]
+    elif distance == 0.0:
+        value = quad(lambda q: load * (1 + s * q * q) / denominator(q) / np.pi, 0.0, np.inf,
+                     epsabs=0.0, epsrel=1e-13, limit=500)[0]
+    else:
+        beta = (k / (4 * EI)) ** 0.25          # integrate in q / beta, an O(1) integrand
+        value = quad(lambda z: k * (1 + s * (beta * z)**2) / denominator(beta * z), 0.0, np.inf,
+                     weight="cos", wvar=beta * distance, epsabs=1e-12, limlst=200)[0]
+        value *= load / (np.pi * k) * beta
+    if s == 0.0:          # Hetenyi: w = P beta / (2 k) e^(-beta d) (cos + sin), M(0) = P / (4 beta)
+        beta = (k / (4 * EI)) ** 0.25
+        bd = beta * distance
+        closed = load / (4 * beta) if moment else \
+            load * beta / (2 * k) * np.exp(-bd) * (np.cos(bd) + np.sin(bd))
+        assert value == pytest.approx(closed, rel=1e-9)
+    return value
+
+
+def _static(track, loads):
+    """Deflection and sagging moment under each load of {x [m]: P [N]} from the assembled
+    model: nodal solve plus the clamped element's response to the loads in the same element."""
+    model = assemble(track)
+    force = np.zeros(model.n_dof)
+    for x, p in loads.items():
+        dofs, weights = model.point_vector(x)
+        force[dofs] += p * weights
+    u = spla.spsolve(model.stiffness.tocsc(), force)
+    out = []
+    shape = np.zeros(4)
+    for x in loads:
+        element, xi = (v[0] for v in model.element_at(np.array([x])))
+        dofs = model.element_dofs(int(element))
+        nodal = u[dofs]
+        winkler_shape_into(float(xi), model.winkler_table, 0, shape)
+        w = shape @ nodal
+        winkler_shape_into(float(xi), model.winkler_table, 2, shape)
+        moment = -shape @ nodal
+        for x_load, p in loads.items():
+            e_load, xi_load = (v[0] for v in model.element_at(np.array([x_load])))
+            if e_load == element:
+                dw, dm = model.element_response(float(xi), float(xi_load))
+                w += dw * p
+                moment += dm * p
+        out.append((w, moment))
+    return out
+
+
+@pytest.mark.parametrize("beam", BEAMS)
+@pytest.mark.parametrize("elements_per_bay", [1, 2, 4, 8])
+def test_static_point_load_at_a_node_and_inside_an_element__matches_continuous_beam(
+        beam, elements_per_bay):
+    k, load = 50e6, 100e3
+    track = Track(rail=RAIL, beam=beam, foundation="winkler", winkler_stiffness=k,
+                  sleeper_spacing=0.6, elements_per_bay=elements_per_bay, length=40.0,
+                  self_weight=False)
+    w_exact = _continuous(beam, k, load)
+    m_exact = _continuous(beam, k, load, moment=True)
+    h = track.element_length
+    for xi in (0.0, 0.1, 0.5, 0.9):
+        ((w, moment),) = _static(track, {20.0 + xi * h: load})
+        assert w == pytest.approx(w_exact, rel=1e-9), xi
+        assert moment == pytest.approx(m_exact, rel=1e-7), xi
+
+
+@pytest.mark.parametrize("beam", BEAMS)
+def test_two_static_loads_in_one_element__superpose_like_the_continuous_beam(beam):
+    # the cross term of the clamped element's Green's function (two wheels in one element)
+    k, loads = 50e6, {20.05: 100e3, 20.27: 60e3}
+    track = Track(rail=RAIL, beam=beam, foundation="winkler", winkler_stiffness=k,
+                  sleeper_spacing=0.6, elements_per_bay=2, length=40.0, self_weight=False)
+    d = 20.27 - 20.05
+    (w1, _), (w2, _) = _static(track, loads)
+    assert w1 == pytest.approx(_continuous(beam, k, 100e3) + _continuous(beam, k, 60e3, d),
+                               rel=1e-8)
+    assert w2 == pytest.approx(_continuous(beam, k, 60e3) + _continuous(beam, k, 100e3, d),
+                               rel=1e-8)
+
+
+def test_kernel_contact_flexibility__uses_the_winkler_green_function():
+    track = Track(rail=RAIL, beam="timoshenko", foundation="winkler", winkler_stiffness=50e6,
+                  length=6.0)
+    model = assemble(track)
+    arrays = integrate.TrackArrays(
+        factor=np.zeros((1, 1)), mass=np.zeros((1, 1)), mass_diagonals=np.zeros((1, 1)),
+        stiffness=np.zeros((1, 1)), damping_rows=np.zeros(0, np.int64),
+        damping_cols=np.zeros(0, np.int64), damping_values=np.zeros(0), gravity=np.zeros(1),
+        node_w_dof=model.node_w_dof.astype(np.int64),
+        node_theta_dof=model.node_theta_dof.astype(np.int64), dof_x=np.zeros(1),
+        h=model.element_length, phi=model.phi, bending_stiffness=EI,
+        shear_flexibility=track.shear_flexibility, winkler_table=model.winkler_table)
+    element, xi = np.array([3, 3, 5]), np.array([0.2, 0.6, 0.5])
+    s_mat = np.zeros((3, 3))
+    integrate._add_element_flexibility(arrays, element, xi, s_mat)
+    expected = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            if element[i] == element[j]:
+                expected[i, j] = model.element_response(xi[i], xi[j])[0]
+    np.testing.assert_allclose(s_mat, expected, rtol=1e-14, atol=0)
+    assert s_mat[0, 1] > 0 and s_mat[0, 2] == 0.0
+
+
+@pytest.mark.parametrize("beam", BEAMS)
+def test_fast_kernel__matches_reference_solver_on_winkler_foundation(beam):
+    track = Track(rail=RAIL, beam=beam, foundation="winkler", winkler_stiffness=50e6,
+                  winkler_damping=30e3, elements_per_bay=2)
+    profile = irregularity.sinusoid(2e-4, 0.9, 200.0, dx=0.01)
+    kwargs = dict(evaluation_length=2.0, run_in=1.0, boundary=3.0, travel=1.0, dt=1e-4,
+                  irregularity=profile, contact="hertz")
+    fast = simulate(track, presets.vehicle("quarter_bogie"), 83.3, **kwargs)
+    slow = simulate(track, presets.vehicle("quarter_bogie"), 83.3, solver="reference", **kwargs)
+    assert fast.ok and slow.ok
+    for name in ("contact_force", "rail_displacement", "rail_moment"):
+        a, b = getattr(fast.record, name), getattr(slow.record, name)
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max(), name
