@@ -30,7 +30,14 @@ Foundations:
   rail -(pad k, c)- sleeper mass -(ballast k, c)- [ballast mass -(subgrade k, c)-] ground.
   Every layer property is an array along the track (one value per support), so stiffness
   ratios, transitions and hanging sleepers are data.
-* ``winkler``: a continuous viscoelastic foundation k [N/m^2], c [N s/m^2] (consistent matrices).
+* ``winkler``: a continuous viscoelastic foundation k [N/m^2], c [N s/m^2]. The rail element
+  is then the exact static element of the beam on the foundation (:func:`winkler_transfer_table`:
+  transfer matrix of the Timoshenko / Euler-Bernoulli beam on the foundation, its stiffness
+  :func:`winkler_element_stiffness`, shape functions :func:`winkler_shape_into`, clamped-element
+  Green's function :func:`winkler_element_response`), so nodal values and the deflection and
+  moment under a point load anywhere in an element are the continuous beam's for any mesh;
+  foundation damping c int N^T N dx with its shape functions, consistent mass of the IIE /
+  Hermite element.
 * ``none``: a bare beam; with ``end_condition="pinned"`` a simply supported span.
 
 DOFs are numbered node by node (w, theta, then that node's support masses) so K, M and C are

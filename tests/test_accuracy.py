@@ -30,10 +30,19 @@ def _harmonic_amplitude(time, values, frequency):
 
 @pytest.mark.parametrize("beam", [
     "euler_bernoulli",
+    # The static compliance under the wheel is now exact anywhere in an element (exact Winkler
+    # element), so what remains is inertia: the shear kink of w under the wheel (slope jump
+    # P / (kappa G A)) passes a node every h / v, and the nodal velocities jump there while the
+    # clamped-element field that carries the kink between nodes has no mass in the model. The
+    # rail's inertial reaction to the moving kink, rho A v^2 P / (kappa G A) (~120 N here),
+    # arrives as impulses at node crossings instead of steadily: a v / h harmonic (amplitude
+    # 0.0042 of the wheel load at 555 Hz). It scales with 1 / (kappa G A) (x 0.1 with kappa x 10)
+    # and only slowly with h: max |DAF-1| = 0.021 / 0.0124 / 0.0070 at 2 / 4 / 8 elements per
+    # bay. Removing it needs the kinetic coupling of the clamped-element field to the nodes.
     pytest.param("timoshenko", marks=pytest.mark.xfail(strict=True, reason=(
-        "max |DAF-1| = 0.013 (0.066 before the clamped-element term): the IIE interpolation of "
-        "the distributed Winkler reaction converges O(h^2) (phi = 3.4), so the compliance still "
-        "varies by 1.4 um over an element at 4 per bay"))),
+        "max |DAF-1| = 0.0124 (0.066 before the exact point-load compliance, 0.013 before the "
+        "exact Winkler element): the inertia of the moving shear kink is applied at node "
+        "crossings (v/h harmonic), see the comment above"))),
 ])
 def test_smooth_rail_on_uniform_winkler_foundation__full_car_daf_is_one(beam):
     track = Track(rail=presets.UIC60, beam=beam, foundation="winkler", winkler_stiffness=50e6,
