@@ -20,7 +20,8 @@ nodes, :func:`railsweep.kernels.track.element_point_flexibility`; off-diagonal o
 wheels in one element; on a Winkler foundation the clamped element's Green's function of the beam
 on the foundation, :func:`railsweep.kernels.track.winkler_element_response`, and N the exact
 Winkler element's shape functions): the rail deflection under wheel i is
-N(xi_i) u + sum_j G_ij p_j, exact for a static point load anywhere in an element. G is diagonal-sized k x k arithmetic, no solve.
+N(xi_i) u + sum_j G_ij p_j, exact for a static point load anywhere in an element. G is
+diagonal-sized k x k arithmetic, no solve.
     u1 = y - (1+alpha) Z p,  then the Newmark velocity / acceleration update.
 
 Kernels are pure: arrays in, preallocated arrays out, an integer status back.

@@ -589,7 +589,6 @@ def beam_element_matrices(rail: RailSection, h: float, beam: str,
     return stiffness, mass, foundation, phi
 
 
-
 # -- exact static element of a beam on a Winkler foundation ----------------------------------
 
 WINKLER_SERIES_TOLERANCE = 1e-18   # Taylor remainder of the transfer matrix (scaled, relative)
@@ -616,8 +615,10 @@ def winkler_transfer_table(rail: RailSection, h: float, beam: str, k: float) -> 
     ``[1][:2, :2]`` the inverse of Phi_{(w, theta), (m, Q)}(h) (clamped-element solves);
     ``[2 + n]`` the coefficient of xi^n in Phi(xi h).
 
-    Refs: the transfer-matrix method for beams on elastic foundations, e.g. W.D. Pilkey,
-    "Formulas for Stress, Strain, and Structural Matrices", 2nd ed., Wiley 2005, ch. 11.
+    References: M. Hetenyi, "Beams on Elastic Foundation", University of Michigan Press, 1946
+    (the Euler-Bernoulli solutions); W.D. Pilkey, "Formulas for Stress, Strain, and Structural
+    Matrices", 2nd ed., Wiley 2005 (transfer and stiffness matrices of beams on elastic
+    foundations, Timoshenko included).
     """
     ei = rail.bending_stiffness
     shear = 1.0 / rail.shear_stiffness if beam == "timoshenko" else 0.0

@@ -34,7 +34,7 @@ def _harmonic_amplitude(time, values, frequency):
     # element), so what remains is inertia: the shear kink of w under the wheel (slope jump
     # P / (kappa G A)) passes a node every h / v, and the nodal velocities jump there while the
     # clamped-element field that carries the kink between nodes has no mass in the model. The
-    # rail's inertial reaction to the moving kink, rho A v^2 P / (kappa G A) (~120 N here),
+    # rail's inertial reaction to the moving kink, rho A v^2 P / (kappa G A) (104 N here),
     # arrives as impulses at node crossings instead of steadily: a v / h harmonic (amplitude
     # 0.0042 of the wheel load at 555 Hz). It scales with 1 / (kappa G A) (x 0.1 with kappa x 10)
     # and only slowly with h: max |DAF-1| = 0.021 / 0.0124 / 0.0070 at 2 / 4 / 8 elements per
