@@ -49,7 +49,7 @@ import xarray as xr
 from scipy.signal import find_peaks
 
 from . import contact as _contact
-from .track import Track, TrackModel, assemble, beam_element_matrices, clamped_element_response
+from .track import Track, TrackModel, assemble
 from .vehicle import Vehicle
 
 DEFAULT_MARGIN = 30.0      # [m] of track beyond the outermost position on an unsized track
@@ -96,17 +96,13 @@ def _sized(track: Track, positions: np.ndarray, margin: float) -> tuple[Track, f
 
 def _element_flexibility(model: TrackModel, x_load: float, x_response: float) -> float:
     """Deflection [m/N] at x_response of the element clamped at its nodes under a unit load at
-    x_load (model x; :func:`railsweep.kernels.track.clamped_element_response`, exact for both
+    x_load (model x; :meth:`railsweep.kernels.track.TrackModel.element_response`, exact for both
     beam types); zero unless both lie strictly inside the same element."""
     (e_load, e_resp), (xi_load, xi_resp) = model.element_at(np.array([x_load, x_response]))
     tolerance = 1e-9
     if e_load != e_resp or min(xi_load, 1 - xi_load, xi_resp, 1 - xi_resp) <= tolerance:
         return 0.0
-    track = model.track
-    deflection, _ = clamped_element_response(float(xi_resp), float(xi_load), model.element_length,
-                                             track.rail.bending_stiffness,
-                                             track.shear_flexibility)
-    return float(deflection)
+    return model.element_response(float(xi_resp), float(xi_load))[0]
 
 
 def _point_matrix(model: TrackModel, x: np.ndarray) -> sp.csr_matrix:
@@ -158,8 +154,7 @@ def layer_matrices(model: TrackModel) -> dict:
             layers["ballast"] = (_springs(n, sleeper, ground, model.ballast_stiffness),
                                  _springs(n, sleeper, ground, model.ballast_damping))
     elif track.winkler_stiffness > 0 or track.winkler_damping > 0:
-        _, _, unit_foundation, _ = beam_element_matrices(track.rail, model.element_length,
-                                                         track.beam)
+        unit_foundation = model.unit_foundation
         element = np.arange(model.n_elements)
         dofs = np.stack([model.node_w_dof[element], model.node_theta_dof[element],
                          model.node_w_dof[element + 1], model.node_theta_dof[element + 1]], 1)
@@ -289,9 +284,8 @@ def static_deflection(track: Track, loads, margin: float = DEFAULT_MARGIN) -> xr
     elif sized.winkler_stiffness > 0:
         data["foundation_pressure"] = ("x", sized.winkler_stiffness * rail,
                                        _attrs("N/m", "Winkler foundation reaction per metre"))
-        carried = layer_matrices(model)["winkler"][0] @ u
-        data["total_foundation_reaction"] = ((), float(carried[model.node_w_dof[
-            model.node_w_dof >= 0]].sum()), _attrs("N", "force carried by the Winkler foundation"))
+        data["total_foundation_reaction"] = ((), model.foundation_reaction(u, x_loads, forces),
+                                             _attrs("N", "force carried by the Winkler foundation"))
     return xr.Dataset(data, coords=coords, attrs=_track_attrs(sized, origin))
 
 
