@@ -203,6 +203,90 @@ def run_point(study: Study, point: dict, profiles: dict | None = None,
     return RunOutcome(_store.OK, "", values)
 
 
+def _outcome(result, vehicle, study: Study, time_grid) -> RunOutcome:
+    """The RunOutcome of a finished simulation (as :func:`run_point` makes it)."""
+    if not result.ok:
+        return RunOutcome(int(result.status), result.reason)
+    values = summarise(result, vehicle)
+    if time_grid is not None:
+        values.update(resample_histories(result, study.outputs["histories"], time_grid))
+    return RunOutcome(_store.OK, "", values)
+
+
+def _cell_key(point: dict) -> str:
+    """The grid cell of a point: everything but the realisation (runs of one cell share the
+    track, vehicle, speed and time step, hence the step matrix)."""
+    return repr(sorted((k, v) for k, v in point.items() if k != "realisation"))
+
+
+def run_points(study: Study, points: list, profiles: dict | None = None,
+               time_grid: np.ndarray | None = None) -> list:
+    """:func:`run_point` of every point, in order. The realisations of one grid cell (points
+    equal but for the realisation) run together through the batched kernel
+    (``railsweep.kernels.batched``, bit-identical to the single-run kernel) when their
+    prepared runs share the step matrix; other points (a Sobol sample is its own cell) and any
+    group that cannot be batched take the single-run path."""
+    cells = {}
+    for i, point in enumerate(points):
+        cells.setdefault(_cell_key(point), []).append(i)
+    outcomes = [None] * len(points)
+    for members in cells.values():
+        batch = None
+        if len(members) > 1:
+            batch = _run_realisations(study, [points[i] for i in members], profiles, time_grid)
+        if batch is None:
+            batch = [run_point(study, points[i], profiles, time_grid) for i in members]
+        for i, outcome in zip(members, batch):
+            outcomes[i] = outcome
+    return outcomes
+
+
+def _run_realisations(study: Study, points: list, profiles, time_grid):
+    """Outcomes of the realisations of one cell through the batched kernel, or None when they
+    do not share a step matrix or the batched path fails unexpectedly (the caller then runs
+    them one by one). Per-run input errors give the outcome :func:`run_point` gives."""
+    import warnings
+
+    from railsweep.kernels import batched
+    from railsweep.kernels.simulation import RIGID_CONTACT_NOTE, prepare
+    outcomes = [None] * len(points)
+    members, setups, vehicles = [], [], []
+    for i, point in enumerate(points):
+        try:
+            track, vehicle, kwargs = build_run(study, point, profiles)
+        except (ValueError, TypeError) as error:
+            outcomes[i] = RunOutcome(_store.INVALID_PARAMETERS, f"{type(error).__name__}: {error}")
+            continue
+        except Exception:   # noqa: BLE001 - the single-run path reports it in its own words
+            return None
+        options = dict(kwargs)
+        speed = options.pop("speed")
+        try:
+            setups.append(prepare(track, vehicle, speed, **options))
+        except ValueError as error:
+            outcomes[i] = RunOutcome(_store.INVALID_PARAMETERS, f"ValueError: {error}")
+            continue
+        except Exception:   # noqa: BLE001
+            return None
+        members.append(i)
+        vehicles.append(vehicle)
+    if len(setups) < 2:
+        return None
+    try:
+        batched.check_shared_step_matrix(setups)
+        results = batched.run_batch_fast(setups)
+    except Exception:   # noqa: BLE001 - not batchable: the single-run path decides
+        return None
+    for i, result, vehicle in zip(members, results, vehicles):
+        if result.setup.contact == "rigid" and result.ok and np.any(result.record.loss_episodes > 1):
+            warnings.warn(
+                f"rigid contact lost contact {int(result.record.loss_episodes.max())} times on "
+                f"one wheel: the re-contact impacts depend on dt and are chaotic "
+                f"({RIGID_CONTACT_NOTE})", RuntimeWarning, stacklevel=2)
+        outcomes[i] = _outcome(result, vehicle, study, time_grid)
+    return outcomes
+
+
 # --- one batch --------------------------------------------------------------------------------
 
 def compute_batch(study: Study, space: RunSpace, batch: int) -> tuple[dict, dict]:
@@ -221,9 +305,10 @@ def compute_batch(study: Study, space: RunSpace, batch: int) -> tuple[dict, dict
     arrays["status"] = np.full(block, _store.NOT_RUN, dtype="int8")
     failures, messages = {}, []
     profiles = {}
-    for index in space.batch_indices(batch):
+    indices = list(space.batch_indices(batch))
+    outcomes = run_points(study, [space.point(index) for index in indices], profiles, time_grid)
+    for index, outcome in zip(indices, outcomes):
         local = tuple(i - o for i, o in zip(index, offset))
-        outcome = run_point(study, space.point(index), profiles, time_grid)
         arrays["status"][local] = outcome.status
         if outcome.status != _store.OK:
             failures[outcome.status] = failures.get(outcome.status, 0) + 1

@@ -302,3 +302,29 @@ def test_run_fresh__replaces_the_store_of_another_study(module_write_study, tiny
     ds = xr.open_zarr(other.store)
     assert ds.attrs["study_hash"] == load_study(path).hash
     assert ds["status"].values.tolist() == [[[0]]]
+
+
+def test_realisations_of_a_cell__run_batched_and_equal_the_single_run_path(module_write_study,
+                                                                            monkeypatch):
+    from railsweep.kernels import batched
+    study = load_study(module_write_study("batched_cells", batch_size=8))
+    space = RunSpace(study)
+    points = [space.point(index) for index in space.batch_indices(0)]
+    cells = {pipeline_run._cell_key(p) for p in points}
+    assert len(cells) < len(points)              # the batch holds several realisations a cell
+    calls = []
+    original = batched.run_smw_batch
+
+    def counting(*args):
+        calls.append(args[10].shape[1])          # u_t (n_dofs, R)
+        return original(*args)
+
+    monkeypatch.setattr(batched, "run_smw_batch", counting)
+    grouped = pipeline_run.run_points(study, points, {}, store.history_time(study))
+    assert calls and max(calls) > 1
+    for point, outcome in zip(points, grouped):
+        single = pipeline_run.run_point(study, point, {}, store.history_time(study))
+        assert outcome.status == single.status and outcome.message == single.message
+        assert outcome.values.keys() == single.values.keys()
+        for name, value in single.values.items():
+            np.testing.assert_array_equal(outcome.values[name], value, err_msg=name)
