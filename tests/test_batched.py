@@ -143,3 +143,14 @@ def test_general_row_pass__equals_single_runs(integrator):
                       **SHORT) for profile in _profiles(2)]
     for setup, batched in zip(setups, run_batch_fast(setups, force_general=True)):
         _assert_same_run(run_fast(setup), batched)
+
+
+def test_winkler_foundation_batch__equals_single_runs():
+    # the exact Winkler element (shape functions, flexibility) flows into the batched kernel
+    from railsweep.kernels.track import Track
+    track = Track(rail=presets.UIC60, foundation="winkler", winkler_stiffness=50e6,
+                  sleeper_spacing=0.6, elements_per_bay=2)
+    profiles = _profiles(2, seed=3)
+    batch = simulate_batch(track, VEHICLE, SPEED, irregularities=profiles, **SHORT)
+    for profile, batched in zip(profiles, batch):
+        _assert_same_run(simulate(track, VEHICLE, SPEED, irregularity=profile, **SHORT), batched)
