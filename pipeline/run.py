@@ -33,10 +33,8 @@ from __future__ import annotations
 import contextlib
 import datetime
 import importlib.util
-import json
 import math
 import os
-import shutil
 import socket
 import struct
 import sys
