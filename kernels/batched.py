@@ -35,6 +35,7 @@ from numba.typed import List
 from . import integrate as _integrate
 from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, _acquire_column,
                         _add_element_flexibility, _record, _step_constants, _wheel_elements,
+                        condensed_matrix,
                         interp_periodic, interp_profile, kinetic_energy, solve_contact)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          _pool_slots, contact_flexibility, contact_vectors, failed_result,
@@ -629,18 +630,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             alive = 0
             break
         # --- condensed contact problem: S shared, delta_free and the law per run -------------
-        for i in range(n_w):
-            wd = wheels0.dof[i]
-            for j in range(n_w):
-                wj = wheels0.dof[j]
-                total = vehicle.inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
-                for m in range(4):
-                    if dofs[i, m] < 0:
-                        continue
-                    for q in range(4):
-                        if slots[j, q] >= 0:
-                            total += shape[i, m] * shape[j, q] * pool[slots[j, q], dofs[i, m]]
-                s_mat[i, j] = one_a * total
+        condensed_matrix(vehicle.inverse, wheels0.dof, shape, dofs, slots, pool, one_a, s_mat)
         _add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         for r in range(n_r):
             if status[r] != OK:

@@ -547,6 +547,25 @@ def _acquire_column(dof, step, track, pool, slot_dof, dof_slot, slot_used, slot_
 
 
 @njit(cache=True)
+def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, slots, pool, one_a, s_mat):
+    """s_mat = (1 + alpha) U^T K0^-1 U over the wheels: the vehicle block's inverse at the wheel
+    DOFs plus the rail's cached influence columns under each wheel (no element term)."""
+    n_w = wheel_dof.size
+    for i in range(n_w):
+        wd = wheel_dof[i]
+        for j in range(n_w):
+            wj = wheel_dof[j]
+            acc = vehicle_inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
+            for m in range(4):
+                if dofs[i, m] < 0:
+                    continue
+                for q in range(4):
+                    if slots[j, q] >= 0:
+                        acc += shape[i, m] * shape[j, q] * pool[slots[j, q], dofs[i, m]]
+            s_mat[i, j] = one_a * acc
+
+
+@njit(cache=True)
 def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, delta,
             pool, record, time_out):
     """March the coupled system ctrl.n_steps steps from the given state (updated in place).
@@ -653,16 +672,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                 if dofs[i, m] >= 0:
                     free -= shape[i, m] * y_t[dofs[i, m]]
             delta_free[i] = free - irr[i]
-            for j in range(n_w):
-                wj = wheels.dof[j]
-                acc = vehicle.inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
-                for m in range(4):
-                    if dofs[i, m] < 0:
-                        continue
-                    for q in range(4):
-                        if slots[j, q] >= 0:
-                            acc += shape[i, m] * shape[j, q] * pool[slots[j, q], dofs[i, m]]
-                s_mat[i, j] = one_a * acc
+        condensed_matrix(vehicle.inverse, wheels.dof, shape, dofs, slots, pool, one_a, s_mat)
         _add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
                                ctrl.tolerance, ctrl.max_iter, work)
