@@ -59,23 +59,29 @@ def standard_case(evaluation_length: float = EVALUATION_LENGTH, run_in: float = 
 
 @contextlib.contextmanager
 def kernel_timer():
-    """Wrap ``railsweep.kernels.integrate.run_smw`` so every call's wall time [s] is appended
-    to the yielded list (the kernel only: no static equilibrium, factorisation or wrapping)."""
-    from railsweep.kernels import integrate
-    original = integrate.run_smw
+    """Wrap the kernels ``integrate.run_smw`` and ``batched.run_smw_batch`` so every call's
+    wall time [s] is appended to the yielded list (the kernel only: no static equilibrium,
+    factorisation or wrapping)."""
+    from railsweep.kernels import batched, integrate
+    kernels = [(integrate, "run_smw"), (batched, "run_smw_batch")]
+    originals = [getattr(module, name) for module, name in kernels]
     times = []
 
-    def timed(*args):
-        start = time.perf_counter()
-        status = original(*args)
-        times.append(time.perf_counter() - start)
-        return status
+    def timer(original):
+        def timed(*args):
+            start = time.perf_counter()
+            status = original(*args)
+            times.append(time.perf_counter() - start)
+            return status
+        return timed
 
-    integrate.run_smw = timed
+    for (module, name), original in zip(kernels, originals):
+        setattr(module, name, timer(original))
     try:
         yield times
     finally:
-        integrate.run_smw = original
+        for (module, name), original in zip(kernels, originals):
+            setattr(module, name, original)
 
 
 def time_fast(setup, repeats: int = 3):

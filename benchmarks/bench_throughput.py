@@ -11,7 +11,7 @@ light smoke version, 4 speeds x 8 realisations of dt = 1e-4 s over a 10 m window
 
 1. serially in this process: ``railsweep.pipeline.run.run_batch`` for every batch (the exact
    Dask task body: ``simulate`` per run, summaries, store writes), timing the kernel
-   (``integrate.run_smw``), ``simulate`` and each batch;
+   (``integrate.run_smw`` and ``batched.run_smw_batch``), ``simulate`` and each batch;
 2. ``railsweep run STUDY.toml --workers 1 --fresh --no-progress`` in a subprocess;
 3. the same with ``--workers 2`` (2 and 3 alternate over the rounds below);
 4. a 1-run copy of the study with 1 and 2 workers: the fixed cost of the command (interpreter,
@@ -117,7 +117,7 @@ def _install(log):
     import time
 
     started = time.time()
-    from railsweep.kernels import integrate
+    from railsweep.kernels import batched, integrate
     from railsweep.pipeline import run
     with open(log, "a") as out:
         out.write(f"{os.getpid()} imports {started:.6f} {time.time():.6f} -1\\n")
@@ -138,6 +138,7 @@ def _install(log):
         setattr(module, name, timed)
 
     wrap(integrate, "run_smw", "kernel")
+    wrap(batched, "run_smw_batch", "kernel")     # the realisations of a grid cell run batched
     wrap(run, "run_batch", "task")
     for name in ("warm_numba_cache", "_connect", "_cluster", "_create_store"):
         if hasattr(run, name):
