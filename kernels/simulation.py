@@ -75,6 +75,7 @@ class RunSetup:
     wheel_extras: dict = field(default_factory=dict)
     lowpass_cutoff: float = 100.0
     profile_right: RailProfile | None = None     # two rails: the right rail's profile
+    moving_window: float | None = None           # tolerance of the moving window (None: off)
 
     @property
     def n_rails(self) -> int:
@@ -238,7 +239,7 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
             travel: float | None = None, duration: float | None = None,
             window: tuple | None = None, record_every: int = 1, probes=(),
             cache_columns: int | None = None, lowpass_cutoff: float = 100.0,
-            speed_limit: float | None = MAX_SPEED) -> RunSetup:
+            speed_limit: float | None = MAX_SPEED, moving_window=None) -> RunSetup:
     """Validate the inputs of one run and build its :class:`RunSetup` (see :func:`simulate`).
 
     speed [m/s] must lie in [0, speed_limit]; the default limit is 600 km/h (a larger value
@@ -372,7 +373,20 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
         probes=probes, wheel_extras=extras, cache_columns=cache_columns,
         lowpass_cutoff=_check_positive("lowpass_cutoff", lowpass_cutoff, "Hz"),
         profile_right=(profile_right or irregularity) if sized.rails == 2 else None,
+        moving_window=_moving_window(moving_window, sized, speed),
     )
+
+
+def _moving_window(value, track: Track, speed: float) -> float | None:
+    """The moving window's tolerance (None: off), checked against the run
+    (:mod:`railsweep.kernels.window`)."""
+    from .window import check_periodic, window_tolerance
+    tolerance = window_tolerance(value)
+    if tolerance is not None:
+        if speed <= 0:
+            raise ValueError("moving_window needs a moving train (speed > 0)")
+        check_periodic(track)
+    return tolerance
 
 
 def _rail_profiles(irregularity, track: Track, vehicle: Vehicle):
@@ -655,6 +669,7 @@ class SimulationResult:
     record: _integrate.Recorder
     static_rail: np.ndarray
     solver: str
+    window_plan: object = None      # railsweep.kernels.window.WindowPlan of a windowed run
 
     @property
     def ok(self) -> bool:
@@ -852,6 +867,7 @@ class SimulationResult:
                 "point_load_compliance": "exact: nodal interpolation + clamped-element "
                                          "flexibility under each wheel",
                 **({"rigid_contact_note": RIGID_CONTACT_NOTE} if setup.contact == "rigid" else {}),
+                **({"moving_window": self.window_plan.describe()} if self.window_plan else {}),
             },
         )
 
@@ -1002,7 +1018,11 @@ def kernel_arrays(setup: RunSetup):
 
 
 def run_fast(setup: RunSetup) -> SimulationResult:
-    """The SMW Numba kernel on a prepared run."""
+    """The SMW Numba kernel on a prepared run (on the moving window when
+    ``setup.moving_window`` is set: :func:`railsweep.kernels.window.run_window`)."""
+    if setup.moving_window is not None:
+        from .window import run_window
+        return run_window(setup)
     try:
         u_t, u_v, p = initial_state(setup)
     except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):

@@ -1,0 +1,591 @@
+"""A track window that moves with the train: each step is solved on a short window of the track
+around the wheels instead of the whole model track.
+
+The track response to the train decays away from the wheels: ahead of the first wheel and
+behind the last as the static deflection of the beam on its foundation does, and behind the
+train also as the free vibration the wheels leave in the track dies out. On a track that is
+periodic (uniform discrete supports or a uniform Winkler foundation) a window of n sleeper bays
+has the same step matrix K0 wherever it lies, so it is factored once. The run is marched in
+segments of :func:`railsweep.kernels.integrate.run_smw` on the window; between segments the
+window moves forward by whole bays so that the trailing wheel stays ``behind`` metres from its
+rear end:
+
+    u = u_g + u_d             (u_g: the window's static state under the track's own weight,
+                               the same for every position of a periodic window; u_d: the
+                               train's part)
+    u_d, v, a  <- shifted by s bays of DOFs (the leaving bays dropped, the entering bays at
+                  rest: u_d = v = a = 0, i.e. at the static solution of the track alone)
+
+so the window carries exactly the full-track state except beyond its ends, where the train's
+part has decayed below the tolerance. The wheels, the profile, the wheel defects, the
+evaluation window, the supports and the probes are mapped between full-track and window
+coordinates for each segment, so the result holds the same variables as a full-track run:
+the supports and probes of the evaluation window outside the window are at the full track's
+static state under its own weight (their pad force the static pad force), and those inside it
+are recorded from the window with the difference between the full track's and the window's
+static states under their own weight added (the window's ends are free rail ends; the full
+track's are further away). The static equilibrium that starts the run is solved on the window.
+
+Window length from a tolerance ``tolerance`` (relative, default :data:`DEFAULT_TOLERANCE`):
+
+* ``static_decay`` [m]: measured from the static solution of the track under a unit point load
+  (a long uniform track of the same construction): the distance from the load beyond which every
+  DOF's displacement stays below ``tolerance`` times the peak (for a beam on a Winkler
+  foundation of modulus k this is about ln(1/tolerance) / beta, beta = (k / 4 EI)^(1/4) [1]);
+* ``wake`` [m] = v ln(1/tolerance) / sigma: the distance the train travels while the slowest
+  decaying in-phase vibration of the track (rail, sleeper, ballast mass chain of one bay, every
+  sleeper moving together, complex eigenvalues lambda, sigma = min(-Re lambda) [1/s]) falls by
+  the factor ``tolerance``;
+* window = static_decay + wake behind the last wheel and ahead of the first, plus the travel of
+  one segment and two bays of slack; the window is never longer than the track (then the run is
+  a plain full-track run) and stops at the track's ends (where it is exact).
+
+The wake is kept ahead of the train too: the wheels radiate rail bending waves forward as well
+(their group velocity exceeds the train speed), and with the static decay length alone ahead the
+contact force of the standard case was off by 8.5e-4 of the static wheel load at tolerance 1e-4
+(1.3e-4 with the wake ahead at 1e-3, the default).
+
+The error is stated, not assumed: ``tests/test_window.py`` compares window and full-track runs
+of the same inputs (contact force within 1e-3 of the static wheel load, DAF within 1e-4 at the
+default tolerance on the benchmark standard case and on a 600 m track).
+
+Non-periodic tracks (transitions, hanging sleepers, per-element Winkler values) are refused with
+a one-line error; so are tracks without a foundation or without damping (nothing makes the
+response decay) and speed 0.
+
+[1] M. Hetenyi, Beams on Elastic Foundation, University of Michigan Press, 1946, ch. 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from . import integrate as _integrate
+from .irregularity import RailProfile
+from .track import SUPPORT_LAYERS, WINKLER_LAYERS, Track, assemble
+
+DEFAULT_TOLERANCE = 1e-3
+"""Relative decay at the window's ends when ``moving_window="auto"``."""
+
+TOLERANCE_RANGE = (1e-12, 0.1)
+MIN_SEGMENT_STEPS = 64      # steps per segment at least (the Python cost of a segment is ~0.1 ms)
+_TWO_RAIL_LAYERS = ("sleeper_roll_inertia",)
+
+
+def window_tolerance(value) -> float | None:
+    """The tolerance of a ``moving_window`` option: None (off), "auto" (the default
+    tolerance) or a number in [1e-12, 0.1]; ValueError otherwise."""
+    if value is None or value is False:
+        return None
+    if isinstance(value, str):
+        if value == "auto":
+            return DEFAULT_TOLERANCE
+        raise ValueError(f"moving_window must be None, 'auto' or a tolerance in "
+                         f"[{TOLERANCE_RANGE[0]:g}, {TOLERANCE_RANGE[1]:g}], got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"moving_window must be None, 'auto' or a tolerance in "
+                         f"[{TOLERANCE_RANGE[0]:g}, {TOLERANCE_RANGE[1]:g}], got {value!r}")
+    value = float(value)
+    if not (np.isfinite(value) and TOLERANCE_RANGE[0] <= value <= TOLERANCE_RANGE[1]):
+        raise ValueError(f"moving_window tolerance must be in [{TOLERANCE_RANGE[0]:g}, "
+                         f"{TOLERANCE_RANGE[1]:g}], got {value:g}")
+    return value
+
+
+def check_periodic(track: Track) -> None:
+    """ValueError unless the track is the same in every sleeper bay (uniform discrete supports
+    or a uniform Winkler foundation), which the moving window needs."""
+    if track.foundation == "none":
+        raise ValueError("moving_window: a bare beam (track.foundation = 'none') has no "
+                         "foundation to make the response decay; run without the window")
+    names = (SUPPORT_LAYERS + (_TWO_RAIL_LAYERS if track.rails == 2 else ())
+             if track.foundation == "discrete" else WINKLER_LAYERS)
+    for name in names:
+        values = track.layer(name)
+        if values.size and np.any(values != values[:1]):
+            raise ValueError(f"moving_window needs a uniform track: track.{name} varies along the "
+                             f"track ({np.min(values):g} to {np.max(values):g}); run without the "
+                             f"window (transitions, hanging sleepers and voids need the full track)")
+
+
+def _sized_like(track: Track, n_bays: int, element_length: float) -> Track:
+    """A copy of a periodic track ``n_bays`` sleeper bays long (elements of
+    ``element_length`` [m]), its layers the first values of the original's."""
+    if track.foundation == "discrete":
+        n_supports = n_bays + 1
+        changes = {name: track.layer(name)[:1].repeat(n_supports, axis=0)
+                   for name in SUPPORT_LAYERS + (_TWO_RAIL_LAYERS if track.rails == 2 else ())}
+        return track.replace(n_supports=n_supports, **changes)
+    n_elements = n_bays * track.elements_per_bay
+    changes = {name: track.layer(name)[:1].repeat(n_elements) for name in WINKLER_LAYERS}
+    return track.replace(length=n_elements * element_length, **changes)
+
+
+def _dof_keys(model) -> tuple[np.ndarray, np.ndarray]:
+    """(node index along the rail, kind) of every track DOF: kind 0 w, 1 theta, 2 sleeper
+    (rail seat), 3 ballast mass, + 4 per rail (right rail of a two-rail track)."""
+    n = model.n_dof
+    node = np.full(n, -1, np.int64)
+    kind = np.full(n, -1, np.int64)
+    n_nodes = model.node_x.size
+    for k, dof_map in enumerate((model.node_w_dof, model.node_theta_dof)):
+        for r in range(model.n_rails):
+            block = dof_map[r * n_nodes:(r + 1) * n_nodes]
+            ok = block >= 0
+            node[block[ok]] = np.flatnonzero(ok)
+            kind[block[ok]] = k + 4 * r
+    if model.support_x.size:
+        support_node = np.rint(model.support_x / model.element_length).astype(np.int64)
+        for k, dof_map in ((2, model.sleeper_dof), (3, model.ballast_dof)):
+            seats = dof_map.reshape(support_node.size, -1)
+            for r in range(seats.shape[1]):
+                ok = seats[:, r] >= 0
+                node[seats[ok, r]] = support_node[ok]
+                kind[seats[ok, r]] = k + 4 * r
+    if np.any(kind < 0):
+        raise RuntimeError("moving_window: a track DOF has no node")
+    return node, kind
+
+
+def _dof_map(src_keys, dst_keys, node_shift: int) -> np.ndarray:
+    """For every DOF j of ``dst``: the DOF of ``src`` at node(j) + node_shift of the same kind,
+    -1 where there is none."""
+    src_node, src_kind = src_keys
+    dst_node, dst_kind = dst_keys
+    n_kinds = int(max(src_kind.max(), dst_kind.max())) + 1
+    size = int(max(src_node.max(), dst_node.max() + node_shift)) + 2
+    table = -np.ones((max(size, 1), n_kinds), np.int64)
+    table[src_node, src_kind] = np.arange(src_node.size)
+    target = dst_node + node_shift
+    out = -np.ones(dst_node.size, np.int64)
+    ok = (target >= 0) & (target < table.shape[0])
+    out[ok] = table[target[ok], dst_kind[ok]]
+    return out
+
+
+def static_decay_length(track: Track, tolerance: float) -> float:
+    """Distance [m] from a static point load beyond which every DOF of the track's static
+    response stays below ``tolerance`` times its peak, measured on a long uniform track of the
+    same construction (the load on the rail at a support, or mid-bay, whichever decays slower;
+    the track is lengthened until the decay fits well inside it)."""
+    check_periodic(track)
+    bay = track.sleeper_spacing
+    n_bays = 2 * max(8, int(np.ceil(20.0 / bay)))
+    while True:
+        probe = _sized_like(track.replace(self_weight=False, end_condition="free"), n_bays,
+                            track.element_length)
+        model = assemble(probe)
+        x = _dof_positions(model)
+        stiffness = model.stiffness.tocsc()
+        solve = spla.factorized(stiffness)
+        middle = (n_bays // 2) * track.elements_per_bay
+        reach = 0.0
+        for node in (middle, middle + track.elements_per_bay // 2):
+            force = np.zeros(model.n_dof)
+            force[model.node_w_dof[node]] = 1.0
+            u = solve(force)
+            loud = np.abs(u) > tolerance * np.abs(u).max()
+            reach = max(reach, float(np.abs(x[loud] - model.node_x[node]).max()))
+        if reach < 0.3 * n_bays * bay:
+            return reach
+        if n_bays * bay > 4000.0:
+            raise ValueError(f"moving_window: the static response of track {track.name!r} does not "
+                             f"decay to {tolerance:g} of its peak within 1000 m; run without the "
+                             f"window")
+        n_bays *= 2
+
+
+def wake_decay_rate(track: Track) -> float:
+    """sigma [1/s]: the slowest decay rate of the track's in-phase free vibration (every bay
+    alike: the rail as a rigid mass per bay on the chain pad - sleeper - ballast [- ballast mass
+    - subgrade], or on the Winkler foundation), min(-Re lambda) over the chain's complex
+    eigenvalues lambda; 0 when a mode is undamped."""
+    rail_mass = track.rail.mass_per_length * track.sleeper_spacing
+    if track.foundation == "winkler":
+        k = float(track.layer("winkler_stiffness")[0]) * track.sleeper_spacing
+        c = float(track.layer("winkler_damping")[0]) * track.sleeper_spacing
+        mass, damping, stiffness = (np.array([[v]]) for v in (rail_mass, c, k))
+    else:
+        def first(name):
+            value = np.asarray(track.layer(name))[0]
+            return float(np.ravel(value)[0])
+        sleeper = first("sleeper_mass") / (2.0 if track.rails == 2 else 1.0)   # per rail seat
+        kp, cp, kb, cb = (first(n) for n in ("pad_stiffness", "pad_damping", "ballast_stiffness",
+                                              "ballast_damping"))
+        mb = first("ballast_mass")
+        if mb > 0:
+            kf, cf = first("subgrade_stiffness"), first("subgrade_damping")
+            mass = np.diag([rail_mass, sleeper, mb])
+            stiffness = np.array([[kp, -kp, 0], [-kp, kp + kb, -kb], [0, -kb, kb + kf]])
+            damping = np.array([[cp, -cp, 0], [-cp, cp + cb, -cb], [0, -cb, cb + cf]])
+        else:
+            mass = np.diag([rail_mass, sleeper])
+            stiffness = np.array([[kp, -kp], [-kp, kp + kb]])
+            damping = np.array([[cp, -cp], [-cp, cp + cb]])
+    n = mass.shape[0]
+    inverse = np.linalg.inv(mass)
+    state = np.block([[np.zeros((n, n)), np.eye(n)], [-inverse @ stiffness, -inverse @ damping]])
+    return max(0.0, float(np.min(-np.linalg.eigvals(state).real)))
+
+
+@dataclass(frozen=True)
+class WindowPlan:
+    """The moving window of one run: ``tolerance`` (relative), ``static_decay`` and ``wake``
+    [m] (see the module docstring), ``behind`` / ``ahead`` [m] kept behind the trailing and
+    ahead of the leading wheel, ``bays`` (window length in sleeper bays), ``bay`` [m],
+    ``segment_steps`` (time steps between two moves of the window), ``length`` [m]."""
+
+    tolerance: float
+    static_decay: float
+    wake: float
+    behind: float
+    ahead: float
+    bays: int
+    bay: float
+    segment_steps: int
+
+    @property
+    def length(self) -> float:
+        return self.bays * self.bay
+
+    def describe(self) -> str:
+        return (f"moving window {self.length:.1f} m ({self.bays} bays; tolerance "
+                f"{self.tolerance:g}: {self.behind:.1f} m behind, {self.ahead:.1f} m ahead), "
+                f"moved every {self.segment_steps} steps")
+
+
+def plan_window(setup, tolerance: float) -> WindowPlan:
+    """The :class:`WindowPlan` of a prepared run (module docstring)."""
+    track = setup.track
+    if setup.speed <= 0:
+        raise ValueError("moving_window needs a moving train (speed > 0)")
+    check_periodic(track)
+    bay = float(setup.model.element_length * track.elements_per_bay)
+    static = static_decay_length(track, tolerance)
+    sigma = wake_decay_rate(track)
+    if sigma <= 0.0:
+        raise ValueError(f"moving_window: track {track.name!r} has an undamped mode (no pad, "
+                         f"ballast or foundation damping), its vibration behind the train never "
+                         f"decays; run without the window")
+    wake = setup.speed * np.log(1.0 / tolerance) / sigma
+    per_bay = bay / (setup.speed * setup.dt)
+    every = setup.record_every
+    steps = max(per_bay, MIN_SEGMENT_STEPS, every)
+    segment_steps = int(every * np.ceil(steps / every))
+    travel = setup.speed * setup.dt * segment_steps
+    span = float(np.ptp(setup.x_start))
+    behind = static + wake
+    ahead = static + wake
+    bays = int(np.ceil((behind + span + ahead + travel) / bay)) + 2
+    return WindowPlan(float(tolerance), float(static), float(wake), float(behind), float(ahead),
+                      bays, bay, segment_steps)
+
+
+def _dof_positions(model) -> np.ndarray:
+    from .simulation import _dof_positions as positions
+    return positions(model)
+
+
+class _Window:
+    """The window's model, kernel arrays and maps (built once per run)."""
+
+    def __init__(self, setup, plan: WindowPlan):
+        from .simulation import kernel_arrays, pool_slots
+        full = setup.model
+        self.setup, self.plan = setup, plan
+        self.epb = setup.track.elements_per_bay
+        self.track = _sized_like(setup.track, plan.bays, float(full.element_length))
+        self.model = assemble(self.track)
+        self.full_bays = full.n_elements // self.epb
+        self.setup_at = lambda offset: window_setup(setup, self, offset)
+        self.arrays = kernel_arrays(self.setup_at(0.0))
+        self.pool = np.zeros((pool_slots(self.setup_at(0.0)), self.model.n_dof))
+        self.keys = _dof_keys(self.model)
+        self.full_keys = _dof_keys(full)
+        self.shift_maps = {}
+        # static states under the track's own weight (no train): window and full track
+        self.gravity_window = spla.spsolve(self.model.stiffness.tocsc(), self.model.gravity_load)
+        self.gravity_full = spla.spsolve(full.stiffness.tocsc(), full.gravity_load)
+        self.full_arrays = kernel_arrays(setup)[0]
+
+    def max_offset_bays(self) -> int:
+        return max(0, self.full_bays - self.plan.bays)
+
+    def offset_bays(self, trailing_x: float) -> int:
+        """Window position (in bays from the track start) keeping the trailing wheel at least
+        ``plan.behind`` from its rear end, within the track."""
+        want = int(np.floor((trailing_x - self.plan.behind) / self.plan.bay))
+        return min(max(want, 0), self.max_offset_bays())
+
+    def shift(self, state, bays: int, static: np.ndarray | None):
+        """Move a window state vector forward by ``bays`` bays in place: entries whose DOF leaves
+        are dropped, entering DOFs take ``static`` (or 0); with ``static`` the shift acts on
+        the train's part u - static."""
+        if bays == 0:
+            return
+        src = self.shift_maps.get(bays)
+        if src is None:
+            src = self.shift_maps[bays] = _dof_map(self.keys, self.keys, bays * self.epb)
+        ok = src >= 0
+        base = np.zeros(state.size) if static is None else static
+        moved = base.copy()
+        moved[ok] += state[src[ok]] - base[src[ok]]
+        state[:] = moved
+
+    def to_full(self, offset_bays: int) -> np.ndarray:
+        """For every window DOF: the full-track DOF at the window's position (-1: none)."""
+        return _dof_map(self.full_keys, self.keys, offset_bays * self.epb)
+
+
+def window_setup(setup, window: _Window, offset: float):
+    """The RunSetup of the window at ``offset`` [m] along the full track (at time 0: the
+    wheels, the evaluation window, the profiles and the probes in window coordinates)."""
+    shifted = [RailProfile(p.x0 - offset, p.dx, p.values) for p in setup.rail_profiles()]
+    return dataclasses.replace(
+        setup, track=window.track, model=window.model, x_start=setup.x_start - offset,
+        window=(setup.window[0] - offset, setup.window[1] - offset), profile=shifted[0],
+        profile_right=shifted[1] if len(shifted) > 1 else None, probes=np.zeros(0),
+        moving_window=None)
+
+
+def run_window(setup):
+    """March a prepared run (``setup.moving_window`` a tolerance) on the moving window; returns
+    a :class:`railsweep.kernels.simulation.SimulationResult` with the variables of a full-track
+    run."""
+    from .simulation import (SimulationResult, StaticEquilibriumError, contact_flexibility,
+                             contact_vectors, failed_result, initial_state, run_fast)
+    plan = plan_window(setup, setup.moving_window)
+    window = _Window(setup, plan)
+    if window.max_offset_bays() == 0:
+        # the window would cover the whole track: the full-track run is the same thing
+        result = run_fast(dataclasses.replace(setup, moving_window=None))
+        result.window_plan = plan
+        return result
+    speed, dt = setup.speed, setup.dt
+    full = setup.model
+    bay = plan.bay
+    offset_bays = window.offset_bays(float(setup.x_start.min()))
+    start = window.setup_at(offset_bays * bay)
+    try:
+        u_t, u_v, p = initial_state(start)
+    except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+        return failed_result(setup, _integrate.STATIC_FAILED, "smw")
+    delta = (contact_vectors(start, 0.0).T @ np.concatenate([u_t, u_v])
+             - contact_flexibility(start, 0.0) @ p - start.irregularity_at(0.0))
+    # the static rail of the full track: its own-weight state plus the train's part
+    static_full = window.gravity_full.copy()
+    to_full = window.to_full(offset_bays)
+    ok = to_full >= 0
+    static_full[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
+    static_rail = full.rail_displacement(static_full)
+
+    track_arrays, vehicle_arrays = window.arrays
+    wheels0 = setup.wheel_arrays()
+    ctrl0 = setup.controls()
+    supports_full = setup.support_arrays()
+    record = setup.new_recorder()
+    time = np.zeros(record.contact_force.shape[0])
+    v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
+    v_v, a_v = np.zeros(u_v.size), np.zeros(u_v.size)
+    p = p.copy()
+    recorder = _SegmentRecorder(setup, window, record, time)
+    done = 0
+    status = _integrate.OK
+    while done < setup.n_steps:
+        t0 = done * dt
+        new_offset = window.offset_bays(float(setup.x_start.min() + speed * t0))
+        if new_offset != offset_bays:
+            moved = new_offset - offset_bays
+            window.shift(u_t, moved, window.gravity_window)
+            window.shift(v_t, moved, None)
+            window.shift(a_t, moved, None)
+            offset_bays = new_offset
+        offset = offset_bays * bay
+        steps = min(plan.segment_steps, setup.n_steps - done)
+        wheels = wheels0._replace(
+            x_start=wheels0.x_start + speed * t0 - offset,
+            profile_x0=wheels0.profile_x0 - offset,
+            defect_start=wheels0.defect_start + speed * t0,
+            flat_centre=wheels0.flat_centre - speed * t0 / wheels0.radius)
+        ctrl = ctrl0._replace(n_steps=steps, window_start=ctrl0.window_start - offset,
+                              window_end=ctrl0.window_end - offset)
+        lead = wheels.x_start.max() + speed * dt * steps
+        if wheels.x_start.min() < -1e-9 or (lead > plan.length + 1e-9
+                                            and offset_bays < window.max_offset_bays()):
+            raise RuntimeError("moving_window: the wheels left the window (plan error)")
+        segment = recorder.segment(done, steps, offset_bays, wheels, ctrl, p)
+        status = _integrate.run_smw(track_arrays, vehicle_arrays, wheels, segment.supports, ctrl,
+                                    u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
+                                    segment.record, segment.time)
+        recorder.finish(segment, t0)
+        if status != _integrate.OK:
+            break
+        done += steps
+    del supports_full
+    result = SimulationResult(setup, int(status), time, record, static_rail, "smw")
+    result.window_plan = plan
+    return result
+
+
+@dataclass
+class _Segment:
+    row0: int
+    rows: int
+    record: _integrate.Recorder
+    supports: _integrate.SupportArrays
+    time: np.ndarray
+    seats_in: np.ndarray            # full seat indices recorded from the window
+    seats_out: np.ndarray           # full seat indices at the static state
+    seat_correction: dict           # pad / sleeper / ballast static corrections of seats_in
+    probes_in: np.ndarray
+    probes_out: np.ndarray
+    probe_correction: tuple
+
+
+class _SegmentRecorder:
+    """Builds each segment's Recorder (views of the run's histories where the layout allows,
+    scratch arrays for the supports and probes inside the window) and folds it back."""
+
+    def __init__(self, setup, window: _Window, record, time):
+        self.setup, self.window, self.record, self.time = setup, window, record, time
+        full = setup.model
+        self.first = True
+        if full.support_x.size:
+            sup = setup.window_supports
+            n_cols = full.sleeper_dof.reshape(full.support_x.size, -1).shape[1]
+            self.seat_support = np.repeat(sup, n_cols)
+            self.seat_rail = np.tile(np.arange(n_cols), sup.size)
+        else:
+            self.seat_support = np.zeros(0, np.int64)
+            self.seat_rail = np.zeros(0, np.int64)
+        fs = setup.support_arrays()
+        self.full_supports = fs
+        g = window.gravity_full
+        take = lambda dofs: np.where(dofs >= 0, g[np.maximum(dofs, 0)], 0.0)  # noqa: E731
+        self.static_pad = fs.pad_k * (take(fs.rail_dof) - take(fs.sleeper_dof))
+        self.static_sleeper = take(fs.sleeper_dof)
+        self.static_ballast = fs.ballast_k * (take(fs.sleeper_dof) - take(fs.ballast_dof))
+        # probes at the full track's own-weight state
+        self.probe_x = setup.probes.astype(float)
+        zero_p = np.zeros(setup.vehicle.n_wheels)
+        tmp4 = np.empty(4)
+        rails = np.zeros(zero_p.size, np.int64)
+        self.static_probe = np.array([
+            _integrate.rail_response(window.full_arrays, g, 0, float(x), zero_p, rails, zero_p,
+                                     tmp4) for x in self.probe_x]).reshape(-1, 2)
+
+    def segment(self, done: int, steps: int, offset_bays: int, wheels, ctrl, p) -> _Segment:
+        setup, window, rec = self.setup, self.window, self.record
+        every = setup.record_every
+        row0 = done // every
+        rows = steps // every + 1
+        offset = offset_bays * window.plan.bay
+        wmodel = window.model
+        # supports of the evaluation window inside the window
+        if self.seat_support.size:
+            x = setup.model.support_x[self.seat_support] - offset
+            j = np.rint(x / window.plan.bay).astype(np.int64)
+            inside = (j >= 0) & (j < wmodel.support_x.size)
+            seats_in = np.flatnonzero(inside)
+            seats_out = np.flatnonzero(~inside)
+            jw, rw = j[inside], self.seat_rail[inside]
+
+            def seat(values, dtype=float):
+                values = np.asarray(values).reshape(wmodel.support_x.size, -1)
+                return np.ascontiguousarray(values[jw, rw], dtype=dtype)
+            supports = _integrate.SupportArrays(
+                seat(wmodel.support_rail_dof, np.int64), seat(wmodel.sleeper_dof, np.int64),
+                seat(wmodel.ballast_dof, np.int64), seat(wmodel.pad_stiffness),
+                seat(wmodel.pad_damping), seat(wmodel.ballast_stiffness),
+                seat(wmodel.ballast_damping))
+            gw = window.gravity_window
+            take = lambda dofs: np.where(dofs >= 0, gw[np.maximum(dofs, 0)], 0.0)  # noqa: E731
+            pad_w = supports.pad_k * (take(supports.rail_dof) - take(supports.sleeper_dof))
+            ballast_w = supports.ballast_k * (take(supports.sleeper_dof) - take(supports.ballast_dof))
+            correction = {
+                "pad": self.static_pad[seats_in] - pad_w,
+                "sleeper": self.static_sleeper[seats_in] - take(supports.sleeper_dof),
+                "ballast": self.static_ballast[seats_in] - ballast_w,
+            }
+        else:
+            seats_in = seats_out = np.zeros(0, np.int64)
+            supports = self.full_supports
+            correction = {"pad": np.zeros(0), "sleeper": np.zeros(0), "ballast": np.zeros(0)}
+        n_in = seats_in.size
+        # probes inside the window
+        xp = self.probe_x - offset
+        probes_in = np.flatnonzero((xp >= 0.0) & (xp <= window.plan.length))
+        probes_out = np.flatnonzero(~((xp >= 0.0) & (xp <= window.plan.length)))
+        element, xi = wmodel.element_at(xp[probes_in])
+        zero_p = np.zeros(setup.vehicle.n_wheels)
+        rails = np.zeros(zero_p.size, np.int64)
+        tmp4 = np.empty(4)
+        static_w = np.array([
+            _integrate.rail_response(window.arrays[0], window.gravity_window, 0, float(x),
+                                     zero_p, rails, zero_p, tmp4)
+            for x in xp[probes_in]]).reshape(-1, 2)
+        probe_correction = (self.static_probe[probes_in, 0] - static_w[:, 0],
+                            self.static_probe[probes_in, 1] - static_w[:, 1])
+        # the wheel summaries: the first row of a later segment repeats the last of the one
+        # before; take back the time it would add twice
+        if not self.first:
+            for i in range(wheels.x_start.size):
+                x = wheels.x_start[i] + ctrl.speed * 0.0
+                if ctrl.window_start <= x <= ctrl.window_end:
+                    rec.time_in_window[i] -= ctrl.dt
+                    if p[i] <= 0.0:
+                        rec.loss_time[i] -= ctrl.dt
+        view = slice(row0, row0 + rows)
+        n_v = setup.vehicle.n_dof
+        segment_record = rec._replace(
+            contact_force=rec.contact_force[view], wheel_displacement=rec.wheel_displacement[view],
+            rail_displacement=rec.rail_displacement[view], irregularity=rec.irregularity[view],
+            rail_moment=rec.rail_moment[view],
+            vehicle_displacement=rec.vehicle_displacement[view],
+            vehicle_velocity=rec.vehicle_velocity[view],
+            vehicle_acceleration=rec.vehicle_acceleration[view],
+            pad_force=np.zeros((rows, n_in)), sleeper_acceleration=np.zeros((rows, n_in)),
+            max_pad=np.full(n_in, -np.inf), max_sleeper=np.full(n_in, -np.inf),
+            max_ballast=np.full(n_in, -np.inf), max_sleeper_acceleration=np.full(n_in, -np.inf),
+            probe_element=element.astype(np.int64), probe_xi=xi.astype(float),
+            probe_displacement=np.zeros((rows, probes_in.size)),
+            probe_moment=np.zeros((rows, probes_in.size)),
+        )
+        del n_v
+        return _Segment(row0, rows, segment_record, supports, np.zeros(rows), seats_in,
+                        seats_out, correction, probes_in, probes_out, probe_correction)
+
+    def finish(self, segment: _Segment, t0: float) -> None:
+        """Fold a finished (or failed) segment back into the run's record."""
+        rec, s = self.record, segment
+        view = slice(s.row0, s.row0 + s.rows)
+        self.time[view] = t0 + s.time
+        if self.seat_support.size:
+            block = rec.pad_force[view]
+            block[:, s.seats_in] = s.record.pad_force + s.seat_correction["pad"]
+            block[:, s.seats_out] = self.static_pad[s.seats_out]
+            acc = rec.sleeper_acceleration[view]
+            acc[:, s.seats_in] = s.record.sleeper_acceleration
+            acc[:, s.seats_out] = 0.0
+            for name, static, key in (("max_pad", self.static_pad, "pad"),
+                                      ("max_sleeper", self.static_sleeper, "sleeper"),
+                                      ("max_ballast", self.static_ballast, "ballast")):
+                target = getattr(rec, name)
+                target[s.seats_in] = np.maximum(target[s.seats_in],
+                                                getattr(s.record, name) + s.seat_correction[key])
+                target[s.seats_out] = np.maximum(target[s.seats_out], static[s.seats_out])
+            rec.max_sleeper_acceleration[s.seats_in] = np.maximum(
+                rec.max_sleeper_acceleration[s.seats_in], s.record.max_sleeper_acceleration)
+            rec.max_sleeper_acceleration[s.seats_out] = np.maximum(
+                rec.max_sleeper_acceleration[s.seats_out], 0.0)
+        if self.probe_x.size:
+            rec.probe_displacement[view][:, s.probes_in] = (s.record.probe_displacement
+                                                            + s.probe_correction[0])
+            rec.probe_moment[view][:, s.probes_in] = s.record.probe_moment + s.probe_correction[1]
+            rec.probe_displacement[view][:, s.probes_out] = self.static_probe[s.probes_out, 0]
+            rec.probe_moment[view][:, s.probes_out] = self.static_probe[s.probes_out, 1]
+        self.first = False
