@@ -850,6 +850,9 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     """The batched kernel on prepared runs that share their step matrix (see
     :func:`check_shared_step_matrix`, not repeated here); one result per setup.
     force_general: use the general row pass even where the unrolled one applies (tests)."""
+    if any(getattr(setup, "moving_window", None) is not None for setup in setups):
+        raise ValueError("moving_window: the batched kernel marches the full track; run "
+                         "windowed realisations one by one (simulate) or set moving_window=None")
     results = [None] * len(setups)
     starts = []
     for r, setup in enumerate(setups):

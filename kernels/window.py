@@ -30,8 +30,9 @@ Window length from a tolerance ``tolerance`` (relative, default :data:`DEFAULT_T
 
 * ``static_decay`` [m]: measured from the static solution of the track under a unit point load
   (a long uniform track of the same construction): the distance from the load beyond which every
-  DOF's displacement stays below ``tolerance`` times the peak (for a beam on a Winkler
-  foundation of modulus k this is about ln(1/tolerance) / beta, beta = (k / 4 EI)^(1/4) [1]);
+  displacement stays below ``tolerance**2`` times the peak (a disturbance the window's end
+  reflects travels there and back; for a beam on a Winkler foundation of modulus k this is
+  about ln(1/tolerance**2) / beta, beta = (k / 4 EI)^(1/4) [1]);
 * ``wake`` [m] = v ln(1/tolerance) / sigma: the distance the train travels while the slowest
   decaying in-phase vibration of the track (rail, sleeper, ballast mass chain of one bay, every
   sleeper moving together, complex eigenvalues lambda, sigma = min(-Re lambda) [1/s]) falls by
@@ -40,10 +41,12 @@ Window length from a tolerance ``tolerance`` (relative, default :data:`DEFAULT_T
   one segment and two bays of slack; the window is never longer than the track (then the run is
   a plain full-track run) and stops at the track's ends (where it is exact).
 
-The wake is kept ahead of the train too: the wheels radiate rail bending waves forward as well
-(their group velocity exceeds the train speed), and with the static decay length alone ahead the
-contact force of the standard case was off by 8.5e-4 of the static wheel load at tolerance 1e-4
-(1.3e-4 with the wake ahead at 1e-3, the default).
+Measured against the full track (contact force error / static wheel load, full car): with the
+static decay at ``tolerance`` and nothing else ahead, the standard case was off by 8.5e-4 at
+tolerance 1e-4 (the wheels radiate rail bending waves forward too: their group velocity exceeds
+the train speed), and a Winkler track (k = 80 MN/m^2, c = 60 kN s/m^2, 250 km/h) by 1.2e-3 at
+1e-3 in the first 8 ms (the broadband start transient reflected at the window's rear end);
+with the wake on both sides and the static decay at ``tolerance**2`` both fall to about 2e-4.
 
 The error is stated, not assumed: ``tests/test_window.py`` compares window and full-track runs
 of the same inputs (contact force within 1e-3 of the static wheel load, DAF within 1e-4 at the
@@ -105,7 +108,7 @@ def check_periodic(track: Track) -> None:
     names = (SUPPORT_LAYERS + (_TWO_RAIL_LAYERS if track.rails == 2 else ())
              if track.foundation == "discrete" else WINKLER_LAYERS)
     for name in names:
-        values = track.layer(name)
+        values = np.atleast_1d(np.asarray(getattr(track, name), float))
         if values.size and np.any(values != values[:1]):
             raise ValueError(f"moving_window needs a uniform track: track.{name} varies along the "
                              f"track ({np.min(values):g} to {np.max(values):g}); run without the "
@@ -117,12 +120,25 @@ def _sized_like(track: Track, n_bays: int, element_length: float) -> Track:
     ``element_length`` [m]), its layers the first values of the original's."""
     if track.foundation == "discrete":
         n_supports = n_bays + 1
-        changes = {name: track.layer(name)[:1].repeat(n_supports, axis=0)
+        changes = {name: _along(track, name, n_supports)
                    for name in SUPPORT_LAYERS + (_TWO_RAIL_LAYERS if track.rails == 2 else ())}
         return track.replace(n_supports=n_supports, **changes)
     n_elements = n_bays * track.elements_per_bay
-    changes = {name: track.layer(name)[:1].repeat(n_elements) for name in WINKLER_LAYERS}
+    changes = {name: _along(track, name, n_elements) for name in WINKLER_LAYERS}
     return track.replace(length=n_elements * element_length, **changes)
+
+
+def _first(track: Track, name: str) -> np.ndarray:
+    """The value of a layer at the first support / element (a (2,) row for the two rail
+    seats of a two-rail layer given per seat), sized or not."""
+    values = np.asarray(getattr(track, name), float)
+    return values if values.ndim == 0 else values[0]
+
+
+def _along(track: Track, name: str, size: int) -> np.ndarray:
+    """The first value of a (uniform) layer repeated ``size`` times along the track."""
+    first = _first(track, name)
+    return np.broadcast_to(first, (size,) + first.shape).copy()
 
 
 def _dof_keys(model) -> tuple[np.ndarray, np.ndarray]:
@@ -168,8 +184,9 @@ def _dof_map(src_keys, dst_keys, node_shift: int) -> np.ndarray:
 
 
 def static_decay_length(track: Track, tolerance: float) -> float:
-    """Distance [m] from a static point load beyond which every DOF of the track's static
-    response stays below ``tolerance`` times its peak, measured on a long uniform track of the
+    """Distance [m] from a static point load beyond which every displacement of the track's
+    static response (rail deflection and support masses) stays below ``tolerance`` times its
+    peak, measured on a long uniform track of the
     same construction (the load on the rail at a support, or mid-bay, whichever decays slower;
     the track is lengthened until the decay fits well inside it)."""
     check_periodic(track)
@@ -180,16 +197,16 @@ def static_decay_length(track: Track, tolerance: float) -> float:
                             track.element_length)
         model = assemble(probe)
         x = _dof_positions(model)
-        stiffness = model.stiffness.tocsc()
-        solve = spla.factorized(stiffness)
+        displacement = _dof_keys(model)[1] % 4 != 1          # w and support masses, not theta
+        solve = spla.factorized(model.stiffness.tocsc())
         middle = (n_bays // 2) * track.elements_per_bay
         reach = 0.0
         for node in (middle, middle + track.elements_per_bay // 2):
             force = np.zeros(model.n_dof)
             force[model.node_w_dof[node]] = 1.0
-            u = solve(force)
-            loud = np.abs(u) > tolerance * np.abs(u).max()
-            reach = max(reach, float(np.abs(x[loud] - model.node_x[node]).max()))
+            u = np.abs(solve(force))[displacement]
+            loud = u > tolerance * u.max()
+            reach = max(reach, float(np.abs(x[displacement][loud] - model.node_x[node]).max()))
         if reach < 0.3 * n_bays * bay:
             return reach
         if n_bays * bay > 4000.0:
@@ -206,13 +223,12 @@ def wake_decay_rate(track: Track) -> float:
     eigenvalues lambda; 0 when a mode is undamped."""
     rail_mass = track.rail.mass_per_length * track.sleeper_spacing
     if track.foundation == "winkler":
-        k = float(track.layer("winkler_stiffness")[0]) * track.sleeper_spacing
-        c = float(track.layer("winkler_damping")[0]) * track.sleeper_spacing
+        k = float(_first(track, "winkler_stiffness")) * track.sleeper_spacing
+        c = float(_first(track, "winkler_damping")) * track.sleeper_spacing
         mass, damping, stiffness = (np.array([[v]]) for v in (rail_mass, c, k))
     else:
         def first(name):
-            value = np.asarray(track.layer(name))[0]
-            return float(np.ravel(value)[0])
+            return float(np.ravel(_first(track, name))[0])
         sleeper = first("sleeper_mass") / (2.0 if track.rails == 2 else 1.0)   # per rail seat
         kp, cp, kb, cb = (first(n) for n in ("pad_stiffness", "pad_damping", "ballast_stiffness",
                                               "ballast_damping"))
@@ -265,7 +281,7 @@ def plan_window(setup, tolerance: float) -> WindowPlan:
         raise ValueError("moving_window needs a moving train (speed > 0)")
     check_periodic(track)
     bay = float(setup.model.element_length * track.elements_per_bay)
-    static = static_decay_length(track, tolerance)
+    static = static_decay_length(track, tolerance**2)
     sigma = wake_decay_rate(track)
     if sigma <= 0.0:
         raise ValueError(f"moving_window: track {track.name!r} has an undamped mode (no pad, "
@@ -352,15 +368,18 @@ def window_setup(setup, window: _Window, offset: float):
         moving_window=None)
 
 
-def run_window(setup):
+def run_window(setup, plan: WindowPlan | None = None):
     """March a prepared run (``setup.moving_window`` a tolerance) on the moving window; returns
     a :class:`railsweep.kernels.simulation.SimulationResult` with the variables of a full-track
-    run."""
+    run. ``plan``: a :class:`WindowPlan` instead of :func:`plan_window`'s (checks: a window as
+    long as the track is then marched in segments too, instead of handed to the full-track
+    kernel)."""
     from .simulation import (SimulationResult, StaticEquilibriumError, contact_flexibility,
                              contact_vectors, failed_result, initial_state, run_fast)
-    plan = plan_window(setup, setup.moving_window)
+    given = plan is not None
+    plan = plan if given else plan_window(setup, setup.moving_window)
     window = _Window(setup, plan)
-    if window.max_offset_bays() == 0:
+    if window.max_offset_bays() == 0 and not given:
         # the window would cover the whole track: the full-track run is the same thing
         result = run_fast(dataclasses.replace(setup, moving_window=None))
         result.window_plan = plan
@@ -386,7 +405,6 @@ def run_window(setup):
     track_arrays, vehicle_arrays = window.arrays
     wheels0 = setup.wheel_arrays()
     ctrl0 = setup.controls()
-    supports_full = setup.support_arrays()
     record = setup.new_recorder()
     time = np.zeros(record.contact_force.shape[0])
     v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
@@ -425,7 +443,6 @@ def run_window(setup):
         if status != _integrate.OK:
             break
         done += steps
-    del supports_full
     result = SimulationResult(setup, int(status), time, record, static_rail, "smw")
     result.window_plan = plan
     return result
@@ -540,7 +557,6 @@ class _SegmentRecorder:
                     if p[i] <= 0.0:
                         rec.loss_time[i] -= ctrl.dt
         view = slice(row0, row0 + rows)
-        n_v = setup.vehicle.n_dof
         segment_record = rec._replace(
             contact_force=rec.contact_force[view], wheel_displacement=rec.wheel_displacement[view],
             rail_displacement=rec.rail_displacement[view], irregularity=rec.irregularity[view],
@@ -555,7 +571,6 @@ class _SegmentRecorder:
             probe_displacement=np.zeros((rows, probes_in.size)),
             probe_moment=np.zeros((rows, probes_in.size)),
         )
-        del n_v
         return _Segment(row0, rows, segment_record, supports, np.zeros(rows), seats_in,
                         seats_out, correction, probes_in, probes_out, probe_correction)
 
@@ -563,7 +578,9 @@ class _SegmentRecorder:
         """Fold a finished (or failed) segment back into the run's record."""
         rec, s = self.record, segment
         view = slice(s.row0, s.row0 + s.rows)
-        self.time[view] = t0 + s.time
+        # the full run's times, (step number) dt, not t0 + the segment's own clock
+        steps = np.arange(s.row0, s.row0 + s.rows) * self.setup.record_every
+        self.time[view] = steps * self.setup.dt
         if self.seat_support.size:
             block = rec.pad_force[view]
             block[:, s.seats_in] = s.record.pad_force + s.seat_correction["pad"]

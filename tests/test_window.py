@@ -1,0 +1,263 @@
+"""The moving track window (kernels/window.py): every number is checked against the full-track
+run of the same inputs computed in the test, or against a closed form."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from railsweep.kernels import integrate, irregularity, presets, simulate, window
+from railsweep.kernels.batched import simulate_batch
+from railsweep.kernels.simulation import (contact_flexibility, contact_vectors, initial_state,
+                                          kernel_arrays, pool_slots, prepare, run_length)
+from railsweep.kernels.track import assemble
+
+TRACK = presets.track("ballasted_uic60")
+CAR = presets.vehicle("full_car_hs")
+SPEED = 300.0 / 3.6                 # [m/s] the benchmark standard case (benchmarks/README.md)
+DT = 5e-5                           # [s]
+# the issue's targets: contact force within 1e-3 of the static wheel load of the full-track
+# result, DAF within 1e-4
+FORCE_TOLERANCE = 1e-3
+DAF_TOLERANCE = 1e-4
+
+
+def _profile(length, seed=20240501):
+    return irregularity.sample(irregularity.psd("german_low"), length, seed, 0, band=(3.0, 25.0))
+
+
+def _assert_window_matches_full(full, windowed, vehicle):
+    """The issue's targets, with the window really moving (shorter than the track)."""
+    assert full.ok and windowed.ok, (full.reason, windowed.reason)
+    plan = windowed.window_plan
+    assert plan is not None and plan.length < full.setup.track.total_length - plan.bay
+    a, b = full.to_xarray(), windowed.to_xarray()
+    assert set(a.data_vars) == set(b.data_vars)
+    np.testing.assert_array_equal(a.time.values, b.time.values)
+    loads = vehicle.wheel_loads
+    force_error = np.abs(b.contact_force.values - a.contact_force.values) / loads
+    assert force_error.max() <= FORCE_TOLERANCE, force_error.max()
+    daf_error = np.abs(b.dynamic_amplification.values - a.dynamic_amplification.values)
+    assert daf_error.max() <= DAF_TOLERANCE, daf_error.max()
+    # the support outputs over the evaluation window are the same variables
+    pad = a.pad_force.values
+    np.testing.assert_allclose(b.pad_force.values, pad, atol=FORCE_TOLERANCE * np.abs(pad).max())
+    np.testing.assert_allclose(float(b.max_pad_force), float(a.max_pad_force),
+                               rtol=FORCE_TOLERANCE)
+    # the time each wheel spent in the evaluation window: the same steps (but for a wheel
+    # exactly on its end, in or out by the round-off of its position)
+    np.testing.assert_allclose(windowed.record.time_in_window, full.record.time_in_window,
+                               atol=full.setup.dt * (1 + 1e-9))
+    return force_error.max(), daf_error.max()
+
+
+def test_window_off__is_todays_kernel_bit_for_bit():
+    profile = _profile(run_length(CAR, 6.0, 2.0))
+    options = dict(contact="hertz", irregularity=profile, dt=DT, evaluation_length=6.0,
+                   run_in=2.0, probes=[14.0])
+    result = simulate(TRACK, CAR, SPEED, moving_window=None, **options)
+    assert result.window_plan is None and "moving_window" not in result.to_xarray().attrs
+    # the kernel called directly as before the window existed
+    setup = prepare(TRACK, CAR, SPEED, **options)
+    u_t, u_v, p = initial_state(setup)
+    track_arrays, vehicle_arrays = kernel_arrays(setup)
+    record = setup.new_recorder()
+    time = np.zeros(record.contact_force.shape[0])
+    delta = (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
+             - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
+    status = integrate.run_smw(
+        track_arrays, vehicle_arrays, setup.wheel_arrays(), setup.support_arrays(),
+        setup.controls(), u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v,
+        np.zeros(u_v.size), np.zeros(u_v.size), p.copy(), delta,
+        np.zeros((pool_slots(setup), setup.model.n_dof)), record, time)
+    assert status == result.status == integrate.OK
+    np.testing.assert_array_equal(time, result.time)
+    for name in record._fields:
+        np.testing.assert_array_equal(getattr(result.record, name), getattr(record, name),
+                                      err_msg=name)
+
+
+def test_segments_on_a_window_as_long_as_the_track__reproduce_the_full_run():
+    """The segment machinery alone (restarts, record views, the first row of each segment
+    counted once, support / probe maps, static corrections) with nothing truncated."""
+    options = dict(contact="hertz", irregularity=_profile(run_length(CAR, 6.0, 2.0)), dt=DT,
+                   evaluation_length=6.0, run_in=2.0, probes=[13.0, 31.3], record_every=3)
+    full = simulate(TRACK, CAR, SPEED, **options)
+    setup = prepare(TRACK, CAR, SPEED, moving_window=1e-3, **options)
+    plan = window.plan_window(setup, 1e-3)
+    bays = int(round(setup.track.total_length / plan.bay))
+    segmented = window.run_window(setup, dataclasses.replace(plan, bays=bays, segment_steps=48))
+    assert segmented.ok and segmented.setup.n_steps > 5 * 48
+    h = full.setup.model.element_length
+    for name in full.record._fields:
+        a, b = getattr(full.record, name), getattr(segmented.record, name)
+        scale = float(np.nanmax(np.abs(a))) if np.size(a) else 1.0
+        # a wheel exactly on an end of the evaluation window at a step is inside or outside by
+        # round-off of its position (the window's coordinates differ by the offset): one step
+        slack = DT * (1 + 1e-9) if name in ("time_in_window", "loss_time") else 0.0
+        if name == "rail_moment":
+            # the FE curvature jumps at a node: a wheel on a node (to round-off) takes either side
+            x = full.setup.x_start[None, :] + SPEED * full.time[:, None]
+            on_node = np.abs(x / h - np.rint(x / h)) < 1e-9
+            a, b = a[~on_node], b[~on_node]
+        np.testing.assert_allclose(b, a, rtol=1e-7, atol=1e-8 * scale + slack, err_msg=name)
+    np.testing.assert_allclose(segmented.time, full.time, rtol=1e-12)
+    np.testing.assert_allclose(segmented.static_rail, full.static_rail, rtol=1e-9, atol=1e-15)
+
+
+def test_window_standard_case__matches_full_track():
+    """The benchmark standard case: full car, 300 km/h, German low-disturbance 3-25 m, 140 m."""
+    profile = _profile(run_length(CAR))
+    options = dict(contact="hertz", irregularity=profile, dt=DT)
+    full = simulate(TRACK, CAR, SPEED, **options)
+    windowed = simulate(TRACK, CAR, SPEED, moving_window="auto", **options)
+    _assert_window_matches_full(full, windowed, CAR)
+    assert "moving_window" in windowed.to_xarray().attrs
+
+
+@pytest.mark.slow
+def test_window_600m_track__matches_full_track():
+    evaluation = 600.0 - run_length(CAR, evaluation_length=0.0)
+    profile = _profile(run_length(CAR, evaluation))
+    options = dict(contact="hertz", irregularity=profile, dt=DT, evaluation_length=evaluation)
+    full = simulate(TRACK, CAR, SPEED, **options)
+    assert abs(full.setup.track.total_length - 600.0) < 1.0
+    windowed = simulate(TRACK, CAR, SPEED, moving_window="auto", **options)
+    _assert_window_matches_full(full, windowed, CAR)
+    assert windowed.window_plan.length < 0.2 * full.setup.track.total_length
+
+
+@pytest.mark.parametrize("case", ["two_rails", "winkler", "hht_probes"])
+def test_window_other_tracks__match_full_track(case):
+    vehicle, track, options = CAR, TRACK, {}
+    if case == "two_rails":
+        vehicle, track = presets.vehicle("full_car_hs_3d"), presets.track("ballasted_uic60",
+                                                                           rails=2)
+    elif case == "winkler":
+        track = TRACK.replace(foundation="winkler", winkler_stiffness=80e6, winkler_damping=60e3)
+    else:
+        options = dict(integrator="hht", probes=[40.0, 52.3], record_every=2)
+    length = run_length(vehicle, 20.0)
+    full = simulate(track, vehicle, 250 / 3.6, irregularity=_profile(length),
+                    evaluation_length=20.0, **options)
+    windowed = simulate(track, vehicle, 250 / 3.6, irregularity=_profile(length),
+                        evaluation_length=20.0, moving_window="auto", **options)
+    _assert_window_matches_full(full, windowed, vehicle)
+    if options.get("probes"):
+        a, b = full.to_xarray(), windowed.to_xarray()
+        scale = np.abs(a.probe_displacement.values).max()
+        np.testing.assert_allclose(b.probe_displacement.values, a.probe_displacement.values,
+                                   atol=FORCE_TOLERANCE * scale)
+
+
+def test_shift__moves_the_trains_part_one_bay_and_leaves_the_entering_bay_static():
+    setup = prepare(TRACK, CAR, SPEED, moving_window=1e-3, dt=DT)
+    plan = window.plan_window(setup, 1e-3)
+    win = window._Window(setup, plan)
+    model = win.model
+    rng = np.random.default_rng(3)
+    static = win.gravity_window
+    state = static + rng.normal(size=model.n_dof)
+    before = state.copy()
+    win.shift(state, 1, static)
+    epb = TRACK.elements_per_bay
+    train, train_before = state - static, before - static
+    # rail w / theta: node n takes node n + epb (the train's part); the last bay's nodes are
+    # at the static state
+    for dof_map in (model.node_w_dof, model.node_theta_dof):
+        n = dof_map.size
+        np.testing.assert_allclose(train[dof_map[:n - epb]], train_before[dof_map[epb:]],
+                                   rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(state[dof_map[n - epb:]], static[dof_map[n - epb:]])
+    for dof_map in (model.sleeper_dof, model.ballast_dof):
+        np.testing.assert_allclose(train[dof_map[:-1]], train_before[dof_map[1:]],
+                                   rtol=1e-12, atol=1e-15)
+        assert state[dof_map[-1]] == static[dof_map[-1]]
+    velocity = rng.normal(size=model.n_dof)
+    moved = velocity.copy()
+    win.shift(moved, 2, None)
+    w = model.node_w_dof
+    np.testing.assert_array_equal(moved[w[:-2 * epb]], velocity[w[2 * epb:]])
+    np.testing.assert_array_equal(moved[w[-2 * epb:]], 0.0)
+
+
+def test_static_decay_length__matches_the_winkler_closed_form():
+    """Euler-Bernoulli beam on a Winkler foundation under a point load P [1]:
+    w(x) = P beta / (2 k) exp(-beta x) (cos beta x + sin beta x), beta = (k / 4 EI)^(1/4);
+    the decay length is the last x where |w| > tolerance w(0) (the measure is at nodes: within
+    one element)."""
+    k = 60e6
+    track = TRACK.replace(foundation="winkler", beam="euler_bernoulli", winkler_stiffness=k,
+                          winkler_damping=40e3)
+    beta = (k / (4 * track.rail.bending_stiffness)) ** 0.25
+    for tolerance in (1e-2, 1e-3, 1e-4):
+        x = np.linspace(0.0, 40.0 / beta, 400001)
+        w = np.exp(-beta * x) * (np.cos(beta * x) + np.sin(beta * x))
+        expected = x[np.abs(w) > tolerance].max()
+        measured = window.static_decay_length(track, tolerance)
+        assert abs(measured - expected) <= track.element_length + 1e-9, (tolerance, measured,
+                                                                         expected)
+
+
+def test_wake_decay_rate__matches_the_damped_oscillator():
+    """Rail on a Winkler foundation moving in phase: m w'' + c w' + k w = 0 per metre,
+    sigma = c / (2 m) while underdamped; a pad - sleeper - ballast chain with the sleeper's
+    damping removed keeps its slowest decay at or below the rail mode's."""
+    track = TRACK.replace(foundation="winkler", winkler_stiffness=80e6, winkler_damping=30e3)
+    mass = track.rail.mass_per_length
+    assert window.wake_decay_rate(track) == pytest.approx(30e3 / (2 * mass), rel=1e-9)
+    undamped = TRACK.replace(pad_damping=0.0, ballast_damping=0.0, subgrade_damping=0.0)
+    assert window.wake_decay_rate(undamped) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_window_length__grows_with_speed_and_falls_with_tolerance():
+    slow = window.plan_window(prepare(TRACK, CAR, 20.0, moving_window=1e-3, dt=DT), 1e-3)
+    fast = window.plan_window(prepare(TRACK, CAR, 80.0, moving_window=1e-3, dt=DT), 1e-3)
+    loose = window.plan_window(prepare(TRACK, CAR, 80.0, moving_window=1e-2, dt=DT), 1e-2)
+    assert slow.length < fast.length and loose.length < fast.length
+    sigma = window.wake_decay_rate(TRACK)
+    assert fast.wake == pytest.approx(80.0 * np.log(1e3) / sigma)
+    assert fast.behind == pytest.approx(fast.static_decay + fast.wake)
+
+
+@pytest.mark.parametrize("value,message", [
+    (0.5, "moving_window tolerance must be in"),
+    ("big", "moving_window must be None, 'auto' or a tolerance"),
+    (True, "moving_window must be None, 'auto' or a tolerance"),
+])
+def test_bad_window_option__refused_in_one_line(value, message):
+    with pytest.raises(ValueError, match=message):
+        prepare(TRACK, CAR, SPEED, moving_window=value)
+
+
+def test_non_uniform_track__refused_in_one_line():
+    n = 240
+    pads = np.full(n, 100e6)
+    pads[100:] = 300e6            # a stiffness transition
+    with pytest.raises(ValueError, match="moving_window needs a uniform track: "
+                                         "track.pad_stiffness varies"):
+        prepare(TRACK.replace(pad_stiffness=pads, n_supports=n), CAR, SPEED,
+                moving_window="auto")
+    with pytest.raises(ValueError, match="needs a moving train"):
+        prepare(TRACK, CAR, 0.0, duration=0.1, moving_window="auto")
+    undamped = TRACK.replace(pad_damping=0.0, ballast_damping=0.0, subgrade_damping=0.0)
+    with pytest.raises(ValueError, match="undamped mode"):
+        simulate(undamped, CAR, SPEED, dt=DT, moving_window="auto")
+
+
+def test_batched_path__refuses_the_window():
+    profiles = [_profile(run_length(CAR, 4.0, 2.0), seed) for seed in (1, 2)]
+    with pytest.raises(ValueError, match="moving_window: the batched kernel"):
+        simulate_batch(TRACK, CAR, SPEED, irregularities=profiles, dt=DT, evaluation_length=4.0,
+                       run_in=2.0, moving_window="auto")
+
+
+def test_window_as_long_as_the_track__is_the_full_track_run():
+    """A short track: the planned window covers it all and the run is the plain kernel's."""
+    options = dict(irregularity=_profile(run_length(CAR, 4.0, 2.0, 3.0)), dt=DT,
+                   evaluation_length=4.0, run_in=2.0, boundary=3.0)
+    full = simulate(TRACK, CAR, SPEED, **options)
+    windowed = simulate(TRACK, CAR, SPEED, moving_window="auto", **options)
+    assert windowed.window_plan.length >= full.setup.track.total_length
+    np.testing.assert_array_equal(windowed.record.contact_force, full.record.contact_force)
+    assert assemble(windowed.setup.track).n_dof == full.setup.model.n_dof
