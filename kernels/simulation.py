@@ -917,7 +917,10 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     default enough for every rail DOF between the trailing and leading wheel within 256 MB,
     lowpass_cutoff [Hz]: cut-off of ``contact_force_lowpass``, default 100 Hz, speed_limit [m/s]:
     speeds above it are refused as a likely unit slip, default 600 km/h; None lifts it for
-    theoretical checks such as a load near a beam's critical speed).
+    theoretical checks such as a load near a beam's critical speed), moving_window: None (off,
+    the default: the whole track every step), "auto" or a tolerance in [1e-12, 0.1]: solve each
+    step on a window of the track that moves with the train, its length from the tolerance
+    (:mod:`railsweep.kernels.window`; uniform tracks only, speed > 0).
 
     The contact compliance is exact for a static point load anywhere in an element: the
     compression is delta = c^T u - G p - r with G the clamped-element flexibility under the

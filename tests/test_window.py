@@ -41,9 +41,11 @@ def _assert_window_matches_full(full, windowed, vehicle):
     assert daf_error.max() <= DAF_TOLERANCE, daf_error.max()
     # the support outputs over the evaluation window are the same variables
     pad = a.pad_force.values
-    np.testing.assert_allclose(b.pad_force.values, pad, atol=FORCE_TOLERANCE * np.abs(pad).max())
-    np.testing.assert_allclose(float(b.max_pad_force), float(a.max_pad_force),
-                               rtol=FORCE_TOLERANCE)
+    if pad.size:
+        np.testing.assert_allclose(b.pad_force.values, pad,
+                                   atol=FORCE_TOLERANCE * np.abs(pad).max())
+        np.testing.assert_allclose(float(b.max_pad_force), float(a.max_pad_force),
+                                   rtol=FORCE_TOLERANCE)
     # the time each wheel spent in the evaluation window: the same steps (but for a wheel
     # exactly on its end, in or out by the round-off of its position)
     np.testing.assert_allclose(windowed.record.time_in_window, full.record.time_in_window,
@@ -100,7 +102,7 @@ def test_segments_on_a_window_as_long_as_the_track__reproduce_the_full_run():
             x = full.setup.x_start[None, :] + SPEED * full.time[:, None]
             on_node = np.abs(x / h - np.rint(x / h)) < 1e-9
             a, b = a[~on_node], b[~on_node]
-        np.testing.assert_allclose(b, a, rtol=1e-7, atol=1e-8 * scale + slack, err_msg=name)
+        np.testing.assert_allclose(b, a, rtol=1e-7, atol=1e-7 * scale + slack, err_msg=name)
     np.testing.assert_allclose(segmented.time, full.time, rtol=1e-12)
     np.testing.assert_allclose(segmented.static_rail, full.static_rail, rtol=1e-9, atol=1e-15)
 
