@@ -173,6 +173,10 @@ def _model() -> dict:
                 "evaluation_length": _number("model.evaluation_length", "statistics window"),
                 "run_in": _number("model.run_in", "travel before the window"),
                 "boundary": _number("model.boundary", "free rail beyond the vehicle"),
+                "moving_window": {"description": "a track window moving with the train: "
+                                                 "'auto' or its tolerance",
+                                  "anyOf": [{"type": "string", "enum": ["auto"]},
+                                            _number("model.moving_window", "tolerance")]},
                 "wheel_flat": flat,
                 "irregularity": _irregularity(),
             }}

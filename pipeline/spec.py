@@ -208,6 +208,7 @@ class ModelSpec:
     geometry: RunGeometry
     wheel_flat: WheelFlatSpec | None = None
     irregularity: Mapping | None = None
+    moving_window: float | str | None = None      # "auto" or a tolerance; None: off
 
     @classmethod
     def from_data(cls, data: Mapping) -> "ModelSpec":
@@ -218,7 +219,8 @@ class ModelSpec:
             hht_alpha=data["hht_alpha"], dt=data["dt"], hertz_constant=data["hertz_constant"],
             geometry=RunGeometry(data["evaluation_length"], data["run_in"], data["boundary"]),
             wheel_flat=None if flat is None else WheelFlatSpec(**flat),
-            irregularity=None if "irregularity" not in data else _frozen(data["irregularity"]))
+            irregularity=None if "irregularity" not in data else _frozen(data["irregularity"]),
+            moving_window=data.get("moving_window"))
 
     def to_data(self) -> dict:
         data = {
@@ -231,6 +233,8 @@ class ModelSpec:
         }
         if self.irregularity is not None:
             data["irregularity"] = _plain(self.irregularity)
+        if self.moving_window is not None:
+            data["moving_window"] = self.moving_window
         return data
 
 
@@ -461,6 +465,8 @@ def build(spec: StudySpec, point: RunPoint, profiles: dict | None = None,
     )
     if settings["integrator"] == "hht":
         kwargs["alpha"] = settings["hht_alpha"]
+    if model.moving_window is not None:
+        kwargs["moving_window"] = model.moving_window
     if settings["wheel_flat"] is not None:
         kwargs["wheel_flats"] = [settings["wheel_flat"]]
     return KernelInputs(track, vehicle, kwargs, settings, window_start, length)

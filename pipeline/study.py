@@ -16,6 +16,9 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     evaluation_length = 60.0            # [m] statistics window
     run_in = 20.0                       # [m] before the window
     boundary = 10.0                     # [m] free rail beyond the vehicle at both ends
+    moving_window = "auto"              # optional: "auto" or a tolerance in [1e-12, 0.1]: each
+                                        #   step on a track window moving with the train
+                                        #   (uniform tracks; railsweep.kernels.window)
     [model.track]
     preset = "ballasted_uic60"          # presets.TRACK_NAMES
     pad_stiffness = 1.2e8               # any Track field (rail_* for the rail section)
@@ -317,6 +320,7 @@ SECTION_NUMBERS = {
     "model.evaluation_length": (0.0, 10_000.0, "m", True, False, False),
     "model.run_in": (0.0, 10_000.0, "m", False, False, False),
     "model.boundary": (0.0, 1_000.0, "m", False, False, False),
+    "model.moving_window": (1e-12, 0.1, "", False, False, False),
     "model.wheel_flat.length_m": (0.0, 0.5, "m", True, False, False),
     "model.wheel_flat.depth_m": (0.0, 0.05, "m", True, False, False),
     "model.wheel_flat.position_m": (0.0, 1000.0, "m", False, False, False),
@@ -666,11 +670,28 @@ def _parse_wheel_flat(where: str, raw, vehicle) -> dict:
             "position_m": position}
 
 
+def _parse_moving_window(value, track):
+    """``model.moving_window``: "auto" or a tolerance (railsweep.kernels.window), on a uniform
+    track."""
+    where = "model.moving_window"
+    if isinstance(value, str):
+        if value != "auto":
+            raise StudyError(f"{where}: {value!r} is not 'auto' or a tolerance in [1e-12, 0.1]")
+    else:
+        value = _section_number(where, value)
+    from railsweep.kernels.window import check_periodic
+    try:
+        check_periodic(track)
+    except ValueError as error:
+        raise StudyError(f"{where}: {_one_line(error)}") from None
+    return value
+
+
 def _parse_model(raw) -> dict:
     raw = _table("model", raw)
     _known("model", raw, ("track", "vehicle", "contact", "integrator", "hht_alpha", "dt",
                           "hertz_constant", "evaluation_length", "run_in", "boundary",
-                          "wheel_flat", "irregularity"))
+                          "wheel_flat", "irregularity", "moving_window"))
     for key in ("track", "vehicle"):
         if key not in raw:
             raise StudyError(f"model.{key}: missing; give a [model.{key}] table with a preset "
@@ -698,6 +719,8 @@ def _parse_model(raw) -> dict:
     }
     if "wheel_flat" in raw:
         model["wheel_flat"] = _parse_wheel_flat("model.wheel_flat", raw["wheel_flat"], built)
+    if "moving_window" in raw:   # only present when given: older studies keep their hash
+        model["moving_window"] = _parse_moving_window(raw["moving_window"], built_track)
     if "irregularity" in raw:   # only present when given: older studies keep their hash
         model["irregularity"] = _parse_irregularity("model.irregularity", raw["irregularity"],
                                                     model, built_track)

@@ -2,6 +2,8 @@
 run of the same inputs computed in the test, or against a closed form."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -263,3 +265,39 @@ def test_window_as_long_as_the_track__is_the_full_track_run():
     assert windowed.window_plan.length >= full.setup.track.total_length
     np.testing.assert_array_equal(windowed.record.contact_force, full.record.contact_force)
     assert assemble(windowed.setup.track).n_dof == full.setup.model.n_dof
+
+
+# --- the study key ----------------------------------------------------------------------------
+
+def _study(tmp_path, model_lines):
+    from railsweep.pipeline.study import load_study
+    text = (Path(__file__).resolve().parents[1] / "studies" / "quick.toml").read_text()
+    text = text.replace("boundary = 5.0             # m\n",
+                        "boundary = 5.0             # m\n" + model_lines + "\n")
+    path = tmp_path / "study.toml"
+    path.write_text(text.replace('store = "../results/quick.zarr"',
+                                 f'store = "{tmp_path / "out.zarr"}"'))
+    return load_study(path)
+
+
+@pytest.mark.parametrize("value,expected", [('"auto"', "auto"), ("1e-4", 1e-4)])
+def test_study_moving_window__reaches_simulate(tmp_path, value, expected):
+    from railsweep.pipeline.spec import RunPoint, build
+    study = _study(tmp_path, f"moving_window = {value}")
+    assert study.spec.model.moving_window == expected
+    inputs = build(study.spec, RunPoint(speed_kmh=300.0, stiffness_ratio=1.0, psd="none"))
+    assert inputs.kwargs["moving_window"] == expected
+    # the window is not part of the hash of a study without it
+    plain = _study(tmp_path, "")
+    assert "moving_window" not in json.loads(plain.to_json())["model"]
+    assert plain.hash != study.hash
+
+
+@pytest.mark.parametrize("value,message", [
+    ('"on"', "model.moving_window: 'on' is not 'auto' or a tolerance"),
+    ("0.5", "model.moving_window: 0.5 is outside"),
+])
+def test_study_bad_moving_window__refused_in_one_line(tmp_path, value, message):
+    from railsweep.pipeline.study import StudyError
+    with pytest.raises(StudyError, match=message):
+        _study(tmp_path, f"moving_window = {value}")
