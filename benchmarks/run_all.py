@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SCRIPTS = ("kernel", "batched", "scaling", "compile", "throughput", "two_rails")
+SCRIPTS = ("kernel", "batched", "scaling", "compile", "throughput", "two_rails", "window")
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,146 @@
+"""The moving track window: per-step cost on a 140 m and a 600 m track with the window on, next
+to the full-track kernel on each, and the window's error against the full track, measured side
+by side in one run.
+
+Both tracks carry the benchmark's standard case (ballasted_uic60, full_car_hs, nonlinear Hertz,
+German low 3-25 m, 300 km/h, dt = 5e-5 s); the 600 m track has a 520 m evaluation window
+(600 m = 2 x 10 m boundary + 2 x 20 m car + 20 m run-in + 520 m). ``simulate(...,
+moving_window="auto")`` (kernels/window.py) against the same run without it.
+
+    python benchmarks/bench_window.py [--quick] [--wait-quiet SECONDS]
+
+Printed (and written to benchmarks/results.json under "window"): track and window lengths and
+DOFs; seconds per step of the whole run (static equilibrium, window set-up and the segments'
+Python included) and of the kernel calls alone, full track and window, as medians of
+alternating runs; the ratios; the window's largest contact-force error over the static wheel
+load and its DAF error against the full track. ``--quick`` runs 30 m of travel on each track
+(statistics over its middle 20 m).
+
+Targets (issue 16): with the window on, per step on 600 m <= 1.3x per step on 140 m; contact
+force within 1e-3 of the static wheel load and DAF within 1e-4 of the full-track result.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as common  # noqa: E402
+
+from railsweep.kernels import prepare  # noqa: E402
+from railsweep.kernels.geometry import DEFAULT_GEOMETRY  # noqa: E402
+from railsweep.kernels.simulation import run_fast, run_length  # noqa: E402
+
+TARGET_LENGTH_RATIO = 1.3
+TARGET_FORCE_ERROR = 1e-3
+TARGET_DAF_ERROR = 1e-4
+TRACKS = {"140 m": common.EVALUATION_LENGTH, "600 m": 520.0}
+
+
+def setups(evaluation_length: float, travel: float | None):
+    """(full-track setup, windowed setup, vehicle) of the standard case on a track sized for
+    ``evaluation_length``; ``travel`` [m] shortens the run (the statistics window then spans
+    its middle, 5 m after the start to 5 m before the end)."""
+    track, vehicle, options, _ = common.standard_case(evaluation_length)
+    track = track.sized_for(run_length(vehicle, evaluation_length, options["run_in"]))
+    if travel is not None:
+        lead = DEFAULT_GEOMETRY.boundary + vehicle.length
+        options.update(travel=travel, window=(lead + 5.0, lead + travel - 5.0))
+    full = prepare(track, vehicle, common.SPEED, **options)
+    windowed = prepare(track, vehicle, common.SPEED, moving_window="auto", **options)
+    return full, windowed, vehicle
+
+
+def timed(setup):
+    """(result, whole-run seconds, kernel seconds) of one run."""
+    with common.kernel_timer() as kernel:
+        start = time.perf_counter()
+        result = run_fast(setup)
+        total = time.perf_counter() - start
+    if not result.ok:
+        raise RuntimeError(f"benchmark run failed: {result.reason}")
+    return result, total, sum(kernel)
+
+
+def main(argv=None) -> int:
+    args = common.start(__doc__, "moving track window: 600 m vs 140 m per step", argv)
+    travel = 30.0 if args.quick else None
+    repeats = 2 if args.quick else 3
+    cases = {name: setups(length, travel) for name, length in TRACKS.items()}
+    for full, windowed, _ in cases.values():       # compile and warm every path once
+        run_fast(prepare_short(full))
+        run_fast(prepare_short(windowed))
+    samples = {name: {"full": [], "window": []} for name in cases}
+    results = {}
+    with common.LoadMonitor() as load:
+        for _ in range(repeats):                     # alternate the four runs
+            for name, (full, windowed, _) in cases.items():
+                for kind, setup in (("full", full), ("window", windowed)):
+                    result, total, kernel = timed(setup)
+                    samples[name][kind].append((total / setup.n_steps, kernel / setup.n_steps))
+                    results[(name, kind)] = result
+    rows, section = [], {"cases": {}}
+    for name, (full, windowed, vehicle) in cases.items():
+        a, b = results[(name, "full")], results[(name, "window")]
+        plan = b.window_plan
+        force_error = float(np.max(np.abs(b.record.contact_force - a.record.contact_force)
+                                   / vehicle.wheel_loads))
+        daf_error = float(np.nanmax(np.abs(b.summaries()["dynamic_amplification"]
+                                           - a.summaries()["dynamic_amplification"])))
+        per_step = {kind: np.median(np.array(samples[name][kind]), axis=0)
+                    for kind in ("full", "window")}
+        entry = {
+            "track_m": full.track.total_length, "track_dofs": full.model.n_dof,
+            "window_m": plan.length, "window_bays": plan.bays, "steps": full.n_steps,
+            "full_s_per_step": per_step["full"][0], "full_kernel_s_per_step": per_step["full"][1],
+            "window_s_per_step": per_step["window"][0],
+            "window_kernel_s_per_step": per_step["window"][1],
+            "window_speedup": per_step["full"][0] / per_step["window"][0],
+            "max_contact_force_error_over_static_load": force_error,
+            "max_daf_error": daf_error, "window": plan.describe(),
+        }
+        section["cases"][name] = entry
+        rows.append([name, full.model.n_dof, f"{plan.length:.1f} m", full.n_steps,
+                     entry["full_s_per_step"] * 1e6, entry["window_s_per_step"] * 1e6,
+                     entry["window_kernel_s_per_step"] * 1e6, entry["window_speedup"],
+                     force_error, daf_error])
+    common.table(["track", "DOFs", "window", "steps", "full us/step", "window us/step",
+                  "window kernel us/step", "full/window", "max |dP|/P0", "max |dDAF|"], rows)
+    long, short = section["cases"]["600 m"], section["cases"]["140 m"]
+    ratio = long["window_s_per_step"] / short["window_s_per_step"]
+    kernel_ratio = long["window_kernel_s_per_step"] / short["window_kernel_s_per_step"]
+    full_ratio = long["full_s_per_step"] / short["full_s_per_step"]
+    worst_force = max(c["max_contact_force_error_over_static_load"] for c in section["cases"].values())
+    worst_daf = max(c["max_daf_error"] for c in section["cases"].values())
+    print(f"\nwindow on: per step 600 m / 140 m = {ratio:.3f} (kernel alone {kernel_ratio:.3f}; "
+          f"target <= {TARGET_LENGTH_RATIO}: {common.verdict(ratio <= TARGET_LENGTH_RATIO)}); "
+          f"full track: {full_ratio:.2f}")
+    print(f"window error: max |dP|/P0 = {worst_force:.2e} (target <= {TARGET_FORCE_ERROR:g}: "
+          f"{common.verdict(worst_force <= TARGET_FORCE_ERROR)}), max |dDAF| = {worst_daf:.2e} "
+          f"(target <= {TARGET_DAF_ERROR:g}: {common.verdict(worst_daf <= TARGET_DAF_ERROR)})")
+    print(load.line())
+    section.update({
+        "window_per_step_ratio_600_over_140": ratio,
+        "window_kernel_per_step_ratio_600_over_140": kernel_ratio,
+        "full_per_step_ratio_600_over_140": full_ratio,
+        "target_per_step_ratio": TARGET_LENGTH_RATIO,
+        "max_contact_force_error_over_static_load": worst_force, "max_daf_error": worst_daf,
+        "quick": bool(args.quick), "repeats": repeats, "load": load.as_dict(),
+        "environment": common.environment(),
+    })
+    common.write_results("window", section)
+    return 0
+
+
+def prepare_short(setup):
+    """The same run over a few hundred steps (warm-up)."""
+    import dataclasses
+    return dataclasses.replace(setup, n_steps=min(setup.n_steps, 400))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
