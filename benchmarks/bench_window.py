@@ -11,8 +11,8 @@ moving_window="auto")`` (kernels/window.py) against the same run without it.
 
 Printed (and written to benchmarks/results.json under "window"): track and window lengths and
 DOFs; seconds per step of the whole run (static equilibrium, window set-up and the segments'
-Python included) and of the kernel calls alone, full track and window, as medians of
-alternating runs; the ratios; the window's largest contact-force error over the static wheel
+Python included) and of the kernel calls alone, full track (one run each) and window (medians
+of 5 alternating rounds, 3 with ``--quick``); the ratios; the window's largest contact-force error over the static wheel
 load and its DAF error against the full track. ``--quick`` runs 30 m of travel on each track
 (statistics over its middle 20 m).
 
@@ -69,7 +69,7 @@ def timed(setup):
 def main(argv=None) -> int:
     args = common.start(__doc__, "moving track window: 600 m vs 140 m per step", argv)
     travel = 30.0 if args.quick else None
-    repeats = 2 if args.quick else 3
+    repeats = 3 if args.quick else 5
     cases = {name: setups(length, travel) for name, length in TRACKS.items()}
     for full, windowed, _ in cases.values():       # compile and warm every path once
         run_fast(prepare_short(full))
@@ -77,9 +77,14 @@ def main(argv=None) -> int:
     samples = {name: {"full": [], "window": []} for name in cases}
     results = {}
     with common.LoadMonitor() as load:
-        for _ in range(repeats):                     # alternate the four runs
+        for round_ in range(repeats):
+            # the two windowed runs alternate every round (their ratio is the target); the
+            # full-track runs (the reference of the error, and the cost without the window)
+            # join the first round only: the 600 m one is long
             for name, (full, windowed, _) in cases.items():
-                for kind, setup in (("full", full), ("window", windowed)):
+                kinds = (("full", full), ("window", windowed)) if round_ == 0 else \
+                    (("window", windowed),)
+                for kind, setup in kinds:
                     result, total, kernel = timed(setup)
                     samples[name][kind].append((total / setup.n_steps, kernel / setup.n_steps))
                     results[(name, kind)] = result

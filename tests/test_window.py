@@ -121,12 +121,13 @@ def test_window_standard_case__matches_full_track():
 
 @pytest.mark.slow
 def test_window_600m_track__matches_full_track():
-    evaluation = 600.0 - run_length(CAR, evaluation_length=0.0)
-    profile = _profile(run_length(CAR, evaluation))
-    options = dict(contact="hertz", irregularity=profile, dt=DT, evaluation_length=evaluation)
-    full = simulate(TRACK, CAR, SPEED, **options)
-    assert abs(full.setup.track.total_length - 600.0) < 1.0
-    windowed = simulate(TRACK, CAR, SPEED, moving_window="auto", **options)
+    """The standard case's run on a 600 m track (the same 60 m statistics window after a 20 m
+    run-in, the rest of the rail ahead of the train)."""
+    track = TRACK.sized_for(600.0)
+    options = dict(contact="hertz", irregularity=_profile(600.0), dt=DT)
+    full = simulate(track, CAR, SPEED, **options)
+    assert full.setup.track.total_length == pytest.approx(600.0, abs=0.6)
+    windowed = simulate(track, CAR, SPEED, moving_window="auto", **options)
     _assert_window_matches_full(full, windowed, CAR)
     assert windowed.window_plan.length < 0.2 * full.setup.track.total_length
 
