@@ -47,6 +47,9 @@ tolerance 1e-4 (the wheels radiate rail bending waves forward too: their group v
 the train speed), and a Winkler track (k = 80 MN/m^2, c = 60 kN s/m^2, 250 km/h) by 1.2e-3 at
 1e-3 in the first 8 ms (the broadband start transient reflected at the window's rear end);
 with the wake on both sides and the static decay at ``tolerance**2`` both fall to about 2e-4.
+Wheel-flat impacts radiate further than this rule assumes: a 0.9 mm haversine flat at 100 km/h
+(DAF 4.6) was off by 1.2e-2 of the static load at 1e-3, 5.1e-3 at 1e-4 and 3.1e-3 at 1e-5
+(DAF within 1.4e-4 throughout): keep the full track for impacts.
 
 The error is stated, not assumed: ``tests/test_window.py`` compares window and full-track runs
 of the same inputs (contact force within 1e-3 of the static wheel load, DAF within 1e-4 at the
