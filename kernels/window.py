@@ -446,6 +446,7 @@ def run_window(setup, plan: WindowPlan | None = None):
         if status != _integrate.OK:
             break
         done += steps
+    recorder.close()
     result = SimulationResult(setup, int(status), time, record, static_rail, "smw")
     result.window_plan = plan
     return result
@@ -497,6 +498,12 @@ class _SegmentRecorder:
         self.static_probe = np.array([
             _integrate.rail_response(window.full_arrays, g, 0, float(x), zero_p, rails, zero_p,
                                      tmp4) for x in self.probe_x]).reshape(-1, 2)
+        # a support or probe outside the window is at that state: the histories start from it
+        # and the segments overwrite what they record
+        record.pad_force[:] = self.static_pad
+        record.probe_displacement[:] = self.static_probe[:, 0]
+        record.probe_moment[:] = self.static_probe[:, 1]
+        self.ever_out = np.zeros(self.static_pad.size, bool)
 
     def segment(self, done: int, steps: int, offset_bays: int, wheels, ctrl, p) -> _Segment:
         setup, window, rec = self.setup, self.window, self.record
@@ -585,27 +592,35 @@ class _SegmentRecorder:
         steps = np.arange(s.row0, s.row0 + s.rows) * self.setup.record_every
         self.time[view] = steps * self.setup.dt
         if self.seat_support.size:
-            block = rec.pad_force[view]
-            block[:, s.seats_in] = s.record.pad_force + s.seat_correction["pad"]
-            block[:, s.seats_out] = self.static_pad[s.seats_out]
-            acc = rec.sleeper_acceleration[view]
-            acc[:, s.seats_in] = s.record.sleeper_acceleration
-            acc[:, s.seats_out] = 0.0
-            for name, static, key in (("max_pad", self.static_pad, "pad"),
-                                      ("max_sleeper", self.static_sleeper, "sleeper"),
-                                      ("max_ballast", self.static_ballast, "ballast")):
+            inside = _as_slice(s.seats_in)
+            rec.pad_force[view, inside] = s.record.pad_force + s.seat_correction["pad"]
+            rec.sleeper_acceleration[view, inside] = s.record.sleeper_acceleration
+            for name, key in (("max_pad", "pad"), ("max_sleeper", "sleeper"),
+                              ("max_ballast", "ballast")):
                 target = getattr(rec, name)
-                target[s.seats_in] = np.maximum(target[s.seats_in],
-                                                getattr(s.record, name) + s.seat_correction[key])
-                target[s.seats_out] = np.maximum(target[s.seats_out], static[s.seats_out])
-            rec.max_sleeper_acceleration[s.seats_in] = np.maximum(
-                rec.max_sleeper_acceleration[s.seats_in], s.record.max_sleeper_acceleration)
-            rec.max_sleeper_acceleration[s.seats_out] = np.maximum(
-                rec.max_sleeper_acceleration[s.seats_out], 0.0)
+                target[inside] = np.maximum(target[inside],
+                                            getattr(s.record, name) + s.seat_correction[key])
+            rec.max_sleeper_acceleration[inside] = np.maximum(
+                rec.max_sleeper_acceleration[inside], s.record.max_sleeper_acceleration)
+            self.ever_out[s.seats_out] = True
         if self.probe_x.size:
-            rec.probe_displacement[view][:, s.probes_in] = (s.record.probe_displacement
-                                                            + s.probe_correction[0])
-            rec.probe_moment[view][:, s.probes_in] = s.record.probe_moment + s.probe_correction[1]
-            rec.probe_displacement[view][:, s.probes_out] = self.static_probe[s.probes_out, 0]
-            rec.probe_moment[view][:, s.probes_out] = self.static_probe[s.probes_out, 1]
+            rec.probe_displacement[view, s.probes_in] = (s.record.probe_displacement
+                                                         + s.probe_correction[0])
+            rec.probe_moment[view, s.probes_in] = s.record.probe_moment + s.probe_correction[1]
         self.first = False
+
+    def close(self) -> None:
+        """The supports that spent time outside the window were at their static state then."""
+        rec, out = self.record, self.ever_out
+        if out.any():
+            rec.max_pad[out] = np.maximum(rec.max_pad[out], self.static_pad[out])
+            rec.max_sleeper[out] = np.maximum(rec.max_sleeper[out], self.static_sleeper[out])
+            rec.max_ballast[out] = np.maximum(rec.max_ballast[out], self.static_ballast[out])
+            rec.max_sleeper_acceleration[out] = np.maximum(rec.max_sleeper_acceleration[out], 0.0)
+
+
+def _as_slice(index: np.ndarray):
+    """A contiguous ascending index array as a slice (a view, and faster), else itself."""
+    if index.size and index[-1] - index[0] + 1 == index.size:
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index if index.size else slice(0, 0)
