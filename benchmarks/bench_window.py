@@ -3,9 +3,10 @@ to the full-track kernel on each, and the window's error against the full track,
 by side in one run.
 
 Both tracks carry the benchmark's standard case (ballasted_uic60, full_car_hs, nonlinear Hertz,
-German low 3-25 m, 300 km/h, dt = 5e-5 s); the 600 m track has a 520 m evaluation window
-(600 m = 2 x 10 m boundary + 2 x 20 m car + 20 m run-in + 520 m). ``simulate(...,
-moving_window="auto")`` (kernels/window.py) against the same run without it.
+German low 3-25 m, 300 km/h, dt = 5e-5 s, 20 m run-in, 60 m statistics window, 24 000 steps):
+the same run and the same outputs, once on its own 140 m track and once on a 600 m track (the
+extra rail ahead of the train). ``simulate(..., moving_window="auto")`` (kernels/window.py)
+against the same run without it.
 
     python benchmarks/bench_window.py [--quick] [--wait-quiet SECONDS]
 
@@ -38,15 +39,20 @@ from railsweep.kernels.simulation import run_fast, run_length  # noqa: E402
 TARGET_LENGTH_RATIO = 1.3
 TARGET_FORCE_ERROR = 1e-3
 TARGET_DAF_ERROR = 1e-4
-TRACKS = {"140 m": common.EVALUATION_LENGTH, "600 m": 520.0}
+TRACKS = {"140 m": None, "600 m": 600.0}
 
 
-def setups(evaluation_length: float, travel: float | None):
-    """(full-track setup, windowed setup, vehicle) of the standard case on a track sized for
-    ``evaluation_length``; ``travel`` [m] shortens the run (the statistics window then spans
-    its middle, 5 m after the start to 5 m before the end)."""
-    track, vehicle, options, _ = common.standard_case(evaluation_length)
-    track = track.sized_for(run_length(vehicle, evaluation_length, options["run_in"]))
+def setups(length: float | None, travel: float | None):
+    """(full-track setup, windowed setup, vehicle) of the standard case on its own 140 m track
+    (``length`` None) or on a track ``length`` metres long (the same run: start, run-in, 60 m
+    statistics window; the rest of the rail lies ahead of the train); ``travel`` [m] shortens
+    the run (the statistics window then spans its middle, 5 m after the start to 5 m before
+    the end)."""
+    track, vehicle, options, _ = common.standard_case()
+    if length is None:
+        length = run_length(vehicle, options["evaluation_length"], options["run_in"])
+    track = track.sized_for(length)
+    options["irregularity"] = common.irregularity_profile(length)[0]
     if travel is not None:
         lead = DEFAULT_GEOMETRY.boundary + vehicle.length
         options.update(travel=travel, window=(lead + 5.0, lead + travel - 5.0))
