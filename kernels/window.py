@@ -65,6 +65,7 @@ response decay) and speed 0.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -329,7 +330,12 @@ class _Window:
         # static states under the track's own weight (no train): window and full track
         self.gravity_window = spla.spsolve(self.model.stiffness.tocsc(), self.model.gravity_load)
         self.gravity_full = spla.spsolve(full.stiffness.tocsc(), full.gravity_load)
-        self.full_arrays = kernel_arrays(setup)[0]
+
+    @functools.cached_property
+    def full_arrays(self):
+        """The full track's kernel arrays (the probes' static response only)."""
+        from .simulation import kernel_arrays
+        return kernel_arrays(self.setup)[0]
 
     def max_offset_bays(self) -> int:
         return max(0, self.full_bays - self.plan.bays)
@@ -381,12 +387,12 @@ def run_window(setup, plan: WindowPlan | None = None):
                              contact_vectors, failed_result, initial_state, run_fast)
     given = plan is not None
     plan = plan if given else plan_window(setup, setup.moving_window)
-    window = _Window(setup, plan)
-    if window.max_offset_bays() == 0 and not given:
+    if setup.model.n_elements // setup.track.elements_per_bay <= plan.bays and not given:
         # the window would cover the whole track: the full-track run is the same thing
         result = run_fast(dataclasses.replace(setup, moving_window=None))
         result.window_plan = plan
         return result
+    window = _Window(setup, plan)
     speed, dt = setup.speed, setup.dt
     full = setup.model
     bay = plan.bay
@@ -497,7 +503,8 @@ class _SegmentRecorder:
         rails = np.zeros(zero_p.size, np.int64)
         self.static_probe = np.array([
             _integrate.rail_response(window.full_arrays, g, 0, float(x), zero_p, rails, zero_p,
-                                     tmp4) for x in self.probe_x]).reshape(-1, 2)
+                                     tmp4) for x in self.probe_x]).reshape(-1, 2) \
+            if self.probe_x.size else np.zeros((0, 2))
         # a support or probe outside the window is at that state: the histories start from it
         # and the segments overwrite what they record
         record.pad_force[:] = self.static_pad
