@@ -812,6 +812,28 @@ def combine(*profiles: RailProfile) -> RailProfile:
     return RailProfile(start, dx, np.sum([p(x) for p in profiles], axis=0))
 
 
+def rail_pair(left: RailProfile, right: RailProfile) -> tuple[RailProfile, RailProfile]:
+    """(left, right) rail profiles on one common grid, as a two-rail run takes them.
+
+    The grid spans both profiles (from the smaller x0 to the larger end) with the finer of
+    their steps; each profile is evaluated there by its own interpolation (end values held
+    beyond its grid). A profile already on that grid is returned unchanged, so a pair from
+    :func:`sample_two_rails` passes through as it is."""
+    for profile in (left, right):
+        if not isinstance(profile, RailProfile):
+            raise ValueError(f"rail_pair takes RailProfile objects, got {type(profile).__name__}")
+    start = min(left.x0, right.x0)
+    end = max(left.x[-1], right.x[-1])
+    dx = min(left.dx, right.dx)
+    n = _n_samples(end - start, dx)
+
+    def on_grid(profile):
+        if profile.x0 == start and profile.dx == dx and profile.values.size == n:
+            return profile
+        return RailProfile(start, dx, profile(start + dx * np.arange(n)))
+    return on_grid(left), on_grid(right)
+
+
 # ==============================================================================================
 # Support defects (data on the track arrays)
 # ==============================================================================================

@@ -31,6 +31,14 @@ kernel functions of :mod:`railsweep.kernels.irregularity`:
 
 Profiles are added to the random profile of the run, if any (``combine``); on a smooth rail
 (psd "none") they are the whole profile.
+
+On a two-rail track (``rails = 2``) every defect may lie under one rail: ``rail = "left"`` or
+``"right"`` (omitted: under both rails, i.e. the same profile / the whole sleeper). A profile
+defect then adds to that rail's profile only (the run gets a (left, right) pair of profiles);
+``hanging_sleepers`` voids and ``stiffness_transition`` scales the layers under that rail seat
+only (``irregularity.hanging_sleeper`` / ``stiffness_transition`` with ``rail`` 0 or 1). A
+one-rail track refuses ``rail``; so does a hanging zone on a Winkler track (its foundation is
+one per rail element, scaled under both rails).
 """
 
 from __future__ import annotations
@@ -48,16 +56,19 @@ IRREGULARITY_FIELDS = {
         "start_m": (-10_000.0, 10_000.0, "m", "number"),
         "length_m": (0.01, 10_000.0, "m", "number"),
         "taper_m": (0.0, 10_000.0, "m", "number"),
+        "rail": (None, None, "", "rail"),       # two rails: "left" | "right"
     },
     "dipped_joint": {
         "total_angle_mrad": (0.0, 200.0, "mrad", "number"),
         "length_m": (0.01, 20.0, "m", "number"),
         "position_m": (-10_000.0, 10_000.0, "m", "number"),
+        "rail": (None, None, "", "rail"),       # two rails: "left" | "right"
     },
     "joint_step": {
         "height_mm": (-50.0, 50.0, "mm", "number"),
         "position_m": (-10_000.0, 10_000.0, "m", "number"),
         "ramp_m": (1e-4, 1.0, "m", "number"),
+        "rail": (None, None, "", "rail"),       # two rails: "left" | "right"
     },
     "hanging_sleepers": {
         "position_m": (-10_000.0, 10_000.0, "m", "number"),
@@ -65,12 +76,14 @@ IRREGULARITY_FIELDS = {
         "factor": (0.0, 1.0, "(-)", "number"),
         "layers": (None, None, "", "layers"),
         "length_m": (0.01, 1000.0, "m", "number"),     # Winkler track only: the zone length
+        "rail": (None, None, "", "rail"),       # two rails: "left" | "right"
     },
     "stiffness_transition": {
         "ratio": (0.0, 100.0, "(-)", "number"),
         "position_m": (-10_000.0, 10_000.0, "m", "number"),
         "ramp_length_m": (0.0, 1000.0, "m", "number"),
         "layers": (None, None, "", "layers"),
+        "rail": (None, None, "", "rail"),       # two rails: "left" | "right"
     },
 }
 IRREGULARITY_REQUIRED = {
@@ -92,6 +105,8 @@ IRREGULARITY_DEFAULTS = {
 IRREGULARITY_OPEN_LOW = {("sinusoid", "amplitude_mm"), ("dipped_joint", "total_angle_mrad"),
                          ("stiffness_transition", "ratio")}
 SUPPORT_DEFECTS = ("hanging_sleepers", "stiffness_transition")
+PROFILE_DEFECTS = ("sinusoid", "dipped_joint", "joint_step")
+RAILS = ("left", "right")   # ``rail`` of a defect on a two-rail track: index 0, 1
 # the support defects on a Winkler track: layer defaults (the foundation's, per rail element)
 WINKLER_DEFECT_LAYERS = {"hanging_sleepers": ["winkler_stiffness"],
                          "stiffness_transition": ["winkler_stiffness"]}
@@ -180,6 +195,20 @@ def build_vehicle(spec: dict, changes: dict | None = None):
     return car
 
 
+# --- random profiles -----------------------------------------------------------------------
+
+def cross_level_spectrum(value):
+    """The cross-level :class:`~railsweep.kernels.irregularity.PSD` of a study's
+    ``monte_carlo.cross_level_psd``: a family name (``irregularity.cross_level_psd``) or a user
+    table {"wavelength_m": [...], "density": [...]} (S [m^2/(rad/m)] against wavelength [m],
+    log-log interpolation, valid over the table's range: ``irregularity.psd_from_table``)."""
+    from railsweep.kernels import irregularity
+    if isinstance(value, str):
+        return irregularity.cross_level_psd(value)
+    return irregularity.psd_from_table((list(value["wavelength_m"]), list(value["density"])),
+                                       column="wavelength", name="cross_level_table")
+
+
 # --- deterministic defects -----------------------------------------------------------------
 
 def defect_settings(model: dict, changes: dict | None = None) -> dict:
@@ -204,10 +233,26 @@ def _hann_taper(x: np.ndarray, start: float, end: float, taper: float) -> np.nda
     return weight
 
 
-def defect_profiles(sections: dict, window_start: float, rail_length: float) -> list:
-    """RailProfiles of the sinusoid, dipped joint and joint step (rail x from the left end)."""
+def defect_rail(section: dict) -> int | None:
+    """The rail index (0 left, 1 right) a defect lies on, None: both rails (or one rail)."""
+    rail = section.get("rail")
+    return None if rail is None else RAILS.index(rail)
+
+
+def _on_rail(sections: dict, rail: int | None) -> dict:
+    """The defect sections that lie on ``rail`` (all of them for rail None)."""
+    if rail is None:
+        return sections
+    return {name: s for name, s in sections.items() if defect_rail(s) in (None, rail)}
+
+
+def defect_profiles(sections: dict, window_start: float, rail_length: float,
+                    rail: int | None = None) -> list:
+    """RailProfiles of the sinusoid, dipped joint and joint step (rail x from the left end);
+    ``rail`` (0 left, 1 right) keeps the defects on that rail and those on both."""
     from railsweep.kernels import irregularity
     from railsweep.kernels.irregularity import RailProfile
+    sections = _on_rail(sections, rail)
     profiles = []
     if "sinusoid" in sections:
         s = sections["sinusoid"]
@@ -248,7 +293,7 @@ def apply_support_defects(track, sections: dict, window_start: float):
         s = sections["stiffness_transition"]
         track = irregularity.stiffness_transition(
             track, window_start + s["position_m"], s["ratio"], s["ramp_length_m"],
-            layers=tuple(s["layers"]))
+            layers=tuple(s["layers"]), rail=defect_rail(s))
     if "hanging_sleepers" in sections and track.foundation == "winkler":
         s = sections["hanging_sleepers"]
         length = s.get("length_m")
@@ -261,20 +306,43 @@ def apply_support_defects(track, sections: dict, window_start: float):
         first = int(round((window_start + s["position_m"]) / track.sleeper_spacing))
         sleepers = np.arange(first, first + int(s["count"]))
         track = irregularity.hanging_sleeper(track, sleepers, s["factor"],
-                                             layers=tuple(s["layers"]))
+                                             layers=tuple(s["layers"]), rail=defect_rail(s))
     return track
 
 
-def rail_profile(random_profile, sections: dict, window_start: float, rail_length: float):
-    """The run's rail profile: the random one (or None) plus the deterministic defects."""
+def _one_rail_profile(random_profile, sections: dict, window_start: float, rail_length: float,
+                      rail: int | None):
     from railsweep.kernels import irregularity
     from railsweep.kernels.irregularity import RailProfile
-    defects = defect_profiles(sections, window_start, rail_length)
+    defects = defect_profiles(sections, window_start, rail_length, rail)
     if not defects:
         return random_profile
     base = random_profile if random_profile is not None else RailProfile(
         0.0, rail_length, np.zeros(2))
     return irregularity.combine(base, *defects)
+
+
+def rail_profile(random_profile, sections: dict, window_start: float, rail_length: float,
+                 rails: int = 1):
+    """The run's rail profile: the random one (None, a RailProfile or, on two rails, a (left,
+    right) pair) plus the deterministic defects. On two rails a defect with ``rail`` lies on
+    that rail only, and the result is then a (left, right) pair on one grid
+    (``irregularity.rail_pair``); with neither a pair nor a one-rail defect it stays one
+    profile, the same on both rails."""
+    from railsweep.kernels import irregularity
+    from railsweep.kernels.irregularity import RailProfile
+    one_sided = rails == 2 and any(defect_rail(s) is not None for name, s in sections.items()
+                                   if name in PROFILE_DEFECTS)
+    if not (isinstance(random_profile, tuple) or one_sided):
+        return _one_rail_profile(random_profile, sections, window_start, rail_length, None)
+    pair = random_profile if isinstance(random_profile, tuple) else (random_profile,) * 2
+    left, right = (_one_rail_profile(pair[r], sections, window_start, rail_length, r)
+                   for r in (0, 1))
+    if left is None and right is None:
+        return None
+    zero = RailProfile(0.0, rail_length, np.zeros(2))
+    return irregularity.rail_pair(zero if left is None else left,
+                                  zero if right is None else right)
 
 
 # --- one run's model -----------------------------------------------------------------------

@@ -10,6 +10,9 @@ a PNG:
 
 ``--psd`` takes a library name (railsweep.kernels.irregularity.PSD_NAMES) or the path of a CSV
 table (wavelength [m], S [m^2/(rad/m)]; ``--table-column omega`` for Omega [rad/m]).
+``--cross-level-psd`` (a cross-level family, CROSS_LEVEL_PSD_NAMES, or a CSV table) samples
+left / right pairs (``irregularity.sample_two_rails``) and checks the cross-level
+r_right - r_left against it as well, and the mean (r_left + r_right) / 2 against ``--psd``.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import math
 import os
 import sys
 
-from railsweep.kernels.names import BAND_D1, PSD_NAMES
+from railsweep.kernels.names import BAND_D1, CROSS_LEVEL_PSD_NAMES, PSD_NAMES
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -34,6 +37,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                              "(default german_low)")
     parser.add_argument("--table-column", choices=("wavelength", "omega"), default="wavelength",
                         help="first column of a CSV table: wavelength [m] or omega [rad/m]")
+    parser.add_argument("--cross-level-psd", default=None,
+                        help=f"two rails: cross-level spectrum {CROSS_LEVEL_PSD_NAMES} or a CSV "
+                             "table path; checks the cross-level of left/right pairs too")
     parser.add_argument("--band", nargs=2, type=float, metavar=("LAMBDA_MIN", "LAMBDA_MAX"),
                         default=list(BAND_D1),
                         help="wavelength band [m] (default EN 13848-1 D1: 3 25)")
@@ -53,6 +59,34 @@ def _spectrum(name: str, column: str) -> irregularity.PSD:
     if os.path.isfile(name):
         return irregularity.psd_from_table(name, column=column)
     return irregularity.psd(name)   # raises the error naming the accepted spectra
+
+
+def _cross_level_spectrum(name: str, column: str) -> irregularity.PSD:
+    from railsweep.kernels import irregularity
+    if name in irregularity.CROSS_LEVEL_PSD_NAMES:
+        return irregularity.cross_level_psd(name)
+    if os.path.isfile(name):
+        return irregularity.psd_from_table(name, column=column)
+    return irregularity.cross_level_psd(name)   # raises the error naming the families
+
+
+def _plot_cross_level(path: str, spectrum, band, omega, estimate, target, n_pairs: int) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(7.0, 4.5))
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    axes.loglog(omega, estimate, color="C1", lw=1.2,
+                label=f"Welch estimate of r_right - r_left, {n_pairs} pair(s)")
+    axes.loglog(omega, target, color="C3", lw=1.5, ls="--", label="target S_c(Omega)")
+    axes.set_xlabel("spatial angular frequency Omega [rad/m]")
+    axes.set_ylabel("S(Omega) [m^2/(rad/m)]")
+    axes.set_title(f"Cross-level PSD check: {spectrum.name} (band {band[0]:g} - {band[1]:g} m)")
+    axes.grid(True, which="both", lw=0.3)
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
 
 
 def _plot(path: str, spectrum, band, omega, estimate, target, n_profiles: int) -> None:
@@ -108,10 +142,23 @@ def run(args) -> int:
         if args.realisations < 1:
             raise ValueError(f"irregularity.realisations must be >= 1, got {args.realisations!r}")
         _check_size(args.length, band, args.dx, args.realisations)
-        profiles = [
-            irregularity.sample(spectrum, args.length, args.seed, i, band=band, dx=args.dx)
-            for i in range(args.realisations)
-        ]
+        cross, pairs = None, None
+        if getattr(args, "cross_level_psd", None) is not None:
+            cross = _cross_level_spectrum(args.cross_level_psd,
+                                          getattr(args, "table_column", "wavelength"))
+            pairs = [irregularity.sample_two_rails(spectrum, cross, args.length, args.seed, i,
+                                                   band=band, dx=args.dx)
+                     for i in range(args.realisations)]
+            profiles = [irregularity.RailProfile(left.x0, left.dx, 0.5 * (left.values
+                                                                           + right.values))
+                        for left, right in pairs]
+            cross_check = irregularity.welch_check_two_rails(pairs, args.dx, spectrum, cross,
+                                                             band)["cross_level"]
+        else:
+            profiles = [
+                irregularity.sample(spectrum, args.length, args.seed, i, band=band, dx=args.dx)
+                for i in range(args.realisations)
+            ]
         sigma_target = irregularity.band_std(spectrum, band)
         omega, estimate, target = irregularity.welch_check(profiles, args.dx, spectrum, band)
     except (ValueError, OSError) as error:
@@ -128,9 +175,24 @@ def run(args) -> int:
     print(f"sigma target sqrt(int S dOmega)   = {sigma_target * 1e3:.4f} mm "
           f"(ratio {sigma_sampled / sigma_target:.4f})")
     print(f"band-averaged Welch / target S    = {band_ratio:.4f} over {omega.size} bins")
+    if cross is not None:
+        c_omega, c_estimate, c_target = cross_check
+        c_each = np.array([np.std(right.values - left.values) for left, right in pairs])
+        c_sampled = float(np.sqrt(np.mean(c_each**2)))
+        c_sigma = irregularity.band_std(cross, band)
+        print(f"(two rails: the lines above are the mean profile (left + right) / 2)")
+        print(f"cross-level {cross.name}: {cross.source}")
+        print(f"cross-level sigma sampled = {c_sampled * 1e3:.4f} mm, target "
+              f"{c_sigma * 1e3:.4f} mm (ratio {c_sampled / c_sigma:.4f})")
+        print(f"cross-level band-averaged Welch / target S = "
+              f"{float(np.mean(c_estimate) / np.mean(c_target)):.4f} over {c_omega.size} bins")
     if args.plot:
         try:
             _plot(args.plot, spectrum, band, omega, estimate, target, len(profiles))
+            if cross is not None:
+                root, ext = os.path.splitext(args.plot)
+                _plot_cross_level(f"{root}_cross_level{ext or '.png'}", cross, band,
+                                  *cross_check, len(pairs))
         except OSError as error:
             print(f"railsweep irregularity: error: cannot write {args.plot!r}: {error}",
                   file=sys.stderr)

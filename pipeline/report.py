@@ -599,6 +599,52 @@ def _irregularity(ctx: Context) -> None:
                                                           "the regenerated profiles vs the "
                                                           "target spectrum"))
     ctx.page.csv(pd.DataFrame(rows), "psd_check.csv")
+    if "cross_level_psd" in mc and names:
+        _cross_level_check(ctx, section, study, names[0], length, n_real, band, target_std)
+
+
+def _cross_level_check(ctx: Context, section, study, vertical: str, length: float, n_real: int,
+                       band: tuple, target_std) -> None:
+    """Two rails: Welch estimate of the regenerated cross-level r_right - r_left against the
+    cross-level spectrum, and of the mean (r_left + r_right) / 2 against the vertical one
+    (``irregularity.welch_check_two_rails``)."""
+    import pandas as pd
+    from railsweep.kernels import irregularity
+    from .model import cross_level_spectrum
+    plt = rf.pyplot()
+    mc = study.monte_carlo
+    cross = cross_level_spectrum(mc["cross_level_psd"])
+    cross_std = None if mc.get("cross_level_std_mm") is None else mc["cross_level_std_mm"] * 1e-3
+    pairs = [irregularity.sample_two_rails(irregularity.psd(vertical), cross, length, mc["seed"],
+                                           r, band=band, dx=mc["dx_m"], target_std=target_std,
+                                           cross_level_std=cross_std)
+             for r in range(n_real)]
+    checks = irregularity.welch_check_two_rails(pairs, mc["dx_m"], irregularity.psd(vertical),
+                                                cross, band)
+    omega, estimate, target = checks["cross_level"]
+    mean_omega, mean_estimate, mean_target = checks["vertical"]
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.loglog(omega, target, "k--", label="target cross-level spectrum")
+    ax.loglog(omega, estimate, color="C1", label=f"Welch estimate, {n_real} profile pair(s)")
+    ax.set_xlabel("spatial angular frequency [rad/m]")
+    ax.set_ylabel("spectral density [m^2/(rad/m)]")
+    ax.set_title(f"cross-level {cross.name.replace('_', ' ')}, {length:g} m", fontsize=9)
+    ax.legend(fontsize=8)
+    sigma = np.sqrt(np.mean([np.var(right.values - left.values) for left, right in pairs]))
+    section.text(f"Cross-level (right minus left rail, {cross.name.replace('_', ' ')}): sampled "
+                 f"standard deviation {sigma * 1e3:.3f} mm vs band target "
+                 f"{irregularity.band_std(cross, band) * 1e3:.3f} mm"
+                 + (" (rescaled to the target std)" if cross_std else "")
+                 + f"; band-mean Welch / target = {np.mean(estimate) / np.mean(target):.3f}. "
+                 f"The mean of the two rails, (left + right) / 2, is the vertical profile above "
+                 f"({vertical.replace('_', ' ')}: band-mean Welch / target = "
+                 f"{np.mean(mean_estimate) / np.mean(mean_target):.3f}).")
+    section.figure(ctx.figures.save(fig, "psd_check_cross_level.png",
+                                    "Irregularity: Welch estimate of the regenerated "
+                                    "cross-level vs the target spectrum"))
+    rows = [{"spectrum": f"cross_level {cross.name}", "omega_rad_per_m": o, "welch": e,
+             "target": t, "units": "m^2/(rad/m)"} for o, e, t in zip(omega, estimate, target)]
+    ctx.page.csv(pd.DataFrame(rows), "psd_check_cross_level.csv")
 
 
 def _rails(ctx: Context) -> None:
@@ -606,7 +652,7 @@ def _rails(ctx: Context) -> None:
     and right, the largest over the replication dims (realisation and any axis other than
     speed and the first hue axis), and the rail-seat maxima per rail."""
     import pandas as pd
-    plt = rf._pyplot()
+    plt = rf.pyplot()
     ds = ctx.ds
     section = ctx.section("rails")
     grid = list(ds["status"].dims)

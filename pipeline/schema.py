@@ -136,6 +136,10 @@ def _irregularity() -> dict:
             if kind == "layers":
                 props[key] = {"type": "array", "minItems": 1,
                               "items": _enum(_layer_names())}
+            elif kind == "rail":
+                from .model import RAILS
+                props[key] = _enum(RAILS, "two-rail tracks: the rail the defect lies under "
+                                          "(omit: both)")
             else:
                 props[key] = _limited(low, high, unit, integer=kind == "integer")
         sections[section] = {"type": "object", "additionalProperties": False,
@@ -150,10 +154,15 @@ def _model() -> dict:
     from railsweep.kernels import names
     from .study import SECTION_DEFAULTS
     flat = {"type": "object", "additionalProperties": False,
-            "required": ["wheel", "length_m", "kind"],
+            "required": ["length_m", "kind"],
             "properties": {
                 "wheel": {"type": "integer", "minimum": 0, "description": "wheel index from "
-                          "the front"},
+                          "the front (two rails: left, right per wheelset); or wheelset and "
+                          "rail"},
+                "wheelset": {"type": "integer", "minimum": 0, "description": "two-rail "
+                             "vehicles: wheelset from the front (with rail)"},
+                "rail": _enum(("left", "right"), "two-rail vehicles: the flat wheel's rail "
+                              "(with wheelset)"),
                 "length_m": _number("model.wheel_flat.length_m", "flat length"),
                 "kind": _enum(names.FLAT_KINDS),
                 "depth_m": _number("model.wheel_flat.depth_m", "haversine flat depth"),
@@ -222,6 +231,23 @@ def _monte_carlo() -> dict:
                    "description": "[shortest, longest] wavelength [m]"},
         "dx_m": _number("monte_carlo.dx_m", "profile step"),
         "target_std_mm": _number("monte_carlo.target_std_mm", "scale each profile to this std"),
+        "cross_level_psd": {"description": "two-rail tracks: cross-level spectrum of the left "
+                                           "and right profiles (omit: both rails alike)",
+                            "oneOf": [
+                                _enum(names.CROSS_LEVEL_PSD_NAMES),
+                                {"type": "object", "additionalProperties": False,
+                                 "required": ["wavelength_m", "density"],
+                                 "description": "a user table: S [m^2/(rad/m)] against "
+                                                "wavelength [m], log-log interpolation",
+                                 "properties": {
+                                     "wavelength_m": {"type": "array", "minItems": 2,
+                                                      "uniqueItems": True, "items": {
+                                                          "type": "number",
+                                                          "exclusiveMinimum": 0}},
+                                     "density": {"type": "array", "minItems": 2, "items": {
+                                         "type": "number", "exclusiveMinimum": 0}}}}]},
+        "cross_level_std_mm": _number("monte_carlo.cross_level_std_mm",
+                                      "scale each cross-level to this std"),
     }}
 
 

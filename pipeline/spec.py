@@ -237,7 +237,10 @@ class ModelSpec:
 @dataclass(frozen=True)
 class MonteCarloSpec:
     """``[monte_carlo]``: realisations, study seed, default PSD, wavelength band [m], profile
-    step [m] and an optional target standard deviation [mm]."""
+    step [m] and an optional target standard deviation [mm]; on two rails optionally the
+    cross-level spectrum (a family name or a user table {wavelength_m, density}) and its target
+    standard deviation [mm] (None when the file gives none: such studies keep their hash, and
+    both rails of a two-rail track carry the same profile)."""
 
     realisations: int
     seed: int
@@ -245,11 +248,36 @@ class MonteCarloSpec:
     band_m: tuple
     dx_m: float
     target_std_mm: float | None
+    cross_level_psd: Any = None
+    cross_level_std_mm: float | None = None
+
+    OPTIONAL = ("cross_level_psd", "cross_level_std_mm")   # left out of the data when None
 
     @property
     def target_std(self) -> float | None:
         """The target standard deviation [m] (None: the PSD's own)."""
         return None if self.target_std_mm is None else self.target_std_mm * 1e-3
+
+    @property
+    def cross_level_std(self) -> float | None:
+        """The cross-level's target standard deviation [m] (None: the spectrum's own)."""
+        return None if self.cross_level_std_mm is None else self.cross_level_std_mm * 1e-3
+
+    @classmethod
+    def from_data(cls, data: Mapping) -> "MonteCarloSpec":
+        mc = dict(data)
+        mc["band_m"] = tuple(mc["band_m"])
+        if "cross_level_psd" in mc:
+            mc["cross_level_psd"] = _frozen(mc["cross_level_psd"])
+        return cls(**mc)
+
+    def to_data(self) -> dict:
+        data = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        data["band_m"] = list(self.band_m)
+        for name in self.OPTIONAL:
+            if data[name] is None:
+                del data[name]
+        return data
 
 
 @dataclass(frozen=True)
@@ -320,8 +348,6 @@ class StudySpec:
 
     @classmethod
     def from_data(cls, data: Mapping) -> "StudySpec":
-        mc = dict(data["monte_carlo"])
-        mc["band_m"] = tuple(mc["band_m"])
         out = dict(data["outputs"])
         out["histories"] = tuple(out["histories"])
         sens = data["sensitivity"]
@@ -329,14 +355,13 @@ class StudySpec:
             name=data["study"]["name"], description=data["study"].get("description", ""),
             model=ModelSpec.from_data(data["model"]),
             axes=tuple(axis_from_data(a) for a in data["axes"]),
-            monte_carlo=MonteCarloSpec(**mc),
+            monte_carlo=MonteCarloSpec.from_data(data["monte_carlo"]),
             sensitivity=None if sens is None else SensitivitySpec.from_data(sens),
             outputs=OutputsSpec(**out), execution=ExecutionSpec(**data["execution"]))
 
     def to_data(self) -> dict:
         """The study's canonical dict (``Study.data``), exactly as parsed."""
-        mc = dataclasses.asdict(self.monte_carlo)
-        mc["band_m"] = list(mc["band_m"])
+        mc = self.monte_carlo.to_data()
         out = dataclasses.asdict(self.outputs)
         out["histories"] = list(out["histories"])
         return {
@@ -439,17 +464,24 @@ def build(spec: StudySpec, point: RunPoint, profiles: dict | None = None,
     profile = None
     if irregularity and point.psd != NO_PSD:
         mc = spec.monte_carlo
-        key = (point.psd, length, point.realisation)
+        two_rails = track.rails == 2 and mc.cross_level_psd is not None
+        key = (point.psd, two_rails, length, point.realisation)
         if profiles is not None and key in profiles:
             profile = profiles[key]
+        elif two_rails:   # (left, right) from the vertical profile and the cross-level
+            from .model import cross_level_spectrum
+            profile = _irregularity.sample_two_rails(
+                _irregularity.psd(point.psd), cross_level_spectrum(mc.cross_level_psd), length,
+                mc.seed, point.realisation, band=tuple(mc.band_m), dx=mc.dx_m, x0=0.0,
+                target_std=mc.target_std, cross_level_std=mc.cross_level_std)
         else:
             profile = _irregularity.sample(
                 _irregularity.psd(point.psd), length, mc.seed, point.realisation,
                 band=tuple(mc.band_m), dx=mc.dx_m, x0=0.0, target_std=mc.target_std)
-            if profiles is not None:
-                profiles[key] = profile
+        if profiles is not None:
+            profiles[key] = profile
     if defects:
-        profile = rail_profile(profile, sections, window_start, length)
+        profile = rail_profile(profile, sections, window_start, length, rails=track.rails)
     if histories is None:
         histories = bool(spec.outputs.histories)
     kwargs = dict(

@@ -23,7 +23,10 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     preset = "full_car_hs"              # presets.VEHICLE_NAMES
     wheelset_mass = 1100.0              # any parameter of the preset's builder
     [model.wheel_flat]                  # optional: a flat on one wheel (contact.WheelFlat)
-    wheel = 0                           # wheel index from the front
+    wheel = 0                           # wheel index from the front (two rails: left, right
+                                        #   per wheelset); or on a two-rail vehicle
+    # wheelset = 0                      #   the wheelset from the front and
+    # rail = "left"                     #   its wheel on the "left" | "right" rail
     length_m = 0.1                      # flat length [m]
     kind = "haversine"                  # chord (depth from the length) | haversine
     depth_m = 1.5e-3                    # haversine only: depth [m]
@@ -54,6 +57,8 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     position_m = 30.0
     ramp_length_m = 5.0
     layers = ["ballast_stiffness", "subgrade_stiffness"]   # Winkler: ["winkler_stiffness"]
+    # rail = "left"                     # any defect, two-rail tracks only: under this rail
+                                        #   ("left" | "right"); omitted: under both rails
 
 A custom track (no ``preset``) gives ``foundation`` and the fields
 ``railsweep.pipeline.model.CUSTOM_TRACK_REQUIRED`` names for it (the rail section as
@@ -85,6 +90,11 @@ parameter of that kernel builder (``full_car`` with ``cars`` and ``spacing`` for
     band_m = [3.0, 25.0]                # wavelength band [m] (EN 13848 D1)
     dx_m = 0.05                         # profile sampling step [m]
     target_std_mm = 0.8                 # optional: scale each profile to this std [mm]
+    cross_level_psd = "german_low"      # two rails only: cross-level spectrum (fra1..6,
+                                        #   german_low/high, or {wavelength_m = [...],
+                                        #   density = [...]} in m^2/(rad/m)); omitted: both
+                                        #   rails carry the same profile
+    cross_level_std_mm = 0.5            # optional: scale each cross-level to this std [mm]
 
     [sensitivity]                       # optional: Sobol indices with SALib
     method = "sobol"
@@ -328,6 +338,7 @@ SECTION_NUMBERS = {
     "monte_carlo.band_m": (0.0, 1000.0, "m", True, False, False),
     "monte_carlo.dx_m": (0.0, 1.0, "m", True, False, False),
     "monte_carlo.target_std_mm": (0.0, 100.0, "mm", True, False, False),
+    "monte_carlo.cross_level_std_mm": (0.0, 100.0, "mm", True, False, False),
     "sensitivity.n": (2, 2**20, "", False, False, True),
     "sensitivity.seed": (0, 2**32 - 1, "", False, False, True),
     "outputs.history_dt": (0.0, 1.0, "s", True, False, False),
@@ -603,7 +614,10 @@ def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
                 raise StudyError(f"{at}.length_m: the length of a hanging zone on a Winkler "
                                  f"track; on discrete supports give count (sleepers)")
         for key, value in table.items():
-            if IRREGULARITY_FIELDS[section][key][3] == "layers":
+            if IRREGULARITY_FIELDS[section][key][3] == "rail":
+                values[key] = _defect_rail(f"{at}.{key}", value, track, winkler and
+                                           section == "hanging_sleepers")
+            elif IRREGULARITY_FIELDS[section][key][3] == "layers":
                 if not isinstance(value, list) or not value:
                     raise StudyError(f"{at}.{key}: expected a non-empty list of layer names "
                                      f"({', '.join(layer_names)}), got {_show(value)}")
@@ -620,6 +634,19 @@ def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
     return sections
 
 
+def _defect_rail(where: str, value, track, winkler_zone: bool = False) -> str:
+    """``rail`` of a defect: "left" or "right", on a two-rail track only."""
+    from .model import RAILS
+    rail = _string(where, value, RAILS)
+    if track.rails != 2:
+        raise StudyError(f"{where}: {rail!r} needs a two-rail track; model.track has rails = "
+                         f"{track.rails} (accepted: omit rail, or rails = 2)")
+    if winkler_zone:
+        raise StudyError(f"{where}: a hanging zone of a Winkler foundation lies under both "
+                         f"rails; accepted: omit rail")
+    return rail
+
+
 def irregularity_value(where: str, section: str, key: str, value, model: dict):
     """Type and range of one deterministic-defect field (file value, axis value or sample).
 
@@ -627,8 +654,9 @@ def irregularity_value(where: str, section: str, key: str, value, model: dict):
     [-run_in, evaluation_length] m from the window start."""
     from .model import IRREGULARITY_FIELDS, IRREGULARITY_OPEN_LOW
     low, high, unit, kind = IRREGULARITY_FIELDS[section][key]
-    if kind == "layers":
-        raise StudyError(f"{where}: the layer list cannot vary; sweep the numeric fields")
+    if kind in ("layers", "rail"):
+        raise StudyError(f"{where}: the {'layer list' if kind == 'layers' else 'rail'} cannot "
+                         f"vary; sweep the numeric fields")
     if key in ("position_m", "start_m"):
         low, high = -model["run_in"], model["evaluation_length"]
     if (section, key) == ("hanging_sleepers", "length_m"):   # at least one rail element
@@ -646,15 +674,41 @@ def _override_ranges(where: str, table: dict) -> None:
         _field_range(f"{where}.{key}", key, value)
 
 
+def _flat_wheel(where: str, raw: dict, vehicle) -> int:
+    """The flat's wheel index: ``wheel`` (from the front; on two rails the wheels are numbered
+    left, right per wheelset), or on a two-rail vehicle ``wheelset`` (from the front) and
+    ``rail`` ("left" | "right"), stored as the wheel index they name."""
+    from .model import RAILS
+    n_wheels = vehicle.n_wheels
+    if "rail" not in raw and "wheelset" not in raw:
+        if "wheel" not in raw:
+            raise StudyError(f"{where}.wheel: missing; give wheel (index from the front) or, on "
+                             f"two rails, wheelset and rail")
+        return _number(f"{where}.wheel", raw["wheel"], 0, n_wheels - 1, low_open=False,
+                       integer=True)
+    if "wheel" in raw:
+        raise StudyError(f"{where}.wheel: give wheel or wheelset and rail, not both")
+    for key in ("wheelset", "rail"):
+        if key not in raw:
+            raise StudyError(f"{where}.{key}: missing; a flat by wheelset and rail needs both")
+    rail = _string(f"{where}.rail", raw["rail"], RAILS)
+    if vehicle.n_rails != 2:
+        raise StudyError(f"{where}.rail: {rail!r} needs a two-rail vehicle; model.vehicle runs on "
+                         f"one rail (accepted: wheel = 0 .. {n_wheels - 1})")
+    on_rail = [i for i, r in enumerate(vehicle.wheel_rails) if r == RAILS.index(rail)]
+    wheelset = _number(f"{where}.wheelset", raw["wheelset"], 0, len(on_rail) - 1,
+                       low_open=False, integer=True)
+    return int(on_rail[wheelset])
+
+
 def _parse_wheel_flat(where: str, raw, vehicle) -> dict:
     raw = _table(where, raw)
-    _known(where, raw, ("wheel", "length_m", "kind", "depth_m", "position_m"))
-    for key in ("wheel", "length_m", "kind"):
+    _known(where, raw, ("wheel", "wheelset", "rail", "length_m", "kind", "depth_m",
+                        "position_m"))
+    wheel = _flat_wheel(where, raw, vehicle)
+    for key in ("length_m", "kind"):
         if key not in raw:
             raise StudyError(f"{where}.{key}: missing")
-    n_wheels = vehicle.n_wheels
-    wheel = _number(f"{where}.wheel", raw["wheel"], 0, n_wheels - 1, low_open=False,
-                    integer=True)
     length = _section_number("model.wheel_flat.length_m", raw["length_m"], f"{where}.length_m")
     kind = _string(f"{where}.kind", raw["kind"], FLAT_KINDS)
     depth = None   # required / refused by _check_flat_kinds once the kind axis is known
@@ -983,7 +1037,8 @@ def _check_foundation_axis(model: dict, axes: list) -> None:
 
 def _parse_monte_carlo(raw) -> dict:
     raw = _table("monte_carlo", raw)
-    _known("monte_carlo", raw, ("realisations", "seed", "psd", "band_m", "dx_m", "target_std_mm"))
+    _known("monte_carlo", raw, ("realisations", "seed", "psd", "band_m", "dx_m", "target_std_mm",
+                                "cross_level_psd", "cross_level_std_mm"))
     band = raw.get("band_m", SECTION_DEFAULTS["monte_carlo.band_m"])
     if not (isinstance(band, list) and len(band) == 2):
         raise StudyError(f"monte_carlo.band_m: expected [shortest, longest] wavelength in m, "
@@ -1002,6 +1057,90 @@ def _parse_monte_carlo(raw) -> dict:
         "target_std_mm": None if target is None else _section_number(
             "monte_carlo.target_std_mm", target),
     }
+
+
+CROSS_LEVEL_TABLE_KEYS = ("wavelength_m", "density")
+MAX_PSD_TABLE_ROWS = 10_000
+
+
+def _parse_cross_level(raw: dict, model: dict, psd_values) -> dict:
+    """``monte_carlo.cross_level_psd`` (a cross-level family name, or a user table
+    ``{wavelength_m = [...], density = [...]}`` of S [m^2/(rad/m)] against wavelength [m]) and
+    ``monte_carlo.cross_level_std_mm``: the keys to add to the parsed ``monte_carlo`` (none when
+    the file gives neither, so studies without them keep their definition hash).
+
+    Two-rail tracks only (``model.track rails = 2``) and with a random vertical profile; a run
+    then rolls over r_left = r_v - c/2, r_right = r_v + c/2 (``irregularity.sample_two_rails``).
+    Without a cross-level PSD both rails of a two-rail track carry the same profile."""
+    from railsweep.kernels.names import CROSS_LEVEL_PSD_NAMES
+    from .model import build_track
+    raw = _table("monte_carlo", raw)
+    if "cross_level_psd" not in raw:
+        if "cross_level_std_mm" in raw:
+            raise StudyError("monte_carlo.cross_level_std_mm: given without "
+                             "monte_carlo.cross_level_psd; name the cross-level spectrum")
+        return {}
+    where = "monte_carlo.cross_level_psd"
+    value = raw["cross_level_psd"]
+    if isinstance(value, dict):
+        _known(where, value, CROSS_LEVEL_TABLE_KEYS)
+        for key in CROSS_LEVEL_TABLE_KEYS:
+            if key not in value:
+                raise StudyError(f"{where}.{key}: missing; a cross-level table needs "
+                                 f"wavelength_m [m] and density [m^2/(rad/m)] lists")
+        columns = {}
+        for key in CROSS_LEVEL_TABLE_KEYS:
+            numbers = _number_list(f"{where}.{key}", value[key])
+            if not 2 <= len(numbers) <= MAX_PSD_TABLE_ROWS:
+                raise StudyError(f"{where}.{key}: {len(numbers)} values is outside "
+                                 f"[2, {MAX_PSD_TABLE_ROWS}]")
+            for i, v in enumerate(numbers):
+                _number(f"{where}.{key}[{i}]", v, 0.0,
+                        unit="m" if key == "wavelength_m" else "m^2/(rad/m)")
+            columns[key] = numbers
+        if len(columns["wavelength_m"]) != len(columns["density"]):
+            raise StudyError(f"{where}.density: {len(columns['density'])} values for "
+                             f"{len(columns['wavelength_m'])} wavelengths; give one per "
+                             f"wavelength")
+        if len(set(columns["wavelength_m"])) != len(columns["wavelength_m"]):
+            raise StudyError(f"{where}.wavelength_m: a wavelength appears more than once")
+        value = columns
+    else:
+        names = tuple(CROSS_LEVEL_PSD_NAMES)
+        if not isinstance(value, str):
+            raise StudyError(f"{where}: expected a cross-level spectrum name ({', '.join(names)}) "
+                             f"or a table {{wavelength_m = [...], density = [...]}}, got "
+                             f"{_kind(value)} {_show(value)}")
+        _string(where, value, names)
+    rails = build_track(model["track"]).rails
+    if rails != 2:
+        raise StudyError(f"{where}: needs a two-rail track; model.track has rails = {rails} "
+                         f"(accepted: rails = 2)")
+    if all(name == NO_PSD for name in psd_values):
+        raise StudyError(f"{where}: needs a random vertical profile; monte_carlo.psd (or "
+                         f"axes.psd) is \"none\" (accepted: a PSD name)")
+    out = {"cross_level_psd": value}
+    if "cross_level_std_mm" in raw:
+        out["cross_level_std_mm"] = _section_number("monte_carlo.cross_level_std_mm",
+                                                    raw["cross_level_std_mm"])
+    return out
+
+
+def _check_cross_level_sampling(monte_carlo: dict) -> None:
+    """Let the kernel check the cross-level spectrum (a user table's validity range) against
+    the band and dx."""
+    if "cross_level_psd" not in monte_carlo:
+        return
+    from railsweep.kernels import irregularity
+    from .model import cross_level_spectrum
+    where = "monte_carlo.cross_level_psd"
+    try:
+        spectrum = cross_level_spectrum(monte_carlo["cross_level_psd"])
+        irregularity.sample(spectrum, 1.0, 0, 0, band=tuple(monte_carlo["band_m"]),
+                            dx=monte_carlo["dx_m"])
+    except ValueError as error:
+        raise StudyError(f"{where}: with band_m {monte_carlo['band_m']} / dx_m "
+                         f"{monte_carlo['dx_m']:g}: {_one_line(error)}") from None
 
 
 def _parse_distribution(where: str, raw) -> dict:
@@ -1432,6 +1571,14 @@ def resolved_model(study: Study) -> dict:
         psds[name] = {"valid_band": [low, high], "source": spectrum.source,
                       "density_at_probe_points": _plain(np.asarray(spectrum(omega), float))}
     out["psd"] = psds
+    if "cross_level_psd" in study.monte_carlo:   # two rails (absent otherwise: hashes kept)
+        from .model import cross_level_spectrum
+        spectrum = cross_level_spectrum(study.monte_carlo["cross_level_psd"])
+        low, high = spectrum.valid_band
+        omega = np.geomspace(low, high, PSD_PROBE_POINTS)
+        out["cross_level_psd"] = {
+            "valid_band": [low, high], "source": spectrum.source,
+            "density_at_probe_points": _plain(np.asarray(spectrum(omega), float))}
     return out
 
 
@@ -1532,11 +1679,13 @@ def parse_study(raw: dict) -> Study:
     axes = _parse_axes(raw["axes"], model)
     monte_carlo = _parse_monte_carlo(raw.get("monte_carlo", {}))
     psd_values = next((a["values"] for a in axes if a["kind"] == "psd"), [monte_carlo["psd"]])
+    monte_carlo.update(_parse_cross_level(raw.get("monte_carlo", {}), model, psd_values))
     if monte_carlo["realisations"] > 1 and all(v == NO_PSD for v in psd_values):
         raise StudyError(f"monte_carlo.realisations: {monte_carlo['realisations']} identical "
                          f"runs on a smooth rail (psd \"none\"); use 1 or name a PSD")
     _check_profile_size(psd_values, monte_carlo, model)   # before anything is sampled
     _check_sampling(psd_values, monte_carlo)
+    _check_cross_level_sampling(monte_carlo)
     sensitivity = None
     if "sensitivity" in raw:
         sensitivity = _parse_sensitivity(raw["sensitivity"], model, axes)

@@ -581,3 +581,284 @@ def test_adaptive_flat_on_two_rails__contact_solve_does_not_stall():
     force = result.record.contact_force
     assert force[:, 0].max() > 1.5 * wagon.wheel_loads[0]
     assert np.all(np.isfinite(force))
+
+
+# -- study files: cross-level PSD, defects and flats on one rail -------------------------------
+
+SMALL_TWO_RAIL_STUDY = """
+[study]
+name = "two_rail_small"
+[model]
+dt = 1e-4
+evaluation_length = 2.0
+run_in = 1.0
+boundary = 3.0
+[model.track]
+preset = "freight_685"
+rails = 2
+[model.vehicle]
+preset = "freight_wagon"
+[axes]
+speed_kmh = [120]
+[monte_carlo]
+realisations = 3
+seed = 7
+psd = "fra5"
+cross_level_psd = "fra4"
+[outputs]
+store = "small.zarr"
+"""
+
+
+def test_study_cross_level_psd__rails_sampled_from_vertical_and_cross_level(tmp_path):
+    """With rails = 2 and monte_carlo.cross_level_psd the run's (left, right) profiles are
+    irregularity.sample_two_rails of (psd, cross-level, seed, realisation): reproducible per
+    realisation, their mean the one-rail profile; without it both rails carry that profile."""
+    from railsweep.pipeline.spec import build
+    study = load_study_text(tmp_path, SMALL_TWO_RAIL_STUDY)
+    assert study.spec.to_data() == study.data
+    for realisation in (0, 2):
+        inputs = build(study.spec, study.spec.point((0, realisation)))
+        left, right = inputs.kwargs["irregularity"]
+        ref_left, ref_right = ir.sample_two_rails(ir.psd("fra5"), ir.cross_level_psd("fra4"),
+                                                  inputs.length, 7, realisation,
+                                                  band=(3.0, 25.0), dx=0.05)
+        np.testing.assert_array_equal(left.values, ref_left.values)
+        np.testing.assert_array_equal(right.values, ref_right.values)
+        one_rail = ir.sample(ir.psd("fra5"), inputs.length, 7, realisation, dx=0.05)
+        np.testing.assert_allclose(0.5 * (left.values + right.values), one_rail.values,
+                                   rtol=0, atol=1e-15)
+    same = load_study_text(tmp_path, SMALL_TWO_RAIL_STUDY.replace('cross_level_psd = "fra4"\n',
+                                                                  ""))
+    assert "cross_level_psd" not in same.data["monte_carlo"]
+    profile = build(same.spec, same.spec.point((0, 2))).kwargs["irregularity"]
+    assert isinstance(profile, ir.RailProfile)
+    np.testing.assert_array_equal(profile.values, one_rail.values)
+    # the cross-level is part of the definition: a different spectrum, a different study
+    other = load_study_text(tmp_path, SMALL_TWO_RAIL_STUDY.replace('"fra4"', '"german_low"'))
+    assert len({study.hash, same.hash, other.hash}) == 3
+
+
+def test_study_cross_level_psd__user_table_and_target_std(tmp_path):
+    from railsweep.pipeline.spec import build
+    wavelengths = [1.0, 3.0, 10.0, 30.0, 100.0]
+    densities = [1e-9, 3e-8, 1e-6, 2e-5, 1e-4]
+    text = SMALL_TWO_RAIL_STUDY.replace(
+        'cross_level_psd = "fra4"',
+        f"cross_level_psd = {{ wavelength_m = {wavelengths}, density = {densities} }}\n"
+        f"cross_level_std_mm = 0.7")
+    study = load_study_text(tmp_path, text)
+    assert study.spec.to_data() == study.data
+    inputs = build(study.spec, study.spec.point((0, 1)))
+    left, right = inputs.kwargs["irregularity"]
+    table = ir.psd_from_table((np.array(wavelengths), np.array(densities)))
+    ref = ir.sample_two_rails(ir.psd("fra5"), table, inputs.length, 7, 1, dx=0.05,
+                              cross_level_std=0.7e-3)
+    np.testing.assert_array_equal(right.values - left.values, ref[1].values - ref[0].values)
+    assert np.std(right.values - left.values) == pytest.approx(0.7e-3, rel=1e-12)
+
+
+@pytest.mark.parametrize("change, message", [
+    (("rails = 2\n", ""), "monte_carlo.cross_level_psd: needs a two-rail track; model.track has "
+                          "rails = 1"),
+    (('"fra4"', '"chinese_hsr"'), "monte_carlo.cross_level_psd: 'chinese_hsr' is not one of"),
+    (('psd = "fra5"', 'psd = "none"'), "monte_carlo.cross_level_psd: needs a random vertical"),
+    (('cross_level_psd = "fra4"', 'cross_level_psd = 3'),
+     "monte_carlo.cross_level_psd: expected a cross-level spectrum name"),
+    (('cross_level_psd = "fra4"', 'cross_level_psd = { wavelength_m = [1, 10], density = [1e-6] }'),
+     "monte_carlo.cross_level_psd.density: 1 values is outside \\[2, 10000\\]"),
+    (('cross_level_psd = "fra4"',
+      'cross_level_psd = { wavelength_m = [1, 10], density = [1e-6, -1] }'),
+     "monte_carlo.cross_level_psd.density\\[1\\]: -1 is outside \\(0, inf\\]"),
+    (('cross_level_psd = "fra4"',
+      'cross_level_psd = { wavelength_m = [4, 10], density = [1e-6, 1e-5] }'),
+     "monte_carlo.cross_level_psd: with band_m \\[3.0, 25.0\\]"),
+    (('cross_level_psd = "fra4"', 'cross_level_std_mm = 1.0'),
+     "monte_carlo.cross_level_std_mm: given without monte_carlo.cross_level_psd"),
+    (('cross_level_psd = "fra4"', 'cross_level_psd = "fra4"\ncross_level_std_mm = -1'),
+     "monte_carlo.cross_level_std_mm: -1 is outside \\(0, 100\\] mm"),
+])
+def test_study_cross_level_psd__bad_input_one_line_error(tmp_path, change, message):
+    from railsweep.pipeline.study import StudyError
+    text = SMALL_TWO_RAIL_STUDY.replace(*change)
+    if change[0] == "rails = 2\n":
+        text = text.replace('preset = "freight_wagon"', 'preset = "quarter_bogie"')
+    with pytest.raises(StudyError, match=message) as error:
+        load_study_text(tmp_path, text)
+    assert "\n" not in str(error.value)
+    assert not (tmp_path / "small.zarr").exists()
+
+
+def test_study_schema__cross_level_rail_and_wheelset_keys():
+    import tomllib
+
+    import jsonschema
+    from railsweep.pipeline.schema import study_schema
+    validator = jsonschema.Draft202012Validator(study_schema())
+    text = SMALL_TWO_RAIL_STUDY + ('[model.irregularity.dipped_joint]\ntotal_angle_mrad = 10.0\n'
+                                   'length_m = 1.0\nposition_m = 1.0\nrail = "right"\n'
+                                   '[model.wheel_flat]\nwheelset = 0\nrail = "left"\n'
+                                   'length_m = 0.1\nkind = "chord"\n')
+    raw = tomllib.loads(text)
+    assert validator.is_valid(raw)
+    raw["monte_carlo"]["cross_level_psd"] = "chinese_hsr"
+    assert not validator.is_valid(raw)
+    raw["monte_carlo"]["cross_level_psd"] = {"wavelength_m": [1.0, 10.0], "density": [1e-6, 1e-7]}
+    assert validator.is_valid(raw)
+    raw["model"]["irregularity"]["dipped_joint"]["rail"] = "middle"
+    assert not validator.is_valid(raw)
+
+
+DEFECT_STUDY = """
+[study]
+name = "two_rail_defects"
+[model]
+dt = 1e-4
+evaluation_length = 3.0
+run_in = 1.0
+boundary = 3.0
+[model.track]
+preset = "freight_685"
+rails = 2
+[model.vehicle]
+preset = "freight_wagon"
+[model.irregularity.dipped_joint]
+total_angle_mrad = 12.0
+length_m = 1.0
+position_m = 1.2
+rail = "right"
+[model.irregularity.hanging_sleepers]
+position_m = 0.7
+count = 2
+factor = 0.0
+rail = "left"
+[axes]
+speed_kmh = [120]
+"irregularity.dipped_joint.total_angle_mrad" = [8.0, 16.0]
+[monte_carlo]
+realisations = 2
+seed = 3
+psd = "german_high"
+cross_level_psd = "german_high"
+[outputs]
+store = "defects.zarr"
+"""
+
+
+def _api_defect_run(study, angle, realisation):
+    """The same run through the Python API only: the sized two-rail track with the left seats
+    voided, the sampled (left, right) pair, the dip added to the right rail."""
+    from railsweep.kernels.simulation import evaluation_window, run_length
+    from railsweep.pipeline.model import DEFECT_DX
+    wagon = presets.vehicle("freight_wagon")
+    length = run_length(wagon, 3.0, 1.0, 3.0)
+    window_start, _ = evaluation_window(wagon, 3.0, 1.0, 3.0)
+    track = presets.track("freight_685", rails=2).sized_for(length)
+    first = int(round((window_start + 0.7) / track.sleeper_spacing))
+    track = ir.hanging_sleeper(track, [first, first + 1], 0.0, rail=0)
+    left, right = ir.sample_two_rails(ir.psd("german_high"), ir.cross_level_psd("german_high"),
+                                      length, 3, realisation, dx=0.05)
+    dx = min(DEFECT_DX, 1.0 / 40)
+    before = int(np.ceil(0.5 / dx)) + 2
+    position = window_start + 1.2
+    dip = ir.dipped_joint(position, angle * 1e-3, 1.0, grid_length=2 * before * dx, dx=dx,
+                          x0=position - before * dx)
+    pair = ir.rail_pair(ir.combine(left), ir.combine(right, dip))
+    return simulate(track, wagon, 120 / 3.6, contact="hertz", irregularity=pair, dt=1e-4,
+                    evaluation_length=3.0, run_in=1.0, boundary=3.0, record_every=1000)
+
+
+def test_study_defects_on_one_rail__axis_runs_equal_python_api_runs(tmp_path):
+    """A dipped joint under the right rail (its angle an axis) and two hanging seats under the
+    left rail, on sampled left / right profiles: every run of the study equals the run built
+    with the kernel API to 1e-12, and the right wheel sees the dip, the left one does not."""
+    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.space import RunSpace
+    study = load_study_text(tmp_path, DEFECT_STUDY)
+    space = RunSpace(study)
+    for index in ((0, 0, 0), (0, 1, 1)):
+        point = space.point(index)
+        outcome = pipeline_run.run_point(study, point)
+        assert outcome.status == 0, outcome.message
+        angle = point.fields["irregularity.dipped_joint.total_angle_mrad"]
+        reference = _api_defect_run(study, angle, point.realisation).summaries()
+        np.testing.assert_allclose(outcome.values["dynamic_amplification_per_wheel"],
+                                   reference["dynamic_amplification"], rtol=1e-12, atol=0)
+        assert outcome.values["max_pad_force"] == pytest.approx(reference["max_pad_force"],
+                                                                rel=1e-12)
+    track, _, kwargs = pipeline_run.build_run(study, space.point((0, 1, 0)))
+    kb = track.layer("ballast_stiffness")
+    voided = np.flatnonzero(kb[:, 0] < 1e-3 * kb[:, 1])
+    assert voided.size == 2 and np.all(kb[:, 1] == kb[0, 1])
+    left, right = kwargs["irregularity"]
+    assert np.max(right.values - left.values) - np.min(right.values - left.values) > 4e-3
+
+
+@pytest.mark.parametrize("change, message", [
+    (('rail = "right"', 'rail = "middle"'),
+     "model.irregularity.dipped_joint.rail: 'middle' is not one of left, right"),
+    (("rails = 2\n", ""), "model.irregularity.dipped_joint.rail: 'right' needs a two-rail "
+                          "track; model.track has rails = 1"),
+    (('"irregularity.dipped_joint.total_angle_mrad" = [8.0, 16.0]',
+      '"irregularity.dipped_joint.rail" = ["left", "right"]'),
+     "dipped_joint field 'rail' cannot vary"),
+])
+def test_study_defect_rail__bad_input_one_line_error(tmp_path, change, message):
+    from railsweep.pipeline.study import StudyError
+    text = DEFECT_STUDY.replace(*change)
+    if change[0] == "rails = 2\n":
+        text = text.replace('preset = "freight_wagon"', 'preset = "quarter_bogie"').replace(
+            'cross_level_psd = "german_high"\n', "")
+    with pytest.raises(StudyError, match=message) as error:
+        load_study_text(tmp_path, text)
+    assert "\n" not in str(error.value)
+
+
+def test_study_wheel_flat__by_wheelset_and_rail(tmp_path):
+    """[model.wheel_flat] wheelset = 0, rail = "right" is the right wheel (index 1) of the
+    first wheelset; the stored definition holds the wheel index, so `wheel = 1` is the same
+    study (same hash)."""
+    flat = ('[model.wheel_flat]\nwheelset = 0\nrail = "right"\nlength_m = 0.1\n'
+            'kind = "chord"\n[axes]')
+    text = SMALL_TWO_RAIL_STUDY.replace("[axes]", flat)
+    study = load_study_text(tmp_path, text)
+    assert study.model["wheel_flat"]["wheel"] == 1
+    by_index = load_study_text(tmp_path, text.replace('wheelset = 0\nrail = "right"', "wheel = 1"))
+    assert by_index.hash == study.hash
+    from railsweep.pipeline.study import StudyError
+    for bad, message in ((('wheelset = 0', 'wheelset = 1'),
+                          "model.wheel_flat.wheelset: 1 is outside \\[0, 0\\]"),
+                         (('rail = "right"', 'rail = "up"'),
+                          "model.wheel_flat.rail: 'up' is not one of left, right"),
+                         (('wheelset = 0\n', 'wheel = 0\nwheelset = 0\n'),
+                          "model.wheel_flat.wheel: give wheel or wheelset and rail, not both"),
+                         (('rail = "right"\n', ''),
+                          "model.wheel_flat.rail: missing")):
+        with pytest.raises(StudyError, match=message):
+            load_study_text(tmp_path, text.replace(*bad))
+    one_rail = text.replace("rails = 2\n", "").replace('preset = "freight_wagon"',
+                                                       'preset = "quarter_bogie"').replace(
+        'cross_level_psd = "fra4"\n', "")
+    with pytest.raises(StudyError, match="model.wheel_flat.rail: 'right' needs a two-rail "
+                                         "vehicle"):
+        load_study_text(tmp_path, one_rail)
+
+
+def test_irregularity_cli__cross_level_checked_against_its_spectrum(tmp_path, capsys):
+    """`railsweep irregularity --cross-level-psd fra4`: sigma of r_right - r_left against
+    sqrt(int_band S_c dOmega) (quadrature of the spectrum, computed here) within 3 %, the mean
+    profile against the vertical one, both figures written; a bad name is one line."""
+    from railsweep.pipeline.cli import main
+    plot = tmp_path / "psd.png"
+    code = main(["irregularity", "--psd", "fra5", "--cross-level-psd", "fra4",
+                 "--realisations", "8", "--length", "600", "--plot", str(plot)])
+    out = capsys.readouterr().out
+    assert code == 0
+    line = next(l for l in out.splitlines() if l.startswith("cross-level sigma sampled"))
+    sampled = float(line.split("=")[1].split("mm")[0])
+    expected = ir.band_std(ir.cross_level_psd("fra4"), (3.0, 25.0)) * 1e3
+    assert sampled == pytest.approx(expected, rel=0.03)
+    assert plot.exists() and (tmp_path / "psd_cross_level.png").exists()
+    assert main(["irregularity", "--cross-level-psd", "bumpy"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cross_level_psd must be one of" in err and "\n" not in err
