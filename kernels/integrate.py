@@ -1155,9 +1155,13 @@ def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, 
             rec.vehicle_displacement[row, k] = u_v[k]
             rec.vehicle_velocity[row, k] = v_v[k]
             rec.vehicle_acceleration[row, k] = a_v[k]
+        n_probe_el = track.node_w_dof.size // track.n_rails - 1
         for q in range(rec.probe_element.size):
-            x = (rec.probe_element[q] + rec.probe_xi[q]) * track.h
-            w_probe, m_probe = rail_response(track, u_t, 0, x, wheel_x, wheels.rail, p, tmp4)
+            # probe_element counts rail-major (rail * n_elements + element) on two rails
+            probe_rail = rec.probe_element[q] // n_probe_el
+            x = (rec.probe_element[q] - probe_rail * n_probe_el + rec.probe_xi[q]) * track.h
+            w_probe, m_probe = rail_response(track, u_t, probe_rail, x, wheel_x, wheels.rail, p,
+                                             tmp4)
             rec.probe_displacement[row, q] = w_probe
             rec.probe_moment[row, q] = m_probe
 

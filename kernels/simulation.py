@@ -39,7 +39,7 @@ from .irregularity import RailProfile, WheelDefect
 from .track import GRAVITY, Track, TrackModel, assemble, half_bandwidth, lower_band
 from .track import element_damping_coupling as _track_element_damping_coupling
 from .track import element_inertia_coupling as _track_element_inertia_coupling
-from .variables import RUN_COORDINATES, RUN_VARIABLES
+from .variables import RAIL_NAMES, RAIL_SUMMARY_VARIABLES, RUN_COORDINATES, RUN_VARIABLES
 from .vehicle import Vehicle
 
 from .names import INTEGRATORS  # noqa: E402  (one source of the names)
@@ -182,17 +182,21 @@ class RunSetup:
         n_w = self.vehicle.n_wheels
         n_s = self.window_supports.size * self.n_rails if self.model.support_x.size else 0
         element, xi = self.model.element_at(self.probes)
+        if self.n_rails == 2:   # every probe on both rails: left ones first (rail-major)
+            element = np.concatenate([element, element + self.model.n_elements])
+            xi = np.concatenate([xi, xi])
+        n_p = element.size
         n_v = self.vehicle.n_dof
         return _integrate.Recorder(
             contact_force=np.zeros((n_rec, n_w)), wheel_displacement=np.zeros((n_rec, n_w)),
             rail_displacement=np.zeros((n_rec, n_w)), irregularity=np.zeros((n_rec, n_w)),
             pad_force=np.zeros((n_rec, n_s)), probe_element=element.astype(np.int64),
-            probe_xi=xi.astype(float), probe_displacement=np.zeros((n_rec, self.probes.size)),
+            probe_xi=xi.astype(float), probe_displacement=np.zeros((n_rec, n_p)),
             max_contact=np.full(n_w, -np.inf), min_contact=np.full(n_w, np.inf),
             loss_time=np.zeros(n_w), time_in_window=np.zeros(n_w),
             max_pad=np.full(n_s, -np.inf), max_sleeper=np.full(n_s, -np.inf),
             max_ballast=np.full(n_s, -np.inf),
-            rail_moment=np.zeros((n_rec, n_w)), probe_moment=np.zeros((n_rec, self.probes.size)),
+            rail_moment=np.zeros((n_rec, n_w)), probe_moment=np.zeros((n_rec, n_p)),
             sleeper_acceleration=np.zeros((n_rec, n_s)),
             vehicle_displacement=np.zeros((n_rec, n_v)), vehicle_velocity=np.zeros((n_rec, n_v)),
             vehicle_acceleration=np.zeros((n_rec, n_v)),
@@ -681,7 +685,22 @@ class SimulationResult:
             return float(values.max()) if (self.ok and values.size) else np.nan
 
         derived = self._derived()
+        per_rail = {}
+        if setup.n_rails == 2:   # rail-seat maxima per rail: entries are (support, rail)
+
+            def peak_per_rail(values):
+                values = np.asarray(values, float).reshape(-1, 2)
+                if not (self.ok and values.size):
+                    return np.full(2, np.nan)
+                return values.max(axis=0)
+            per_rail = {
+                "max_pad_force_per_rail": peak_per_rail(rec.max_pad),
+                "max_sleeper_displacement_per_rail": peak_per_rail(rec.max_sleeper),
+                "max_ballast_force_per_rail": peak_per_rail(rec.max_ballast),
+                "max_sleeper_acceleration_per_rail": peak_per_rail(rec.max_sleeper_acceleration),
+            }
         return {
+            **per_rail,
             "dynamic_amplification": daf,
             "min_contact_force": min_force,
             "contact_loss_time": loss,
@@ -809,6 +828,7 @@ class SimulationResult:
             "max_rail_foot_stress": summaries["max_rail_foot_stress"],
             "max_suspension_force": summaries["max_suspension_force"],
             "max_body_acceleration": summaries["max_body_acceleration"],
+            **{name: summaries[name] for name in RAIL_SUMMARY_VARIABLES if name in summaries},
         }
         context = {"cutoff": f"{setup.lowpass_cutoff:g} Hz"}
         data = {name: (RUN_VARIABLES[name].dims, value, RUN_VARIABLES[name].attrs(**context))
@@ -836,10 +856,14 @@ class SimulationResult:
                 data[name] = (dims + ("rail",), value.reshape(n_rows, -1, 2), attrs)
             dims, value, attrs = data["static_rail_displacement"]
             data["static_rail_displacement"] = (dims + ("rail",), value, attrs)
-            coords["wheel_rail"] = ("wheel", [("left", "right")[r]
-                                              for r in setup.vehicle.wheel_rails],
-                                    {"units": "1", "long_name": "rail the wheel runs on"})
-            coords["rail"] = ("rail", ["left", "right"], {"units": "1", "long_name": "rail"})
+            # probes: every probe on both rails (recorded left ones first)
+            for name in ("probe_displacement", "probe_bending_moment", "probe_foot_stress"):
+                dims, value, attrs = data[name]
+                data[name] = (dims + ("rail",),
+                              value.reshape(n_rows, 2, -1).transpose(0, 2, 1), attrs)
+            coords["wheel_rail"] = ("wheel", [RAIL_NAMES[r] for r in setup.vehicle.wheel_rails],
+                                    RUN_COORDINATES["wheel_rail"].attrs())
+            coords["rail"] = ("rail", list(RAIL_NAMES), RUN_COORDINATES["rail"].attrs())
         return xr.Dataset(
             data, coords=coords,
             attrs={

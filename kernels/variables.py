@@ -4,6 +4,9 @@ long_name and the words a report titles it by, defined once.
 The pipeline's store (``railsweep.pipeline.variables``) takes the units and long names of the
 histories it keeps from here, and the report its words. Importable without NumPy.
 A ``long_name`` may hold ``{cutoff}``: the low-pass cut-off, filled in by :func:`attrs`.
+On two rails the rail-seat and probe variables gain a trailing ``rail`` dim (left, right),
+``static_rail_displacement`` too, the ``wheel`` dim the ``wheel_rail`` coordinate, and the
+:data:`RAIL_SUMMARY_VARIABLES` are added.
 """
 
 from __future__ import annotations
@@ -81,7 +84,23 @@ RUN_VARIABLES = {
                                                            "wheel is in the window"),
     "max_body_acceleration": Variable(("body_point",), "m/s^2", "maximum |vertical "
                                       "acceleration| while a wheel is in the window"),
+    # two-rail runs only: the rail-seat maxima per rail (left, right)
+    "max_pad_force_per_rail": Variable(("rail",), "N", "maximum rail pad force over the "
+                                       "window's rail seats, per rail", "peak pad force"),
+    "max_sleeper_displacement_per_rail": Variable(("rail",), "m", "maximum rail-seat "
+                                                  "displacement of the window's sleepers "
+                                                  "(downward), per rail",
+                                                  "peak rail-seat displacement"),
+    "max_ballast_force_per_rail": Variable(("rail",), "N", "maximum ballast force under the "
+                                           "window's rail seats, per rail",
+                                           "peak ballast force"),
+    "max_sleeper_acceleration_per_rail": Variable(("rail",), "m/s^2", "maximum |rail-seat "
+                                                  "acceleration| of the window's sleepers, per "
+                                                  "rail", "peak rail-seat acceleration"),
 }
+RAIL_SUMMARY_VARIABLES = ("max_pad_force_per_rail", "max_sleeper_displacement_per_rail",
+                          "max_ballast_force_per_rail", "max_sleeper_acceleration_per_rail")
+RAIL_NAMES = ("left", "right")   # the ``rail`` dim of two-rail results: index 0, 1
 
 RUN_COORDINATES = {
     "time": Variable(("time",), "s", "time"),
@@ -95,4 +114,6 @@ RUN_COORDINATES = {
     "suspension": Variable(("suspension",), "1", "suspension element"),
     "body_point": Variable(("body_point",), "1", "car body / bogie point"),
     "frequency": Variable(("frequency",), "Hz", "frequency"),
+    "rail": Variable(("rail",), "1", "rail (left, right in the running direction)"),
+    "wheel_rail": Variable(("wheel",), "1", "rail the wheel runs on"),
 }

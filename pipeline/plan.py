@@ -148,6 +148,8 @@ def store_bytes(study: Study, space: RunSpace) -> int:
     from . import store as _store
     n_wheels = _store.nominal_vehicle(study).n_wheels
     per_run = 8 * (len(_store.SCALAR_SUMMARIES) + n_wheels * len(_store.WHEEL_SUMMARIES)) + 1
+    if _store.nominal_rails(study) == 2:
+        per_run += 8 * 2 * len(_store.RAIL_SUMMARIES)
     time_grid = _store.history_time(study)
     if time_grid is not None:
         per_run += 8 * len(study.outputs["histories"]) * time_grid.size * n_wheels

@@ -648,41 +648,53 @@ def _cross_level_check(ctx: Context, section, study, vertical: str, length: floa
 
 
 def _rails(ctx: Context) -> None:
-    """Two-rail stores: peak contact force of each wheel (DAF x static load) vs speed, left
-    and right, the largest over the replication dims (realisation and any axis other than
-    speed and the first hue axis), and the rail-seat maxima per rail."""
+    """Two-rail stores (a ``wheel_rail`` coordinate): peak contact force of each wheel (DAF x
+    static load) vs speed, the flat wheel named, and the rail-seat maxima (pad and ballast
+    force) of each rail vs speed, each the largest over the replication dims (realisation and
+    any axis other than speed and the first hue axis)."""
     import pandas as pd
     plt = rf.pyplot()
     ds = ctx.ds
     section = ctx.section("rails")
     grid = list(ds["status"].dims)
     ok = ds["status"] == 0
-    peak = (ds["dynamic_amplification_per_wheel"] * ds["static_wheel_load"]).where(ok)
     hue = rf.hue_dim(ctx.design)
     keep = [d for d in ("speed_kmh", hue) if d in grid and d is not None]
     reduce = [d for d in grid if d not in keep]
-    peak = peak.max(reduce) if reduce else peak
+    levels = list(ds[hue].values) if hue in keep else [None]
+    flat = rd.study_of(ds).model.get("wheel_flat")
+    flat_wheel = None if flat is None else int(flat["wheel"])
+
+    def largest(values):
+        values = values.where(ok)
+        return values.max(reduce) if reduce else values
+
+    def wheel_label(w, rail):
+        return f"wheel {w} ({rail}{', flat' if w == flat_wheel else ''})"
+
+    over = ", ".join(rd.axis_label(ds, d) for d in reduce) or "the grid"
+    by_hue = f" and {rd.axis_label(ds, hue)}" if hue in keep else ""
+    peak = largest(ds["dynamic_amplification_per_wheel"] * ds["static_wheel_load"])
     wheels = [(int(w), str(r)) for w, r in zip(ds["wheel"].values, ds["wheel_rail"].values)]
     section.text("Peak wheel-rail contact force of each wheel in the evaluation window (its DAF "
-                 "times its static wheel load) against speed, the largest over "
-                 + (", ".join(rd.axis_label(ds, d) for d in reduce) or "the grid")
-                 + "; one line per wheel (its rail in brackets)"
-                 + (f" and {rd.axis_label(ds, hue)}" if hue in keep else "") + ".")
-    levels = list(ds[hue].values) if hue in keep else [None]
+                 f"times its static wheel load) against speed, the largest over {over}; one "
+                 f"line per wheel (its rail in brackets"
+                 + (f"; wheel {flat_wheel} carries the wheel flat" if flat_wheel is not None
+                    else "") + f"){by_hue}.")
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     rows = []
-    for level in levels:
+    for k, level in enumerate(levels):
         part = peak.sel({hue: level}) if level is not None else peak
         for w, rail in wheels:
             values = part.sel(wheel=w).values / 1e3
-            label = f"wheel {w} ({rail})" + (f", {rd.level_text(level)}" if level is not None
-                                             else "")
-            ax.plot(ds["speed_kmh"].values, values, marker="o", ms=3,
-                    ls="-" if rail == "left" else "--", label=label)
+            label = wheel_label(w, rail) + (f", {rd.level_text(level)}" if level is not None
+                                            else "")
+            ax.plot(ds["speed_kmh"].values, values, marker="o" if w == flat_wheel else "s",
+                    ms=3, color=f"C{k}", ls="-" if rail == "left" else "--", label=label)
             for speed, value in zip(ds["speed_kmh"].values, values):
                 rows.append({"speed_kmh": float(speed), **({hue: rd.level_text(level)}
                              if level is not None else {}), "wheel": w, "rail": rail,
-                             "peak_contact_force_kN": float(value)})
+                             "flat": w == flat_wheel, "peak_contact_force_kN": float(value)})
     ax.set_xlabel("speed [km/h]")
     ax.set_ylabel("peak contact force [kN]")
     ax.legend(title="wheel", fontsize=7)
@@ -694,15 +706,36 @@ def _rails(ctx: Context) -> None:
                   caption="Peak contact force per wheel [kN].")
     seats = [name for name in ("max_pad_force_per_rail", "max_ballast_force_per_rail")
              if name in ds]
-    if seats:
-        per_rail = []
-        for name in seats:
-            values = ds[name].where(ok).max([d for d in grid]).values
-            per_rail.append({"quantity": ds[name].attrs.get("long_name", name),
-                             "left": float(values[0]), "right": float(values[1]),
-                             "units": ds[name].attrs.get("units", "")})
-        section.table(pd.DataFrame(per_rail), caption="Largest rail-seat forces over the grid, "
-                                                      "per rail.")
+    if not seats:
+        return
+    section.text(f"Rail-seat forces under each rail in the evaluation window against speed, "
+                 f"the largest over {over} (left rail solid, right rail dashed){by_hue}.")
+    fig, axes = plt.subplots(1, len(seats), figsize=(6.0 * len(seats), 4.2), squeeze=False)
+    rows = []
+    for ax, name in zip(axes[0], seats):
+        values = largest(ds[name])
+        words = ds[name].attrs.get("long_name", name).split(" over ")[0].split(" under ")[0]
+        for k, level in enumerate(levels):
+            part = values.sel({hue: level}) if level is not None else values
+            for rail in [str(r) for r in ds["rail"].values]:
+                kn = part.sel(rail=rail).values / 1e3
+                ax.plot(ds["speed_kmh"].values, kn, marker="o", ms=3, color=f"C{k}",
+                        ls="-" if rail == "left" else "--",
+                        label=rail + (f", {rd.level_text(level)}" if level is not None else ""))
+                for speed, value in zip(ds["speed_kmh"].values, kn):
+                    rows.append({"quantity": words, "speed_kmh": float(speed),
+                                 **({hue: rd.level_text(level)} if level is not None else {}),
+                                 "rail": rail, "value_kN": float(value)})
+        ax.set_xlabel("speed [km/h]")
+        ax.set_ylabel(f"{words} [kN]")
+        ax.set_title(words, fontsize=9)
+        ax.legend(title="rail", fontsize=7)
+        ax.grid(alpha=0.3)
+    section.figure(ctx.figures.save(fig, "rails_seat_forces.png",
+                                    "Rail pad and ballast force per rail vs speed"))
+    table = pd.DataFrame(rows)
+    section.table(table, ctx.page.csv(table, "rails_seat_forces.csv"),
+                  caption="Rail-seat forces per rail [kN].")
 
 
 SECTIONS = {"header": _header, "outputs": _outputs, "envelopes": _envelopes,

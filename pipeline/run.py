@@ -116,6 +116,7 @@ def summarise(result, vehicle) -> dict:
         "unloading_ratio_per_wheel": unloading,
         "contact_loss_time_per_wheel": loss,
         "static_wheel_load": static,
+        **{name: np.asarray(s[name], float) for name in _store.RAIL_SUMMARIES if name in s},
     }
 
 
@@ -257,6 +258,9 @@ def compute_batch(study: Study, space: RunSpace, batch: int) -> tuple[dict, dict
     arrays = {name: np.full(block, np.nan) for name in _store.SCALAR_SUMMARIES}
     for name in _store.WHEEL_SUMMARIES:
         arrays[name] = np.full(block + (n_wheels,), np.nan)
+    per_rail = _store.nominal_rails(study) == 2
+    for name in (_store.RAIL_SUMMARIES if per_rail else ()):
+        arrays[name] = np.full(block + (2,), np.nan)
     for channel in study.outputs["histories"]:
         arrays[channel] = np.full(block + (time_grid.size, n_wheels), np.nan)
     arrays["status"] = np.full(block, _store.NOT_RUN, dtype="int8")
@@ -274,7 +278,12 @@ def compute_batch(study: Study, space: RunSpace, batch: int) -> tuple[dict, dict
             continue
         for name, value in outcome.values.items():
             value = np.asarray(value, float)
-            if value.shape[-1:] != (n_wheels,) and value.ndim:
+            if name in _store.RAIL_SUMMARIES:
+                if not per_rail:
+                    continue
+                if value.shape != (2,):
+                    raise RuntimeError(f"{name}: run gave {value.shape}, store has 2 rails")
+            elif value.shape[-1:] != (n_wheels,) and value.ndim:
                 raise RuntimeError(f"{name}: run gave {value.shape}, store has {n_wheels} wheels")
             arrays[name][local] = value
     report = {"batch": batch, "runs": int(np.prod(block)), "failures": failures,

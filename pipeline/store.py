@@ -10,7 +10,9 @@ Layout (``xr.open_zarr(path)`` opens it):
 * per-run summaries (grid dims): ``dynamic_amplification``, ``min_contact_force``,
   ``unloading_ratio``, ``contact_loss_time`` (extreme over the wheels) and the same four with
   the ``wheel`` dim (``*_per_wheel``), ``static_wheel_load`` (grid, wheel), ``max_pad_force``,
-  ``max_sleeper_displacement``, ``max_ballast_force``; ``status`` (int8: 0 ok, > 0 failure code,
+  ``max_sleeper_displacement``, ``max_ballast_force``; on a two-rail track also the rail-seat
+  maxima per rail (``RAIL_SUMMARIES``, dims grid + ``rail`` = left, right) and the ``wheel``
+  dim's ``wheel_rail`` coordinate; ``status`` (int8: 0 ok, > 0 failure code,
   -1 not run; codes in ``flag_values`` / ``flag_meanings`` (CF words) and, in words, in the
   ``failure_reasons`` attr).
 * optional histories (grid dims, time, wheel), resampled to ``outputs.history_dt``.
@@ -90,7 +92,8 @@ import numpy as np
 
 from . import package_version  # noqa: F401  (used by the template and callers)
 from .errors import StoreError
-from .variables import HISTORY_ATTRS, SCALAR_SUMMARIES, WHEEL_SUMMARIES  # noqa: F401
+from .variables import (HISTORY_ATTRS, RAIL_COORDINATES, RAIL_NAMES,  # noqa: F401
+                        RAIL_SUMMARIES, SCALAR_SUMMARIES, WHEEL_SUMMARIES)
 from .space import RunSpace, sobol_problem
 from .study import Study, canonical_json, identity_hash
 
@@ -143,6 +146,12 @@ def nominal_vehicle(study: Study):
     return build_vehicle(study.model["vehicle"])
 
 
+def nominal_rails(study: Study) -> int:
+    """1, or 2 for a two-rail track (the store then has a ``rail`` dim)."""
+    from .model import build_track
+    return int(build_track(study.model["track"]).rails)
+
+
 def history_time(study: Study) -> np.ndarray | None:
     """Common time grid [s] of the histories: 0 .. the longest run (slowest speed)."""
     outputs = study.outputs
@@ -179,6 +188,15 @@ def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
     coords["wheel_offset"] = ("wheel", vehicle.wheel_offsets,
                               {"units": "m", "long_name": "distance behind the leading wheel "
                                                           "(nominal vehicle)"})
+    two_rails = nominal_rails(study) == 2
+    if two_rails:
+        units, long_name = RAIL_COORDINATES["rail"]
+        coords["rail"] = ("rail", np.asarray(RAIL_NAMES, dtype=object),
+                          {"units": units, "long_name": long_name})
+        units, long_name = RAIL_COORDINATES["wheel_rail"]
+        coords["wheel_rail"] = ("wheel", np.asarray([RAIL_NAMES[r] for r in vehicle.wheel_rails],
+                                                    dtype=object),
+                                {"units": units, "long_name": long_name + " (nominal vehicle)"})
     coords["batch"] = ("batch", np.arange(space.n_batches),
                        {"units": "1", "long_name": "batch index (one chunk of the run grid)",
                         "comment": "internal bookkeeping of railsweep run (batch_done: which "
@@ -192,6 +210,10 @@ def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
     for name, (units, long_name) in WHEEL_SUMMARIES.items():
         data[name] = (wheel_dims, da.full(grid_shape + (n_wheels,), np.nan,
                                           chunks=chunks + (n_wheels,)),
+                      {"units": units, "long_name": long_name})
+    for name, (units, long_name) in (RAIL_SUMMARIES.items() if two_rails else ()):
+        data[name] = (grid_dims + ("rail",), da.full(grid_shape + (2,), np.nan,
+                                                     chunks=chunks + (2,)),
                       {"units": units, "long_name": long_name})
     reasons = status_reasons()
     data["status"] = (grid_dims, da.full(grid_shape, NOT_RUN, dtype="int8", chunks=chunks), {
@@ -655,6 +677,8 @@ def completed_batches(path) -> np.ndarray:
 def _variable_dims(space: RunSpace, name: str) -> tuple:
     if name in WHEEL_SUMMARIES:
         return space.names + ("wheel",)
+    if name in RAIL_SUMMARIES:
+        return space.names + ("rail",)
     if name in HISTORY_ATTRS:
         return space.names + ("time", "wheel")
     return space.names
@@ -1172,6 +1196,16 @@ def _suspect_batches(space, status, done, codes, finite, sizes, summaries, histo
     return sorted(int(b) for b in suspects)
 
 
+def _has_foot_section(study: Study) -> bool:
+    """Whether the nominal track's rail has a foot section modulus (else the rail-foot stress
+    is NaN in every run)."""
+    from .model import build_track
+    try:
+        return bool(build_track(study.model["track"]).rail.foot_section_modulus)
+    except (ValueError, TypeError, AttributeError):
+        return True
+
+
 def _verify(path) -> list:
     """Checks the metadata (study JSON against its hash, batch shape against the grid, every
     variable the study needs present), then every batch: done -> every run has a known status
@@ -1235,7 +1269,10 @@ def _verify(path) -> list:
                 except Exception as error:   # noqa: BLE001
                     unreadable.setdefault(b, []).append(f"{name} ({describe_error(error)})")
             finite[name] = counts
-    summaries = [n for n in names if n in SCALAR_SUMMARIES or n in WHEEL_SUMMARIES]
+    summaries = [n for n in names if n in SCALAR_SUMMARIES or n in WHEEL_SUMMARIES
+                 or n in RAIL_SUMMARIES]
+    if not _has_foot_section(study):   # NaN by definition (see its long_name), not damage
+        summaries = [n for n in summaries if n != "max_rail_foot_stress"]
     histories = [n for n in names if n in HISTORY_ATTRS]
     for b in _suspect_batches(space, status, done, codes, finite, sizes, summaries, histories,
                               names, set(unreadable)):

@@ -2,14 +2,15 @@
 template, the batch writer, the plan's size estimate and the report.
 
 Per run (on the grid dims): :data:`SCALAR_SUMMARIES`; per run and wheel:
-:data:`WHEEL_SUMMARIES`; histories (grid dims, ``time``, ``wheel``): the channels of
+:data:`WHEEL_SUMMARIES`; on two-rail tracks per run and rail: :data:`RAIL_SUMMARIES`; histories (grid dims, ``time``, ``wheel``): the channels of
 :data:`HISTORY_CHANNELS`, whose units, long names and words come from the one run's result
 registry ``railsweep.kernels.variables.RUN_VARIABLES``. Importable without NumPy.
 """
 
 from __future__ import annotations
 
-from railsweep.kernels.variables import RUN_VARIABLES
+from railsweep.kernels.variables import (RAIL_NAMES, RAIL_SUMMARY_VARIABLES,  # noqa: F401
+                                          RUN_COORDINATES, RUN_VARIABLES)
 
 SCALAR_SUMMARIES = {
     "dynamic_amplification": ("1", "dynamic amplification factor: max over wheels of the max "
@@ -42,6 +43,14 @@ WHEEL_SUMMARIES = {
     "contact_loss_time_per_wheel": ("s", "time without contact in the window, per wheel"),
     "static_wheel_load": ("N", "nominal static wheel load of the run's vehicle"),
 }
+
+# two-rail studies only (dims: grid, rail): the rail-seat maxima per rail, from the run's
+# result registry; the store then has a ``rail`` dim (RAIL_NAMES) and ``wheel_rail`` on ``wheel``
+RAIL_SUMMARIES = {name: (RUN_VARIABLES[name].units, RUN_VARIABLES[name].long_name)
+                  for name in RAIL_SUMMARY_VARIABLES}
+RAIL_WORDS = {name: RUN_VARIABLES[name].words for name in RAIL_SUMMARY_VARIABLES}
+RAIL_COORDINATES = {name: (RUN_COORDINATES[name].units, RUN_COORDINATES[name].long_name)
+                    for name in ("rail", "wheel_rail")}
 
 # the per-wheel time histories a study may keep (outputs.histories), resampled on a common grid
 HISTORY_CHANNELS = ("contact_force", "wheel_displacement", "rail_displacement", "irregularity",

@@ -499,3 +499,76 @@ def test_header__counts_runs_flagged_implausible(tmp_path):
 def test_header__says_when_no_run_is_flagged(random_report):
     _, _, page = random_report
     assert "No ok run is flagged as implausible" in page
+
+
+TWO_RAIL_TOML = """
+[study]
+name = "two_rail_report"
+[model]
+dt = 1e-4
+evaluation_length = 2.0
+run_in = 1.0
+boundary = 3.0
+[model.track]
+preset = "freight_685"
+rails = 2
+[model.vehicle]
+preset = "freight_wagon"
+[model.wheel_flat]
+wheelset = 0
+rail = "left"
+length_m = 0.1
+kind = "haversine"
+depth_m = 1.5e-3
+[axes]
+speed_kmh = [100, 140]
+"wheel_flat.position_m" = [1.0, 1.3]
+[monte_carlo]
+psd = "none"
+[outputs]
+store = "{store}"
+[execution]
+batch_size = 2
+workers = 1
+"""
+
+
+def test_two_rail_report__rails_section_flat_wheel_other_wheel_and_seat_forces(tmp_path):
+    """The report of a two-rail study with a flat on the left wheel has the `rails` section:
+    the peak force of the flat wheel and of the other wheel vs speed (the stored DAF x static
+    load, largest over the flat position), and the pad / ballast force of each rail vs speed
+    (the stored per-rail maxima)."""
+    from railsweep.pipeline import cli
+    path = tmp_path / "two.zarr"
+    toml = tmp_path / "two.toml"
+    toml.write_text(TWO_RAIL_TOML.format(store=path.as_posix()))
+    assert cli.main(["run", str(toml), "--workers", "1", "--no-progress"]) == 0
+    out = tmp_path / "report"
+    page = _report(path, out)
+    assert "rails" in _sections(page)
+    ds = xr.open_zarr(path)
+    peaks = pd.read_csv(out / "rails_peak_contact_force.csv")
+    stored = (ds["dynamic_amplification_per_wheel"] * ds["static_wheel_load"]).max(
+        "realisation")
+    assert len(peaks) == 2 * 2 * 2    # speeds x flat positions (the hue) x wheels
+    for row in peaks.itertuples():
+        expected = float(stored.sel(speed_kmh=row.speed_kmh, wheel=row.wheel,
+                                    wheel_flat_position_m=row.wheel_flat_position_m)) / 1e3
+        assert row.peak_contact_force_kN == pytest.approx(expected, rel=1e-12)
+    cells = ["speed_kmh", "wheel_flat_position_m"]
+    flat = peaks[peaks["flat"]].set_index(cells)
+    assert set(flat["wheel"]) == {0} and set(flat["rail"]) == {"left"}
+    other = peaks[~peaks["flat"]].set_index(cells)["peak_contact_force_kN"]
+    assert np.all(flat["peak_contact_force_kN"] > other.loc[flat.index])
+    seats = pd.read_csv(out / "rails_seat_forces.csv")
+    assert set(seats["rail"]) == {"left", "right"}
+    pad = seats[seats["quantity"] == "maximum rail pad force"]
+    assert len(pad) == 2 * 2 * 2
+    for row in pad.itertuples():
+        expected = float(ds["max_pad_force_per_rail"].sel(
+            speed_kmh=row.speed_kmh, rail=row.rail,
+            wheel_flat_position_m=row.wheel_flat_position_m).max()) / 1e3
+        assert row.value_kN == pytest.approx(expected, rel=1e-12)
+    one_rail = _report(*_write_synthetic(tmp_path / "one.zarr", "one", "speed_kmh = [100]", 2)
+                       [:1], tmp_path / "one_report")
+    assert "rails" not in _sections(one_rail)

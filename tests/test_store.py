@@ -130,3 +130,72 @@ def test_remove__refuses_a_directory_that_is_not_a_store(tmp_path):
     with pytest.raises(store.StoreError, match="not a Zarr store"):
         store.remove(tmp_path / "precious")
     assert (tmp_path / "precious" / "notes.txt").exists()
+
+
+TWO_RAIL_STUDY = """
+[study]
+name = "two_rail_store"
+[model]
+dt = 1e-4
+evaluation_length = 2.0
+run_in = 1.0
+boundary = 3.0
+[model.track]
+preset = "freight_685"
+rails = 2
+[model.vehicle]
+preset = "freight_wagon"
+[model.wheel_flat]
+wheelset = 0
+rail = "left"
+length_m = 0.1
+kind = "chord"
+position_m = 1.2
+[axes]
+speed_kmh = [100, 140]
+[monte_carlo]
+psd = "none"
+[outputs]
+store = "{store}"
+histories = ["contact_force"]
+history_dt = 1e-3
+[execution]
+batch_size = 1
+workers = 1
+"""
+
+
+def test_two_rail_store__rail_dim_for_seat_maxima_and_wheel_rail_coordinate(tmp_path):
+    """A two-rail study's store: the rail-seat maxima per rail on (grid, rail), the wheel dim
+    with wheel_rail, CF attributes on everything; the batch writer fills them from the runs
+    (max over rails = the scalar maxima) and verify finds the store consistent."""
+    from railsweep.pipeline import run as pipeline_run
+    path = tmp_path / "two.toml"
+    path.write_text(TWO_RAIL_STUDY.format(store=(tmp_path / "two.zarr").as_posix()))
+    study = load_study(path)
+    space = RunSpace(study)
+    store.create(study.store, space)
+    for batch in range(space.n_batches):
+        arrays, report = pipeline_run.compute_batch(study, space, batch)
+        assert not report["failures"]
+        store.write_batch(study.store, space, batch, arrays)
+    ds = xr.open_zarr(study.store)
+    assert list(ds["rail"].values) == ["left", "right"]
+    assert list(ds["wheel_rail"].values) == ["left", "right"]
+    for name in store.RAIL_SUMMARIES:
+        assert ds[name].dims == space.names + ("rail",)
+    for name, variable in ds.variables.items():
+        assert variable.attrs.get("units") and variable.attrs.get("long_name"), name
+    np.testing.assert_array_equal(ds["max_pad_force_per_rail"].max("rail").values,
+                                  ds["max_pad_force"].values)
+    np.testing.assert_array_equal(ds["max_ballast_force_per_rail"].max("rail").values,
+                                  ds["max_ballast_force"].values)
+    pad = ds["max_pad_force_per_rail"].values
+    assert np.all(pad[..., 0] > pad[..., 1])     # the flat is on the left wheel
+    assert store.verify(study.store) == []
+
+
+def test_one_rail_store__no_rail_dim(write_study):
+    ds = store.template(RunSpace(load_study(write_study("tiny"))))
+    assert "rail" not in ds.dims and "wheel_rail" not in ds.coords
+    assert not set(store.RAIL_SUMMARIES) & set(ds.data_vars)

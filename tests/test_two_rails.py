@@ -862,3 +862,42 @@ def test_irregularity_cli__cross_level_checked_against_its_spectrum(tmp_path, ca
     assert main(["irregularity", "--cross-level-psd", "bumpy"]) == 2
     err = capsys.readouterr().err.strip()
     assert "cross_level_psd must be one of" in err and "\n" not in err
+
+
+# -- results on two rails: per-rail maxima, probes on both rails -------------------------------
+
+def test_two_rail_results__seat_maxima_per_rail_and_probes_on_both_rails(freight):
+    """max_*_per_rail are the maxima of the recorded rail-seat histories of each rail (every
+    step recorded); a probe placed where a wheel is at one recorded step reads, on that wheel's
+    rail, the rail displacement recorded under the wheel (same nodal interpolation and clamped-
+    element term) and on the other rail a different value."""
+    track, wagon = freight
+    left, right = ir.sample_two_rails(ir.psd("fra5"), ir.cross_level_psd("fra5"),
+                                      track.total_length, 4, 0)
+    opts = dict(dt=1e-4, start=15.0, travel=1.0, window=(15.0, 16.0))
+    setup = prepare(track, wagon, 20.0, irregularity=(left, right), **opts)
+    row = 37
+    x_probe = float(setup.x_start[0] + 20.0 * row * setup.dt)
+    ds = simulate(track, wagon, 20.0, irregularity=(left, right), probes=[x_probe, 15.5],
+                  **opts).to_xarray()
+    assert ds.probe_displacement.dims == ("time", "probe", "rail")
+    assert list(ds.rail.values) == ["left", "right"]
+    for wheel in (0, 1):
+        rail = str(ds.wheel_rail.values[wheel])
+        here = float(ds.probe_displacement.isel(time=row, probe=0).sel(rail=rail))
+        under = float(ds.rail_displacement.isel(time=row, wheel=wheel))
+        assert here == pytest.approx(under, rel=1e-12, abs=1e-18)
+    other = ds.probe_displacement.isel(time=row, probe=0)
+    assert abs(float(other[0] - other[1])) > 1e-7
+    for name, history in (("max_pad_force_per_rail", "pad_force"),
+                          ("max_sleeper_acceleration_per_rail", "sleeper_acceleration")):
+        values = ds[history] if name.startswith("max_pad") else abs(ds[history])
+        np.testing.assert_array_equal(ds[name].values,
+                                      values.max(("time", "support")).values)
+        assert ds[name].dims == ("rail",)
+        assert ds[name].attrs["units"] and ds[name].attrs["long_name"]
+    assert float(ds.max_pad_force) == float(ds.max_pad_force_per_rail.max())
+    assert float(ds.max_ballast_force) == float(ds.max_ballast_force_per_rail.max())
+    one = simulate(presets.track("freight_685", n_supports=60), presets.vehicle("quarter_bogie"),
+                   20.0, probes=[15.5], **opts).to_xarray()
+    assert "rail" not in one.dims and "max_pad_force_per_rail" not in one
