@@ -901,3 +901,62 @@ def test_two_rail_results__seat_maxima_per_rail_and_probes_on_both_rails(freight
     one = simulate(presets.track("freight_685", n_supports=60), presets.vehicle("quarter_bogie"),
                    20.0, probes=[15.5], **opts).to_xarray()
     assert "rail" not in one.dims and "max_pad_force_per_rail" not in one
+
+
+# -- railsweep track on two rails -----------------------------------------------------------------
+
+def test_track_check_two_rails__static_per_rail_equals_one_rail_track():
+    """Springs act per rail seat, so a static load on the left rail deflects it as the one-rail
+    track (response.static_deflection, same margins) and leaves the right rail at rest."""
+    from railsweep.kernels import static_deflection
+    from railsweep.pipeline.trackcheck import two_rail_static
+    two = presets.track("freight_685", rails=2)
+    one = presets.track("freight_685")
+    for x in (0.0, one.sleeper_spacing / 2):
+        static = two_rail_static(two, x, 100e3)
+        reference = static_deflection(one, {x: 100e3})
+        assert static["deflection"][0] == pytest.approx(
+            float(reference.deflection_under_load[0]), rel=1e-10)
+        assert abs(static["deflection"][1]) < 1e-12 * static["deflection"][0]
+        assert static["pad_force_max"][0] == pytest.approx(float(reference.pad_force.max()),
+                                                           rel=1e-10)
+        assert static["ballast_force_max"][0] == pytest.approx(
+            float(reference.ballast_force.max()), rel=1e-10)
+
+
+def test_track_check_two_rails__receptance_is_heave_plus_roll_of_one_rail_tracks():
+    """A unit load on the left rail is half a symmetric pair (sleeper heave: per seat the
+    one-rail track with sleeper mass m/2) plus half an antisymmetric pair (sleeper roll: per
+    seat sleeper mass 2 J / d^2): direct = (a_heave + a_roll) / 2, cross = (a_heave - a_roll)
+    / 2, each a one-rail response.receptance computed here."""
+    from railsweep.kernels import receptance
+    from railsweep.pipeline.trackcheck import two_rail_receptance
+    two = presets.track("freight_685", rails=2)
+    one = presets.track("freight_685")
+    heave = one.replace(sleeper_mass=two.sleeper_mass / 2)
+    roll = one.replace(sleeper_mass=2 * two.sleeper_roll_inertia / two.rail_seat_distance**2)
+    frequencies = np.geomspace(30.0, 2000.0, 12)
+    for x in (0.0, one.sleeper_spacing / 2):
+        values = two_rail_receptance(two, frequencies, x)
+        a_heave = receptance(heave, frequencies, x).receptance.values[:, 0]
+        a_roll = receptance(roll, frequencies, x).receptance.values[:, 0]
+        np.testing.assert_allclose(values[:, 0], 0.5 * (a_heave + a_roll), rtol=1e-8)
+        np.testing.assert_allclose(values[:, 1], 0.5 * (a_heave - a_roll), rtol=1e-7,
+                                   atol=1e-9 * np.abs(a_heave).max())
+
+
+def test_track_cli_two_rails__tables_per_rail_and_one_line_refusals(capsys, tmp_path):
+    from railsweep.pipeline.cli import main
+    csv = tmp_path / "r.csv"
+    assert main(["track", "--track", "freight_685", "--rails", "2", "--points", "20",
+                 "--csv", str(csv)]) == 0
+    out = capsys.readouterr().out
+    assert "on the left rail" in out and "cross (right)" in out
+    header = csv.read_text().splitlines()[0]
+    assert "support_right_magnitude_m_per_N" in header and "midspan_left_phase_rad" in header
+    for argv, message in ((["--rails", "3"], "track.rails must be 1 or 2, got 3"),
+                          (["--rails", "2", "--modes", "4"], "takes one-rail tracks only"),
+                          (["--rails", "2", "--loss-factor", "pad=0.2"], "one-rail tracks only")):
+        assert main(["track", "--track", "freight_685", *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err
