@@ -1,0 +1,546 @@
+"""Study files: the ``[model]`` table -- track and vehicle (preset + overrides, or custom),
+contact law, integrator, time step, run geometry, wheel flat, deterministic defects -- and
+the dotted model fields that axes and Sobol parameters may vary (``field_target``,
+``check_field_value``). Track and vehicle values are built by the kernel (its ValueError
+becomes a StudyError naming the field) and held to the sanity ranges of ``FIELD_LIMITS``."""
+
+from __future__ import annotations
+
+import math
+
+from railsweep.kernels.names import (CONTACT_LAWS, DEFAULT_CONTACT, DEFAULT_INTEGRATOR, FLAT_KINDS,
+                                     INTEGRATORS)
+
+from .validation import (SECTION_DEFAULTS, StudyError, boolean, check_known, kind_of, number,
+                         number_list, one_line, section_number, show, string, table_of)
+
+# model settings that may be swept or made uncertain by the dotted name "model.<key>"
+MODEL_FIELDS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant")
+# units of the [model] numbers that are not track / vehicle fields (those: FIELD_LIMITS)
+MODEL_FIELD_UNITS = {"hht_alpha": "1", "dt": "s", "hertz_constant": "N/m^1.5"}
+NUMERIC_MODEL_FIELDS = ("hht_alpha", "dt", "hertz_constant")
+WHEEL_FLAT_FIELDS = ("length_m", "depth_m", "position_m", "kind")
+WHEEL_FLAT_NUMBERS = ("length_m", "depth_m", "position_m")
+
+# Track and vehicle fields (overrides, axis values, sampled values): type and sanity range
+# [low, high] (closed). The bounds lie 100x or more outside the presets and any track or car in
+# service; a value beyond them is a unit slip or a typo. Sign rules (> 0 or >= 0), choices and
+# consistency are the kernel's, checked by building the preset with the value.
+STRING_FIELDS = ("beam", "foundation", "end_condition")
+BOOLEAN_FIELDS = ("self_weight",)
+INTEGER_FIELDS = ("elements_per_bay", "cars")
+FIELD_LIMITS = {
+    # track (per support, one rail)
+    "sleeper_spacing": (0.1, 5.0, "m"),
+    "elements_per_bay": (1, 32, "elements"),
+    "pad_stiffness": (1e4, 1e11, "N/m"),
+    "pad_damping": (0.0, 1e8, "N s/m"),
+    "sleeper_mass": (1.0, 1e4, "kg"),
+    "ballast_stiffness": (1e4, 1e11, "N/m"),
+    "ballast_damping": (0.0, 1e8, "N s/m"),
+    "ballast_mass": (0.0, 1e5, "kg"),
+    "subgrade_stiffness": (0.0, 1e11, "N/m"),
+    "subgrade_damping": (0.0, 1e8, "N s/m"),
+    "winkler_stiffness": (0.0, 1e11, "N/m^2"),
+    "winkler_damping": (0.0, 1e8, "N s/m^2"),
+    # rail section
+    "rail_youngs_modulus": (1e9, 1e13, "Pa"),
+    "rail_second_moment": (1e-7, 1e-2, "m^4"),
+    "rail_area": (1e-4, 1.0, "m^2"),
+    "rail_mass_per_length": (1.0, 1e4, "kg/m"),
+    "rail_shear_modulus": (1e8, 1e13, "Pa"),
+    "rail_shear_coefficient": (1e-3, 1.0, "(-)"),
+    "rail_head_radius": (0.01, 100.0, "m"),
+    "rail_poisson_ratio": (0.0, 0.5, "(-)"),
+    # vehicles (one rail side)
+    "body_mass": (1.0, 1e6, "kg"),
+    "bogie_mass": (1.0, 1e6, "kg"),
+    "wheelset_mass": (1.0, 1e6, "kg"),
+    "wheel_mass": (1.0, 1e6, "kg"),
+    "body_pitch_inertia": (1.0, 1e9, "kg m^2"),
+    "bogie_pitch_inertia": (1.0, 1e9, "kg m^2"),
+    "primary_stiffness": (1e2, 1e10, "N/m"),
+    "primary_damping": (0.0, 1e8, "N s/m"),
+    "secondary_stiffness": (1e2, 1e10, "N/m"),
+    "secondary_damping": (0.0, 1e8, "N s/m"),
+    "bogie_half_spacing": (0.5, 50.0, "m"),
+    "wheelbase_half": (0.2, 10.0, "m"),
+    "wheel_radius": (0.1, 2.0, "m"),
+    "extra_load": (0.0, 1e7, "N"),
+    "load": (1.0, 1e7, "N"),
+    "mass": (1.0, 1e6, "kg"),
+    "cars": (1, 20, "cars"),
+    "spacing": (0.0, 100.0, "m"),
+}
+
+
+# --- model ----------------------------------------------------------------------------------------
+
+def _presets():
+    from railsweep.kernels import presets
+    return presets
+
+
+def track_fields() -> tuple:
+    """Track fields a study may set (the run sizes the track itself)."""
+    import dataclasses
+
+    from railsweep.kernels.track import RailSection, Track
+    track = [f.name for f in dataclasses.fields(Track)
+             if f.name not in ("rail", "name", "n_supports", "length")]
+    rail = ["rail_" + f.name for f in dataclasses.fields(RailSection) if f.name != "name"]
+    return tuple(track + rail)
+
+
+def check_track(where: str, spec: dict, changes: dict | None = None):
+    from .model import build_track
+    try:
+        return build_track(spec, changes)
+    except (ValueError, TypeError) as error:
+        raise StudyError(f"{where}: {one_line(error)}") from None
+
+
+def check_vehicle(where: str, spec: dict, changes: dict | None = None):
+    from .model import build_vehicle
+    try:
+        return build_vehicle(spec, changes)
+    except (ValueError, TypeError) as error:
+        raise StudyError(f"{where}: {one_line(error)}") from None
+
+
+def _field_value(where: str, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise StudyError(f"{where}: expected a number or a string, got {kind_of(value)} "
+                         f"{show(value)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise StudyError(f"{where}: {value} is not finite")
+    return value
+
+
+def _field_type(where: str, key: str, value):
+    """Type of one track or vehicle field: a string, a boolean, an integer or a number."""
+    if key in STRING_FIELDS:
+        return string(where, value)
+    if key in BOOLEAN_FIELDS:
+        return boolean(where, value)
+    if key in FIELD_LIMITS:
+        unit = FIELD_LIMITS[key][2]
+        number(where, value, unit=unit, integer=key in INTEGER_FIELDS)
+        return value
+    return _field_value(where, value)
+
+
+def _field_range(where: str, key: str, value) -> None:
+    """Sanity range (FIELD_LIMITS) of one track or vehicle field, once the kernel has built the
+    model with it (the kernel's own checks, sign and choices, come first)."""
+    if key in FIELD_LIMITS:
+        low, high, unit = FIELD_LIMITS[key]
+        number(where, value, low, high, unit, low_open=False, integer=key in INTEGER_FIELDS)
+
+
+def _parse_preset_table(where: str, raw, names, fields=None) -> dict:
+    raw = dict(table_of(where, raw))
+    if "preset" not in raw:
+        raise StudyError(f"{where}.preset: missing; one of {', '.join(names)}")
+    preset = string(f"{where}.preset", raw.pop("preset"), names)
+    overrides = {}
+    for key, value in raw.items():
+        if fields is not None and key not in fields:
+            raise StudyError(f"{where}: unknown key {key!r}; accepted: preset, "
+                             f"{', '.join(fields)}")
+        overrides[key] = _field_type(f"{where}.{key}", key, value)
+    return {"preset": preset, "overrides": overrides}
+
+
+def _parse_custom_track(where: str, raw) -> dict:
+    """A track given in full (no preset): its foundation and the fields it needs."""
+    from .model import CUSTOM_TRACK_REQUIRED
+    raw = dict(raw)
+    fields = track_fields()
+    for key in raw:
+        if key not in fields:
+            raise StudyError(f"{where}: unknown key {key!r}; accepted: preset, "
+                             f"{', '.join(fields)}")
+    if "foundation" not in raw:
+        raise StudyError(f"{where}.preset: missing; give a preset ({', '.join(_presets().TRACK_NAMES)}) "
+                         f"or a custom track with foundation = "
+                         f"{' | '.join(repr(f) for f in CUSTOM_TRACK_REQUIRED)}")
+    foundation = string(f"{where}.foundation", raw["foundation"], tuple(CUSTOM_TRACK_REQUIRED))
+    missing = [k for k in CUSTOM_TRACK_REQUIRED[foundation] if k not in raw]
+    if missing:
+        raise StudyError(f"{where}.{missing[0]}: missing; a custom {foundation} track (no "
+                         f"preset) needs {', '.join(CUSTOM_TRACK_REQUIRED[foundation])}")
+    fields = {key: _field_type(f"{where}.{key}", key, value) for key, value in raw.items()}
+    return {"preset": None, "overrides": fields}
+
+
+def _parse_custom_vehicle(where: str, raw) -> dict:
+    """A vehicle given in full (no preset): a kernel builder ``type`` and its parameters, or
+    ``type = "matrices"`` and the Vehicle fields."""
+    from .model import VEHICLE_TYPES, builder_parameters
+    raw = dict(raw)
+    if "type" not in raw:
+        raise StudyError(f"{where}.preset: missing; give a preset "
+                         f"({', '.join(_presets().VEHICLE_NAMES)}) or a custom vehicle with "
+                         f"type = {' | '.join(repr(t) for t in VEHICLE_TYPES)}")
+    kind = string(f"{where}.type", raw.pop("type"), VEHICLE_TYPES)
+    required, optional = builder_parameters(kind)
+    check_known(where, raw, required + optional)
+    missing = [k for k in required if k not in raw]
+    if missing:
+        raise StudyError(f"{where}.{missing[0]}: missing; a custom {kind} vehicle needs "
+                         f"{', '.join(required)}")
+    if kind == "matrices":
+        fields = _parse_vehicle_matrices(where, raw)
+    else:
+        fields = {key: _field_type(f"{where}.{key}", key, value) for key, value in raw.items()}
+    return {"preset": None, "type": kind, "overrides": fields}
+
+
+def _parse_vehicle_matrices(where: str, raw: dict) -> dict:
+    """The Vehicle fields of a ``type = "matrices"`` vehicle, shapes checked (n DOFs)."""
+    fields = {}
+    n = None
+    for key in ("mass", "damping", "stiffness"):
+        rows = raw[key]
+        if not isinstance(rows, list) or not rows:
+            raise StudyError(f"{where}.{key}: expected a square matrix (a list of rows) "
+                             f"[SI], got {kind_of(rows)} {show(rows)}")
+        n = len(rows) if n is None else n
+        matrix = [number_list(f"{where}.{key}[{i}]", row) for i, row in enumerate(rows)]
+        if len(matrix) != n or any(len(row) != n for row in matrix):
+            raise StudyError(f"{where}.{key}: expected {n} x {n} (as mass), got "
+                             f"{len(matrix)} rows of {sorted({len(r) for r in matrix})} values")
+        fields[key] = matrix
+    fields["gravity_load"] = number_list(f"{where}.gravity_load", raw["gravity_load"])
+    if len(fields["gravity_load"]) != n:
+        raise StudyError(f"{where}.gravity_load: expected {n} values (one per DOF) [N], got "
+                         f"{len(fields['gravity_load'])}")
+    dofs = raw["wheel_dofs"]
+    if not isinstance(dofs, list) or not dofs:
+        raise StudyError(f"{where}.wheel_dofs: expected a list of DOF indices, got {show(dofs)}")
+    fields["wheel_dofs"] = [number(f"{where}.wheel_dofs[{i}]", d, -1, n - 1, low_open=False,
+                                    integer=True) for i, d in enumerate(dofs)]
+    n_wheels = len(dofs)
+    for key in ("wheel_offsets", "wheel_loads", "unsprung_mass"):
+        if key in raw:
+            fields[key] = number_list(f"{where}.{key}", raw[key])
+            if len(fields[key]) != n_wheels:
+                raise StudyError(f"{where}.{key}: expected {n_wheels} values (one per wheel), "
+                                 f"got {len(fields[key])}")
+    if "wheel_radius" in raw:
+        fields["wheel_radius"] = _field_type(f"{where}.wheel_radius", "wheel_radius",
+                                             raw["wheel_radius"])
+        _field_range(f"{where}.wheel_radius", "wheel_radius", fields["wheel_radius"])
+    if "dof_names" in raw:
+        names = raw["dof_names"]
+        if not isinstance(names, list) or len(names) != n:
+            raise StudyError(f"{where}.dof_names: expected {n} names (one per DOF), got "
+                             f"{show(names)}")
+        fields["dof_names"] = [string(f"{where}.dof_names[{i}]", v)
+                               for i, v in enumerate(names)]
+    return fields
+
+
+def _parse_track_table(where: str, raw) -> dict:
+    raw = table_of(where, raw)
+    if "preset" in raw:
+        return _parse_preset_table(where, raw, _presets().TRACK_NAMES, track_fields())
+    return _parse_custom_track(where, raw)
+
+
+def _parse_vehicle_table(where: str, raw) -> dict:
+    raw = table_of(where, raw)
+    if "preset" in raw:
+        if "type" in raw:
+            raise StudyError(f"{where}.type: give a preset or a custom type, not both")
+        return _parse_preset_table(where, raw, _presets().VEHICLE_NAMES
+                                   + _presets().TWO_RAIL_VEHICLE_NAMES)
+    return _parse_custom_vehicle(where, raw)
+
+
+def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
+    """[model.irregularity]: the deterministic defects (see railsweep.pipeline.model)."""
+    from railsweep.kernels.irregularity import SUPPORT_SPRING_LAYERS
+    from railsweep.kernels.track import WINKLER_LAYERS
+
+    from .model import (IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED,
+                        SUPPORT_DEFECTS, WINKLER_DEFECT_LAYERS)
+    raw = table_of(where, raw)
+    check_known(where, raw, tuple(IRREGULARITY_FIELDS))
+    if not raw:
+        raise StudyError(f"{where}: empty; give one or more of "
+                         f"{', '.join(IRREGULARITY_FIELDS)}")
+    sections = {}
+    for section, table in raw.items():
+        at = f"{where}.{section}"
+        table = table_of(at, table)
+        check_known(at, table, tuple(IRREGULARITY_FIELDS[section]))
+        for key in IRREGULARITY_REQUIRED[section]:
+            if key not in table:
+                raise StudyError(f"{at}.{key}: missing; {section} needs "
+                                 f"{', '.join(IRREGULARITY_REQUIRED[section])}")
+        winkler = section in SUPPORT_DEFECTS and track.foundation == "winkler"
+        if section in SUPPORT_DEFECTS and track.foundation not in ("discrete", "winkler"):
+            raise StudyError(f"{at}: needs a discrete-support or Winkler track, model.track "
+                             f"has foundation {track.foundation!r}")
+        values = dict(IRREGULARITY_DEFAULTS[section])
+        layer_names = SUPPORT_SPRING_LAYERS
+        if winkler:
+            values["layers"] = list(WINKLER_DEFECT_LAYERS[section])
+            layer_names = WINKLER_LAYERS
+        if section == "hanging_sleepers":
+            if winkler:
+                values["length_m"] = None          # None: count sleeper spacings
+                if "count" in table and "length_m" in table:
+                    raise StudyError(f"{at}: give count or length_m for a hanging zone on a "
+                                     f"Winkler track, not both")
+            elif "length_m" in table:
+                raise StudyError(f"{at}.length_m: the length of a hanging zone on a Winkler "
+                                 f"track; on discrete supports give count (sleepers)")
+        for key, value in table.items():
+            if IRREGULARITY_FIELDS[section][key][3] == "rail":
+                values[key] = _defect_rail(f"{at}.{key}", value, track, winkler and
+                                           section == "hanging_sleepers")
+            elif IRREGULARITY_FIELDS[section][key][3] == "layers":
+                if not isinstance(value, list) or not value:
+                    raise StudyError(f"{at}.{key}: expected a non-empty list of layer names "
+                                     f"({', '.join(layer_names)}), got {show(value)}")
+                values[key] = [string(f"{at}.{key}[{i}]", v, layer_names)
+                               for i, v in enumerate(value)]
+            else:
+                values[key] = irregularity_value(f"{at}.{key}", section, key, value, model)
+        sections[section] = values
+    if "sinusoid" in sections:
+        s = sections["sinusoid"]
+        if s["length_m"] is not None and 2 * s["taper_m"] > s["length_m"]:
+            raise StudyError(f"{where}.sinusoid.taper_m: {s['taper_m']:g} m is outside "
+                             f"[0, {s['length_m'] / 2:g}] m (half of length_m)")
+    return sections
+
+
+def _defect_rail(where: str, value, track, winkler_zone: bool = False) -> str:
+    """``rail`` of a defect: "left" or "right", on a two-rail track only."""
+    from .model import RAILS
+    rail = string(where, value, RAILS)
+    if track.rails != 2:
+        raise StudyError(f"{where}: {rail!r} needs a two-rail track; model.track has rails = "
+                         f"{track.rails} (accepted: omit rail, or rails = 2)")
+    if winkler_zone:
+        raise StudyError(f"{where}: a hanging zone of a Winkler foundation lies under both "
+                         f"rails; accepted: omit rail")
+    return rail
+
+
+def irregularity_value(where: str, section: str, key: str, value, model: dict):
+    """Type and range of one deterministic-defect field (file value, axis value or sample).
+
+    Positions must lie where the wheels roll in the window or its run-in:
+    [-run_in, evaluation_length] m from the window start."""
+    from .model import IRREGULARITY_FIELDS, IRREGULARITY_OPEN_LOW
+    low, high, unit, kind = IRREGULARITY_FIELDS[section][key]
+    if kind in ("layers", "rail"):
+        raise StudyError(f"{where}: the {'layer list' if kind == 'layers' else 'rail'} cannot "
+                         f"vary; sweep the numeric fields")
+    if key in ("position_m", "start_m"):
+        low, high = -model["run_in"], model["evaluation_length"]
+    if (section, key) == ("hanging_sleepers", "length_m"):   # at least one rail element
+        from .model import build_track
+        low = max(low, build_track(model["track"]).element_length)
+    value = number(where, value, low, high, unit, low_open=(section, key) in
+                    IRREGULARITY_OPEN_LOW, integer=kind == "integer")
+    if section == "joint_step" and key == "height_mm" and value == 0:
+        raise StudyError(f"{where}: 0 mm is no step; accepted: [-50, 0) or (0, 50] mm")
+    return value
+
+
+def _override_ranges(where: str, table: dict) -> None:
+    for key, value in table["overrides"].items():
+        _field_range(f"{where}.{key}", key, value)
+
+
+def _flat_wheel(where: str, raw: dict, vehicle) -> int:
+    """The flat's wheel index: ``wheel`` (from the front; on two rails the wheels are numbered
+    left, right per wheelset), or on a two-rail vehicle ``wheelset`` (from the front) and
+    ``rail`` ("left" | "right"), stored as the wheel index they name."""
+    from .model import RAILS
+    n_wheels = vehicle.n_wheels
+    if "rail" not in raw and "wheelset" not in raw:
+        if "wheel" not in raw:
+            raise StudyError(f"{where}.wheel: missing; give wheel (index from the front) or, on "
+                             f"two rails, wheelset and rail")
+        return number(f"{where}.wheel", raw["wheel"], 0, n_wheels - 1, low_open=False,
+                       integer=True)
+    if "wheel" in raw:
+        raise StudyError(f"{where}.wheel: give wheel or wheelset and rail, not both")
+    for key in ("wheelset", "rail"):
+        if key not in raw:
+            raise StudyError(f"{where}.{key}: missing; a flat by wheelset and rail needs both")
+    rail = string(f"{where}.rail", raw["rail"], RAILS)
+    if vehicle.n_rails != 2:
+        raise StudyError(f"{where}.rail: {rail!r} needs a two-rail vehicle; model.vehicle runs on "
+                         f"one rail (accepted: wheel = 0 .. {n_wheels - 1})")
+    on_rail = [i for i, r in enumerate(vehicle.wheel_rails) if r == RAILS.index(rail)]
+    wheelset = number(f"{where}.wheelset", raw["wheelset"], 0, len(on_rail) - 1,
+                       low_open=False, integer=True)
+    return int(on_rail[wheelset])
+
+
+def _parse_wheel_flat(where: str, raw, vehicle) -> dict:
+    raw = table_of(where, raw)
+    check_known(where, raw, ("wheel", "wheelset", "rail", "length_m", "kind", "depth_m",
+                        "position_m"))
+    wheel = _flat_wheel(where, raw, vehicle)
+    for key in ("length_m", "kind"):
+        if key not in raw:
+            raise StudyError(f"{where}.{key}: missing")
+    length = section_number("model.wheel_flat.length_m", raw["length_m"], f"{where}.length_m")
+    kind = string(f"{where}.kind", raw["kind"], FLAT_KINDS)
+    depth = None   # required / refused by check_flat_kinds once the kind axis is known
+    if "depth_m" in raw:
+        depth = section_number("model.wheel_flat.depth_m", raw["depth_m"], f"{where}.depth_m")
+    position = section_number("model.wheel_flat.position_m", raw.get(
+        "position_m", SECTION_DEFAULTS["model.wheel_flat.position_m"]), f"{where}.position_m")
+    return {"wheel": wheel, "length_m": length, "kind": kind, "depth_m": depth,
+            "position_m": position}
+
+
+def parse_model(raw) -> dict:
+    raw = table_of("model", raw)
+    check_known("model", raw, ("track", "vehicle", "contact", "integrator", "hht_alpha", "dt",
+                          "hertz_constant", "evaluation_length", "run_in", "boundary",
+                          "wheel_flat", "irregularity"))
+    for key in ("track", "vehicle"):
+        if key not in raw:
+            raise StudyError(f"model.{key}: missing; give a [model.{key}] table with a preset "
+                             f"(or a custom {key})")
+    track = _parse_track_table("model.track", raw["track"])
+    built_track = check_track("model.track", track)
+    _override_ranges("model.track", track)
+    vehicle = _parse_vehicle_table("model.vehicle", raw["vehicle"])
+    built = check_vehicle("model.vehicle", vehicle)
+    if vehicle.get("type") != "matrices":   # matrices: shapes checked by the parser
+        _override_ranges("model.vehicle", vehicle)
+    model = {
+        "track": track,
+        "vehicle": vehicle,
+        "contact": string("model.contact", raw.get("contact", DEFAULT_CONTACT), CONTACT_LAWS),
+        "integrator": string("model.integrator", raw.get("integrator", DEFAULT_INTEGRATOR), INTEGRATORS),
+        "hht_alpha": section_number("model.hht_alpha", raw.get(
+            "hht_alpha", SECTION_DEFAULTS["model.hht_alpha"])),
+        "dt": None if "dt" not in raw else section_number("model.dt", raw["dt"]),
+        "hertz_constant": None if "hertz_constant" not in raw else section_number(
+            "model.hertz_constant", raw["hertz_constant"]),
+        **{key: section_number(f"model.{key}", raw.get(key, SECTION_DEFAULTS[f"model.{key}"]))
+           for key in ("evaluation_length", "run_in", "boundary")},
+        "wheel_flat": None,
+    }
+    if "wheel_flat" in raw:
+        model["wheel_flat"] = _parse_wheel_flat("model.wheel_flat", raw["wheel_flat"], built)
+    if "irregularity" in raw:   # only present when given: older studies keep their hash
+        model["irregularity"] = _parse_irregularity("model.irregularity", raw["irregularity"],
+                                                    model, built_track)
+    return model
+
+
+def field_target(where: str, name: str, model: dict, numeric: bool):
+    """Check a dotted model field name; return (root, key)."""
+    root, _, key = name.partition(".")
+    if root == "track":
+        if key not in track_fields():
+            raise StudyError(f"{where}: unknown track field {key!r}; known: "
+                             f"{', '.join(track_fields())}")
+    elif root == "vehicle":
+        if not key:
+            raise StudyError(f"{where}: give a vehicle parameter after 'vehicle.'")
+    elif root == "model":
+        allowed = NUMERIC_MODEL_FIELDS if numeric else MODEL_FIELDS
+        if key not in allowed:
+            raise StudyError(f"{where}: {name!r} cannot vary; model fields: "
+                             f"{', '.join('model.' + f for f in allowed)}")
+    elif root == "wheel_flat":
+        if model["wheel_flat"] is None:
+            raise StudyError(f"{where}: needs a [model.wheel_flat] table")
+        allowed = WHEEL_FLAT_NUMBERS if numeric else WHEEL_FLAT_FIELDS
+        if key not in allowed:
+            raise StudyError(f"{where}: unknown {'numeric ' if numeric else ''}wheel_flat field "
+                             f"{key!r}; known: {', '.join(allowed)}")
+    elif root == "irregularity":
+        from .model import IRREGULARITY_FIELDS
+        section, _, field = key.partition(".")
+        given = model.get("irregularity", {})
+        if section not in given:
+            known = ", ".join(IRREGULARITY_FIELDS)
+            raise StudyError(f"{where}: needs a [model.irregularity.{section}] table"
+                             if section in IRREGULARITY_FIELDS else
+                             f"{where}: unknown defect {section!r}; known: {known}")
+        fields = IRREGULARITY_FIELDS[section]
+        allowed = [f for f, spec in fields.items() if spec[3] == "number"
+                   or (spec[3] == "integer" and not numeric)]
+        if section == "hanging_sleepers":   # a Winkler zone has a length, sleepers a count
+            if "length_m" not in given[section]:                  # discrete supports
+                allowed = [f for f in allowed if f != "length_m"]
+            elif given[section]["length_m"] is not None:          # a zone of given length
+                allowed = [f for f in allowed if f != "count"]
+        if field not in allowed:
+            raise StudyError(f"{where}: {section} field {field!r} cannot vary"
+                             f"{' as a continuous parameter' if numeric else ''}; accepted: "
+                             f"{', '.join(f'irregularity.{section}.' + f for f in allowed)}")
+    else:
+        raise StudyError(f"{where}: unknown axis {name!r}; axes are speed_kmh, "
+                         f"stiffness_ratio, psd or a dotted field name track.*, vehicle.*, "
+                         f"model.*, wheel_flat.*, irregularity.*")
+    return root, key
+
+
+def check_field_value(where: str, root: str, key: str, value, model: dict):
+    """Check type and range of one value, then build the model with it to validate it."""
+    if root == "track":
+        _field_type(where, key, value)
+        check_track(where, model["track"], {key: value})
+        _field_range(where, key, value)
+    elif root == "vehicle":
+        _field_type(where, key, value)
+        check_vehicle(where, model["vehicle"], {key: value})
+        _field_range(where, key, value)
+    elif root == "model":
+        if key == "contact":
+            string(where, value, CONTACT_LAWS)
+        elif key == "integrator":
+            string(where, value, INTEGRATORS)
+        elif key == "hht_alpha":
+            number(where, value, -1.0 / 3.0, 0.0, low_open=False)
+        elif key == "dt":
+            number(where, value, 0.0, 0.01, "s")
+        elif key == "hertz_constant":
+            number(where, value, 0.0, 1e14, "N/m^1.5")
+    elif root == "wheel_flat":
+        if key == "length_m":
+            number(where, value, 0.0, 0.5, "m")
+        elif key == "depth_m":
+            number(where, value, 0.0, 0.05, "m")
+        elif key == "kind":
+            string(where, value, FLAT_KINDS)
+        else:
+            number(where, value, 0.0, 1000.0, "m", low_open=False)
+    elif root == "irregularity":
+        section, _, field = key.partition(".")
+        value = irregularity_value(where, section, field, value, model)
+    return value
+
+
+def check_flat_kinds(model: dict, axes: list) -> None:
+    """A haversine run needs a depth (table or axis); chord-only studies take none."""
+    flat = model["wheel_flat"]
+    if flat is None:
+        return
+    names = {a["name"]: a["values"] for a in axes}
+    kinds = names.get("wheel_flat.kind", [flat["kind"]])
+    where = "model.wheel_flat"
+    if "haversine" in kinds:
+        if flat["depth_m"] is None and "wheel_flat.depth_m" not in names:
+            raise StudyError(f"{where}.depth_m: missing; a haversine flat needs its depth [m]")
+    elif flat["depth_m"] is not None or "wheel_flat.depth_m" in names:
+        at = f"{where}.depth_m" if flat["depth_m"] is not None else 'axes."wheel_flat.depth_m"'
+        raise StudyError(f"{at}: a chord flat's depth follows from its length; "
+                         f"give depth_m only with kind = \"haversine\"")

@@ -1,0 +1,241 @@
+"""Study files: the kernel probes of the parse -- every kind of run a study makes is prepared
+by the kernel (``railsweep.kernels.simulation.prepare``, no time stepping) and its defects
+built on the study's geometry, the time steps are held to the kernel's rule, the Sobol samples
+checked like axis values, and the irregularity sampling, the profile size and the history grid
+checked against their limits, so that a study the kernel would refuse is refused here, before
+anything is written."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+from .model_sections import check_field_value
+from .sections import NO_PSD
+from .validation import StudyError, one_line, show
+
+MAX_HISTORY_SAMPLES = 1_000_000   # history samples per run and channel (one run's time grid)
+# The time step: at most MAX_DT_FACTOR times the kernel's rule
+# (railsweep.kernels.simulation.default_time_step: 20 steps per period of the stiffest contact or
+# rail-on-pad mode, a wheel crossing a rail element in >= 4 steps), i.e. >= 2 steps per period of
+# that mode (beyond it the mode is aliased, not integrated) and <= 2.5 elements per step; and at
+# least MIN_DT_FACTOR times the rule (finer steps only add cost and round-off).
+MAX_DT_FACTOR = 10.0
+MIN_DT_FACTOR = 1e-3
+MAX_PROFILE_SAMPLES = 2**25   # FFT length of one run's profile (~1 GB of working arrays)
+
+
+def check_sampling(psd_names, monte_carlo: dict) -> None:
+    """Let the kernel check band and dx against each PSD (a 1 m profile costs microseconds)."""
+    from railsweep.kernels import irregularity
+    for name in psd_names:
+        if name == NO_PSD:
+            continue
+        try:
+            irregularity.sample(irregularity.psd(name), 1.0, 0, 0,
+                                band=tuple(monte_carlo["band_m"]), dx=monte_carlo["dx_m"])
+        except ValueError as error:
+            raise StudyError(f"monte_carlo: band_m {monte_carlo['band_m']} / dx_m "
+                             f"{monte_carlo['dx_m']:g} with psd {name!r}: "
+                             f"{one_line(error)}") from None
+
+
+def check_cross_level_sampling(monte_carlo: dict) -> None:
+    """Let the kernel check the cross-level spectrum (a user table's validity range) against
+    the band and dx."""
+    if "cross_level_psd" not in monte_carlo:
+        return
+    from railsweep.kernels import irregularity
+    from .model import cross_level_spectrum
+    where = "monte_carlo.cross_level_psd"
+    try:
+        spectrum = cross_level_spectrum(monte_carlo["cross_level_psd"])
+        irregularity.sample(spectrum, 1.0, 0, 0, band=tuple(monte_carlo["band_m"]),
+                            dx=monte_carlo["dx_m"])
+    except ValueError as error:
+        raise StudyError(f"{where}: with band_m {monte_carlo['band_m']} / dx_m "
+                         f"{monte_carlo['dx_m']:g}: {one_line(error)}") from None
+
+
+def check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
+    """Refuse, with the estimate, a profile step that makes one run's irregularity FFT too large
+    to allocate (before anything is sampled): the FFT length of ``irregularity.sampling_grid``
+    over the run's rail length must stay within MAX_PROFILE_SAMPLES."""
+    if all(name == NO_PSD for name in psd_names):
+        return
+    from railsweep.kernels import irregularity
+    from .model import build_vehicle, run_geometry
+    vehicle = build_vehicle(model["vehicle"])
+    length = run_geometry(model).track_length(vehicle.length)
+    dx, longest = monte_carlo["dx_m"], monte_carlo["band_m"][1]
+    estimate = max(length, 2.0 * longest) / dx   # lower bound of the FFT length, no allocation
+    if estimate > MAX_PROFILE_SAMPLES:
+        smallest = max(length, 2.0 * longest) / MAX_PROFILE_SAMPLES
+        raise StudyError(f"monte_carlo.dx_m: {dx:g} m gives >= {estimate:.3g} profile samples "
+                         f"per run (~{32 * estimate / 1e9:.3g} GB for a {length:.3g} m rail); "
+                         f"accepted: >= {smallest:.3g} m (at most {MAX_PROFILE_SAMPLES} samples)")
+    _, n_period = irregularity.sampling_grid(length, tuple(monte_carlo["band_m"]), dx)
+    if n_period > MAX_PROFILE_SAMPLES:
+        raise StudyError(f"monte_carlo.dx_m: {dx:g} m gives {n_period:.3g} profile samples per "
+                         f"run (~{32 * n_period / 1e9:.3g} GB); accepted: at most "
+                         f"{MAX_PROFILE_SAMPLES} samples")
+
+
+# --- whole-study checks: sampled values, every kind of run, time steps, histories --------------
+
+def sampled_ranges(sensitivity: dict, model: dict) -> dict:
+    """{parameter: (min, max)} of the Sobol samples the study will run, each checked like an
+    axis value (the samples are deterministic in the seed, so these are the values run)."""
+    from .space import sobol_samples
+    from .study import Study
+    samples = sobol_samples(Study({"sensitivity": sensitivity}))
+    ranges = {}
+    for j, p in enumerate(sensitivity["parameters"]):
+        where = f'sensitivity.parameters."{p["name"]}"'
+        root, _, key = p["name"].partition(".")
+        low, high = float(samples[:, j].min()), float(samples[:, j].max())
+        for value in (low, high):
+            try:
+                check_field_value(where, root, key, value, model)
+            except StudyError as error:
+                raise StudyError(f"{one_line(error)} (a sampled value of the "
+                                 f"{p['distribution']} distribution)") from None
+        ranges[p["name"]] = (low, high)
+    return ranges
+
+
+def _probe_runs(model: dict, axes: list, sampled: dict) -> list:
+    """(where, fields) of the runs to build at parse time: every combination of the contact
+    law and integrator axes, then each other swept or sampled field at its smallest and largest
+    value (one at a time, the rest nominal)."""
+    choices = {}
+    numeric = []
+    for axis in axes:
+        if axis["kind"] == "field" and axis["name"] in ("model.contact", "model.integrator"):
+            choices[axis["name"]] = axis["values"]
+        elif axis["kind"] == "field":
+            values = axis["values"]
+            if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+                values = sorted({min(values), max(values)})
+            numeric += [(f'axes."{axis["name"]}" = {show(v)}', {axis["name"]: v})
+                        for v in values]
+        elif axis["kind"] == "stiffness_ratio":
+            numeric += [(f"axes.stiffness_ratio = {v:g}", {"stiffness_ratio": v})
+                        for v in sorted({min(axis["values"]), max(axis["values"])})]
+    for name, (low, high) in sampled.items():
+        numeric += [(f'sensitivity.parameters."{name}" = {v:g} (sampled)', {name: v})
+                    for v in sorted({low, high})]
+    probes = []
+    names = list(choices)
+    for combo in itertools.product(*(choices[n] for n in names)):
+        fields = dict(zip(names, combo))
+        setting = {"contact": model["contact"], "integrator": model["integrator"],
+                   **{n.partition(".")[2]: v for n, v in fields.items()}}
+        where = (f"model.contact = {setting['contact']!r} with model.integrator = "
+                 f"{setting['integrator']!r}")
+        if setting["integrator"] == "hht":
+            where += f" (hht_alpha {model['hht_alpha']:g})"
+        where += f", vehicle {_vehicle_label(model)}"
+        if model["wheel_flat"] is not None:
+            where += " and model.wheel_flat"
+        probes.append((where, fields))
+    return probes + numeric
+
+
+def _vehicle_label(model: dict) -> str:
+    vehicle = model["vehicle"]
+    if vehicle["preset"] is not None:
+        return repr(vehicle["preset"])
+    return f"custom {vehicle['type']!r}"
+
+
+def _probe_point(fields: dict, speed: float):
+    """The RunPoint of a probe run: ``fields`` (a ``stiffness_ratio`` key is the ratio) on a
+    smooth rail at ``speed`` [m/s]."""
+    from types import MappingProxyType
+
+    from .spec import RunPoint
+    fields = dict(fields)
+    ratio = fields.pop("stiffness_ratio", None)
+    return RunPoint(speed_kmh=speed * 3.6, psd=NO_PSD, stiffness_ratio=ratio,
+                    fields=MappingProxyType(fields))
+
+
+def _build_probe(spec, fields: dict, speed: float):
+    """The kernel's RunSetup of one probe run (``spec.build`` on a short window without
+    defects; the time step from the rule). The defects are built on the study's own geometry
+    (``_check_defects``), not here."""
+    from railsweep.kernels import simulation
+    from railsweep.kernels.geometry import RunGeometry
+    from .spec import build
+    geometry = RunGeometry(min(spec.model.geometry.evaluation_length, 1.0), 0.0,
+                           spec.model.geometry.boundary)
+    inputs = build(spec, _probe_point(fields, speed), geometry=geometry, defects=False,
+                   irregularity=False)
+    settings = inputs.settings
+    flats = () if settings["wheel_flat"] is None else (settings["wheel_flat"],)
+    return simulation.prepare(
+        inputs.track, inputs.vehicle, speed=speed, contact=settings["contact"],
+        integrator=settings["integrator"], alpha=settings["hht_alpha"], dt=None,
+        wheel_flats=flats, hertz_constant=settings["hertz_constant"],
+        evaluation_length=geometry.evaluation_length, run_in=geometry.run_in,
+        boundary=geometry.boundary)
+
+
+def _check_defects(spec, fields: dict) -> None:
+    """Build the support defects and the rail profile of one run on its real geometry."""
+    from .spec import build
+    build(spec, _probe_point(fields, 1.0), irregularity=False)
+
+
+def check_runs(model: dict, axes: list, sampled: dict, spec) -> None:
+    """Let the kernel validate every kind of run the study makes (its ``prepare``: contact law
+    against integrator and vehicle, wheel flats, geometry), and check each time step against
+    the kernel's rule at the fastest speed: dt in [MIN_DT_FACTOR, MAX_DT_FACTOR] x the rule."""
+    speed = max(v for a in axes if a["kind"] == "speed" for v in a["values"]) / 3.6
+    rule, rule_where = math.inf, ""
+    for i, (where, fields) in enumerate(_probe_runs(model, axes, sampled)):
+        try:
+            setup = _build_probe(spec, fields, speed)
+        except (ValueError, TypeError) as error:
+            raise StudyError(f"{where}: the kernel refuses the run: {one_line(error)}") from None
+        if "irregularity" in model:
+            try:
+                _check_defects(spec, fields)
+            except (ValueError, TypeError) as error:
+                raise StudyError(f"model.irregularity with {where}: the kernel refuses the "
+                                 f"defect: {one_line(error)}") from None
+        if setup.dt < rule:
+            rule, rule_where = setup.dt, ("" if i == 0 else f" with {where}")
+    steps = []
+    if model["dt"] is not None:
+        steps.append(("model.dt", model["dt"]))
+    for axis in axes:
+        if axis["name"] == "model.dt":
+            steps += [(f'axes."model.dt"[{i}]', v) for i, v in enumerate(axis["values"])]
+    if "model.dt" in sampled:
+        steps += [('sensitivity.parameters."model.dt" (sampled)', v) for v in sampled["model.dt"]]
+    low, high = MIN_DT_FACTOR * rule, MAX_DT_FACTOR * rule
+    for where, dt in steps:
+        if not low <= dt <= high:
+            raise StudyError(
+                f"{where}: {dt:g} s is outside [{low:.3g}, {high:.3g}] s, {MIN_DT_FACTOR:g} to "
+                f"{MAX_DT_FACTOR:g} x the kernel's time-step rule {rule:.3g} s "
+                f"(railsweep.kernels.simulation.default_time_step at {speed * 3.6:g} km/h"
+                f"{rule_where}); omit dt to use the rule")
+
+
+def check_histories(model: dict, axes: list, outputs: dict) -> None:
+    """The history time grid (0 .. the slowest run) must stay within MAX_HISTORY_SAMPLES."""
+    if not outputs["histories"]:
+        return
+    from .model import build_vehicle, run_geometry
+    vehicle = build_vehicle(model["vehicle"])
+    slowest = min(v for a in axes if a["kind"] == "speed" for v in a["values"]) / 3.6
+    duration = run_geometry(model).duration(vehicle.length, slowest)
+    samples = duration / outputs["history_dt"]
+    if samples > MAX_HISTORY_SAMPLES:
+        raise StudyError(
+            f"outputs.history_dt: {outputs['history_dt']:g} s gives {samples:.3g} samples per "
+            f"run ({duration:.3g} s at {slowest * 3.6:g} km/h); accepted: >= "
+            f"{duration / MAX_HISTORY_SAMPLES:.3g} s (at most {MAX_HISTORY_SAMPLES} samples)")
