@@ -948,6 +948,9 @@ def _check_rail(track: Track, who: str, rail):
         raise ValueError(f"{who}.rail needs a two-rail track (track.rails = 2), got rail={rail!r}")
     if isinstance(rail, bool) or rail not in (0, 1):
         raise ValueError(f"{who}.rail must be 0 (left) or 1 (right), got {rail!r}")
+    if track.foundation != "discrete":
+        raise ValueError(f"{who}.rail needs discrete supports (a {track.foundation!r} "
+                         f"foundation lies under both rails), got rail={rail!r}")
     return int(rail)
 
 

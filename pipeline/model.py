@@ -37,8 +37,8 @@ On a two-rail track (``rails = 2``) every defect may lie under one rail: ``rail 
 defect then adds to that rail's profile only (the run gets a (left, right) pair of profiles);
 ``hanging_sleepers`` voids and ``stiffness_transition`` scales the layers under that rail seat
 only (``irregularity.hanging_sleeper`` / ``stiffness_transition`` with ``rail`` 0 or 1). A
-one-rail track refuses ``rail``; so does a hanging zone on a Winkler track (its foundation is
-one per rail element, scaled under both rails).
+one-rail track refuses ``rail``; so do the support defects of a Winkler track (its foundation
+is one per rail element under both rails).
 """
 
 from __future__ import annotations

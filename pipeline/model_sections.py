@@ -300,8 +300,7 @@ def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
                                  f"track; on discrete supports give count (sleepers)")
         for key, value in table.items():
             if IRREGULARITY_FIELDS[section][key][3] == "rail":
-                values[key] = _defect_rail(f"{at}.{key}", value, track, winkler and
-                                           section == "hanging_sleepers")
+                values[key] = _defect_rail(f"{at}.{key}", value, track, winkler)
             elif IRREGULARITY_FIELDS[section][key][3] == "layers":
                 if not isinstance(value, list) or not value:
                     raise StudyError(f"{at}.{key}: expected a non-empty list of layer names "
@@ -319,16 +318,17 @@ def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
     return sections
 
 
-def _defect_rail(where: str, value, track, winkler_zone: bool = False) -> str:
-    """``rail`` of a defect: "left" or "right", on a two-rail track only."""
+def _defect_rail(where: str, value, track, winkler: bool = False) -> str:
+    """``rail`` of a defect: "left" or "right", on a two-rail track only (not for the support
+    defects of a Winkler foundation, which lies under both rails)."""
     from .model import RAILS
     rail = string(where, value, RAILS)
     if track.rails != 2:
         raise StudyError(f"{where}: {rail!r} needs a two-rail track; model.track has rails = "
                          f"{track.rails} (accepted: omit rail, or rails = 2)")
-    if winkler_zone:
-        raise StudyError(f"{where}: a hanging zone of a Winkler foundation lies under both "
-                         f"rails; accepted: omit rail")
+    if winkler:
+        raise StudyError(f"{where}: a Winkler foundation lies under both rails; accepted: omit "
+                         f"rail (or discrete supports)")
     return rail
 
 

@@ -572,3 +572,35 @@ def test_two_rail_report__rails_section_flat_wheel_other_wheel_and_seat_forces(t
     one_rail = _report(*_write_synthetic(tmp_path / "one.zarr", "one", "speed_kmh = [100]", 2)
                        [:1], tmp_path / "one_report")
     assert "rails" not in _sections(one_rail)
+
+
+def test_two_rail_random_report__irregularity_section_checks_the_cross_level(tmp_path):
+    """A two-rail study with a cross-level PSD: the irregularity section regenerates the left /
+    right pairs from the stored definition and shows the Welch estimate of r_right - r_left
+    against the cross-level spectrum (the same numbers irregularity.welch_check_two_rails
+    gives on the pairs sampled here)."""
+    from railsweep.kernels import irregularity
+    from railsweep.pipeline import cli
+    from railsweep.pipeline.model import run_geometry
+    text = TWO_RAIL_TOML.replace('"wheel_flat.position_m" = [1.0, 1.3]\n', "").replace(
+        'psd = "none"', 'realisations = 2\nseed = 3\npsd = "fra5"\ncross_level_psd = "fra4"')
+    path = tmp_path / "random.zarr"
+    toml = tmp_path / "random.toml"
+    toml.write_text(text.format(store=path.as_posix()).replace("speed_kmh = [100, 140]",
+                                                               "speed_kmh = [120]"))
+    assert cli.main(["run", str(toml), "--workers", "1", "--no-progress"]) == 0
+    out = tmp_path / "report"
+    page = _report(path, out)
+    assert {"irregularity", "rails"} <= _sections(page)
+    assert "Cross-level (right minus left rail" in page
+    study = report_data.study_of(xr.open_zarr(path))
+    length = run_geometry(study.model).track_length(store.nominal_vehicle(study).length)
+    pairs = [irregularity.sample_two_rails(irregularity.psd("fra5"),
+                                           irregularity.cross_level_psd("fra4"), length, 3, r)
+             for r in range(2)]
+    omega, estimate, target = irregularity.welch_check_two_rails(
+        pairs, 0.05, irregularity.psd("fra5"), irregularity.cross_level_psd("fra4"))["cross_level"]
+    table = pd.read_csv(out / "psd_check_cross_level.csv")
+    np.testing.assert_allclose(table["omega_rad_per_m"], omega, rtol=1e-12)
+    np.testing.assert_allclose(table["welch"], estimate, rtol=1e-9)
+    np.testing.assert_allclose(table["target"], target, rtol=1e-12)

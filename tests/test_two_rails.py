@@ -960,3 +960,17 @@ def test_track_cli_two_rails__tables_per_rail_and_one_line_refusals(capsys, tmp_
         assert main(["track", "--track", "freight_685", *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert message in err and "\n" not in err
+
+
+def test_defect_rail_on_a_winkler_track__refused_in_one_line(tmp_path):
+    from railsweep.pipeline.study import StudyError
+    winkler = presets.track("freight_685", rails=2, foundation="winkler",
+                            winkler_stiffness=5e7, winkler_damping=5e4).sized_for(30.0)
+    with pytest.raises(ValueError, match="stiffness_transition.rail needs discrete supports"):
+        ir.stiffness_transition(winkler, 10.0, 2.0, rail=0)
+    text = DEFECT_STUDY.replace('rails = 2\n', 'rails = 2\nfoundation = "winkler"\n'
+                                'winkler_stiffness = 5e7\nwinkler_damping = 5e4\n')
+    with pytest.raises(StudyError, match="model.irregularity.hanging_sleepers.rail: a Winkler "
+                                         "foundation lies under both rails") as error:
+        load_study_text(tmp_path, text)
+    assert "\n" not in str(error.value)
