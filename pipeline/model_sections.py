@@ -28,7 +28,7 @@ WHEEL_FLAT_NUMBERS = ("length_m", "depth_m", "position_m")
 # consistency are the kernel's, checked by building the preset with the value.
 STRING_FIELDS = ("beam", "foundation", "end_condition")
 BOOLEAN_FIELDS = ("self_weight",)
-INTEGER_FIELDS = ("elements_per_bay", "cars")
+INTEGER_FIELDS = ("elements_per_bay", "cars", "rails")
 FIELD_LIMITS = {
     # track (per support, one rail)
     "sleeper_spacing": (0.1, 5.0, "m"),
@@ -43,6 +43,10 @@ FIELD_LIMITS = {
     "subgrade_damping": (0.0, 1e8, "N s/m"),
     "winkler_stiffness": (0.0, 1e11, "N/m^2"),
     "winkler_damping": (0.0, 1e8, "N s/m^2"),
+    # two rails (track.rails = 2): the kernel takes 1 or 2 rails
+    "rails": (1, 2, "rails"),
+    "rail_seat_distance": (0.1, 10.0, "m"),
+    "sleeper_roll_inertia": (0.1, 1e5, "kg m^2"),
     # rail section
     "rail_youngs_modulus": (1e9, 1e13, "Pa"),
     "rail_second_moment": (1e-7, 1e-2, "m^4"),

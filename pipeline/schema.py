@@ -87,7 +87,8 @@ def _track() -> dict:
                                        "pad_damping", "sleeper_mass", "ballast_stiffness",
                                        "ballast_damping", "ballast_mass", "subgrade_stiffness",
                                        "subgrade_damping", "winkler_stiffness",
-                                       "winkler_damping"))
+                                       "winkler_damping", "rails", "rail_seat_distance",
+                                       "sleeper_roll_inertia"))
     props.update({
         "preset": _enum(names.TRACK_PRESETS, "a named track (railsweep.kernels.presets); "
                         "omit for a custom track"),
@@ -106,7 +107,8 @@ def _vehicle() -> dict:
     vehicle_fields = [k for k in FIELD_LIMITS if not k.startswith("rail_") and k not in (
         "sleeper_spacing", "elements_per_bay", "pad_stiffness", "pad_damping", "sleeper_mass",
         "ballast_stiffness", "ballast_damping", "ballast_mass", "subgrade_stiffness",
-        "subgrade_damping", "winkler_stiffness", "winkler_damping")]
+        "subgrade_damping", "winkler_stiffness", "winkler_damping", "rails",
+        "rail_seat_distance", "sleeper_roll_inertia")]
     props = _field_properties(vehicle_fields)
     props.update({
         "preset": _enum(names.VEHICLE_PRESETS + names.TWO_RAIL_VEHICLE_PRESETS,

@@ -974,3 +974,18 @@ def test_defect_rail_on_a_winkler_track__refused_in_one_line(tmp_path):
                                          "foundation lies under both rails") as error:
         load_study_text(tmp_path, text)
     assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("line, message", [
+    ("rails = 3", "model.track: track.rails must be 1 or 2"),
+    ("rails = 2.5", "model.track.rails: expected an integer"),
+    ("rail_seat_distance = 150.0", "model.track.rail_seat_distance: 150 is outside \\[0.1, 10\\] m"),
+    ("sleeper_roll_inertia = 1e7", "model.track.sleeper_roll_inertia: 1e\\+07 is outside"),
+])
+def test_study_two_rail_track_fields__bad_values_one_line(tmp_path, line, message):
+    from railsweep.pipeline.study import StudyError
+    text = SMALL_TWO_RAIL_STUDY.replace("rails = 2", line if line.startswith("rails")
+                                        else f"rails = 2\n{line}")
+    with pytest.raises(StudyError, match=message) as error:
+        load_study_text(tmp_path, text)
+    assert "\n" not in str(error.value)
