@@ -39,6 +39,7 @@ from . import integrate as _integrate
 from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
                         add_element_flexibility, record_step, step_constants, wheel_elements,
                         condensed_matrix, contact_force_weights, field_coupling_at,
+                        field_series_workspace,
                         interp_periodic, interp_profile, kinetic_energy, solve_contact)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
@@ -503,8 +504,11 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     force_weight = np.zeros((n_w, 12))
     coupling = np.zeros((2, 3, n_w, 4))
     coupling_dofs = -np.ones((3, n_w, 4), np.int64)
-    field_coupling_at(track, wheels[0], ctrl, 0.0, 0, coupling, coupling_dofs)
-    field_coupling_at(track, wheels[0], ctrl, dt, 1, coupling, coupling_dofs)
+    series, series_terms = field_series_workspace(track)
+    field_coupling_at(track, wheels[0], ctrl, 0.0, 0, coupling, coupling_dofs, series,
+                      series_terms)
+    field_coupling_at(track, wheels[0], ctrl, dt, 1, coupling, coupling_dofs, series,
+                      series_terms)
     s_mat = np.empty((n_w, n_w))
     work_matrices = np.empty((n_r, 2, n_w, n_w))
     work_vectors = np.empty((n_r, 5, n_w))
@@ -619,7 +623,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                 y_v[row, r] = acc[r]
         # --- the wheels' forces on the rail, with the moving clamped-element field's inertia --
         field_coupling_at(track, wheels0, ctrl, (n + 2) * dt, (n + 2) % 3, coupling,
-                          coupling_dofs)
+                          coupling_dofs, series, series_terms)
         contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, n % 3, (n + 1) % 3,
                               (n + 2) % 3, dt, force_dofs, force_weight)
         # --- influence columns (shared: they depend on K0 and the wheel positions only) ----

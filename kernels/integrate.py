@@ -60,8 +60,9 @@ import numpy as np
 from numba import njit
 
 from .contact import adaptive_force
-from .track import (clamped_element_response, curvature_shape_into, element_damping_coupling,
-                    element_inertia_coupling, element_point_flexibility,
+from .track import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
+                    element_damping_coupling, element_inertia_coupling,
+                    element_point_flexibility, field_coupling_from_series, field_coupling_series,
                     winkler_element_response, winkler_shape_into)
 
 # status codes returned by the kernels
@@ -657,17 +658,34 @@ def acquire_column(dof, step, track, pool, slot_dof, dof_slot, slot_used, slot_r
 
 
 @njit(cache=True)
-def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs):
+def field_series_workspace(track):
+    """(series, terms) for :func:`field_coupling_at`: one Chebyshev series of the field
+    couplings per distinct element (one per Winkler table, or the one IIE / Hermite element),
+    built the first time a wheel enters such an element (terms 0: not built yet, -1: not
+    resolved by the series, evaluate the quadratures)."""
+    n_tables = track.winkler_tables.shape[0]
+    return (np.zeros((n_tables, FIELD_SERIES_NODES, 8)), np.zeros(n_tables, np.int64))
+
+
+@njit(cache=True)
+def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs, series,
+                      series_terms):
     """coupling[0, level, i] <- the kinetic coupling of the clamped-element field of wheel i at
     time t with its element's four DOFs, coupling[1, level, i] <- its damping coupling
     (foundation damping times :func:`railsweep.kernels.track.element_damping_coupling`);
     coupling_dofs[level, i] the element's DOFs (-1 off the track or when the rail carries neither
     mass nor foundation damping), :func:`railsweep.kernels.track.element_inertia_coupling`.
-    Two rails: the element of the wheel's own rail (rail-major node maps)."""
+    Two rails: the element of the wheel's own rail (rail-major node maps).
+
+    The couplings depend on the wheel's position xi in its element only, so they are evaluated
+    from a Chebyshev series in xi per distinct element (:func:`field_series_workspace`,
+    :func:`railsweep.kernels.track.field_coupling_series`; built once per run, equal to the
+    quadratures to round-off) instead of the Gauss quadratures at every step."""
     n_nodes = track.node_w_dof.size // track.n_rails
     n_el = n_nodes - 1
     h = track.h
     has_mass = track.mass_per_length > 0.0 or track.rotary_mass > 0.0
+    winkler = track.winkler_tables.shape[1] > 0
     for i in range(wheels.x_start.size):
         x = wheels.x_start[i] + ctrl.speed * t
         e = min(max(int(x / h), 0), n_el - 1)
@@ -681,18 +699,23 @@ def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs):
                 coupling_dofs[level, i, m] = -1
             continue
         xi = x / h - e
-        table = _winkler_table(track, e)
-        element_inertia_coupling(xi, h, track.phi, track.mass_per_length, track.rotary_mass,
-                                 track.bending_stiffness, track.shear_flexibility,
-                                 table, coupling[0, level, i])
-        if damped:
+        kind = track.winkler_element_table[e % track.winkler_element_table.size] if winkler else 0
+        if series_terms[kind] == 0:
+            series_terms[kind] = field_coupling_series(
+                h, track.phi, track.mass_per_length, track.rotary_mass, track.bending_stiffness,
+                track.shear_flexibility, _winkler_table(track, e), series[kind])
+        if series_terms[kind] > 0:
+            field_coupling_from_series(series[kind], series_terms[kind], xi,
+                                       coupling[0, level, i], coupling[1, level, i])
+        else:
+            table = _winkler_table(track, e)
+            element_inertia_coupling(xi, h, track.phi, track.mass_per_length, track.rotary_mass,
+                                     track.bending_stiffness, track.shear_flexibility,
+                                     table, coupling[0, level, i])
             element_damping_coupling(xi, h, track.phi, track.bending_stiffness,
                                      track.shear_flexibility, table, coupling[1, level, i])
-            for m in range(4):
-                coupling[1, level, i, m] *= damping
-        else:
-            for m in range(4):
-                coupling[1, level, i, m] = 0.0
+        for m in range(4):
+            coupling[1, level, i, m] = coupling[1, level, i, m] * damping if damped else 0.0
         node = e + wheels.rail[i] * n_nodes
         coupling_dofs[level, i, 0] = track.node_w_dof[node]
         coupling_dofs[level, i, 1] = track.node_theta_dof[node]
@@ -803,8 +826,9 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     force_weight = np.zeros((n_w, 12))
     coupling = np.zeros((2, 3, n_w, 4))
     coupling_dofs = -np.ones((3, n_w, 4), np.int64)
-    field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs)
-    field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs)
+    series, series_terms = field_series_workspace(track)
+    field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs, series, series_terms)
+    field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs, series, series_terms)
     s_mat = np.empty((n_w, n_w))
     work = contact_workspace(n_w)
     tmp4 = np.empty(4)
@@ -863,7 +887,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                 acc += vehicle.inverse[r, k] * r_v[k]
             y_v[r] = acc
         # --- the wheels' forces on the rail, with the moving clamped-element field's inertia --
-        field_coupling_at(track, wheels, ctrl, (n + 2) * dt, (n + 2) % 3, coupling, coupling_dofs)
+        field_coupling_at(track, wheels, ctrl, (n + 2) * dt, (n + 2) % 3, coupling, coupling_dofs,
+                          series, series_terms)
         contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, n % 3, (n + 1) % 3,
                               (n + 2) % 3, dt, force_dofs, force_weight)
         # --- influence columns of the DOFs the wheels load ----------------------------------

@@ -1221,3 +1221,97 @@ def element_damping_coupling(xi_load, h, phi, bending_stiffness, shear_flexibili
                 shape[3] = h * (xi3 - (1 - phi / 2) * xi2 - (phi / 2) * xi) / d
             for k in range(4):
                 out[k] += weight * g_w * shape[k]
+
+
+# -- the couplings as Chebyshev series in the load position ---------------------------------
+
+FIELD_SERIES_NODES = 32          # Chebyshev nodes of one element's coupling series
+FIELD_SERIES_TAIL = 1e-14        # coefficients below this share of the largest are dropped
+FIELD_SERIES_RESOLVED = 1e-13    # the series must have decayed below this by its last terms
+
+
+@njit(cache=True)
+def field_coupling_series(h, phi, mass_per_length, rotary_mass, bending_stiffness,
+                          shear_flexibility, table, coefficients):
+    """Chebyshev series in the load position xi of one element's field couplings:
+    coefficients[n, k] (k < 4) of :func:`element_inertia_coupling` and coefficients[n, 4 + k]
+    of :func:`element_damping_coupling` (unit foundation damping), on xi in [0, 1] with
+    t = 2 xi - 1, f(xi) = sum_n coefficients[n] T_n(t). Returns the number of terms kept, or -1
+    when the series has not decayed to round-off over ``coefficients.shape[0]`` terms (then the
+    caller evaluates the quadratures directly).
+
+    The couplings are integrals of the clamped element's Green's function against the shape
+    functions. For the IIE / Hermite element (no ``table``) the Green's function is piecewise
+    cubic in x with coefficients cubic in the load position, so each coupling is a polynomial
+    in xi (of degree 7) and its Chebyshev interpolant at ``FIELD_SERIES_NODES`` nodes is exact
+    to round-off; on a Winkler foundation the couplings are entire functions of xi and the
+    series converges geometrically (to round-off within ~20 terms for elements well inside the
+    Winkler element's limit). Interpolation at the Chebyshev nodes of the first kind,
+    coefficients by the discrete cosine sums [4, section 3.4.2]; trailing coefficients below
+    ``FIELD_SERIES_TAIL`` of the largest are dropped.
+
+    [4] J.C. Mason, D.C. Handscomb, Chebyshev Polynomials, Chapman & Hall/CRC 2003.
+    """
+    n_nodes = coefficients.shape[0]
+    values = np.zeros((n_nodes, 8))
+    inertia = np.zeros(4)
+    damping = np.zeros(4)
+    for j in range(n_nodes):
+        xi = 0.5 * (1.0 + np.cos(np.pi * (j + 0.5) / n_nodes))
+        element_inertia_coupling(xi, h, phi, mass_per_length, rotary_mass, bending_stiffness,
+                                 shear_flexibility, table, inertia)
+        element_damping_coupling(xi, h, phi, bending_stiffness, shear_flexibility, table,
+                                 damping)
+        for k in range(4):
+            values[j, k] = inertia[k]
+            values[j, 4 + k] = damping[k]
+    for n in range(n_nodes):
+        for k in range(8):
+            acc = 0.0
+            for j in range(n_nodes):
+                acc += values[j, k] * np.cos(np.pi * n * (j + 0.5) / n_nodes)
+            coefficients[n, k] = (1.0 if n == 0 else 2.0) * acc / n_nodes
+    terms = 1
+    for k in range(8):
+        peak = 0.0
+        for n in range(n_nodes):
+            peak = max(peak, abs(coefficients[n, k]))
+        if peak == 0.0:
+            continue
+        tail = 0.0
+        for n in range(n_nodes - 4, n_nodes):
+            tail = max(tail, abs(coefficients[n, k]))
+        if tail > FIELD_SERIES_RESOLVED * peak:
+            return -1
+        last = 0
+        for n in range(n_nodes):
+            if abs(coefficients[n, k]) > FIELD_SERIES_TAIL * peak:
+                last = n
+        terms = max(terms, last + 1)
+    return terms
+
+
+@njit(cache=True)
+def field_coupling_from_series(coefficients, terms, xi, inertia, damping):
+    """inertia[k], damping[k] <- the field couplings at xi of a :func:`field_coupling_series`
+    (its first ``terms`` coefficients; Clenshaw's recurrence); zero for xi outside (0, 1), as
+    the quadratures give."""
+    for k in range(4):
+        inertia[k] = 0.0
+        damping[k] = 0.0
+    if xi <= 0.0 or xi >= 1.0:
+        return
+    t = 2.0 * xi - 1.0
+    two_t = 2.0 * t
+    for k in range(8):
+        b1 = 0.0
+        b2 = 0.0
+        for n in range(terms - 1, 0, -1):
+            b0 = coefficients[n, k] + two_t * b1 - b2
+            b2 = b1
+            b1 = b0
+        value = coefficients[0, k] + t * b1 - b2
+        if k < 4:
+            inertia[k] = value
+        else:
+            damping[k - 4] = value

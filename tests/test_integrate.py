@@ -80,3 +80,95 @@ def test_coupled_kernel__is_second_order_in_dt(integrator):
     order = np.log2(e2 / e3)
     assert 1.8 < np.log2(e1 / e2) < 2.3 or 1.8 < order < 2.3
     assert 1.8 < order < 2.3
+
+
+# --- the moving clamped-element field's couplings as Chebyshev series (issue 11) ---------------
+
+RAIL = presets.UIC60
+
+
+def _coupling_tracks():
+    """Both beams on discrete supports (IIE / Hermite element) and on a damped Winkler foundation
+    with a stiffness step (two exact Winkler elements)."""
+    from railsweep.kernels.track import Track
+    for beam in ("timoshenko", "euler_bernoulli"):
+        yield beam, "discrete", presets.track("ballasted_uic60", beam=beam)
+        stiffness = np.where(np.arange(800) < 400, 50e6, 400e6)       # a step at 60 m
+        yield beam, "winkler", Track(rail=RAIL, beam=beam, foundation="winkler",
+                                     winkler_stiffness=stiffness, winkler_damping=30e3)
+
+
+@pytest.mark.parametrize("beam", ["timoshenko", "euler_bernoulli"])
+@pytest.mark.parametrize("winkler_stiffness", [0.0, 50e6, 1e9])
+@pytest.mark.parametrize("h", [0.0375, 0.15, 0.6])
+def test_field_coupling_series__equals_the_quadratures(beam, winkler_stiffness, h):
+    """The Chebyshev series of the inertia and damping couplings against the element's Gauss
+    quadratures at 401 load positions (nodes' neighbourhoods included), to 1e-12 of each entry's
+    largest value over the element; rotary inertia included."""
+    from railsweep.kernels.track import (FIELD_SERIES_NODES, element_damping_coupling,
+                                         element_inertia_coupling, field_coupling_from_series,
+                                         field_coupling_series, winkler_transfer_table)
+    ei = RAIL.bending_stiffness
+    shear = ei / RAIL.shear_stiffness if beam == "timoshenko" else 0.0
+    phi = 12 * shear / h**2
+    rho_a, rho_i = RAIL.mass_per_length, RAIL.rotary_inertia_per_length
+    table = (winkler_transfer_table(RAIL, h, beam, winkler_stiffness) if winkler_stiffness
+             else np.zeros((0, 4, 4)))
+    coefficients = np.zeros((FIELD_SERIES_NODES, 8))
+    terms = field_coupling_series(h, phi, rho_a, rho_i, ei, shear, table, coefficients)
+    assert terms > 0                                       # resolved by the series
+    if not winkler_stiffness:
+        assert terms <= 10                                 # a polynomial of degree 7 in xi
+    xis = np.concatenate([[0.0, 1e-9, 1e-4], np.linspace(0.0, 1.0, 401)[1:-1],
+                          [1 - 1e-4, 1 - 1e-9, 1.0]])
+    expected = np.zeros((xis.size, 8))
+    got = np.zeros((xis.size, 8))
+    for n, xi in enumerate(xis):
+        element_inertia_coupling(xi, h, phi, rho_a, rho_i, ei, shear, table, expected[n, :4])
+        element_damping_coupling(xi, h, phi, ei, shear, table, expected[n, 4:])
+        field_coupling_from_series(coefficients, terms, xi, got[n, :4], got[n, 4:])
+    scale = np.abs(expected).max(axis=0)
+    assert (scale > 0).all()
+    error = (np.abs(got - expected) / scale).max()
+    assert error <= 1e-12, error
+    assert not got[0].any() and not got[-1].any()          # nothing at the nodes
+
+
+@pytest.mark.parametrize("beam, foundation, track", list(_coupling_tracks()),
+                         ids=[f"{b}-{f}" for b, f, _ in _coupling_tracks()])
+def test_field_coupling_at__series_equals_quadrature_in_the_kernel(beam, foundation, track):
+    """The kernel's per-step couplings of a full car (4 wheels, stepping over many elements and,
+    on the Winkler track, over the stiffness step) from the series against the same routine
+    forced onto the quadratures (terms = -1), inertia and foundation damping, 1e-12 relative."""
+    from railsweep.kernels import integrate, prepare
+    from railsweep.kernels.simulation import kernel_arrays
+    from railsweep.kernels.track import FIELD_SERIES_NODES
+    setup = prepare(track, presets.vehicle("full_car_hs"), 300 / 3.6, evaluation_length=20.0)
+    arrays, _ = kernel_arrays(setup)
+    wheels, ctrl = setup.wheel_arrays(), setup.controls()
+    n_w = wheels.x_start.size
+    series, terms = integrate.field_series_workspace(arrays)
+    direct = np.full_like(terms, -1)
+    coupling = np.zeros((2, 3, n_w, 4))
+    reference = np.zeros((2, 3, n_w, 4))
+    dofs = -np.ones((3, n_w, 4), np.int64)
+    reference_dofs = -np.ones((3, n_w, 4), np.int64)
+    worst = np.zeros(2)
+    scale = np.zeros(2)
+    for n in range(0, ctrl.n_steps, 7):
+        t = n * ctrl.dt
+        integrate.field_coupling_at(arrays, wheels, ctrl, t, 0, coupling, dofs, series, terms)
+        integrate.field_coupling_at(arrays, wheels, ctrl, t, 0, reference, reference_dofs,
+                                    series, direct)
+        np.testing.assert_array_equal(dofs, reference_dofs)
+        for kind in range(2):
+            worst[kind] = max(worst[kind], np.abs(coupling[kind] - reference[kind]).max())
+            scale[kind] = max(scale[kind], np.abs(reference[kind]).max())
+    assert (terms > 0).all() and (terms <= FIELD_SERIES_NODES).all()
+    assert scale[0] > 0
+    assert worst[0] <= 1e-12 * scale[0]
+    if foundation == "winkler":
+        assert terms.size == 2 and scale[1] > 0
+        assert worst[1] <= 1e-12 * scale[1]
+    else:
+        assert scale[1] == 0.0                              # no continuous foundation damping
