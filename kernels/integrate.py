@@ -256,6 +256,57 @@ def diagonal_symv_add(diagonals, x, out, scale):
 
 
 @njit(cache=True)
+def diagonal_pattern(diagonals):
+    """(sparse, start, index) of a matrix stored by diagonals (:func:`diagonal_symv_add`'s
+    layout): sparse[k] when diagonal k holds nonzeros in fewer than a third of its entries, and
+    for those the positions j of the nonzeros, index[start[k]:start[k + 1]] (ascending). A
+    track's mass matrix is such: beyond the rail's own (w, theta) coupling only the support
+    nodes' DOFs reach the outer diagonals."""
+    width, n = diagonals.shape
+    sparse = np.zeros(width, np.bool_)
+    start = np.zeros(width + 1, np.int64)
+    for k in range(1, width):
+        count = 0
+        for j in range(n - k):
+            if diagonals[k, j] != 0.0:
+                count += 1
+        sparse[k] = 3 * count < n - k
+        start[k + 1] = start[k] + (count if sparse[k] else 0)
+    index = np.empty(start[width], np.int64)
+    for k in range(1, width):
+        if sparse[k]:
+            q = start[k]
+            for j in range(n - k):
+                if diagonals[k, j] != 0.0:
+                    index[q] = j
+                    q += 1
+    return sparse, start, index
+
+
+@njit(cache=True)
+def pattern_symv_add(diagonals, sparse, start, index, x, out):
+    """out += A x as :func:`diagonal_symv_add` with scale 1, the diagonals flagged by
+    :func:`diagonal_pattern` visited at their nonzeros only: every row receives the same
+    nonzero terms in the same order (a dropped term is 0 * x, which changes no finite sum), so
+    the result is the same bit for bit."""
+    width, n = diagonals.shape
+    for k in range(1, width):
+        dk = diagonals[k]
+        if sparse[k]:
+            for q in range(start[k], start[k + 1]):
+                j = index[q]
+                out[j] += dk[j] * x[j + k]
+            for q in range(start[k], start[k + 1]):
+                j = index[q]
+                out[j + k] += dk[j] * x[j]
+        else:
+            for j in range(n - k):
+                out[j] += dk[j] * x[j + k]
+            for j in range(n - k):
+                out[j + k] += dk[j] * x[j]
+
+
+@njit(cache=True)
 def band_symv_add(band, x, out, scale):
     """out += scale * A x for symmetric A in lower band rows band[j, k] = A[j + k, j]."""
     n, width = band.shape
@@ -843,17 +894,22 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     slot_used = -np.ones(pool.shape[0], np.int64)
     slot_range = np.zeros((pool.shape[0], 4), np.int64)
     dof_slot = -np.ones(n_t, np.int64)
+    mass_sparse, mass_start, mass_index = diagonal_pattern(track.mass_diagonals)
 
     record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
             time_out, True, tmp4)
     for n in range(ctrl.n_steps):
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
+        # (the mass product's main diagonal in the same pass, then the off-diagonals:
+        # diagonal_symv_add's additions, the sparse outer diagonals at their nonzeros)
+        mass_main = track.mass_diagonals[0]
         for j in range(n_t):
-            q_m[j] = c[0] * u_t[j] + c[1] * v_t[j] + c[2] * a_t[j]
+            q = c[0] * u_t[j] + c[1] * v_t[j] + c[2] * a_t[j]
+            q_m[j] = q
             q_c[j] = one_a * (c[3] * u_t[j] + c[4] * v_t[j] + c[5] * a_t[j]) + alpha * v_t[j]
-            y_t[j] = track.gravity[j]
-        diagonal_symv_add(track.mass_diagonals, q_m, y_t, 1.0)
+            y_t[j] = track.gravity[j] + mass_main[j] * q
+        pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
         coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
         if alpha != 0.0:
             band_symv_add(track.stiffness, u_t, y_t, alpha)
