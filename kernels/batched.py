@@ -649,7 +649,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             break
         # --- condensed contact problem: S shared, delta_free and the law per run -------------
         condensed_matrix(vehicle.inverse, wheels0.dof, shape, dofs, slots, force_weight, pool,
-                         one_a, s_mat)
+                         one_a, s_mat, slot_range)
         add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         for r in range(n_r):
             if status[r] != OK:

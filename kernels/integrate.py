@@ -817,28 +817,46 @@ def contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, before, n
 
 @njit(cache=True)
 def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force_weight, pool,
-                     one_a, s_mat):
+                     one_a, s_mat, slot_range):
     """s_mat = U^T K0^-1 U_f over the wheels (no element term): U the contact vectors (+1 at
     the wheel DOF, -N(xi) on the rail), U_f the step equation's force vectors ((1 + alpha) on
     the wheel DOF, -force_weight on the rail, :func:`contact_force_weights`); the vehicle
-    block's inverse at the wheel DOFs plus the rail's cached influence columns."""
+    block's inverse at the wheel DOFs plus the rail's cached influence columns.
+
+    A column is read only inside the range its solve wrote (slot_range[:, 2:4]; it is exactly
+    zero outside), so the rail part of a pair of wheels whose rows lie outside all of the other
+    wheel's columns (wheels on other bogies) is skipped: the same sums, less reading."""
     n_w = wheel_dof.size
     n_f = force_slots.shape[1]
     for i in range(n_w):
         wd = wheel_dof[i]
+        row_lo = -1
+        row_hi = -1
+        for m in range(4):
+            row = dofs[i, m]
+            if row >= 0:
+                row_lo = row if row_lo < 0 else min(row_lo, row)
+                row_hi = max(row_hi, row + 1)
         for j in range(n_w):
             wj = wheel_dof[j]
             acc = one_a * vehicle_inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
-            for m in range(4):
-                row = dofs[i, m]
-                if row < 0:
-                    continue
-                inner = 0.0
-                for q in range(n_f):
-                    slot = force_slots[j, q]
-                    if slot >= 0:
-                        inner += force_weight[j, q] * pool[slot, row]
-                acc += shape[i, m] * inner
+            reach = False
+            for q in range(n_f):
+                slot = force_slots[j, q]
+                if slot >= 0 and slot_range[slot, 2] < row_hi and row_lo < slot_range[slot, 3]:
+                    reach = True
+                    break
+            if reach:
+                for m in range(4):
+                    row = dofs[i, m]
+                    if row < 0:
+                        continue
+                    inner = 0.0
+                    for q in range(n_f):
+                        slot = force_slots[j, q]
+                        if slot >= 0:
+                            inner += force_weight[j, q] * pool[slot, row]
+                    acc += shape[i, m] * inner
             s_mat[i, j] = acc
 
 
@@ -968,7 +986,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                     free -= shape[i, m] * y_t[dofs[i, m]]
             delta_free[i] = free - irr[i]
         condensed_matrix(vehicle.inverse, wheels.dof, shape, dofs, slots, force_weight, pool,
-                         one_a, s_mat)
+                         one_a, s_mat, slot_range)
         add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
                                ctrl.tolerance, ctrl.max_iter, work)
