@@ -79,15 +79,25 @@ def test_wheel_flat_impact__does_not_depend_on_the_mesh(contact):
 # of the rail under the wheel's path is a velocity jump of the wheel, an impulse resolved only by
 # dt. A Timoshenko rail has such jumps: physically over each support (the pad force is a point
 # force: slope jump R / (kappa G A)), and in the mesh at every node (the IIE element's shear
-# strain is constant per element and the distributed inertia reaches the mesh as nodal forces).
-# Each crossing rings the element-scale modes (harmonics of v/h at 5-9 kHz) and the DAF grows as
-# dt falls: 1.142 / 1.180 / 1.243 at 4 per bay and 1.086 / 1.122 / 1.163 at 16 per bay for the
-# default dt, dt/2, dt/4. The Euler-Bernoulli (C1 Hermite) rail gives 1.0106 for every one of
-# those meshes and steps. So the Timoshenko case has no dt-converged answer to compare meshes on.
+# strain is constant per element). The Euler-Bernoulli (C1 Hermite) rail gives 1.0106 for every
+# mesh and step below. Measured (quarter_bogie, HHT, 360 km/h, 20 m window), the two parts separate:
+# - the mesh part is the phase of the node crossings inside a time step. With the default dt
+#   (28.08 steps per element at 4 per bay) the DAF is 1.142 / 1.116 / 1.087 at 4 / 8 / 16 per
+#   bay; with a whole number of steps per element (every crossing on a step) 1.082 (28 steps)
+#   and 1.083 (56) at 4 per bay, 1.056 (7) and 1.061 (14) at 16 per bay; 28.5 steps per element
+#   gives 1.147 (4 per bay) and 1.072 (16). At dt = 4.6875e-5 s (a whole number of steps per
+#   element for every mesh): 1.071 / 1.057 / 1.053 / 1.043 / 1.039 at 4 / 8 / 16 / 32 / 64 per bay;
+# - the physical part grows as dt falls at a fixed mesh (crossings on steps): 16 per bay 1.053
+#   (8 steps per element), 1.056 (7), 1.061 (14), 1.069 (16); 32 per bay 1.043 (4), 1.064 (8):
+#   the velocity jump over each support, which a point pad force makes, has no dt-converged
+#   impulse under rigid contact (a pad of finite width would remove the kink).
+# So even with every node crossing on a step the 4 vs 16 per bay spread is 2.5 % (1.082 vs
+# 1.056 at 28 / 7 steps per element) and it depends on dt: the 2 % target has no converged
+# answer to meet.
 @pytest.mark.xfail(strict=True, reason=(
-    "Timoshenko rail: DAF 1.142 (4 per bay) vs 1.086 (16), 5.1 % (3.8 % before the moving "
-    "clamped-element field's inertia, 15.7 % before the clamped-element term): the wheel's "
-    "path has slope jumps at supports and nodes, impulses that grow as dt falls (see above)"))
+    "Timoshenko rail: DAF 1.142 (4 per bay) vs 1.087 (16) at the default dt; 1.082 vs 1.056 with "
+    "every node crossing on a step; the supports' slope jumps under point pad forces are "
+    "impulses that grow as dt falls (see above)"))
 def test_rigid_contact_on_smooth_track__does_not_depend_on_the_mesh():
     daf = {}
     for elements_per_bay in (4, 16):
