@@ -847,6 +847,20 @@ def winkler_shape_into(xi, table, row, out):
 
 
 @njit(cache=True)
+def winkler_clamped_load_state(table, xi_load):
+    """(m0 [N m/N], Q0 [N/N]) at the left end of the exact Winkler element clamped at both nodes
+    under a unit downward load at xi_load in (0, 1): the left end's state y(0) = (0, 0, m0, Q0)
+    for which the load's shear jump -1 at x0 = xi_load h leaves w(h) = theta(h) = 0, i.e.
+    (m0, Q0) = clamp Phi_{(w, theta), Q}(h - x0) (``clamp`` = table[1]). Shared by the
+    element's Green's function, its rotation and the field couplings."""
+    rest = 1.0 - xi_load
+    tail_w = _transfer_entry(table, rest, 0, 3)
+    tail_t = _transfer_entry(table, rest, 1, 3)
+    return (table[1, 0, 0] * tail_w + table[1, 0, 1] * tail_t,
+            table[1, 1, 0] * tail_w + table[1, 1, 1] * tail_t)
+
+
+@njit(cache=True)
 def winkler_element_response(xi_eval, xi_load, table):
     """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of the exact Winkler
     element clamped at both nodes under a unit downward load at xi_load: the clamped-clamped
@@ -856,11 +870,7 @@ def winkler_element_response(xi_eval, xi_load, table):
     w(h) = theta(h) = 0 give (m0, Q0) = clamp Phi_{(w, theta), Q}(h - x0)."""
     if xi_load <= 0.0 or xi_load >= 1.0:
         return 0.0, 0.0
-    rest = 1.0 - xi_load
-    tail_w = _transfer_entry(table, rest, 0, 3)
-    tail_t = _transfer_entry(table, rest, 1, 3)
-    m0 = table[1, 0, 0] * tail_w + table[1, 0, 1] * tail_t
-    q0 = table[1, 1, 0] * tail_w + table[1, 1, 1] * tail_t
+    m0, q0 = winkler_clamped_load_state(table, xi_load)
     w = _transfer_entry(table, xi_eval, 0, 2) * m0 + _transfer_entry(table, xi_eval, 0, 3) * q0
     m = _transfer_entry(table, xi_eval, 2, 2) * m0 + _transfer_entry(table, xi_eval, 2, 3) * q0
     if xi_eval > xi_load:
@@ -1091,11 +1101,7 @@ def winkler_element_rotation(xi_eval, xi_load, table):
     :func:`winkler_element_response`)."""
     if xi_load <= 0.0 or xi_load >= 1.0:
         return 0.0
-    rest = 1.0 - xi_load
-    tail_w = _transfer_entry(table, rest, 0, 3)
-    tail_t = _transfer_entry(table, rest, 1, 3)
-    m0 = table[1, 0, 0] * tail_w + table[1, 0, 1] * tail_t
-    q0 = table[1, 1, 0] * tail_w + table[1, 1, 1] * tail_t
+    m0, q0 = winkler_clamped_load_state(table, xi_load)
     theta = _transfer_entry(table, xi_eval, 1, 2) * m0 + _transfer_entry(table, xi_eval, 1, 3) * q0
     if xi_eval > xi_load:
         theta -= _transfer_entry(table, xi_eval - xi_load, 1, 3)
@@ -1132,10 +1138,7 @@ def element_inertia_coupling(xi_load, h, phi, mass_per_length, rotary_mass, bend
     b = h - a
     m0 = q0 = w_load = t_load = phi_a = phi_b = 0.0
     if winkler:
-        tail_w = _transfer_entry(table, 1.0 - xi_load, 0, 3)
-        tail_t = _transfer_entry(table, 1.0 - xi_load, 1, 3)
-        m0 = table[1, 0, 0] * tail_w + table[1, 0, 1] * tail_t
-        q0 = table[1, 1, 0] * tail_w + table[1, 1, 1] * tail_t
+        m0, q0 = winkler_clamped_load_state(table, xi_load)
     else:
         phi_a, phi_b, w_load, t_load = clamped_load_node(a, b, bending_stiffness,
                                                          shear_flexibility)
