@@ -29,7 +29,9 @@ on the rail, (1+alpha) N(xi(t1)) less the inertia of the clamped-element field G
 with the wheel. That field (the shear kink of a Timoshenko rail under the load, and the bending
 between the nodes) has mass: the nodal equations carry d^2/dt^2 (m(xi(t)) p), m(xi) =
 int rho A N_w^T G_w + rho I N_theta^T G_theta dx its kinetic coupling with the element's DOFs
-(:func:`railsweep.kernels.track.element_inertia_coupling`), taken as the second central
+(:func:`railsweep.kernels.track.element_inertia_coupling`; evaluated per step from a Chebyshev
+series in xi built once per distinct element, :func:`railsweep.kernels.track.field_coupling_series`,
+equal to the quadrature to round-off), taken as the second central
 difference of the wheel's motion at the current force,
     rail part of U_f p1 = -((1+alpha) N(t1) - (m(t2) - 2 m(t1) + m(t0)) / dt^2) p1,
 (:func:`contact_force_weights`; t2 = t1 + dt is known, the wheels move at constant speed), so a
