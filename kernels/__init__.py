@@ -18,10 +18,10 @@ from .cache import discard_stale_cache
 discard_stale_cache()   # before any kernel is compiled or loaded from Numba's cache
 
 _SUBMODULES = ("batched", "cache", "contact", "integrate", "irregularity", "names", "presets",
-               "reference", "response", "simulation", "track", "vehicle")
+               "reference", "response", "simulation", "solve", "track", "vehicle")
 _NAMES = {   # public name -> the submodule defining it
     "RailProfile": "irregularity", "WheelDefect": "irregularity",
-    "SimulationResult": "simulation", "prepare": "simulation", "simulate": "simulation",
+    "SimulationResult": "simulation", "prepare": "simulation", "simulate": "solve",
     "RailSection": "track", "Track": "track", "Vehicle": "vehicle",
     "modes": "response", "receptance": "response", "static_deflection": "response",
 }

@@ -1,9 +1,11 @@
-"""``simulate``: one vehicle-track run, from validated inputs to an xarray result.
+"""One vehicle-track run, from validated inputs to an xarray result.
 
-The wrapper sizes the track, assembles the model, solves the static equilibrium of vehicle and
-track under gravity, chooses the time step, calls the Numba kernel (``solver="smw"``) or the
-slow reference solver (``solver="reference"``), and wraps the results (docs/design.md,
-section 5, results of one run).
+:func:`prepare` sizes the track, assembles the model and chooses the time step; the static
+equilibrium of vehicle and track under gravity is solved here, :func:`run_fast` calls the Numba
+kernel and :class:`SimulationResult` wraps the records (docs/design.md, section 5, results of
+one run). ``simulate`` (:mod:`railsweep.kernels.solve`) picks this fast kernel or the slow
+reference solver (:mod:`railsweep.kernels.reference`, which builds on this module; this module
+never imports it).
 
 Run geometry (a track sized here): the trailing wheel starts ``boundary`` metres from the left
 end; the evaluation window starts ``run_in`` metres after the leading wheel's start and is
@@ -23,7 +25,6 @@ least 4 steps.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +44,6 @@ from .variables import RUN_COORDINATES, RUN_VARIABLES
 from .vehicle import Vehicle
 
 from .names import INTEGRATORS  # noqa: E402  (one source of the names)
-SOLVERS = ("smw", "reference")
 CACHE_BUDGET_BYTES = 256e6
 
 
@@ -879,57 +879,6 @@ def failed_result(setup: RunSetup, status: int, solver: str) -> SimulationResult
     static_shape = (setup.model.node_x.size,) + ((2,) if setup.n_rails == 2 else ())
     return SimulationResult(setup, int(status), np.zeros(1), record,
                             np.full(static_shape, np.nan), solver)
-
-
-def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz",
-             irregularity: RailProfile | None = None, integrator: str = "newmark",
-             dt: float | None = None, solver: str = "smw", **options) -> SimulationResult:
-    """Run one vehicle over one track from static equilibrium.
-
-    track, vehicle: presets or custom; speed [m/s] (>= 0; 0 needs ``duration`` [s]);
-    contact: "hertz" (default), "linear", "rigid" or "adaptive" (a moving force uses "force");
-    irregularity: a :class:`RailProfile` r(x) [m, downward] or None; integrator: "newmark"
-    (average acceleration) or "hht" (``alpha`` in [-1/3, 0], default -0.1); dt [s] or None for the
-    rule in the module docstring; solver: "smw" (fast kernel) or "reference" (slow oracle).
-    wheel_flats: :class:`~railsweep.kernels.contact.WheelFlat` list (with "hertz" a profile
-    deviation under the spring, with "adaptive" the radial-spring patch geometry).
-    Other options: see :func:`prepare` (wheel_defects, hertz_constant, evaluation_length, run_in,
-    boundary, start, travel [m] or duration [s] (a run ends after the leading wheel has travelled
-    ``travel``, by default until the trailing wheel leaves the window, or at ``duration``; a
-    moving force may then leave the track and the span vibrates freely, a vehicle's wheels must
-    stay on it), window, record_every, probes, cache_columns: the number of K0^-1 columns kept,
-    default enough for every rail DOF between the trailing and leading wheel within 256 MB,
-    lowpass_cutoff [Hz]: cut-off of ``contact_force_lowpass``, default 100 Hz, speed_limit [m/s]:
-    speeds above it are refused as a likely unit slip, default 600 km/h; None lifts it for
-    theoretical checks such as a load near a beam's critical speed).
-
-    The contact compliance is exact for a static point load anywhere in an element: the
-    compression is delta = c^T u - G p - r with G the clamped-element flexibility under the
-    wheels (:func:`contact_flexibility`), and the recorded rail displacement and bending moment
-    under a wheel include it. The field that term adds under a moving wheel has mass: its inertia
-    reaches the nodal equations (:func:`field_inertia_vectors`), so the shear kink of a
-    Timoshenko rail passes the nodes without a v/h artefact. Rigid contact: see
-    ``RIGID_CONTACT_NOTE`` (a run with more than one
-    loss of contact on a wheel warns).
-
-    A run that fails numerically (non-finite state, contact Newton failure, ...) returns a result
-    with ``ok == False``, its ``reason`` and NaN summaries instead of raising.
-    """
-    if solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
-    setup = prepare(track, vehicle, speed, contact=contact, irregularity=irregularity,
-                    integrator=integrator, dt=dt, **options)
-    if solver == "reference":
-        from .reference import run_reference
-        result = run_reference(setup)
-    else:
-        result = run_fast(setup)
-    if setup.contact == "rigid" and result.ok and np.any(result.record.loss_episodes > 1):
-        warnings.warn(
-            f"rigid contact lost contact {int(result.record.loss_episodes.max())} times on one "
-            f"wheel: the re-contact impacts depend on dt and are chaotic ({RIGID_CONTACT_NOTE})",
-            RuntimeWarning, stacklevel=2)
-    return result
 
 
 def track_step_factor(setup: RunSetup) -> tuple[np.ndarray, int]:
