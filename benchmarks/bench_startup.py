@@ -1,13 +1,29 @@
 """Start-up time of the ``railsweep`` command: ``--help``, ``--version`` and ``status STORE``,
-each in a fresh process, against the target of 1 s.
+each in a fresh process, against the target of 1 s; and the fixed cost of ``railsweep run``.
 
-    python benchmarks/bench_startup.py [--repeat 7] [--store PATH]
+    python benchmarks/bench_startup.py [--repeat 7] [--store PATH] [--run-rounds 3] [--no-run]
 
 Without ``--store`` a study store is made for ``status`` in a temporary directory: the template
 of studies/quick.toml (metadata, coordinates, no runs computed), which is what ``status``
 reads. Each command runs ``--repeat`` times alternating with the others (this VM's speed drifts
 within minutes); the median and the range are printed, and the modules the process imported
 that the command does not need (numba, scipy, xarray, dask) are named. Nothing is asserted.
+
+``railsweep run`` (#16: fixed cost of a 1-run study <= 3 s on 2 cores): in ``--run-rounds``
+rounds, each made of three adjacent measurements (this VM's speed drifts within minutes):
+
+1. the in-process task time of a 1-run study of the standard case (benchmarks/README.md:
+   full_car_hs, ballasted_uic60, 300 km/h, 60 m window, dt 5e-5 s), ``run.run_batch`` on a
+   warm Numba cache, as bench_throughput measures it;
+2. ``railsweep run`` of that 1-run study (``--workers 2 --fresh``): wall time; its fixed cost is
+   wall - (1) (interpreter, imports, store, the batch's own Numba cache load, shutdown);
+3. ``railsweep run`` of a 2-run copy in 2 batches with 2 workers (the cluster path: a
+   LocalCluster of 2 processes, one batch each): wall - (1) is that path's fixed cost.
+
+A ``sitecustomize`` on the commands' PYTHONPATH logs, per process, when the pipeline's
+start-up phases (store plan, Numba warm-up, cluster start, template, store install, batches,
+cluster close) begin and end, relative to the process's start; the median round's phases are
+printed. Results go to benchmarks/results.json under "startup".
 """
 
 from __future__ import annotations
@@ -22,8 +38,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 1.0
+RUN_TARGET_S = 3.0   # fixed cost of a 1-run `railsweep run` on 2 cores (#16)
 HEAVY = ("numba", "scipy", "xarray", "dask", "matplotlib")
 
 
@@ -59,10 +78,140 @@ def heavy_modules(args: list[str]) -> list[str]:
     return line[len("HEAVY "):]
 
 
+# sitecustomize of the measured `railsweep run` processes: when railsweep.pipeline.run is
+# imported, its start-up phases are wrapped to log "pid phase start end" (epoch seconds) to
+# $RAILSWEEP_STARTUP_LOG, and each process logs when its interpreter started ("python") and
+# when it began to exit ("exit"). Nothing else is imported or changed.
+PHASE_HOOK = r'''
+import os, sys, time
+_T0 = time.time()
+_LOG = os.environ.get("RAILSWEEP_STARTUP_LOG")
+PHASES = ("plan_store", "warm_numba_cache", "connect", "_template_aside", "_create_store",
+          "_run_inline", "_run_batches", "run_batch", "_log_run")
+
+
+def _write(tag, start, end):
+    with open(_LOG, "a") as out:
+        out.write(f"{os.getpid()} {tag} {start:.3f} {end:.3f}\n")
+
+
+def _wrap(owner, name, tag):
+    import functools
+    original = getattr(owner, name)
+
+    @functools.wraps(original)
+    def timed(*args, **kwargs):
+        start = time.time()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            _write(tag, start, time.time())
+    setattr(owner, name, timed)
+
+
+class _Finder:
+    def find_spec(self, name, path, target=None):
+        if name != "railsweep.pipeline.run":
+            return None
+        import importlib.machinery
+        sys.meta_path.remove(self)
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        run_module = spec.loader.exec_module
+
+        def exec_module(module):
+            run_module(module)
+            for phase in PHASES:
+                if hasattr(module, phase):
+                    _wrap(module, phase, phase.strip("_"))
+            import distributed
+            _wrap(distributed.LocalCluster, "close", "cluster_close")
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+if _LOG:
+    _write("python", _T0, _T0)
+    sys.meta_path.insert(0, _Finder())
+    import atexit
+    atexit.register(lambda: _write("exit", time.time(), time.time()))
+'''
+
+
+def timed_run(exe: list, toml: Path, workers: int, hook_dir: Path) -> tuple[float, list]:
+    """Wall time of ``railsweep run TOML --workers N --fresh --no-progress`` and its phase log
+    lines (pid, phase, start, end) [s since the command was started]."""
+    log = hook_dir / "phases.log"
+    log.unlink(missing_ok=True)
+    env = dict(os.environ, RAILSWEEP_STARTUP_LOG=str(log),
+               PYTHONPATH=os.pathsep.join(filter(None, [str(hook_dir),
+                                                        os.environ.get("PYTHONPATH")])))
+    start = time.perf_counter()
+    epoch = time.time()
+    done = subprocess.run(exe + ["run", str(toml), "--workers", str(workers), "--fresh",
+                                 "--no-progress"], capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"railsweep run {toml.name}: exit {done.returncode}: "
+                           f"{done.stderr.strip()[-500:]}")
+    rows = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
+    return wall, [(int(p), tag, float(a) - epoch, float(b) - epoch) for p, tag, a, b in rows]
+
+
+def run_fixed_cost(rounds: int) -> dict:
+    """The fixed cost of ``railsweep run`` (module docstring), median over the rounds."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import _common as common
+    import bench_throughput as throughput
+
+    exe = railsweep_command()
+    walls = {"one": [], "two": []}
+    tasks, phases = [], {"one": [], "two": []}
+    with tempfile.TemporaryDirectory(prefix="bench_startup_run_") as tmp:
+        tmp = Path(tmp)
+        hook_dir = tmp / "hook"
+        hook_dir.mkdir()
+        (hook_dir / "sitecustomize.py").write_text(PHASE_HOOK)
+        one = throughput.write_study(tmp, "startup_one", throughput.FULL_CASE,
+                                     speeds=[common.SPEED_KMH], realisations=1, batch_size=1)
+        two = throughput.write_study(tmp, "startup_two", throughput.FULL_CASE,
+                                     speeds=[common.SPEED_KMH], realisations=2, batch_size=1)
+        timed_run(exe, one, 2, hook_dir)    # compile / load what the runs need, once
+        for r in range(rounds):
+            serial = throughput.run_serial(one, tmp / "serial.zarr")
+            tasks.append(serial["tasks_s"])
+            for name, toml in (("one", one), ("two", two))[::1 if r % 2 == 0 else -1]:
+                wall, rows = timed_run(exe, toml, 2, hook_dir)
+                walls[name].append(wall)
+                phases[name].append(rows)
+            print(f"  round {r + 1}: task in-process {tasks[-1]:.2f} s; railsweep run: 1 run "
+                  f"{walls['one'][-1]:.2f} s, 2 runs on 2 workers {walls['two'][-1]:.2f} s "
+                  f"(load average {os.getloadavg()[0]:.1f})", flush=True)
+    fixed = {name: [w - t for w, t in zip(walls[name], tasks)] for name in walls}
+    out = {"rounds": rounds, "task_s": tasks, "wall_s": walls, "fixed_s": fixed}
+    for name, label in (("one", "1-run study (no cluster: one batch runs in the command)"),
+                        ("two", "2-run study, 2 batches on a 2-worker LocalCluster")):
+        middle = int(np.argsort(fixed[name])[(rounds - 1) // 2])
+        median = fixed[name][middle]
+        target = "" if name != "one" else (
+            f" {'pass' if median <= RUN_TARGET_S else 'over target'} (target <= "
+            f"{RUN_TARGET_S:g} s)")
+        print(f"fixed cost of `railsweep run`, {label}: median {median:.2f} s (rounds "
+              f"{', '.join(f'{v:.2f}' for v in fixed[name])}){target}")
+        print("  phases of the median round [s since the command started]:")
+        for pid, tag, start, end in sorted(phases[name][middle], key=lambda row: row[2]):
+            print(f"    pid {pid:7d} {tag:18s} {start:6.2f} -> {end:6.2f} ({end - start:.2f})")
+        out[f"{name}_median_fixed_s"] = median
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--store", default=None, help="an existing study store for `status`")
+    parser.add_argument("--run-rounds", type=int, default=3,
+                        help="rounds of the `railsweep run` fixed-cost measurement")
+    parser.add_argument("--no-run", action="store_true",
+                        help="skip the `railsweep run` fixed-cost measurement")
     args = parser.parse_args(argv)
     temp = None
     if args.store is None:
@@ -100,6 +249,11 @@ def main(argv=None) -> int:
     finally:
         if temp is not None:
             shutil.rmtree(temp, ignore_errors=True)
+    if not args.no_run:
+        result = run_fixed_cost(args.run_rounds)
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        import _common as common
+        common.write_results("startup", {"environment": common.environment(), **result})
     return 0
 
 

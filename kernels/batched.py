@@ -451,7 +451,7 @@ def _thaw(status, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, fr
             delta[r, i] = frozen_p[1, r, i]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)   # nogil: see integrate.run_smw
 def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_source,
                   gather_value, fast, fast_rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, pool,
                   records, times, status):

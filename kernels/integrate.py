@@ -768,7 +768,7 @@ def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force
             s_mat[i, j] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)   # nogil: a run in a thread leaves Ctrl-C to the main thread
 def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, delta,
             pool, record, time_out):
     """March the coupled system ctrl.n_steps steps from the given state (updated in place).

@@ -34,24 +34,25 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     rule in the module docstring; solver: "smw" (fast kernel) or "reference" (slow oracle).
     wheel_flats: :class:`~railsweep.kernels.contact.WheelFlat` list (with "hertz" a profile
     deviation under the spring, with "adaptive" the radial-spring patch geometry).
-    Other options: see :func:`railsweep.kernels.simulation.prepare` (wheel_defects, hertz_constant, evaluation_length, run_in,
-    boundary, start, travel [m] or duration [s] (a run ends after the leading wheel has travelled
-    ``travel``, by default until the trailing wheel leaves the window, or at ``duration``; a
-    moving force may then leave the track and the span vibrates freely, a vehicle's wheels must
-    stay on it), window, record_every, probes, cache_columns: the number of K0^-1 columns kept,
-    default enough for every rail DOF between the trailing and leading wheel within 256 MB,
-    lowpass_cutoff [Hz]: cut-off of ``contact_force_lowpass``, default 100 Hz, speed_limit [m/s]:
-    speeds above it are refused as a likely unit slip, default 600 km/h; None lifts it for
-    theoretical checks such as a load near a beam's critical speed).
+    Other options: see :func:`railsweep.kernels.simulation.prepare` (wheel_defects,
+    hertz_constant, evaluation_length, run_in, boundary, start, travel [m] or duration [s] (a
+    run ends after the leading wheel has travelled ``travel``, by default until the trailing
+    wheel leaves the window, or at ``duration``; a moving force may then leave the track and the
+    span vibrates freely, a vehicle's wheels must stay on it), window, record_every, probes,
+    cache_columns: the number of K0^-1 columns kept, default enough for every rail DOF between
+    the trailing and leading wheel within 256 MB, lowpass_cutoff [Hz]: cut-off of
+    ``contact_force_lowpass``, default 100 Hz, speed_limit [m/s]: speeds above it are refused as
+    a likely unit slip, default 600 km/h; None lifts it for theoretical checks such as a load
+    near a beam's critical speed).
 
     The contact compliance is exact for a static point load anywhere in an element: the
     compression is delta = c^T u - G p - r with G the clamped-element flexibility under the
-    wheels (:func:`railsweep.kernels.simulation.contact_flexibility`), and the recorded rail displacement and bending moment
-    under a wheel include it. The field that term adds under a moving wheel has mass: its inertia
-    reaches the nodal equations (:func:`railsweep.kernels.simulation.field_inertia_vectors`), so the shear kink of a
+    wheels (:func:`railsweep.kernels.simulation.contact_flexibility`), and the recorded rail
+    displacement and bending moment under a wheel include it. The field that term adds under a
+    moving wheel has mass: its inertia reaches the nodal equations
+    (:func:`railsweep.kernels.simulation.field_inertia_vectors`), so the shear kink of a
     Timoshenko rail passes the nodes without a v/h artefact. Rigid contact: see
-    ``RIGID_CONTACT_NOTE`` (a run with more than one
-    loss of contact on a wheel warns).
+    ``RIGID_CONTACT_NOTE`` (a run with more than one loss of contact on a wheel warns).
 
     A run that fails numerically (non-finite state, contact Newton failure, ...) returns a result
     with ``ok == False``, its ``reason`` and NaN summaries instead of raising.

@@ -559,5 +559,26 @@ def main(argv=None) -> int:
         return EXIT_TERMINATED
 
 
+# commands whose process ends without the interpreter's teardown (console script only): after
+# `run` (NumPy, SciPy, Numba, xarray, Dask loaded) that teardown takes ~0.5 s and does nothing
+# the command needs: the store is written and closed, the lock released, the cluster closed
+FAST_EXIT_COMMANDS = ("run",)
+
+
+def console_main() -> None:
+    """The ``railsweep`` console script: :func:`main`; after a command of FAST_EXIT_COMMANDS
+    that returned, flush the output and logs and end the process at once (``os._exit``)."""
+    import logging
+    import os
+    code = main()
+    command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
+    if command in FAST_EXIT_COMMANDS:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        logging.shutdown()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
     sys.exit(main())

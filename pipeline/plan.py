@@ -276,18 +276,16 @@ class _DropStillAlive:
 
 @contextlib.contextmanager
 def quiet_worker_config():
-    """Context of ``railsweep run``: LocalCluster workers ignore SIGINT (preload
-    :mod:`railsweep.pipeline.workerinit`) and the nanny's "still alive" warning is dropped."""
+    """Context of ``railsweep run``: the nanny's "still alive" warning is dropped. (The
+    LocalCluster's workers ignore SIGINT through their preload WORKER_PRELOAD, which
+    ``run.local_cluster`` gives them.) Imports nothing: a run that starts no cluster never
+    loads Dask."""
     import logging
 
-    import dask
-    import distributed  # noqa: F401 - its config defaults must exist before the set
-    preload = list(dask.config.get("distributed.worker.preload", []) or [])
     nanny = logging.getLogger("distributed.nanny")
     nanny.addFilter(_DropStillAlive)
     try:
-        with dask.config.set({"distributed.worker.preload": preload + [WORKER_PRELOAD]}):
-            yield
+        yield
     finally:
         nanny.removeFilter(_DropStillAlive)
 

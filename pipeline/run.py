@@ -8,8 +8,12 @@ length of the run geometry, so a result does not depend on worker count, batch s
 
 Default cluster: ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)`` with
 NUMBA_NUM_THREADS, OMP_NUM_THREADS, MKL_NUM_THREADS and OPENBLAS_NUM_THREADS = 1 in every
-worker. The Numba cache is warmed in this process (one short run) **before** any worker
-starts: several processes compiling the same cached functions at once can crash. With
+worker; the workers import the modules a batch needs while they start (preload
+:mod:`railsweep.pipeline.workerinit`). The Numba cache is warmed in this process (one short
+run) while the cluster starts and **before** any worker runs a kernel (no task is submitted
+earlier): several processes compiling the same cached functions at once can crash. A local
+study with a single batch left to compute runs it in this process instead, with no cluster
+(a cluster would only add its start-up). With
 ``scheduler="tcp://host:port"`` an existing cluster runs the batches; its workers must see the
 store path and import this railsweep.
 
@@ -35,9 +39,11 @@ import datetime
 import importlib.util
 import math
 import os
+import shutil
 import socket
 import struct
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -65,6 +71,9 @@ HANDSHAKE_MAX_BYTES = 1 << 20   # a Dask handshake is a few hundred bytes
 DAF_SANITY_BOUND = 10.0    # a DAF above this is flagged (run_warnings); measured wheel-flat
                            # impacts, the harshest common case, stay below ~5
 OUT_OF_CONTACT_FRACTION = 0.5   # a wheel out of contact longer than this share of the window
+INLINE_MAX_BATCHES = 1   # a local run with at most this many batches to compute runs them in
+                         # its own process: one batch has nothing to share out, and a cluster
+                         # would cost seconds of start-up
 
 
 # --- one run ----------------------------------------------------------------------------------
@@ -436,10 +445,18 @@ def prepare_store(study: Study, path: Path, fresh: bool) -> tuple[RunSpace, np.n
 
 
 def local_cluster(workers: int, dashboard_address: str | None):
+    """The default cluster: ``workers`` single-threaded worker processes on 127.0.0.1 with
+    WORKER_ENV, each with the preload ``plan.WORKER_PRELOAD`` (quiet on Ctrl-C; imports what a
+    batch needs while the cluster starts) after any configured preloads."""
+    import dask
     from distributed import LocalCluster
+
+    from .plan import WORKER_PRELOAD
+    preload = list(dask.config.get("distributed.worker.preload", []) or [])
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                         host="127.0.0.1", env=dict(WORKER_ENV),
-                        dashboard_address=dashboard_address)
+                        dashboard_address=dashboard_address,
+                        preload=preload + [WORKER_PRELOAD])
 
 
 def probe_scheduler(address: str, timeout: float | None = None) -> None:
@@ -503,15 +520,62 @@ def connect(scheduler: str | None, workers: int, dashboard_address: str | None):
 
 
 def _create_store(path: Path, space: RunSpace, fresh: bool, ident: dict | None = None,
-                  force: bool = False) -> None:
-    """Delete the old store (``fresh``) and write the template, whole or not at all."""
-    if fresh:
-        _store.remove(path, foreign=force)
+                  force: bool = False, partial: Path | None = None) -> None:
+    """Delete the old store (``fresh``) and put the template in place, whole or not at all
+    (``partial``: a template already written aside by ``store.create_aside``)."""
     try:
-        _store.create(path, space, ident)
-    except Exception as error:   # noqa: BLE001 - create() leaves no half-made store
+        if partial is None:
+            partial = _store.create_aside(path, space, ident)
+        if fresh:
+            _store.remove(path, foreign=force)
+        _store.install(partial, path)
+    except _store.StoreError:
+        raise
+    except Exception as error:   # noqa: BLE001 - install() leaves no half-made store
         raise _store.StoreError(f"{path}: cannot create the store "
                                 f"({_store.describe_error(error)})") from None
+
+
+def _template_aside(path: Path, space: RunSpace, ident: dict) -> Path:
+    """The store's template written under a hidden name (``store.create_aside``), or
+    StoreError in one line."""
+    try:
+        return _store.create_aside(path, space, ident)
+    except Exception as error:   # noqa: BLE001 - create_aside() leaves nothing behind
+        raise _store.StoreError(f"{path}: cannot create the store "
+                                f"({_store.describe_error(error)})") from None
+
+
+class _Background:
+    """``function(*args)`` in a daemon thread: :meth:`result` waits for it (in short slices,
+    so Ctrl-C still reaches the main thread) and returns its value or raises its exception.
+    ``railsweep run`` starts its cluster this way while it warms the kernels and writes the
+    store's template."""
+
+    def __init__(self, function, *args):
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, args=(function, args), daemon=True,
+                                        name=f"railsweep-{function.__name__}")
+        self._thread.start()
+
+    def _run(self, function, args):
+        try:
+            self._value = function(*args)
+        except BaseException as error:   # noqa: BLE001 - handed to result()
+            self._error = error
+
+    def done(self) -> bool:
+        return not self._thread.is_alive()
+
+    def result(self, timeout: float | None = None):
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self._thread.is_alive():
+            if deadline is not None and time.monotonic() > deadline:
+                raise TimeoutError(f"{self._thread.name} still running after {timeout:g} s")
+            self._thread.join(0.05)
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 def _damage(path: Path, space: RunSpace, done: np.ndarray, out) -> tuple[np.ndarray, dict]:
@@ -556,14 +620,17 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
     Order: check the settings and the store path; take the store's writer lock
     (``StoreLock``); check an existing store against the study's identity; start or reach the
     cluster; only then delete (``fresh``), create, grow or repair the store. So a refused
-    argument, store, lock or cluster leaves an existing store unchanged and makes none. Each
+    argument, store, lock or cluster leaves an existing store unchanged and makes none. The
+    cluster starts in a thread while this process warms the kernels and writes a new store's
+    template under a hidden name (renamed into place once the cluster is reached, removed if
+    it is not). A local run with at most ``INLINE_MAX_BATCHES`` batches to compute starts no
+    cluster: it runs them here (:func:`_run_inline`, the same task). Each
     batch is submitted with ``retries=BATCH_RETRIES`` and carries the lock's token: a batch
     still running when this run ends (interrupt, external cluster) cannot write any more,
     and the lock is released only after the batch writes in flight are over (at most
     ``store.WRITE_DRAIN_S``). Every invocation that reaches its store appends to the store's
     run log (``history``, ``run_log``).
     """
-    from distributed import as_completed
     from tqdm import tqdm
 
     out = sys.stdout if out is None else out
@@ -592,17 +659,27 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
         client = cluster = None
         futures = []
         store_ready = False   # the store is this run's: the run log may be appended to it
+        inline = scheduler is None and plan.action != "grow" and (
+            int((~done).sum()) <= INLINE_MAX_BATCHES)
+        starter = partial = None
         try:
-            if plan.action == "grow" or not done.all():
-                warm_numba_cache(study)
+            if not inline and (plan.action == "grow" or not done.all()):
                 if scheduler and workers is not None:
                     print(f"note: --workers {workers} ignored; the cluster at {scheduler} has "
                           f"its own workers", file=out)
-                client, cluster = connect(scheduler, study.execution["workers"],
-                                           dashboard_address)
+                # the cluster starts (worker processes import the kernels) while this process
+                # loads or compiles the kernels and writes the store's template aside; no
+                # worker runs a kernel before the warm-up is over (tasks come after it)
+                starter = _Background(connect, scheduler, study.execution["workers"],
+                                      dashboard_address)
+                warm_numba_cache(study)
+                if plan.new:
+                    partial = _template_aside(path, space, ident)
+                client, cluster = starter.result()
             if plan.new:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                _create_store(path, space, fresh, ident, force)
+                _create_store(path, space, fresh, ident, force, partial)
+                partial = None
             elif damaged:
                 _store.mark_not_done(path, space, damaged)
             elif plan.action == "grow":
@@ -619,13 +696,23 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
             if runs_done_before:
                 print(f"resuming: {space.n_batches - len(pending)} batches "
                       f"({runs_done_before} runs) already in {path}", file=out)
-            if pending:
+            if pending and inline:
+                batches_failed, runs_session = _run_inline(
+                    study, space, path, pending, runs_done_before, progress, out, tqdm,
+                    lock.token)
+            elif pending:
+                from distributed import as_completed
                 batches_failed, runs_session = _run_batches(
                     client, study, space, path, pending, runs_done_before, progress, out,
                     as_completed, tqdm, lock.token, futures)
             outcome = "completed" if not batches_failed else (
                 f"{len(batches_failed)} batch(es) not stored")
         finally:
+            if starter is not None and client is None:   # interrupted while it started
+                with contextlib.suppress(BaseException):
+                    client, cluster = starter.result(timeout=CONNECT_TIMEOUT_S + 30.0)
+            if partial is not None:
+                shutil.rmtree(partial, ignore_errors=True)
             if futures and client is not None:
                 with contextlib.suppress(Exception):
                     client.cancel(futures)
@@ -672,7 +759,7 @@ def _run_batches(client, study, space, path, pending, runs_done_before, progress
                                   f"-{b}", pure=False, retries=BATCH_RETRIES)
                 for b in pending]
     reasons = _store.status_reasons()
-    batches_failed, runs_session, shown = [], 0, 0
+    batches_failed, runs_session, shown = [], 0, [0]
     bar = tqdm(total=space.size, initial=runs_done_before, unit="run", desc=study.name,
                disable=not progress, file=sys.stderr, dynamic_ncols=True)
     with bar:
@@ -681,26 +768,70 @@ def _run_batches(client, study, space, path, pending, runs_done_before, progress
                 report = future.result()
             except Exception as error:   # noqa: BLE001 - report and go on
                 batch = int(future.key.rsplit("-", 1)[1])
-                message = " ".join(str(error).split())
-                if not isinstance(error, _store.BatchWriteError):
-                    message = f"batch {batch}: {type(error).__name__}: {message}"
-                batches_failed.append(message)
-                bar.write(f"error: {message}", file=sys.stderr)
-                bar.update(space.batch_runs(batch))
+                _batch_raised(error, batch, space, bar, batches_failed)
                 continue
-            if report.get("discarded"):
-                batches_failed.append(report["discarded"])
-                bar.write(f"error: {report['discarded']}", file=sys.stderr)
-                bar.update(report["runs"])
-                continue
-            runs_session += report["runs"]
-            for index, code, message in report["messages"]:
-                shown += 1
-                if shown <= MESSAGES_SHOWN:
-                    bar.write(failure_line(space, index, str(reasons.get(code, code)),
-                                           message), file=sys.stderr)
-                if shown == MESSAGES_SHOWN:
-                    bar.write("(further failure messages not shown; `railsweep status` "
-                              "counts them by reason)", file=sys.stderr)
-            bar.update(report["runs"])
+            runs_session += _take_report(report, space, bar, batches_failed, reasons, shown)
+    return batches_failed, runs_session
+
+
+def _batch_raised(error: BaseException, batch: int, space, bar, batches_failed: list) -> None:
+    message = " ".join(str(error).split())
+    if not isinstance(error, _store.BatchWriteError):
+        message = f"batch {batch}: {type(error).__name__}: {message}"
+    batches_failed.append(message)
+    bar.write(f"error: {message}", file=sys.stderr)
+    bar.update(space.batch_runs(batch))
+
+
+def _take_report(report: dict, space, bar, batches_failed: list, reasons: dict,
+                 shown: list) -> int:
+    """Show one batch's report (failure lines, progress); returns the runs it stored."""
+    if report.get("discarded"):
+        batches_failed.append(report["discarded"])
+        bar.write(f"error: {report['discarded']}", file=sys.stderr)
+        bar.update(report["runs"])
+        return 0
+    for index, code, message in report["messages"]:
+        shown[0] += 1
+        if shown[0] <= MESSAGES_SHOWN:
+            bar.write(failure_line(space, index, str(reasons.get(code, code)), message),
+                      file=sys.stderr)
+        if shown[0] == MESSAGES_SHOWN:
+            bar.write("(further failure messages not shown; `railsweep status` counts them "
+                      "by reason)", file=sys.stderr)
+    bar.update(report["runs"])
+    return report["runs"]
+
+
+def _run_inline(study, space, path, pending, runs_done_before, progress, out, tqdm,
+                token=None) -> tuple[list, int]:
+    """The pending batches (at most ``INLINE_MAX_BATCHES``) run in this process, each the same
+    :func:`run_batch` a Dask worker runs (token, study hash, region write, ``batch_done``),
+    retried like a Dask task (``BATCH_RETRIES``). The batch runs in a thread (the kernels
+    release the GIL), so Ctrl-C and SIGTERM reach the main thread at once: the run then ends
+    as with a cluster, the lock's token is revoked and the batch, should it finish, writes
+    nothing. Returns (failed batches, runs)."""
+    print(f"running {len(pending)} batch(es) in this process (nothing to share out over "
+          f"workers, no cluster started)", file=out, flush=True)
+    study_json = study.to_json()
+    chunks = list(space.chunks)
+    reasons = _store.status_reasons()
+    batches_failed, runs_session, shown = [], 0, [0]
+    bar = tqdm(total=space.size, initial=runs_done_before, unit="run", desc=study.name,
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    with bar:
+        for batch in pending:
+            for attempt in range(BATCH_RETRIES + 1):
+                task = _Background(run_batch, study_json, batch, str(path), chunks, study.hash,
+                                   token)
+                try:
+                    report = task.result()
+                except Exception as error:   # noqa: BLE001 - retried, then reported
+                    if attempt < BATCH_RETRIES:
+                        continue
+                    _batch_raised(error, batch, space, bar, batches_failed)
+                    break
+                runs_session += _take_report(report, space, bar, batches_failed, reasons,
+                                             shown)
+                break
     return batches_failed, runs_session

@@ -43,9 +43,18 @@ checksum (``CHUNK_CHECKSUM``), so a flipped bit fails the decode instead of read
 
 Chunks: per-run variables are chunked exactly by the batch shape along the grid dims (whole
 ``wheel`` and ``time``), so each batch writes one chunk per variable and no two batches share a
-chunk; ``batch_done`` has one chunk per batch. The template is written once with
-``compute=False`` (coordinates and metadata, consolidated); batches only write data chunks
-(``region=...``, no metadata change), so the consolidated metadata stays valid.
+chunk; ``batch_done`` has one chunk per batch. Files: a variable whose batch chunk is small
+(the summaries, ``status``, ``run_warnings``, ``batch_done``: bytes per batch) keeps the
+chunks of many batches in one Zarr v3 shard (:func:`shard_shape`: whole batches up to
+``SHARD_BYTES`` uncompressed, so a study of up to ~100 000 runs has one file per such
+variable); histories, whose batch chunk is already large, are not sharded. A batch still
+writes exactly its own chunks, but writing a chunk rewrites its shard, so writes take turns
+under :func:`write_lock` (a study on quick.toml: 451 files / 1.2 MB on disk before, see the
+README). A damaged shard file damages every batch with data in it: all of them are rerun. The
+template is written once with ``compute=False`` (coordinates and metadata, consolidated);
+batches only write data (``region=...``, no metadata change), so the consolidated metadata
+stays valid. Stores written before sharding (one file per chunk) are read, resumed and grown
+as they are.
 
 Writer lock: one ``railsweep run`` writes a store at a time. It holds ``STORE.lock`` (a file
 next to the store, holding pid, host and start time) with an exclusive ``flock`` for the whole
@@ -116,6 +125,8 @@ LOG_ATTRS = ("history", "run_log")   # the run log: not part of identity or data
 # flipped bit fails the decode instead of reading as a wrong number
 CHUNK_CHECKSUM = True
 WRITE_DRAIN_S = 30.0   # bound on waiting for a run's in-flight batch writes to finish
+SHARD_BYTES = 1_000_000   # uncompressed size up to which the batches' chunks of a variable
+                          # share a shard file (see shard_shape)
 
 class BatchWriteError(RuntimeError):
     """A batch could not be written; its region was reset to "not run" (one-line message)."""
@@ -245,16 +256,73 @@ def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
+def shard_shape(shape: tuple, chunks: tuple, bytes_per_item: int,
+                target: int = SHARD_BYTES) -> tuple | None:
+    """Shard shape of a per-run variable (``shape`` / ``chunks``: its grid dims then its
+    trailing dims, chunked whole): whole chunks (batches), taken together along the grid dims
+    from the last one (the realisations) to the first while the shard's uncompressed size
+    stays within ``target`` bytes. None when one chunk alone reaches the target (no sharding:
+    a chunk of that size is already sized for reading)."""
+    shard = list(chunks)
+    size = bytes_per_item * int(np.prod(chunks))
+    if size * 2 > target:
+        return None
+    for d in range(len(shape) - 1, -1, -1):
+        blocks = -(-shape[d] // chunks[d])
+        factor = max(1, min(blocks, target // size))
+        shard[d] = min(chunks[d] * factor, chunks[d] * blocks)
+        size *= factor
+        if factor < blocks:
+            break
+    shard = tuple(int(v) for v in shard)
+    return None if shard == tuple(chunks) else shard
+
+
 def _encoding(ds: xr.Dataset | None = None) -> dict:
-    """Zarr fill values of the integer variables (-1: not run; 0: batch not done / no warning)
-    and, with CHUNK_CHECKSUM, zstd with its frame checksum on every data variable."""
+    """Zarr fill values of the integer variables (-1: not run; 0: batch not done / no warning);
+    with CHUNK_CHECKSUM, zstd with its frame checksum on every data variable; and the shards
+    of the small per-run variables (:func:`shard_shape`: several batches' chunks in one file,
+    the chunks staying one per batch)."""
     encoding = {"status": {"fill_value": NOT_RUN}, "batch_done": {"fill_value": 0},
                 "run_warnings": {"fill_value": 0}}
     if ds is not None and CHUNK_CHECKSUM:
         from zarr.codecs import ZstdCodec
         for name in ds.data_vars:
             encoding.setdefault(name, {})["compressors"] = [ZstdCodec(level=0, checksum=True)]
+    if ds is not None:
+        for name, var in ds.data_vars.items():
+            chunks = tuple(c[0] for c in var.chunks) if var.chunks else None
+            if chunks is None:
+                continue
+            shards = shard_shape(var.shape, chunks, var.dtype.itemsize)
+            if shards is not None:
+                encoding.setdefault(name, {}).update(chunks=chunks, shards=shards)
     return encoding
+
+
+def write_lock_path(path) -> Path:
+    """The file whose flock serialises a store's data writes: ``STORE.write-lock`` next to it
+    (made by :class:`StoreLock` when a run takes the store, removed when it ends)."""
+    path = Path(path)
+    return path.with_name(path.name + ".write-lock")
+
+
+@contextlib.contextmanager
+def write_lock(path):
+    """Exclusive lock of a store's data writes (``flock`` on :func:`write_lock_path`, across
+    the processes of one host and, like STORE.lock, on file systems that share flock). A shard
+    holds the chunks of several batches, and writing one chunk rewrites its shard (read,
+    modify, write: Zarr's chunk-aligned writes need no synchronisation, writes into a shared
+    shard do), so batch writes, resets and done flags take turns; each is milliseconds. Zarr
+    replaces a shard file by renaming a complete new one, so a killed writer leaves the old
+    shard whole."""
+    import fcntl
+    fd = os.open(write_lock_path(path), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
 @contextlib.contextmanager
@@ -332,19 +400,41 @@ def recover(path) -> list:
 def _write_template(target: Path, space: RunSpace, ident: dict | None) -> None:
     ds = template(space, ident)
     with _quiet():
-        ds.to_zarr(target, mode="w", compute=False, consolidated=True, encoding=_encoding(ds))
+        # safe_chunks off: the template's dask chunks (one per batch) are never computed
+        # (compute=False writes metadata and coordinates only), and the batches that later
+        # share a shard write under write_lock
+        ds.to_zarr(target, mode="w", compute=False, consolidated=True, encoding=_encoding(ds),
+                   safe_chunks=False)
 
 
 def create(path, space: RunSpace, ident: dict | None = None) -> None:
     """Write the template (metadata and coordinates) at ``path``, whole or not at all: it is
     written to a hidden sibling directory and renamed into place (an atomic rename on POSIX),
     so a killed creation leaves no store at ``path``."""
+    install(create_aside(path, space, ident), path)
+
+
+def create_aside(path, space: RunSpace, ident: dict | None = None) -> Path:
+    """Write the template of the store ``path`` into a hidden sibling directory
+    (``.NAME.partial-TOKEN``) and return that directory; :func:`install` renames it into
+    place. Nothing is left behind when the write fails; a killed process's directory is removed
+    by the next run's :func:`recover`. ``railsweep run`` writes it while the cluster starts."""
     path = Path(path)
     partial = _sibling(path, "partial", uuid.uuid4().hex[:12])
     try:
         _write_template(partial, space, ident)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    return partial
+
+
+def install(partial: Path, path) -> None:
+    """Rename a template written by :func:`create_aside` into place at ``path`` (which must not
+    exist); on failure the template is removed."""
+    try:
         _fault("template-written")
-        os.rename(partial, path)
+        os.rename(partial, Path(path))
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
@@ -455,9 +545,22 @@ def _grid_variables(group, grid: tuple) -> list:
 
 
 def _chunk_file(path: Path, array, coords: tuple) -> Path:
-    """The file of one chunk of a zarr array stored under ``path / array.name``."""
-    key = array.metadata.chunk_key_encoding.encode_chunk_key(tuple(int(c) for c in coords))
+    """The file holding one chunk of a zarr array stored under ``path / array.name``: the
+    chunk's own file, or with sharding the file of the shard that contains it."""
+    coords = tuple(int(c) for c in coords)
+    shards = getattr(array, "shards", None)
+    if shards is not None:
+        coords = tuple(c * n // s for c, n, s in zip(coords, array.chunks, shards))
+    key = array.metadata.chunk_key_encoding.encode_chunk_key(coords)
     return path / array.path / key
+
+
+def _same_layout(old_array, new_array) -> bool:
+    """Chunk files can be hard-linked from one array to the other: both unsharded, same
+    chunks."""
+    return (getattr(old_array, "shards", None) is None
+            and getattr(new_array, "shards", None) is None
+            and tuple(old_array.chunks) == tuple(new_array.chunks))
 
 
 def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.ndarray, list]:
@@ -502,6 +605,9 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
             if name not in new_group:
                 continue
             old_array, new_array = old_group[name], new_group[name]
+            if not _same_layout(old_array, new_array):
+                _copy_batches(old_array, new_array, old_space, new_space, moves)
+                continue
             trailing = (0,) * (old_array.ndim - len(grid))
             for _, _, block in moves:
                 source = _chunk_file(path, old_array, block + trailing)
@@ -532,6 +638,24 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
         notes.append(f"repairing: {len(damaged)} damaged batch(es) of the old store not kept: "
                      + ", ".join(f"{b} ({why})" for b, why in list(damaged.items())[:5]))
     return new_space, kept, notes
+
+
+def _copy_batches(old_array, new_array, old_space: RunSpace, new_space: RunSpace,
+                  moves: list) -> None:
+    """Copy the kept batches' values of one variable into the grown store's array (sharded
+    arrays: a shard of the new grid holds other batches than the old one's): the new array is
+    assembled in memory (fill values elsewhere) and written once. Values are copied, not
+    recomputed, so kept runs stay bit-identical."""
+    if not moves:
+        return
+    values = np.full(new_array.shape, new_array.fill_value, dtype=new_array.dtype)
+    old_values = np.asarray(old_array[...])
+    trailing = (slice(None),) * (old_array.ndim - len(old_space.names))
+    for old_batch, new_batch, _ in moves:
+        source = tuple(old_space.batch_region(old_batch).values()) + trailing
+        target = tuple(new_space.batch_region(new_batch).values()) + trailing
+        values[target] = old_values[source]
+    new_array[...] = values
 
 
 def update_attrs(path, attrs: dict) -> None:
@@ -642,7 +766,8 @@ def mark_not_done(path, space: RunSpace, batches) -> None:
     import zarr
     array = zarr.open_array(Path(path) / "batch_done", mode="r+")
     for b in batches:
-        array[b] = 0
+        with write_lock(path):
+            array[b] = 0
         _reset_region(path, space, b)
 
 
@@ -682,7 +807,8 @@ def _reset_region(path, space: RunSpace, batch: int) -> None:
         else:
             fill = np.full(shape, np.nan)
         data[name] = (dims, fill)
-    xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
+    with write_lock(path):
+        xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
 
 
 class StaleBatch(RuntimeError):
@@ -755,9 +881,10 @@ def _write_batch(path, space: RunSpace, batch: int, values: dict) -> None:
     region = space.batch_region(batch)
     data = {name: (_variable_dims(space, name), array) for name, array in values.items()}
     try:
-        xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
-        done = xr.Dataset({"batch_done": (("batch",), np.ones(1, "int8"))})
-        done.to_zarr(path, region={"batch": slice(batch, batch + 1)}, consolidated=False)
+        with write_lock(path):
+            xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
+            done = xr.Dataset({"batch_done": (("batch",), np.ones(1, "int8"))})
+            done.to_zarr(path, region={"batch": slice(batch, batch + 1)}, consolidated=False)
     except Exception as error:   # noqa: BLE001 - any failed write: undo, then say why
         cause = describe_error(error)
         try:
@@ -984,9 +1111,14 @@ class StoreLock:
             try:
                 self._write_info(fd, info)
                 writing_dir(self.store).mkdir(exist_ok=True)
+                os.close(os.open(write_lock_path(self.store), os.O_RDWR | os.O_CREAT, 0o644))
             except OSError as error:
                 with contextlib.suppress(OSError):
                     self.path.unlink()
+                with contextlib.suppress(OSError):
+                    write_lock_path(self.store).unlink()
+                with contextlib.suppress(OSError):
+                    writing_dir(self.store).rmdir()
                 os.close(fd)
                 self._remove_made_dirs()
                 raise StoreError(f"{self.store}: cannot write the lock file {self.path} "
@@ -1050,6 +1182,7 @@ class StoreLock:
             self._drain(lambda name: name.startswith(self.token + "-"), "this run")
             with contextlib.suppress(OSError):
                 writing_dir(self.store).rmdir()   # only when no marker is left
+                write_lock_path(self.store).unlink(missing_ok=True)   # no write is left
             self.path.unlink(missing_ok=True)
         finally:
             os.close(self._fd)

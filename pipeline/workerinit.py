@@ -1,14 +1,25 @@
-"""Dask worker preload of ``railsweep run``'s LocalCluster: Ctrl-C silences the workers.
+"""Dask worker preload of ``railsweep run``'s LocalCluster: Ctrl-C silences the workers, and
+each worker imports what a batch needs while the cluster starts.
 
 Ctrl-C in a terminal reaches every process of its group. The ``railsweep run`` process
 handles it (keeps the completed batches, closes the cluster, prints one line), so a worker
 must neither die of it with a traceback nor log the closing cluster (lost heartbeats,
 cancelled tasks) while the nanny shuts it down: on SIGINT it only turns its logging off.
+
+Imports (``BATCH_MODULES``: the pipeline task, the kernels with NumPy, SciPy, Numba and
+xarray, Zarr) take seconds per worker process. Made here, at worker start, they overlap the
+``railsweep run`` process's own warm-up and store creation instead of delaying the first
+batch. Nothing is compiled or loaded from Numba's cache here (the command warms the cache
+first; a worker runs a kernel only in a task).
 """
 
+import importlib
 import logging
 import signal
 import threading
+
+BATCH_MODULES = ("railsweep.pipeline.run", "railsweep.pipeline.spec",
+                 "railsweep.kernels.simulation", "railsweep.kernels.batched", "xarray", "zarr")
 
 QUIET_LOGGERS = ("distributed", "tornado", "asyncio")
 
@@ -23,3 +34,8 @@ def dask_setup(worker) -> None:
         signal.signal(signal.SIGINT, _silence)
     # tasks cancelled when the cluster closes after Ctrl-C: not news for the user
     logging.getLogger("distributed.worker.state_machine").setLevel(logging.ERROR)
+    for name in BATCH_MODULES:
+        try:
+            importlib.import_module(name)
+        except Exception:   # noqa: BLE001 - the task then imports it and reports what fails
+            pass

@@ -124,21 +124,18 @@ def batch_done(path: Path):
     return zarr.open_array(path / "batch_done", mode="r")[:]
 
 
-def batch_chunk_files(path: Path, space: RunSpace, batch: int) -> dict:
-    """{file: (bytes, mtime_ns)} of every chunk file of one batch."""
-    block = np.unravel_index(batch, space.batch_grid)
-    files = {}
-    for var in path.iterdir():
-        if var.name == "batch_done":
-            chunk = var / "c" / str(batch)
-        else:
-            chunk = var.joinpath("c", *map(str, block))
-        if not (var / "zarr.json").exists() or not chunk.exists():
-            continue
-        for file in [chunk] if chunk.is_file() else sorted(chunk.rglob("*")):
-            if file.is_file():
-                files[str(file.relative_to(path))] = (file.read_bytes(), file.stat().st_mtime_ns)
-    return files
+def batch_values(path: Path, space: RunSpace, batch: int) -> dict:
+    """{variable: bytes of the batch's region} of every per-run variable and the batch's done
+    flag, read through Zarr (several batches share a shard file, so a batch is its values, not
+    its files)."""
+    group = zarr.open_group(path, mode="r")
+    region = tuple(space.batch_region(batch).values())
+    values = {"batch_done": np.asarray(group["batch_done"][batch]).tobytes()}
+    for name, array in group.arrays():
+        dims = tuple(array.metadata.dimension_names or ())
+        if dims[:len(space.names)] == space.names:
+            values[name] = np.asarray(array[region]).tobytes()
+    return values
 
 
 def one_line_error(capsys, command: str = "run") -> str:
@@ -669,16 +666,17 @@ def test_sigkill_of_run__rerun_takes_the_stale_lock_and_resumes_to_the_identical
     assert 1 <= done.sum() < N_BATCHES, "the kill should leave the study part done"
     lock = json.loads(store.lock_path(store_path).read_text())
     assert lock["pid"] == proc.pid
-    kept = {b: batch_chunk_files(store_path, space, b) for b in np.flatnonzero(done)}
+    kept = {b: batch_values(store_path, space, b) for b in np.flatnonzero(done)}
 
     assert main(["run", str(path), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert f"taking over the stale lock {store.lock_path(store_path)} of pid {proc.pid}" in out
     runs_left = sum(space.batch_runs(b) for b in np.flatnonzero(~done))
     assert f"({runs_left} this session)" in out
-    # batches completed before the kill were neither lost nor rewritten
-    for b, files in kept.items():
-        assert files and batch_chunk_files(store_path, space, b) == files, b
+    # batches completed before the kill were neither lost nor changed (nor rerun: the runs
+    # of this session are those of the other batches)
+    for b, values in kept.items():
+        assert values and batch_values(store_path, space, b) == values, b
     assert_identical_stores(reference, store_path)
     assert store.verify(store_path) == []
     assert not store.lock_path(store_path).exists()

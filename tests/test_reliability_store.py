@@ -166,15 +166,14 @@ def test_growing_realisations_5_to_10__store_identical_to_a_fresh_10_run(root, f
     summary, _ = run(path)
     assert summary.runs_done == 10
     store_path = Path(summary.store)
-    before = {p.relative_to(store_path): p.read_bytes() for p in
-              (store_path / "dynamic_amplification" / "c").rglob("*") if p.is_file()}
+    before = zarr.open_array(store_path / "dynamic_amplification", mode="r")[...]
     path = write(root, "grown", realisations=10)
     summary, out = run(path)
     assert "growing the study (monte_carlo.realisations 5 -> 10): 2 of 4 batches kept" in out, out
     assert summary.runs_this_session == 10 and summary.runs_done == 20
     assert_same_data(fresh10, store_path)
-    for name, data in before.items():   # the existing runs are the very same bytes
-        assert (store_path / name).read_bytes() == data
+    after = zarr.open_array(store_path / "dynamic_amplification", mode="r")[...]
+    assert after[:, :5].tobytes() == before.tobytes()   # the existing runs: the very same bits
     assert store.verify(store_path) == []
     log = json.loads(xr.open_zarr(store_path).attrs["run_log"])
     assert [e["runs_computed"] for e in log] == [10, 10]
@@ -288,27 +287,41 @@ def test_verify__names_a_missing_variable(root):
 # --- damage -------------------------------------------------------------------------------------
 
 DAMAGE = {
-    # batch: (variable, how)
-    0: ("dynamic_amplification", "delete"),
-    1: ("max_pad_force", "truncate"),
-    2: ("status", "truncate"),
-    3: ("min_contact_force_per_wheel", "flip"),
+    # batch: variable whose chunk of that batch gets one flipped bit
+    0: "dynamic_amplification",
+    1: "max_pad_force",
+    2: "status",
+    3: "min_contact_force_per_wheel",
 }
 
 
-def _damage(store_path: Path, space: RunSpace, batch: int, variable: str, how: str) -> None:
-    block = np.unravel_index(batch, space.batch_grid)
-    chunk = store_path.joinpath(variable, "c", *map(str, block))
-    if variable.endswith("_per_wheel"):
-        chunk = chunk / "0"
-    data = chunk.read_bytes()
-    if how == "delete":
-        chunk.unlink()
-    elif how == "truncate":
-        chunk.write_bytes(data[:len(data) // 2])
-    else:   # one flipped bit in the middle of the compressed chunk
-        middle = len(data) // 2
-        chunk.write_bytes(data[:middle] + bytes([data[middle] ^ 0x10]) + data[middle + 1:])
+def chunk_bytes(store_path: Path, name: str, block: tuple) -> tuple:
+    """(file, offset, length) of the stored bytes of one chunk (a batch's block of the grid
+    dims; whole trailing dims): its own file, or its place inside its shard (Zarr v3
+    sharding-indexed codec: at the end of the shard, one little-endian (offset, length) uint64
+    pair per chunk in C order, then a crc32c)."""
+    array = zarr.open_array(store_path / name, mode="r")
+    coords = tuple(block) + (0,) * (array.ndim - len(block))
+    if array.shards is None:
+        file = store_path.joinpath(name, "c", *map(str, coords))
+        return file, 0, file.stat().st_size
+    per_shard = tuple(s // c for s, c in zip(array.shards, array.chunks))
+    shard = tuple(c // n for c, n in zip(coords, per_shard))
+    local = tuple(c % n for c, n in zip(coords, per_shard))
+    file = store_path.joinpath(name, "c", *map(str, shard))
+    data = file.read_bytes()
+    count = int(np.prod(per_shard))
+    index = np.frombuffer(data[-(16 * count + 4):-4], "<u8").reshape(count, 2)
+    offset, length = index[int(np.ravel_multi_index(local, per_shard))]
+    return file, int(offset), int(length)
+
+
+def _flip(store_path: Path, name: str, block: tuple) -> None:
+    """One flipped bit in the middle of a chunk's compressed bytes."""
+    file, offset, length = chunk_bytes(store_path, name, block)
+    data = bytearray(file.read_bytes())
+    data[offset + length // 2] ^= 0x10
+    file.write_bytes(bytes(data))
 
 
 @pytest.mark.slow
@@ -318,8 +331,8 @@ def test_damaged_batches__verify_status_report_say_so_and_run_repairs_them(root,
     shutil.copytree(fresh10, store_path)
     path = write(root, "damaged")
     space = RunSpace(load_study(path))
-    for batch, (variable, how) in DAMAGE.items():
-        _damage(store_path, space, batch, variable, how)
+    for batch, variable in DAMAGE.items():
+        _flip(store_path, variable, np.unravel_index(batch, space.batch_grid))
 
     problems = store.verify(store_path)
     for batch in DAMAGE:
@@ -334,18 +347,34 @@ def test_damaged_batches__verify_status_report_say_so_and_run_repairs_them(root,
 
     summary, out = run(path)
     assert ("repairing: 4 completed batch(es) damaged, rerunning them: 0 (dynamic_amplification "
-            "chunk missing), 1 (max_pad_force chunk unreadable), 2 (status chunk unreadable), 3 "
+            "chunk unreadable), 1 (max_pad_force chunk unreadable), 2 (status chunk unreadable), 3 "
             "(min_contact_force_per_wheel chunk unreadable)") in out, out
     assert summary.runs_this_session == 20
     assert_same_data(fresh10, store_path)
     assert store.verify(store_path) == []
 
 
-def test_truncated_batch_done_chunk__reads_as_not_done_and_status_does_not_raise(root, fresh10,
-                                                                                 capsys):
+@pytest.mark.slow
+def test_deleted_shard_file__every_batch_with_data_in_it_is_rerun(root, fresh10):
+    """A shard holds the chunks of several batches: losing its file loses all of them, and
+    the next run reruns exactly those."""
+    store_path = root / "shard_lost.zarr"
+    shutil.copytree(fresh10, store_path)
+    path = write(root, "shard_lost")
+    file, _, _ = chunk_bytes(store_path, "dynamic_amplification", (0, 0))
+    file.unlink()
+    summary, out = run(path)
+    assert ("repairing: 4 completed batch(es) damaged, rerunning them: 0 (dynamic_amplification "
+            "chunk missing), 1 (dynamic_amplification chunk missing)") in out, out
+    assert summary.runs_this_session == 20
+    assert_same_data(fresh10, store_path)
+
+
+def test_damaged_batch_done_chunk__reads_as_not_done_and_status_does_not_raise(root, fresh10,
+                                                                               capsys):
     store_path = root / "done_damaged.zarr"
     shutil.copytree(fresh10, store_path)
-    (store_path / "batch_done" / "c" / "2").write_bytes(b"\x28\xb5")
+    _flip(store_path, "batch_done", (2,))
     assert store.read_batch_done(store_path, 4).tolist() == [True, True, False, True]
     assert main(["status", "--verify", str(store_path)]) == 1
     captured = capsys.readouterr()
@@ -361,10 +390,7 @@ def test_chunk_checksum__flipped_bit_fails_the_decode(root):
     store.create(store_path, space)
     values = {"dynamic_amplification": np.full((1, 5), 1.25)}
     store.write_batch(store_path, space, 0, values)
-    chunk = store_path / "dynamic_amplification" / "c" / "0" / "0"
-    data = bytearray(chunk.read_bytes())
-    data[len(data) // 2] ^= 0x01
-    chunk.write_bytes(bytes(data))
+    _flip(store_path, "dynamic_amplification", (0, 0))
     with pytest.raises(Exception):
         zarr.open_array(store_path / "dynamic_amplification", mode="r")[0, :]
 
