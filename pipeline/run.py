@@ -352,22 +352,49 @@ def run_batch(study_json: str, batch: int, store_path: str, batch_chunks,
 
 # --- the study --------------------------------------------------------------------------------
 
+WARM_UP_GEOMETRY = dict(evaluation_length=0.6, run_in=0.0, boundary=1.0, record_every=1)
+
+
 def warm_numba_cache(study: Study) -> None:
     """Compile (or load from the cache) the kernels in this process with one short run of the
-    study's own model, falling back to a generic quarter-bogie run."""
+    study's own model, falling back to a generic quarter-bogie run; and, when the study's
+    batches hold several realisations of a grid cell (:func:`run_points` runs them through the
+    batched kernel), the batched kernel too, with two short realisations of its first cell. So
+    after a change of the kernels' sources the workers load what this process compiled
+    instead of each compiling it at once (measured: 11.6 s for the batched kernel alone)."""
     from railsweep.kernels import presets, simulate
     space = RunSpace(study)
     point = space.point((0,) * len(space.shape))
     try:
         track, vehicle, kwargs = build_run(study, point)
-        kwargs.update(evaluation_length=0.6, run_in=0.0, boundary=1.0, irregularity=None,
-                      record_every=1)
+        kwargs.update(WARM_UP_GEOMETRY, irregularity=None)
         simulate(track, vehicle, **kwargs)
-        return
     except Exception:   # noqa: BLE001 - the warm-up only needs the kernels compiled
+        simulate(presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie"),
+                 speed=50.0, evaluation_length=0.6, run_in=0.0, boundary=1.0)
+        return
+    if "realisation" in space.names and space.chunks[space.names.index("realisation")] > 1:
+        _warm_batched(study, space)
+
+
+def _warm_batched(study: Study, space: RunSpace) -> None:
+    """Two short realisations of the grid's first cell through the batched kernel (as
+    :func:`_run_realisations` prepares them); any failure is left to the batches."""
+    from railsweep.kernels import batched
+    from railsweep.kernels.simulation import prepare
+    axis = space.names.index("realisation")
+    setups = []
+    try:
+        for realisation in (0, 1):
+            index = [0] * len(space.shape)
+            index[axis] = realisation
+            track, vehicle, kwargs = build_run(study, space.point(tuple(index)))
+            options = dict(kwargs, **WARM_UP_GEOMETRY)
+            setups.append(prepare(track, vehicle, options.pop("speed"), **options))
+        batched.check_shared_step_matrix(setups)
+        batched.run_batch_fast(setups)
+    except Exception:   # noqa: BLE001 - not batchable: the batches take the single-run path
         pass
-    simulate(presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie"), speed=50.0,
-             evaluation_length=0.6, run_in=0.0, boundary=1.0)
 
 
 @dataclass

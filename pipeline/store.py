@@ -49,8 +49,9 @@ chunks of many batches in one Zarr v3 shard (:func:`shard_shape`: whole batches 
 ``SHARD_BYTES`` uncompressed, so a study of up to ~100 000 runs has one file per such
 variable); histories, whose batch chunk is already large, are not sharded. A batch still
 writes exactly its own chunks, but writing a chunk rewrites its shard, so writes take turns
-under :func:`write_lock` (a study on quick.toml: 451 files / 1.2 MB on disk before, see the
-README). A damaged shard file damages every batch with data in it: all of them are rerun. The
+under :func:`write_lock` (studies/quick.toml, 300 runs in 30 batches: 636 files, 135 kB of
+data, 4.9 MB on disk in 4 kB blocks with one file per chunk; 56 files, 170 kB, 0.7 MB with
+shards, the shards' chunk indexes being the extra bytes). A damaged shard file damages every batch with data in it: all of them are rerun. The
 template is written once with ``compute=False`` (coordinates and metadata, consolidated);
 batches only write data (``region=...``, no metadata change), so the consolidated metadata
 stays valid. Stores written before sharding (one file per chunk) are read, resumed and grown

@@ -328,3 +328,89 @@ def test_realisations_of_a_cell__run_batched_and_equal_the_single_run_path(modul
         assert outcome.values.keys() == single.values.keys()
         for name, value in single.values.items():
             np.testing.assert_array_equal(outcome.values[name], value, err_msg=name)
+
+
+# --- start-up ---------------------------------------------------------------------------------
+
+def _no_cluster(*args, **kwargs):
+    raise AssertionError("a study with one batch to compute must not start a cluster")
+
+
+def test_one_batch_local_study__runs_in_the_command_and_equals_the_cluster_run(
+        module_write_study, reference, monkeypatch):
+    """32 runs in one batch of 32: nothing to share out, so no cluster is started (connect
+    fails the test if called), and the store equals the 4-batch study run on the cluster."""
+    study = load_study(module_write_study("one_batch", batch_size=32))
+    monkeypatch.setattr(pipeline_run, "connect", _no_cluster)
+    out = io.StringIO()
+    summary = pipeline_run.run_study(study, progress=False, out=out)
+    assert "running 1 batch(es) in this process" in out.getvalue()
+    assert "dashboard:" not in out.getvalue()
+    assert summary.runs_this_session == summary.runs_done == 32 and not summary.batches_failed
+    assert_same_results(reference, summary.store)
+    assert store.verify(summary.store) == []
+    assert not store.lock_path(summary.store).exists()
+    assert not store.write_lock_path(summary.store).exists()
+
+
+def test_resume_with_one_batch_left__runs_it_in_the_command(module_write_study, reference,
+                                                            monkeypatch):
+    study = load_study(module_write_study("last_batch", batch_size=8))
+    space = RunSpace(study)
+    summary = pipeline_run.run_study(study, progress=False, dashboard_address=":0",
+                                     out=io.StringIO())
+    store.mark_not_done(summary.store, space, [2])
+    monkeypatch.setattr(pipeline_run, "connect", _no_cluster)
+    summary = pipeline_run.run_study(study, progress=False, out=io.StringIO())
+    assert summary.runs_this_session == 8 and summary.runs_done == 32
+    assert_same_results(reference, summary.store)
+
+
+def test_sigint_while_a_batch_runs_in_the_command__exits_130_and_the_batch_writes_nothing(
+        module_write_study, tmp_path):
+    """Ctrl-C while the one batch of a study runs in the command (held before its write):
+    exit 130 at once, the lock released, nothing written, and the held batch, let go, writes
+    nothing either (its token is revoked)."""
+    path = module_write_study("inline_sigint", batch_size=32)
+    store_path = Path(load_study(path).store)
+    hold = tmp_path / "hold"
+    hold.mkdir()
+    (hold / "tiny").touch()   # the study's name: its batches wait while this file exists
+    railsweep = Path(sys.executable).parent / "railsweep"
+    command = [str(railsweep)] if railsweep.exists() else [sys.executable, "-m",
+                                                          "railsweep.pipeline.cli"]
+    log = path.with_suffix(".log")
+    with open(log, "w") as out:
+        proc = subprocess.Popen(command + ["run", str(path), "--no-progress"], stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                env={**os.environ, "RAILSWEEP_TEST_HOLD_DIR": str(hold)})
+    try:
+        deadline = time.monotonic() + 300
+        while not (hold / "tiny.0.waiting").exists():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGINT)
+        start = time.monotonic()
+        assert proc.wait(timeout=60) == 130, log.read_text()
+        assert time.monotonic() - start < 10.0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+    assert "interrupted: 0 of 32 runs kept" in log.read_text()
+    assert not store.lock_path(store_path).exists()
+    assert not zarr.open_array(store_path / "batch_done", mode="r")[:].any()
+    assert (zarr.open_array(store_path / "status", mode="r")[...] == store.NOT_RUN).all()
+
+
+def test_warm_up__loads_the_batched_kernel_the_batches_use(module_write_study):
+    """After warm_numba_cache, a batch of realisations runs no kernel specialisation the
+    warm-up did not compile or load (so workers never compile at once)."""
+    from railsweep.kernels import batched, integrate
+    study = load_study(module_write_study("warm", batch_size=8))
+    space = RunSpace(study)
+    pipeline_run.warm_numba_cache(study)
+    compiled = (set(batched.run_smw_batch.signatures), set(integrate.run_smw.signatures))
+    assert compiled[0] and compiled[1]
+    pipeline_run.compute_batch(study, space, 0)
+    assert (set(batched.run_smw_batch.signatures), set(integrate.run_smw.signatures)) == compiled

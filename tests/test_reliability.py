@@ -762,10 +762,11 @@ def test_second_run_on_a_store_being_written__is_refused_and_the_first_completes
 
 @pytest.fixture
 def tiny_disk(tmp_path):
-    """A 400 kB tmpfs: room for the store's template and a few batches, not all of them."""
+    """A 232 kB tmpfs: room for the store's template (196 kB in 4 kB pages), not for all of
+    its data (288 kB once every batch is written: the first batch creates the shard files)."""
     mount = tmp_path / "disk"
     mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=400k", "tmpfs", str(mount)],
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=232k", "tmpfs", str(mount)],
                           capture_output=True, text=True)
     if done.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
