@@ -71,6 +71,7 @@ HANDSHAKE_MAX_BYTES = 1 << 20   # a Dask handshake is a few hundred bytes
 DAF_SANITY_BOUND = 10.0    # a DAF above this is flagged (run_warnings); measured wheel-flat
                            # impacts, the harshest common case, stay below ~5
 OUT_OF_CONTACT_FRACTION = 0.5   # a wheel out of contact longer than this share of the window
+SPAWN_WAIT_S = 5.0       # bound on waiting for the LocalCluster's worker processes to start
 INLINE_MAX_BATCHES = 1   # a local run with at most this many batches to compute runs them in
                          # its own process: one batch has nothing to share out, and a cluster
                          # would cost seconds of start-up
@@ -563,6 +564,20 @@ def _create_store(path: Path, space: RunSpace, fresh: bool, ident: dict | None =
                                 f"({_store.describe_error(error)})") from None
 
 
+def _wait_for_worker_processes(starter: "_Background", workers: int,
+                               timeout: float = SPAWN_WAIT_S) -> None:
+    """Wait (at most ``timeout`` s) until the LocalCluster being started by ``starter`` has
+    started its worker processes (children of this process), so that they import while this
+    process warms the kernels: the warm-up holds the GIL most of the time, and the cluster's
+    thread, starved of it, would otherwise spawn the workers only after it (measured: 5.3 s
+    later on a loaded machine)."""
+    import multiprocessing
+    deadline = time.monotonic() + timeout
+    while (not starter.done() and time.monotonic() < deadline
+           and len(multiprocessing.active_children()) < workers):
+        time.sleep(0.02)
+
+
 def _template_aside(path: Path, space: RunSpace, ident: dict) -> Path:
     """The store's template written under a hidden name (``store.create_aside``), or
     StoreError in one line."""
@@ -699,6 +714,8 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
                 # worker runs a kernel before the warm-up is over (tasks come after it)
                 starter = _Background(connect, scheduler, study.execution["workers"],
                                       dashboard_address)
+                if not scheduler:
+                    _wait_for_worker_processes(starter, study.execution["workers"])
                 warm_numba_cache(study)
                 if plan.new:
                     partial = _template_aside(path, space, ident)

@@ -11,12 +11,22 @@ xarray, Zarr) take seconds per worker process. Made here, at worker start, they 
 ``railsweep run`` process's own warm-up and store creation instead of delaying the first
 batch. Nothing is compiled or loaded from Numba's cache here (the command warms the cache
 first; a worker runs a kernel only in a task).
+
+Exit: a worker process that closed normally (the nanny asked it to: ``dask_teardown`` ran) ends
+with ``os._exit(0)`` as soon as the interpreter starts to exit, skipping the teardown of the
+interpreter (with NumPy, SciPy, Numba and xarray loaded it takes seconds on a busy machine,
+and the cluster's close waits for it). A worker that dies otherwise exits as before.
 """
 
+import atexit
 import importlib
 import logging
+import os
 import signal
+import sys
 import threading
+
+_closed = False
 
 BATCH_MODULES = ("railsweep.pipeline.run", "railsweep.pipeline.spec",
                  "railsweep.kernels.simulation", "railsweep.kernels.batched", "xarray", "zarr")
@@ -39,3 +49,22 @@ def dask_setup(worker) -> None:
             importlib.import_module(name)
         except Exception:   # noqa: BLE001 - the task then imports it and reports what fails
             pass
+
+
+def _exit_at_once() -> None:
+    if _closed:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:   # noqa: BLE001 - a closed stream: nothing to flush
+                pass
+        logging.shutdown()
+        os._exit(0)
+
+
+def dask_teardown(worker) -> None:
+    """The worker is closing normally: end its process without the interpreter's teardown
+    (registered last, so it runs before the other exit handlers)."""
+    global _closed
+    _closed = True
+    atexit.register(_exit_at_once)
