@@ -599,44 +599,102 @@ def _irregularity(ctx: Context) -> None:
                                                           "the regenerated profiles vs the "
                                                           "target spectrum"))
     ctx.page.csv(pd.DataFrame(rows), "psd_check.csv")
+    if "cross_level_psd" in mc and names:
+        _cross_level_check(ctx, section, study, names[0], length, n_real, band, target_std)
+
+
+def _cross_level_check(ctx: Context, section, study, vertical: str, length: float, n_real: int,
+                       band: tuple, target_std) -> None:
+    """Two rails: Welch estimate of the regenerated cross-level r_right - r_left against the
+    cross-level spectrum, and of the mean (r_left + r_right) / 2 against the vertical one
+    (``irregularity.welch_check_two_rails``)."""
+    import pandas as pd
+    from railsweep.kernels import irregularity
+    from .model import cross_level_spectrum
+    plt = rf.pyplot()
+    mc = study.monte_carlo
+    cross = cross_level_spectrum(mc["cross_level_psd"])
+    cross_std = None if mc.get("cross_level_std_mm") is None else mc["cross_level_std_mm"] * 1e-3
+    pairs = [irregularity.sample_two_rails(irregularity.psd(vertical), cross, length, mc["seed"],
+                                           r, band=band, dx=mc["dx_m"], target_std=target_std,
+                                           cross_level_std=cross_std)
+             for r in range(n_real)]
+    checks = irregularity.welch_check_two_rails(pairs, mc["dx_m"], irregularity.psd(vertical),
+                                                cross, band)
+    omega, estimate, target = checks["cross_level"]
+    mean_omega, mean_estimate, mean_target = checks["vertical"]
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    ax.loglog(omega, target, "k--", label="target cross-level spectrum")
+    ax.loglog(omega, estimate, color="C1", label=f"Welch estimate, {n_real} profile pair(s)")
+    ax.set_xlabel("spatial angular frequency [rad/m]")
+    ax.set_ylabel("spectral density [m^2/(rad/m)]")
+    ax.set_title(f"cross-level {cross.name.replace('_', ' ')}, {length:g} m", fontsize=9)
+    ax.legend(fontsize=8)
+    sigma = np.sqrt(np.mean([np.var(right.values - left.values) for left, right in pairs]))
+    section.text(f"Cross-level (right minus left rail, {cross.name.replace('_', ' ')}): sampled "
+                 f"standard deviation {sigma * 1e3:.3f} mm vs band target "
+                 f"{irregularity.band_std(cross, band) * 1e3:.3f} mm"
+                 + (" (rescaled to the target std)" if cross_std else "")
+                 + f"; band-mean Welch / target = {np.mean(estimate) / np.mean(target):.3f}. "
+                 f"The mean of the two rails, (left + right) / 2, is the vertical profile above "
+                 f"({vertical.replace('_', ' ')}: band-mean Welch / target = "
+                 f"{np.mean(mean_estimate) / np.mean(mean_target):.3f}).")
+    section.figure(ctx.figures.save(fig, "psd_check_cross_level.png",
+                                    "Irregularity: Welch estimate of the regenerated "
+                                    "cross-level vs the target spectrum"))
+    rows = [{"spectrum": f"cross_level {cross.name}", "omega_rad_per_m": o, "welch": e,
+             "target": t, "units": "m^2/(rad/m)"} for o, e, t in zip(omega, estimate, target)]
+    ctx.page.csv(pd.DataFrame(rows), "psd_check_cross_level.csv")
 
 
 def _rails(ctx: Context) -> None:
-    """Two-rail stores: peak contact force of each wheel (DAF x static load) vs speed, left
-    and right, the largest over the replication dims (realisation and any axis other than
-    speed and the first hue axis), and the rail-seat maxima per rail."""
+    """Two-rail stores (a ``wheel_rail`` coordinate): peak contact force of each wheel (DAF x
+    static load) vs speed, the flat wheel named, and the rail-seat maxima (pad and ballast
+    force) of each rail vs speed, each the largest over the replication dims (realisation and
+    any axis other than speed and the first hue axis)."""
     import pandas as pd
-    plt = rf._pyplot()
+    plt = rf.pyplot()
     ds = ctx.ds
     section = ctx.section("rails")
     grid = list(ds["status"].dims)
     ok = ds["status"] == 0
-    peak = (ds["dynamic_amplification_per_wheel"] * ds["static_wheel_load"]).where(ok)
     hue = rf.hue_dim(ctx.design)
     keep = [d for d in ("speed_kmh", hue) if d in grid and d is not None]
     reduce = [d for d in grid if d not in keep]
-    peak = peak.max(reduce) if reduce else peak
+    levels = list(ds[hue].values) if hue in keep else [None]
+    flat = rd.study_of(ds).model.get("wheel_flat")
+    flat_wheel = None if flat is None else int(flat["wheel"])
+
+    def largest(values):
+        values = values.where(ok)
+        return values.max(reduce) if reduce else values
+
+    def wheel_label(w, rail):
+        return f"wheel {w} ({rail}{', flat' if w == flat_wheel else ''})"
+
+    over = ", ".join(rd.axis_label(ds, d) for d in reduce) or "the grid"
+    by_hue = f" and {rd.axis_label(ds, hue)}" if hue in keep else ""
+    peak = largest(ds["dynamic_amplification_per_wheel"] * ds["static_wheel_load"])
     wheels = [(int(w), str(r)) for w, r in zip(ds["wheel"].values, ds["wheel_rail"].values)]
     section.text("Peak wheel-rail contact force of each wheel in the evaluation window (its DAF "
-                 "times its static wheel load) against speed, the largest over "
-                 + (", ".join(rd.axis_label(ds, d) for d in reduce) or "the grid")
-                 + "; one line per wheel (its rail in brackets)"
-                 + (f" and {rd.axis_label(ds, hue)}" if hue in keep else "") + ".")
-    levels = list(ds[hue].values) if hue in keep else [None]
+                 f"times its static wheel load) against speed, the largest over {over}; one "
+                 f"line per wheel (its rail in brackets"
+                 + (f"; wheel {flat_wheel} carries the wheel flat" if flat_wheel is not None
+                    else "") + f"){by_hue}.")
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     rows = []
-    for level in levels:
+    for k, level in enumerate(levels):
         part = peak.sel({hue: level}) if level is not None else peak
         for w, rail in wheels:
             values = part.sel(wheel=w).values / 1e3
-            label = f"wheel {w} ({rail})" + (f", {rd.level_text(level)}" if level is not None
-                                             else "")
-            ax.plot(ds["speed_kmh"].values, values, marker="o", ms=3,
-                    ls="-" if rail == "left" else "--", label=label)
+            label = wheel_label(w, rail) + (f", {rd.level_text(level)}" if level is not None
+                                            else "")
+            ax.plot(ds["speed_kmh"].values, values, marker="o" if w == flat_wheel else "s",
+                    ms=3, color=f"C{k}", ls="-" if rail == "left" else "--", label=label)
             for speed, value in zip(ds["speed_kmh"].values, values):
                 rows.append({"speed_kmh": float(speed), **({hue: rd.level_text(level)}
                              if level is not None else {}), "wheel": w, "rail": rail,
-                             "peak_contact_force_kN": float(value)})
+                             "flat": w == flat_wheel, "peak_contact_force_kN": float(value)})
     ax.set_xlabel("speed [km/h]")
     ax.set_ylabel("peak contact force [kN]")
     ax.legend(title="wheel", fontsize=7)
@@ -648,15 +706,36 @@ def _rails(ctx: Context) -> None:
                   caption="Peak contact force per wheel [kN].")
     seats = [name for name in ("max_pad_force_per_rail", "max_ballast_force_per_rail")
              if name in ds]
-    if seats:
-        per_rail = []
-        for name in seats:
-            values = ds[name].where(ok).max([d for d in grid]).values
-            per_rail.append({"quantity": ds[name].attrs.get("long_name", name),
-                             "left": float(values[0]), "right": float(values[1]),
-                             "units": ds[name].attrs.get("units", "")})
-        section.table(pd.DataFrame(per_rail), caption="Largest rail-seat forces over the grid, "
-                                                      "per rail.")
+    if not seats:
+        return
+    section.text(f"Rail-seat forces under each rail in the evaluation window against speed, "
+                 f"the largest over {over} (left rail solid, right rail dashed){by_hue}.")
+    fig, axes = plt.subplots(1, len(seats), figsize=(6.0 * len(seats), 4.2), squeeze=False)
+    rows = []
+    for ax, name in zip(axes[0], seats):
+        values = largest(ds[name])
+        words = ds[name].attrs.get("long_name", name).split(" over ")[0].split(" under ")[0]
+        for k, level in enumerate(levels):
+            part = values.sel({hue: level}) if level is not None else values
+            for rail in [str(r) for r in ds["rail"].values]:
+                kn = part.sel(rail=rail).values / 1e3
+                ax.plot(ds["speed_kmh"].values, kn, marker="o", ms=3, color=f"C{k}",
+                        ls="-" if rail == "left" else "--",
+                        label=rail + (f", {rd.level_text(level)}" if level is not None else ""))
+                for speed, value in zip(ds["speed_kmh"].values, kn):
+                    rows.append({"quantity": words, "speed_kmh": float(speed),
+                                 **({hue: rd.level_text(level)} if level is not None else {}),
+                                 "rail": rail, "value_kN": float(value)})
+        ax.set_xlabel("speed [km/h]")
+        ax.set_ylabel(f"{words} [kN]")
+        ax.set_title(words, fontsize=9)
+        ax.legend(title="rail", fontsize=7)
+        ax.grid(alpha=0.3)
+    section.figure(ctx.figures.save(fig, "rails_seat_forces.png",
+                                    "Rail pad and ballast force per rail vs speed"))
+    table = pd.DataFrame(rows)
+    section.table(table, ctx.page.csv(table, "rails_seat_forces.csv"),
+                  caption="Rail-seat forces per rail [kN].")
 
 
 SECTIONS = {"header": _header, "outputs": _outputs, "envelopes": _envelopes,
