@@ -15,7 +15,8 @@ light smoke version, 4 speeds x 8 realisations of dt = 1e-4 s over a 10 m window
 2. ``railsweep run STUDY.toml --workers 1 --fresh --no-progress`` in a subprocess;
 3. the same with ``--workers 2`` (2 and 3 alternate over the rounds below);
 4. a 1-run copy of the study with 1 and 2 workers: the fixed cost of the command (interpreter,
-   imports, Numba cache warm-up, LocalCluster start, worker imports, store creation).
+   imports, Numba cache load, store creation; its one batch runs in the command, so no
+   LocalCluster is started: benchmarks/bench_startup.py measures the cluster path too).
 
 While a CLI runs, the RSS and CPU time of every process of its tree are sampled every 0.2 s.
 Every measurement prints how many cores other processes kept busy meanwhile; a serial or 1-run
