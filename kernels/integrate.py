@@ -29,7 +29,9 @@ on the rail, (1+alpha) N(xi(t1)) less the inertia of the clamped-element field G
 with the wheel. That field (the shear kink of a Timoshenko rail under the load, and the bending
 between the nodes) has mass: the nodal equations carry d^2/dt^2 (m(xi(t)) p), m(xi) =
 int rho A N_w^T G_w + rho I N_theta^T G_theta dx its kinetic coupling with the element's DOFs
-(:func:`railsweep.kernels.track.element_inertia_coupling`), taken as the second central
+(:func:`railsweep.kernels.track.element_inertia_coupling`; evaluated per step from a Chebyshev
+series in xi built once per distinct element, :func:`railsweep.kernels.track.field_coupling_series`,
+equal to the quadrature to round-off), taken as the second central
 difference of the wheel's motion at the current force,
     rail part of U_f p1 = -((1+alpha) N(t1) - (m(t2) - 2 m(t1) + m(t0)) / dt^2) p1,
 (:func:`contact_force_weights`; t2 = t1 + dt is known, the wheels move at constant speed), so a
@@ -60,8 +62,9 @@ import numpy as np
 from numba import njit
 
 from .contact import adaptive_force
-from .track import (clamped_element_response, curvature_shape_into, element_damping_coupling,
-                    element_inertia_coupling, element_point_flexibility,
+from .track import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
+                    element_damping_coupling, element_inertia_coupling,
+                    element_point_flexibility, field_coupling_from_series, field_coupling_series,
                     winkler_element_response, winkler_shape_into)
 
 # status codes returned by the kernels
@@ -252,6 +255,57 @@ def diagonal_symv_add(diagonals, x, out, scale):
             out[j] += scale * dk[j] * x[j + k]
         for j in range(n - k):
             out[j + k] += scale * dk[j] * x[j]
+
+
+@njit(cache=True)
+def diagonal_pattern(diagonals):
+    """(sparse, start, index) of a matrix stored by diagonals (:func:`diagonal_symv_add`'s
+    layout): sparse[k] when diagonal k holds nonzeros in fewer than a third of its entries, and
+    for those the positions j of the nonzeros, index[start[k]:start[k + 1]] (ascending). A
+    track's mass matrix is such: beyond the rail's own (w, theta) coupling only the support
+    nodes' DOFs reach the outer diagonals."""
+    width, n = diagonals.shape
+    sparse = np.zeros(width, np.bool_)
+    start = np.zeros(width + 1, np.int64)
+    for k in range(1, width):
+        count = 0
+        for j in range(n - k):
+            if diagonals[k, j] != 0.0:
+                count += 1
+        sparse[k] = 3 * count < n - k
+        start[k + 1] = start[k] + (count if sparse[k] else 0)
+    index = np.empty(start[width], np.int64)
+    for k in range(1, width):
+        if sparse[k]:
+            q = start[k]
+            for j in range(n - k):
+                if diagonals[k, j] != 0.0:
+                    index[q] = j
+                    q += 1
+    return sparse, start, index
+
+
+@njit(cache=True)
+def pattern_symv_add(diagonals, sparse, start, index, x, out):
+    """out += A x as :func:`diagonal_symv_add` with scale 1, the diagonals flagged by
+    :func:`diagonal_pattern` visited at their nonzeros only: every row receives the same
+    nonzero terms in the same order (a dropped term is 0 * x, which changes no finite sum), so
+    the result is the same bit for bit."""
+    width, n = diagonals.shape
+    for k in range(1, width):
+        dk = diagonals[k]
+        if sparse[k]:
+            for q in range(start[k], start[k + 1]):
+                j = index[q]
+                out[j] += dk[j] * x[j + k]
+            for q in range(start[k], start[k + 1]):
+                j = index[q]
+                out[j + k] += dk[j] * x[j]
+        else:
+            for j in range(n - k):
+                out[j] += dk[j] * x[j + k]
+            for j in range(n - k):
+                out[j + k] += dk[j] * x[j]
 
 
 @njit(cache=True)
@@ -657,17 +711,34 @@ def acquire_column(dof, step, track, pool, slot_dof, dof_slot, slot_used, slot_r
 
 
 @njit(cache=True)
-def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs):
+def field_series_workspace(track):
+    """(series, terms) for :func:`field_coupling_at`: one Chebyshev series of the field
+    couplings per distinct element (one per Winkler table, or the one IIE / Hermite element),
+    built the first time a wheel enters such an element (terms 0: not built yet, -1: not
+    resolved by the series, evaluate the quadratures)."""
+    n_tables = track.winkler_tables.shape[0]
+    return (np.zeros((n_tables, FIELD_SERIES_NODES, 8)), np.zeros(n_tables, np.int64))
+
+
+@njit(cache=True)
+def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs, series,
+                      series_terms):
     """coupling[0, level, i] <- the kinetic coupling of the clamped-element field of wheel i at
     time t with its element's four DOFs, coupling[1, level, i] <- its damping coupling
     (foundation damping times :func:`railsweep.kernels.track.element_damping_coupling`);
     coupling_dofs[level, i] the element's DOFs (-1 off the track or when the rail carries neither
     mass nor foundation damping), :func:`railsweep.kernels.track.element_inertia_coupling`.
-    Two rails: the element of the wheel's own rail (rail-major node maps)."""
+    Two rails: the element of the wheel's own rail (rail-major node maps).
+
+    The couplings depend on the wheel's position xi in its element only, so they are evaluated
+    from a Chebyshev series in xi per distinct element (:func:`field_series_workspace`,
+    :func:`railsweep.kernels.track.field_coupling_series`; built once per run, equal to the
+    quadratures to round-off) instead of the Gauss quadratures at every step."""
     n_nodes = track.node_w_dof.size // track.n_rails
     n_el = n_nodes - 1
     h = track.h
     has_mass = track.mass_per_length > 0.0 or track.rotary_mass > 0.0
+    winkler = track.winkler_tables.shape[1] > 0
     for i in range(wheels.x_start.size):
         x = wheels.x_start[i] + ctrl.speed * t
         e = min(max(int(x / h), 0), n_el - 1)
@@ -681,18 +752,23 @@ def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs):
                 coupling_dofs[level, i, m] = -1
             continue
         xi = x / h - e
-        table = _winkler_table(track, e)
-        element_inertia_coupling(xi, h, track.phi, track.mass_per_length, track.rotary_mass,
-                                 track.bending_stiffness, track.shear_flexibility,
-                                 table, coupling[0, level, i])
-        if damped:
+        kind = track.winkler_element_table[e % track.winkler_element_table.size] if winkler else 0
+        if series_terms[kind] == 0:
+            series_terms[kind] = field_coupling_series(
+                h, track.phi, track.mass_per_length, track.rotary_mass, track.bending_stiffness,
+                track.shear_flexibility, _winkler_table(track, e), series[kind])
+        if series_terms[kind] > 0:
+            field_coupling_from_series(series[kind], series_terms[kind], xi,
+                                       coupling[0, level, i], coupling[1, level, i])
+        else:
+            table = _winkler_table(track, e)
+            element_inertia_coupling(xi, h, track.phi, track.mass_per_length, track.rotary_mass,
+                                     track.bending_stiffness, track.shear_flexibility,
+                                     table, coupling[0, level, i])
             element_damping_coupling(xi, h, track.phi, track.bending_stiffness,
                                      track.shear_flexibility, table, coupling[1, level, i])
-            for m in range(4):
-                coupling[1, level, i, m] *= damping
-        else:
-            for m in range(4):
-                coupling[1, level, i, m] = 0.0
+        for m in range(4):
+            coupling[1, level, i, m] = coupling[1, level, i, m] * damping if damped else 0.0
         node = e + wheels.rail[i] * n_nodes
         coupling_dofs[level, i, 0] = track.node_w_dof[node]
         coupling_dofs[level, i, 1] = track.node_theta_dof[node]
@@ -743,28 +819,46 @@ def contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, before, n
 
 @njit(cache=True)
 def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force_weight, pool,
-                     one_a, s_mat):
+                     one_a, s_mat, slot_range):
     """s_mat = U^T K0^-1 U_f over the wheels (no element term): U the contact vectors (+1 at
     the wheel DOF, -N(xi) on the rail), U_f the step equation's force vectors ((1 + alpha) on
     the wheel DOF, -force_weight on the rail, :func:`contact_force_weights`); the vehicle
-    block's inverse at the wheel DOFs plus the rail's cached influence columns."""
+    block's inverse at the wheel DOFs plus the rail's cached influence columns.
+
+    A column is read only inside the range its solve wrote (slot_range[:, 2:4]; it is exactly
+    zero outside), so the rail part of a pair of wheels whose rows lie outside all of the other
+    wheel's columns (wheels on other bogies) is skipped: the same sums, less reading."""
     n_w = wheel_dof.size
     n_f = force_slots.shape[1]
     for i in range(n_w):
         wd = wheel_dof[i]
+        row_lo = -1
+        row_hi = -1
+        for m in range(4):
+            row = dofs[i, m]
+            if row >= 0:
+                row_lo = row if row_lo < 0 else min(row_lo, row)
+                row_hi = max(row_hi, row + 1)
         for j in range(n_w):
             wj = wheel_dof[j]
             acc = one_a * vehicle_inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
-            for m in range(4):
-                row = dofs[i, m]
-                if row < 0:
-                    continue
-                inner = 0.0
-                for q in range(n_f):
-                    slot = force_slots[j, q]
-                    if slot >= 0:
-                        inner += force_weight[j, q] * pool[slot, row]
-                acc += shape[i, m] * inner
+            reach = False
+            for q in range(n_f):
+                slot = force_slots[j, q]
+                if slot >= 0 and slot_range[slot, 2] < row_hi and row_lo < slot_range[slot, 3]:
+                    reach = True
+                    break
+            if reach:
+                for m in range(4):
+                    row = dofs[i, m]
+                    if row < 0:
+                        continue
+                    inner = 0.0
+                    for q in range(n_f):
+                        slot = force_slots[j, q]
+                        if slot >= 0:
+                            inner += force_weight[j, q] * pool[slot, row]
+                    acc += shape[i, m] * inner
             s_mat[i, j] = acc
 
 
@@ -803,8 +897,9 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     force_weight = np.zeros((n_w, 12))
     coupling = np.zeros((2, 3, n_w, 4))
     coupling_dofs = -np.ones((3, n_w, 4), np.int64)
-    field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs)
-    field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs)
+    series, series_terms = field_series_workspace(track)
+    field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs, series, series_terms)
+    field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs, series, series_terms)
     s_mat = np.empty((n_w, n_w))
     work = contact_workspace(n_w)
     tmp4 = np.empty(4)
@@ -819,17 +914,22 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     slot_used = -np.ones(pool.shape[0], np.int64)
     slot_range = np.zeros((pool.shape[0], 4), np.int64)
     dof_slot = -np.ones(n_t, np.int64)
+    mass_sparse, mass_start, mass_index = diagonal_pattern(track.mass_diagonals)
 
     record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
             time_out, True, tmp4)
     for n in range(ctrl.n_steps):
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
+        # (the mass product's main diagonal in the same pass, then the off-diagonals:
+        # diagonal_symv_add's additions, the sparse outer diagonals at their nonzeros)
+        mass_main = track.mass_diagonals[0]
         for j in range(n_t):
-            q_m[j] = c[0] * u_t[j] + c[1] * v_t[j] + c[2] * a_t[j]
+            q = c[0] * u_t[j] + c[1] * v_t[j] + c[2] * a_t[j]
+            q_m[j] = q
             q_c[j] = one_a * (c[3] * u_t[j] + c[4] * v_t[j] + c[5] * a_t[j]) + alpha * v_t[j]
-            y_t[j] = track.gravity[j]
-        diagonal_symv_add(track.mass_diagonals, q_m, y_t, 1.0)
+            y_t[j] = track.gravity[j] + mass_main[j] * q
+        pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
         coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
         if alpha != 0.0:
             band_symv_add(track.stiffness, u_t, y_t, alpha)
@@ -863,7 +963,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                 acc += vehicle.inverse[r, k] * r_v[k]
             y_v[r] = acc
         # --- the wheels' forces on the rail, with the moving clamped-element field's inertia --
-        field_coupling_at(track, wheels, ctrl, (n + 2) * dt, (n + 2) % 3, coupling, coupling_dofs)
+        field_coupling_at(track, wheels, ctrl, (n + 2) * dt, (n + 2) % 3, coupling, coupling_dofs,
+                          series, series_terms)
         contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, n % 3, (n + 1) % 3,
                               (n + 2) % 3, dt, force_dofs, force_weight)
         # --- influence columns of the DOFs the wheels load ----------------------------------
@@ -887,7 +988,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                     free -= shape[i, m] * y_t[dofs[i, m]]
             delta_free[i] = free - irr[i]
         condensed_matrix(vehicle.inverse, wheels.dof, shape, dofs, slots, force_weight, pool,
-                         one_a, s_mat)
+                         one_a, s_mat, slot_range)
         add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
                                ctrl.tolerance, ctrl.max_iter, work)
