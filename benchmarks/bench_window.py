@@ -34,7 +34,8 @@ import _common as common  # noqa: E402
 
 from railsweep.kernels import prepare  # noqa: E402
 from railsweep.kernels.geometry import DEFAULT_GEOMETRY  # noqa: E402
-from railsweep.kernels.simulation import run_fast, run_length  # noqa: E402
+from railsweep.kernels.simulation import run_length  # noqa: E402
+from railsweep.kernels.solve import run_prepared  # noqa: E402
 
 TARGET_LENGTH_RATIO = 1.3
 TARGET_FORCE_ERROR = 1e-3
@@ -65,7 +66,7 @@ def timed(setup):
     """(result, whole-run seconds, kernel seconds) of one run."""
     with common.kernel_timer() as kernel:
         start = time.perf_counter()
-        result = run_fast(setup)
+        result = run_prepared(setup)
         total = time.perf_counter() - start
     if not result.ok:
         raise RuntimeError(f"benchmark run failed: {result.reason}")
@@ -78,8 +79,8 @@ def main(argv=None) -> int:
     repeats = 3 if args.quick else 5
     cases = {name: setups(length, travel) for name, length in TRACKS.items()}
     for full, windowed, _ in cases.values():       # compile and warm every path once
-        run_fast(prepare_short(full))
-        run_fast(prepare_short(windowed))
+        run_prepared(prepare_short(full))
+        run_prepared(prepare_short(windowed))
     samples = {name: {"full": [], "window": []} for name in cases}
     results = {}
     with common.LoadMonitor() as load:

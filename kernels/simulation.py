@@ -384,7 +384,7 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
 def _moving_window(value, track: Track, speed: float) -> float | None:
     """The moving window's tolerance (None: off), checked against the run
     (:mod:`railsweep.kernels.window`)."""
-    from .window import check_periodic, window_tolerance
+    from .window_option import check_periodic, window_tolerance
     tolerance = window_tolerance(value)
     if tolerance is not None:
         if speed <= 0:
@@ -991,11 +991,12 @@ def kernel_arrays(setup: RunSetup):
 
 
 def run_fast(setup: RunSetup) -> SimulationResult:
-    """The SMW Numba kernel on a prepared run (on the moving window when
-    ``setup.moving_window`` is set: :func:`railsweep.kernels.window.run_window`)."""
+    """The SMW Numba kernel on a prepared run, over the whole track (a run with
+    ``setup.moving_window`` set goes through :func:`railsweep.kernels.solve.run_prepared`,
+    which hands it to :func:`railsweep.kernels.window.run_window`)."""
     if setup.moving_window is not None:
-        from .window import run_window
-        return run_window(setup)
+        raise ValueError("run_fast marches the whole track: a run with moving_window goes "
+                         "through railsweep.kernels.solve.run_prepared (or simulate)")
     try:
         u_t, u_v, p = initial_state(setup)
     except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):

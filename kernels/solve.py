@@ -2,9 +2,10 @@
 reference solver.
 
 The front door above both solvers: :mod:`railsweep.kernels.simulation` prepares a run
-(``prepare``, static equilibrium, ``run_fast``: the Numba kernel) and
-:mod:`railsweep.kernels.reference` solves the same prepared run the slow way, building on
-simulation; neither imports this module, so the kernels' import graph has no cycle.
+(``prepare``, static equilibrium, ``run_fast``: the Numba kernel),
+:mod:`railsweep.kernels.window` marches it on a moving window and
+:mod:`railsweep.kernels.reference` solves it the slow way, each building on simulation; none
+imports this module, so the kernels' import graph has no cycle.
 """
 
 from __future__ import annotations
@@ -18,8 +19,18 @@ from .reference import run_reference
 from .simulation import RIGID_CONTACT_NOTE, SimulationResult, prepare, run_fast
 from .track import Track
 from .vehicle import Vehicle
+from .window import run_window
 
 SOLVERS = ("smw", "reference")
+
+
+def run_prepared(setup, solver: str = "smw") -> SimulationResult:
+    """Solve a prepared run (:func:`railsweep.kernels.simulation.prepare`): the reference solver,
+    the fast kernel on the moving window when ``setup.moving_window`` is set, else the fast
+    kernel on the whole track."""
+    if solver == "reference":
+        return run_reference(setup)
+    return run_window(setup) if setup.moving_window is not None else run_fast(setup)
 
 
 def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz",
@@ -64,7 +75,7 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     setup = prepare(track, vehicle, speed, contact=contact, irregularity=irregularity,
                     integrator=integrator, dt=dt, **options)
-    result = run_reference(setup) if solver == "reference" else run_fast(setup)
+    result = run_prepared(setup, solver)
     if setup.contact == "rigid" and result.ok and np.any(result.record.loss_episodes > 1):
         warnings.warn(
             f"rigid contact lost contact {int(result.record.loss_episodes.max())} times on one "

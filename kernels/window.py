@@ -74,49 +74,10 @@ import scipy.sparse.linalg as spla
 from . import integrate as _integrate
 from .irregularity import RailProfile
 from .track import SUPPORT_LAYERS, WINKLER_LAYERS, Track, assemble
+from .window_option import (DEFAULT_TOLERANCE, TOLERANCE_RANGE, TWO_RAIL_LAYERS,  # noqa: F401
+                            check_periodic, window_tolerance)
 
-DEFAULT_TOLERANCE = 1e-3
-"""Relative decay at the window's ends when ``moving_window="auto"``."""
-
-TOLERANCE_RANGE = (1e-12, 0.1)
 MIN_SEGMENT_STEPS = 64      # steps per segment at least (the Python cost of a segment is ~0.1 ms)
-_TWO_RAIL_LAYERS = ("sleeper_roll_inertia",)
-
-
-def window_tolerance(value) -> float | None:
-    """The tolerance of a ``moving_window`` option: None (off), "auto" (the default
-    tolerance) or a number in [1e-12, 0.1]; ValueError otherwise."""
-    if value is None or value is False:
-        return None
-    if isinstance(value, str):
-        if value == "auto":
-            return DEFAULT_TOLERANCE
-        raise ValueError(f"moving_window must be None, 'auto' or a tolerance in "
-                         f"[{TOLERANCE_RANGE[0]:g}, {TOLERANCE_RANGE[1]:g}], got {value!r}")
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"moving_window must be None, 'auto' or a tolerance in "
-                         f"[{TOLERANCE_RANGE[0]:g}, {TOLERANCE_RANGE[1]:g}], got {value!r}")
-    value = float(value)
-    if not (np.isfinite(value) and TOLERANCE_RANGE[0] <= value <= TOLERANCE_RANGE[1]):
-        raise ValueError(f"moving_window tolerance must be in [{TOLERANCE_RANGE[0]:g}, "
-                         f"{TOLERANCE_RANGE[1]:g}], got {value:g}")
-    return value
-
-
-def check_periodic(track: Track) -> None:
-    """ValueError unless the track is the same in every sleeper bay (uniform discrete supports
-    or a uniform Winkler foundation), which the moving window needs."""
-    if track.foundation == "none":
-        raise ValueError("moving_window: a bare beam (track.foundation = 'none') has no "
-                         "foundation to make the response decay; run without the window")
-    names = (SUPPORT_LAYERS + (_TWO_RAIL_LAYERS if track.rails == 2 else ())
-             if track.foundation == "discrete" else WINKLER_LAYERS)
-    for name in names:
-        values = np.atleast_1d(np.asarray(getattr(track, name), float))
-        if values.size and np.any(values != values[:1]):
-            raise ValueError(f"moving_window needs a uniform track: track.{name} varies along the "
-                             f"track ({np.min(values):g} to {np.max(values):g}); run without the "
-                             f"window (transitions, hanging sleepers and voids need the full track)")
 
 
 def _sized_like(track: Track, n_bays: int, element_length: float) -> Track:
@@ -125,7 +86,7 @@ def _sized_like(track: Track, n_bays: int, element_length: float) -> Track:
     if track.foundation == "discrete":
         n_supports = n_bays + 1
         changes = {name: _along(track, name, n_supports)
-                   for name in SUPPORT_LAYERS + (_TWO_RAIL_LAYERS if track.rails == 2 else ())}
+                   for name in SUPPORT_LAYERS + (TWO_RAIL_LAYERS if track.rails == 2 else ())}
         return track.replace(n_supports=n_supports, **changes)
     n_elements = n_bays * track.elements_per_bay
     changes = {name: _along(track, name, n_elements) for name in WINKLER_LAYERS}
