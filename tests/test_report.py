@@ -18,6 +18,7 @@ from scipy import stats
 from railsweep.pipeline import report, report_data, report_stats, store
 from railsweep.pipeline.space import RunSpace
 from railsweep.pipeline.study import parse_study
+from two_rail_studies import two_rail_study
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -501,19 +502,7 @@ def test_header__says_when_no_run_is_flagged(random_report):
     assert "No ok run is flagged as implausible" in page
 
 
-TWO_RAIL_TOML = """
-[study]
-name = "two_rail_report"
-[model]
-dt = 1e-4
-evaluation_length = 2.0
-run_in = 1.0
-boundary = 3.0
-[model.track]
-preset = "freight_685"
-rails = 2
-[model.vehicle]
-preset = "freight_wagon"
+TWO_RAIL_TOML = two_rail_study("two_rail_report", """
 [model.wheel_flat]
 wheelset = 0
 rail = "left"
@@ -530,7 +519,7 @@ store = "{store}"
 [execution]
 batch_size = 2
 workers = 1
-"""
+""")
 
 
 def test_two_rail_report__rails_section_flat_wheel_other_wheel_and_seat_forces(tmp_path):

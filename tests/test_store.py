@@ -11,6 +11,7 @@ import zarr
 from railsweep.pipeline import store
 from railsweep.pipeline.space import RunSpace, batch_shape
 from railsweep.pipeline.study import load_study
+from two_rail_studies import two_rail_study
 
 
 @pytest.mark.parametrize("shape, size, expected", [
@@ -132,19 +133,7 @@ def test_remove__refuses_a_directory_that_is_not_a_store(tmp_path):
     assert (tmp_path / "precious" / "notes.txt").exists()
 
 
-TWO_RAIL_STUDY = """
-[study]
-name = "two_rail_store"
-[model]
-dt = 1e-4
-evaluation_length = 2.0
-run_in = 1.0
-boundary = 3.0
-[model.track]
-preset = "freight_685"
-rails = 2
-[model.vehicle]
-preset = "freight_wagon"
+TWO_RAIL_STUDY = two_rail_study("two_rail_store", """
 [model.wheel_flat]
 wheelset = 0
 rail = "left"
@@ -162,7 +151,7 @@ history_dt = 1e-3
 [execution]
 batch_size = 1
 workers = 1
-"""
+""")
 
 
 def test_two_rail_store__rail_dim_for_seat_maxima_and_wheel_rail_coordinate(tmp_path):

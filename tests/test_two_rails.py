@@ -17,6 +17,7 @@ from railsweep.kernels.simulation import prepare, static_equilibrium
 from railsweep.kernels.track import GRAVITY, Track, assemble, beam_element_matrices
 from railsweep.kernels.tworail import sleeper_heave_roll
 from railsweep.kernels.vehicle import Vehicle, freight_wheelset, moving_force
+from two_rail_studies import two_rail_study
 
 
 def _relative(a, b):
@@ -486,19 +487,7 @@ def test_response_functions__refuse_two_rails(freight):
 
 # -- pipeline ----------------------------------------------------------------------------------
 
-TWO_RAIL_STUDY = """
-[study]
-name = "two_rail_tiny"
-[model]
-dt = 1e-4
-evaluation_length = 2.0
-run_in = 1.0
-boundary = 3.0
-[model.track]
-preset = "freight_685"
-rails = 2
-[model.vehicle]
-preset = "freight_wagon"
+TWO_RAIL_STUDY = two_rail_study("two_rail_tiny", """
 [model.wheel_flat]
 wheel = 0
 length_m = 0.1
@@ -517,7 +506,7 @@ store = "two_rail_tiny.zarr"
 [execution]
 batch_size = 4
 workers = 1
-"""
+""")
 
 
 def test_pipeline_two_rails__study_runs_with_a_flat_on_the_left_wheel(tmp_path):
@@ -585,19 +574,7 @@ def test_adaptive_flat_on_two_rails__contact_solve_does_not_stall():
 
 # -- study files: cross-level PSD, defects and flats on one rail -------------------------------
 
-SMALL_TWO_RAIL_STUDY = """
-[study]
-name = "two_rail_small"
-[model]
-dt = 1e-4
-evaluation_length = 2.0
-run_in = 1.0
-boundary = 3.0
-[model.track]
-preset = "freight_685"
-rails = 2
-[model.vehicle]
-preset = "freight_wagon"
+SMALL_TWO_RAIL_STUDY = two_rail_study("two_rail_small", """
 [axes]
 speed_kmh = [120]
 [monte_carlo]
@@ -607,7 +584,7 @@ psd = "fra5"
 cross_level_psd = "fra4"
 [outputs]
 store = "small.zarr"
-"""
+""")
 
 
 def test_study_cross_level_psd__rails_sampled_from_vertical_and_cross_level(tmp_path):
