@@ -785,18 +785,29 @@ def test_full_disk__failing_batches_not_marked_done_and_rerun_completes(tiny_dis
     captured = capsys.readouterr()
     errors = [line for line in captured.err.splitlines() if line.startswith("error: batch")]
     assert errors, captured.err
+    # removing a failed batch's partial data rewrites the shard files it shares with other
+    # batches, which may itself fail on the full disk: then the line says so, the batch stays
+    # not done, verify names it and the rerun rewrites it
+    uncleaned = set()
     for line in errors:
         assert "No space left on device [ENOSPC]" in line
-        assert "the batch is not marked done, its partial data removed" in line
+        if "its partial data could not be removed" in line:
+            assert "rerun `railsweep run` to rewrite it" in line
+            uncleaned.add(int(line.split()[2].rstrip(":")))
+        else:
+            assert "the batch is not marked done, its partial data removed" in line
     assert "batch(es) raised and are not stored" in captured.out
     done = batch_done(store_path).astype(bool)
     assert done.sum() < N_BATCHES
     assert len(errors) == N_BATCHES - done.sum()
+    assert not any(done[b] for b in uncleaned)
     status = xr.open_zarr(store_path)["status"].values
     space = RunSpace(load_study(path))
     for b in np.flatnonzero(~done):
-        assert (status[tuple(space.batch_region(b).values())] == store.NOT_RUN).all()
-    assert store.verify(store_path) == []
+        if b not in uncleaned:
+            assert (status[tuple(space.batch_region(b).values())] == store.NOT_RUN).all()
+    problems = store.verify(store_path)
+    assert all(any(p.startswith(f"batch {b} ") for b in uncleaned) for p in problems), problems
     assert not store.lock_path(store_path).exists()
     # the same store moved to a disk with room: the rerun writes only the missing batches
     moved = tmp_path / "moved.zarr"
