@@ -36,8 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as common  # noqa: E402
 
 from railsweep.kernels import integrate, prepare  # noqa: E402
-from railsweep.kernels.integrate import (band_factor, band_solve, band_symv_add,  # noqa: E402
-                                         beam_shape_into, interp_profile)
+from railsweep.kernels.banded import band_factor, band_solve, band_symv_add  # noqa: E402
+from railsweep.kernels.integrate import beam_shape_into, interp_profile  # noqa: E402
 from railsweep.kernels.simulation import (contact_vectors, full_matrices,  # noqa: E402
                                           initial_state)
 from railsweep.kernels.track import lower_band  # noqa: E402

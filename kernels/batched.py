@@ -50,7 +50,7 @@ __all__ = ["damping_gather", "run_smw_batch", "simulate_batch"]
 
 def damping_gather(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, n: int):
     """Row-wise form (row_start, source, value) of the symmetric COO product
-    :func:`railsweep.kernels.integrate.coo_symv_add`: row i receives value[q] * x[source[q]]
+    :func:`railsweep.kernels.banded.coo_symv_add`: row i receives value[q] * x[source[q]]
     for q in [row_start[i], row_start[i + 1]) in the order the COO loop adds them (by entry,
     the lower entry before its mirror), so a fused row pass reproduces it bit for bit."""
     target = np.concatenate([rows, cols[rows != cols]])

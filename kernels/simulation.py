@@ -35,9 +35,11 @@ from scipy.optimize import brentq
 
 from . import contact as _contact
 from . import integrate as _integrate
+from .banded import band_factor
 from .geometry import DEFAULT_GEOMETRY, RunGeometry
 from .irregularity import RailProfile, WheelDefect
-from .track import GRAVITY, Track, TrackModel, assemble, half_bandwidth, lower_band
+from .track import (GRAVITY, Track, TrackModel, assemble, dof_positions, half_bandwidth,
+                    lower_band)
 from .track import element_damping_coupling as _track_element_damping_coupling
 from .track import element_inertia_coupling as _track_element_inertia_coupling
 from .variables import RAIL_NAMES, RAIL_SUMMARY_VARIABLES, RUN_COORDINATES, RUN_VARIABLES
@@ -924,14 +926,14 @@ def failed_result(setup: RunSetup, status: int, solver: str) -> SimulationResult
 def track_step_factor(setup: RunSetup) -> tuple[np.ndarray, int]:
     """(banded Cholesky factor, half bandwidth) of the constant track step matrix
     K0 = c0 M + (1 + alpha) c3 C + (1 + alpha) K, c0 = 1 / (beta dt^2), c3 = gamma / (beta dt),
-    in the layout of ``integrate.band_factor`` (reciprocal pivots on the diagonal)."""
+    in the layout of ``banded.band_factor`` (reciprocal pivots on the diagonal)."""
     model = setup.model
     beta, gamma = setup.beta_gamma
     c0, c3 = 1.0 / (beta * setup.dt**2), gamma / (beta * setup.dt)
     one_a = 1.0 + setup.alpha
     k_hat = (c0 * model.mass + one_a * c3 * model.damping + one_a * model.stiffness).tocsr()
     bandwidth = max(half_bandwidth(k_hat), 1)
-    factor, ok = _integrate.band_factor(lower_band(k_hat, bandwidth))
+    factor, ok = band_factor(lower_band(k_hat, bandwidth))
     if not ok:
         raise RuntimeError("the track step matrix is not positive definite")
     return factor, bandwidth
@@ -965,7 +967,7 @@ def kernel_arrays(setup: RunSetup):
         gravity=model.gravity_load.copy(),
         node_w_dof=model.node_w_dof.astype(np.int64),
         node_theta_dof=model.node_theta_dof.astype(np.int64),
-        dof_x=_dof_positions(model),
+        dof_x=dof_positions(model),
         h=float(model.element_length),
         phi=float(model.phi),
         bending_stiffness=float(setup.track.rail.bending_stiffness),
@@ -1029,22 +1031,6 @@ def _lower_entries(matrix) -> dict:
     return {"damping_rows": coo.row[keep].astype(np.int64),
             "damping_cols": coo.col[keep].astype(np.int64),
             "damping_values": coo.data[keep].astype(float)}
-
-
-def _dof_positions(model: TrackModel) -> np.ndarray:
-    """x [m] of every track DOF (rail and support masses take their node's position)."""
-    x = np.zeros(model.n_dof)
-    node_x = np.tile(model.node_x, model.n_rails)
-    for dof_map in (model.node_w_dof, model.node_theta_dof):
-        ok = dof_map >= 0
-        x[dof_map[ok]] = node_x[ok]
-    if model.support_x.size:
-        support_x = np.broadcast_to(model.support_x.reshape(-1, *([1] * (model.sleeper_dof.ndim - 1))),
-                                    model.sleeper_dof.shape)
-        x[model.sleeper_dof] = support_x
-        has = model.ballast_dof >= 0
-        x[model.ballast_dof[has]] = support_x[has]
-    return x
 
 
 def pool_slots(setup: RunSetup) -> int:

@@ -1318,3 +1318,19 @@ def field_coupling_from_series(coefficients, terms, xi, inertia, damping):
             inertia[k] = value
         else:
             damping[k - 4] = value
+
+
+def dof_positions(model: TrackModel) -> np.ndarray:
+    """x [m] of every track DOF (rail and support masses take their node's position)."""
+    x = np.zeros(model.n_dof)
+    node_x = np.tile(model.node_x, model.n_rails)
+    for dof_map in (model.node_w_dof, model.node_theta_dof):
+        ok = dof_map >= 0
+        x[dof_map[ok]] = node_x[ok]
+    if model.support_x.size:
+        support_x = np.broadcast_to(model.support_x.reshape(-1, *([1] * (model.sleeper_dof.ndim - 1))),
+                                    model.sleeper_dof.shape)
+        x[model.sleeper_dof] = support_x
+        has = model.ballast_dof >= 0
+        x[model.ballast_dof[has]] = support_x[has]
+    return x

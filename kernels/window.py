@@ -73,7 +73,7 @@ import scipy.sparse.linalg as spla
 
 from . import integrate as _integrate
 from .irregularity import RailProfile
-from .track import SUPPORT_LAYERS, WINKLER_LAYERS, Track, assemble
+from .track import SUPPORT_LAYERS, WINKLER_LAYERS, Track, assemble, dof_positions
 from .window_option import (DEFAULT_TOLERANCE, TOLERANCE_RANGE, TWO_RAIL_LAYERS,  # noqa: F401
                             check_periodic, window_tolerance)
 
@@ -161,7 +161,7 @@ def static_decay_length(track: Track, tolerance: float) -> float:
         probe = _sized_like(track.replace(self_weight=False, end_condition="free"), n_bays,
                             track.element_length)
         model = assemble(probe)
-        x = _dof_positions(model)
+        x = dof_positions(model)
         displacement = _dof_keys(model)[1] % 4 != 1          # w and support masses, not theta
         solve = spla.factorized(model.stiffness.tocsc())
         middle = (n_bays // 2) * track.elements_per_bay
@@ -264,11 +264,6 @@ def plan_window(setup, tolerance: float) -> WindowPlan:
     bays = int(np.ceil((behind + span + ahead + travel) / bay)) + 2
     return WindowPlan(float(tolerance), float(static), float(wake), float(behind), float(ahead),
                       bays, bay, segment_steps)
-
-
-def _dof_positions(model) -> np.ndarray:
-    from .simulation import _dof_positions as positions
-    return positions(model)
 
 
 class _Window:

@@ -7,7 +7,7 @@ import scipy.sparse.linalg as spla
 
 from railsweep.kernels import presets, simulate
 from railsweep.kernels.track import Track, assemble, beam_element_matrices, lower_band
-from railsweep.kernels.integrate import band_factor, band_solve
+from railsweep.kernels.banded import band_factor, band_solve
 
 RAIL = presets.UIC60
 
