@@ -172,6 +172,44 @@ def _advance(u_new, u, v, a, c, dt, gamma):
 
 
 @njit(cache=True)
+def advance_and_load(u_new, u, v, a, c, dt, gamma, one_a, alpha, gravity, mass_main, q_m, q_c,
+                     load):
+    """The Newmark update of :func:`_advance` fused with the first pass of the next step's
+    right-hand side, over the same rows in one sweep:
+
+        q_m = c0 u + c1 v + c2 a,   q_c = (1 + alpha)(c3 u + c4 v + c5 a) + alpha v,
+        load = gravity + diag(M) q_m
+
+    (the main diagonal of the mass product; the off-diagonal mass and the damping products
+    follow by :func:`railsweep.kernels.banded.pattern_symv_add` and
+    :func:`railsweep.kernels.banded.coo_symv_add`). Same operations as the two separate
+    passes, so the same numbers bit for bit. load must not be u_new."""
+    for i in range(u.size):
+        a_old = a[i]
+        a_new = c[0] * (u_new[i] - u[i]) - c[1] * v[i] - c[2] * a_old
+        v_new = v[i] + dt * ((1.0 - gamma) * a_old + gamma * a_new)
+        u_now = u_new[i]
+        v[i] = v_new
+        a[i] = a_new
+        u[i] = u_now
+        q = c[0] * u_now + c[1] * v_new + c[2] * a_new
+        q_m[i] = q
+        q_c[i] = one_a * (c[3] * u_now + c[4] * v_new + c[5] * a_new) + alpha * v_new
+        load[i] = gravity[i] + mass_main[i] * q
+
+
+@njit(cache=True)
+def load_vectors(u, v, a, c, one_a, alpha, gravity, mass_main, q_m, q_c, load):
+    """The first pass of the right-hand side alone (:func:`advance_and_load` without the
+    update): for the first step."""
+    for i in range(u.size):
+        q = c[0] * u[i] + c[1] * v[i] + c[2] * a[i]
+        q_m[i] = q
+        q_c[i] = one_a * (c[3] * u[i] + c[4] * v[i] + c[5] * a[i]) + alpha * v[i]
+        load[i] = gravity[i] + mass_main[i] * q
+
+
+@njit(cache=True)
 def beam_shape_into(xi, h, phi, out):
     d = 1.0 + phi
     xi2 = xi * xi
@@ -688,6 +726,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     q_m = np.empty(n_t)
     q_c = np.empty(n_t)
     y_t = np.empty(n_t)
+    y_next = np.empty(n_t)      # the next step's load, written by advance_and_load
     y_v = np.empty(n_v)
     r_v = np.empty(n_v)
     q_mv = np.empty(n_v)
@@ -726,17 +765,14 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
 
     record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
             time_out, True, tmp4)
+    mass_main = track.mass_diagonals[0]
+    load_vectors(u_t, v_t, a_t, c, one_a, alpha, track.gravity, mass_main, q_m, q_c, y_t)
     for n in range(ctrl.n_steps):
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
-        # (the mass product's main diagonal in the same pass, then the off-diagonals:
-        # diagonal_symv_add's additions, the sparse outer diagonals at their nonzeros)
-        mass_main = track.mass_diagonals[0]
-        for j in range(n_t):
-            q = c[0] * u_t[j] + c[1] * v_t[j] + c[2] * a_t[j]
-            q_m[j] = q
-            q_c[j] = one_a * (c[3] * u_t[j] + c[4] * v_t[j] + c[5] * a_t[j]) + alpha * v_t[j]
-            y_t[j] = track.gravity[j] + mass_main[j] * q
+        # (q_m, q_c and the mass product's main diagonal came with the last step's Newmark
+        # update, advance_and_load; then the off-diagonals: diagonal_symv_add's additions,
+        # the sparse outer diagonals at their nonzeros)
         pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
         coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
         if alpha != 0.0:
@@ -780,10 +816,14 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
             for m in range(12):
                 d = force_dofs[i, m]
                 if d >= 0 and (m < 4 or force_weight[i, m] != 0.0):
-                    s = acquire_column(d, n, track, pool, slot_dof, dof_slot, slot_used,
-                                        slot_range, x_behind)
-                    if s < 0:
-                        return CACHE_FULL
+                    s = dof_slot[d]
+                    if s >= 0:          # cached (acquire_column's first lines, inline)
+                        slot_used[s] = n
+                    else:
+                        s = acquire_column(d, n, track, pool, slot_dof, dof_slot, slot_used,
+                                           slot_range, x_behind)
+                        if s < 0:
+                            return CACHE_FULL
                     slots[i, m] = s
                 else:
                     slots[i, m] = -1
@@ -821,7 +861,9 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                     w = p[i] * force_weight[i, m]
                     for j in range(slot_range[slot, 0], slot_range[slot, 1]):
                         y_t[j] += w * col[j]
-        _advance(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma)
+        advance_and_load(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma, one_a, alpha, track.gravity,
+                         mass_main, q_m, q_c, y_next)
+        y_t, y_next = y_next, y_t
         _advance(y_v, u_v, v_v, a_v, c, dt, ctrl.gamma)
         for i in range(n_w):
             p_old[i] = p[i]
