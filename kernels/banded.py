@@ -159,17 +159,10 @@ def pattern_symv_add(diagonals, sparse, start, index, x, out):
                 j = index[q]
                 out[j + k] += dk[j] * x[j]
         else:
-            # the upper and the lower pass in one: row j takes its upper term dk[j] x[j + k]
-            # before its lower term dk[j - k] x[j - k], as the two passes add them
-            split_lo = min(k, n - k)
-            split_hi = max(k, n - k)
-            for j in range(split_lo):
+            for j in range(n - k):
                 out[j] += dk[j] * x[j + k]
-            if k <= n - k:
-                for j in range(split_lo, split_hi):
-                    out[j] = (out[j] + dk[j] * x[j + k]) + dk[j - k] * x[j - k]
-            for j in range(split_hi, n):
-                out[j] += dk[j - k] * x[j - k]
+            for j in range(n - k):
+                out[j + k] += dk[j] * x[j]
 
 
 @njit(cache=True)
