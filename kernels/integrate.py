@@ -132,6 +132,71 @@ Recorder = namedtuple(
 )
 
 
+KernelState = namedtuple("KernelState", "u_t v_t a_t u_v v_v a_v p delta")
+# The state run_smw marches, updated in place: track displacement, velocity, acceleration
+# (n_track,) [m, m/s, m/s^2], vehicle displacement, velocity, acceleration (n_vehicle,), contact
+# forces p (n_wheels,) [N] and compressions delta (n_wheels,) [m] (the Newton start)
+SmwWorkspace = namedtuple(
+    "SmwWorkspace",
+    "q_m q_c y_t y_next y_v r_v q_mv q_cv shape dofs shape_old dofs_old wheel_el wheel_xi slots "
+    "force_dofs force_weight coupling coupling_dofs series series_terms s_mat contact_matrices "
+    "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
+    "slot_range dof_slot mass_sparse mass_start mass_index pool",
+)
+# Scratch memory of run_smw, built by smw_workspace for one track, vehicle size and wheel count;
+# run_smw sets every entry before it reads it (the column cache's tables start empty at each
+# call), so one workspace serves any number of calls with the same results as fresh ones. pool:
+# the cache of influence columns of K0^-1 (slots x n_track)
+
+
+def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
+    """Scratch arrays of :func:`run_smw` for ``track`` (a :class:`TrackArrays`), a vehicle of
+    ``n_vehicle`` DOFs with ``n_wheels`` wheels.
+
+    ``pool`` is the influence-column cache: an array (slots, n_track) the workspace then uses
+    as it is (the moving window keeps one across its segments), or a slot count to allocate
+    one; a step may load 12 columns per wheel (the elements under it at t0, t1 and t2), so it
+    needs at least 12 n_wheels + 1 slots to run without CACHE_FULL."""
+    n_t = int(track.factor.shape[0])
+    n_v = int(n_vehicle)
+    n_w = int(n_wheels)
+    if n_v < 0:
+        raise ValueError(f"smw_workspace n_vehicle must be >= 0 DOFs, got {n_vehicle!r}")
+    if n_w < 1:
+        raise ValueError(f"smw_workspace n_wheels must be >= 1, got {n_wheels!r}")
+    if isinstance(pool, np.ndarray):
+        if pool.ndim != 2 or pool.shape[1] != n_t or pool.shape[0] < 1 or pool.dtype != np.float64:
+            raise ValueError(f"smw_workspace pool must be a float64 array (slots >= 1, {n_t}), "
+                             f"got {pool.dtype} {pool.shape}")
+    else:
+        slots = int(pool)
+        if slots < 1:
+            raise ValueError(f"smw_workspace pool must be >= 1 slots, got {pool!r}")
+        pool = np.zeros((slots, n_t))
+    n_slots = pool.shape[0]
+    series, series_terms = field_series_workspace(track)
+    contact_matrices, contact_vectors, contact_indices = contact_workspace(n_w)
+    mass_sparse, mass_start, mass_index = diagonal_pattern(track.mass_diagonals)
+    return SmwWorkspace(
+        q_m=np.empty(n_t), q_c=np.empty(n_t), y_t=np.empty(n_t), y_next=np.empty(n_t),
+        y_v=np.empty(n_v), r_v=np.empty(n_v), q_mv=np.empty(n_v), q_cv=np.empty(n_v),
+        shape=np.zeros((n_w, 4)), dofs=np.empty((n_w, 4), np.int64),
+        shape_old=np.zeros((n_w, 4)), dofs_old=np.empty((n_w, 4), np.int64),
+        wheel_el=np.zeros(n_w, np.int64), wheel_xi=np.zeros(n_w),
+        slots=np.empty((n_w, 12), np.int64), force_dofs=np.empty((n_w, 12), np.int64),
+        force_weight=np.zeros((n_w, 12)), coupling=np.zeros((2, 3, n_w, 4)),
+        coupling_dofs=np.empty((3, n_w, 4), np.int64), series=series,
+        series_terms=series_terms, s_mat=np.empty((n_w, n_w)),
+        contact_matrices=contact_matrices, contact_vectors=contact_vectors,
+        contact_indices=contact_indices, tmp4=np.empty(4), delta_free=np.empty(n_w),
+        rolled=np.empty(n_w), irr=np.empty(n_w), active=np.ones(n_w, np.bool_),
+        p_old=np.empty(n_w), slot_dof=np.empty(n_slots, np.int64),
+        slot_used=np.empty(n_slots, np.int64), slot_range=np.zeros((n_slots, 4), np.int64),
+        dof_slot=np.empty(n_t, np.int64), mass_sparse=mass_sparse, mass_start=mass_start,
+        mass_index=mass_index, pool=pool,
+    )
+
+
 def newmark_coefficients(dt: float, alpha: float = 0.0):
     """(beta, gamma) of HHT-alpha; alpha = 0 gives average acceleration (1/4, 1/2)."""
     if not -1.0 / 3.0 <= alpha <= 0.0:
@@ -709,13 +774,15 @@ def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force
 
 
 @njit(cache=True, nogil=True)   # nogil: a run in a thread leaves Ctrl-C to the main thread
-def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, delta,
-            pool, record, time_out):
-    """March the coupled system ctrl.n_steps steps from the given state (updated in place).
+def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_out):
+    """March the coupled system ctrl.n_steps steps from ``state`` (a :class:`KernelState`,
+    updated in place), with the scratch arrays of ``work`` (:func:`smw_workspace`).
 
-    Histories are written every ctrl.record_every steps (row 0 = the initial state); running
-    summaries are taken while a wheel is inside [window_start, window_end]. Returns a status.
+    Histories are written to ``record`` (a :class:`Recorder`) and ``time_out`` every
+    ctrl.record_every steps (row 0 = the initial state); running summaries are taken while a
+    wheel is inside [window_start, window_end]. Returns a status.
     """
+    u_t, v_t, a_t, u_v, v_v, a_v, p, delta = state
     n_t = u_t.size
     n_v = u_v.size
     n_w = p.size
@@ -723,45 +790,67 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     alpha = ctrl.alpha
     one_a = 1.0 + alpha
     c = step_constants(dt, ctrl.beta, ctrl.gamma)
-    q_m = np.empty(n_t)
-    q_c = np.empty(n_t)
-    y_t = np.empty(n_t)
-    y_next = np.empty(n_t)      # the next step's load, written by advance_and_load
-    y_v = np.empty(n_v)
-    r_v = np.empty(n_v)
-    q_mv = np.empty(n_v)
-    q_cv = np.empty(n_v)
-    shape = np.zeros((n_w, 4))
-    dofs = -np.ones((n_w, 4), np.int64)
-    shape_old = np.zeros((n_w, 4))
-    dofs_old = -np.ones((n_w, 4), np.int64)
-    wheel_el = np.zeros(n_w, np.int64)
-    wheel_xi = np.zeros(n_w)
+    q_m = work.q_m
+    q_c = work.q_c
+    y_t = work.y_t
+    y_next = work.y_next        # the next step's load, written by advance_and_load
+    y_v = work.y_v
+    r_v = work.r_v
+    q_mv = work.q_mv
+    q_cv = work.q_cv
+    shape = work.shape
+    dofs = work.dofs
+    shape_old = work.shape_old
+    dofs_old = work.dofs_old
+    wheel_el = work.wheel_el
+    wheel_xi = work.wheel_xi
+    shape[:] = 0.0
+    dofs[:] = -1
+    shape_old[:] = 0.0
+    dofs_old[:] = -1
+    wheel_el[:] = 0
+    wheel_xi[:] = 0.0
     if alpha != 0.0:
         wheel_elements(track, wheels, ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
-    slots = -np.ones((n_w, 12), np.int64)
-    force_dofs = -np.ones((n_w, 12), np.int64)
-    force_weight = np.zeros((n_w, 12))
-    coupling = np.zeros((2, 3, n_w, 4))
-    coupling_dofs = -np.ones((3, n_w, 4), np.int64)
-    series, series_terms = field_series_workspace(track)
+    slots = work.slots
+    force_dofs = work.force_dofs
+    force_weight = work.force_weight
+    coupling = work.coupling
+    coupling_dofs = work.coupling_dofs
+    series = work.series
+    series_terms = work.series_terms
+    slots[:] = -1
+    force_dofs[:] = -1
+    force_weight[:] = 0.0
+    coupling[:] = 0.0
+    coupling_dofs[:] = -1
+    series[:] = 0.0
+    series_terms[:] = 0
     field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs, series, series_terms)
     field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs, series, series_terms)
-    s_mat = np.empty((n_w, n_w))
-    work = contact_workspace(n_w)
-    tmp4 = np.empty(4)
-    delta_free = np.empty(n_w)
-    rolled = np.empty(n_w)
-    irr = np.empty(n_w)
-    active = np.ones(n_w, np.bool_)
+    s_mat = work.s_mat
+    contact = (work.contact_matrices, work.contact_vectors, work.contact_indices)
+    tmp4 = work.tmp4
+    delta_free = work.delta_free
+    rolled = work.rolled
+    irr = work.irr
+    active = work.active
+    p_old = work.p_old
     for i in range(n_w):
         active[i] = p[i] > 0.0
-    p_old = p.copy()
-    slot_dof = -np.ones(pool.shape[0], np.int64)
-    slot_used = -np.ones(pool.shape[0], np.int64)
-    slot_range = np.zeros((pool.shape[0], 4), np.int64)
-    dof_slot = -np.ones(n_t, np.int64)
-    mass_sparse, mass_start, mass_index = diagonal_pattern(track.mass_diagonals)
+        p_old[i] = p[i]
+    pool = work.pool
+    slot_dof = work.slot_dof
+    slot_used = work.slot_used
+    slot_range = work.slot_range
+    dof_slot = work.dof_slot
+    slot_dof[:] = -1
+    slot_used[:] = -1
+    slot_range[:] = 0
+    dof_slot[:] = -1
+    mass_sparse = work.mass_sparse
+    mass_start = work.mass_start
+    mass_index = work.mass_index
 
     record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
             time_out, True, tmp4)
@@ -839,7 +928,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                          one_a, s_mat, slot_range)
         add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
-                               ctrl.tolerance, ctrl.max_iter, work)
+                               ctrl.tolerance, ctrl.max_iter, contact)
         if status != OK:
             return status
         for i in range(n_w):

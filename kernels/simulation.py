@@ -1007,7 +1007,7 @@ def run_fast(setup: RunSetup) -> SimulationResult:
     model, vehicle = setup.model, setup.vehicle
     n_v = vehicle.n_dof
     track_arrays, vehicle_arrays = kernel_arrays(setup)
-    pool = np.zeros((pool_slots(setup), model.n_dof))
+    workspace = _integrate.smw_workspace(track_arrays, n_v, vehicle.n_wheels, pool_slots(setup))
     record = setup.new_recorder()
     time = np.zeros(record.contact_force.shape[0])
     delta = np.zeros(vehicle.n_wheels)
@@ -1016,11 +1016,10 @@ def run_fast(setup: RunSetup) -> SimulationResult:
     u_full = np.concatenate([u_t, u_v])
     delta[:] = (contact_vectors(setup, 0.0).T @ u_full - contact_flexibility(setup, 0.0) @ p
                 - setup.irregularity_at(0.0))
-    status = _integrate.run_smw(
-        track_arrays, vehicle_arrays, wheels, setup.support_arrays(), setup.controls(),
-        u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros(n_v), np.zeros(n_v),
-        p.copy(), delta, pool, record, time,
-    )
+    state = _integrate.KernelState(u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v,
+                                   np.zeros(n_v), np.zeros(n_v), p.copy(), delta)
+    status = _integrate.run_smw(track_arrays, vehicle_arrays, wheels, setup.support_arrays(),
+                                setup.controls(), state, workspace, record, time)
     return SimulationResult(setup, int(status), time, record, static_rail, "smw")
 
 

@@ -401,9 +401,11 @@ def run_window(setup, plan: WindowPlan | None = None):
                                             and offset_bays < window.max_offset_bays()):
             raise RuntimeError("moving_window: the wheels left the window (plan error)")
         segment = recorder.segment(done, steps, offset_bays, wheels, ctrl, p)
-        status = _integrate.run_smw(track_arrays, vehicle_arrays, wheels, segment.supports, ctrl,
-                                    u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
-                                    segment.record, segment.time)
+        status = _integrate.run_smw(
+            track_arrays, vehicle_arrays, wheels, segment.supports, ctrl,
+            _integrate.KernelState(u_t, v_t, a_t, u_v, v_v, a_v, p, delta),
+            _integrate.smw_workspace(track_arrays, u_v.size, p.size, window.pool),
+            segment.record, segment.time)
         recorder.finish(segment, t0)
         if status != _integrate.OK:
             break

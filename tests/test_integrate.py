@@ -172,3 +172,82 @@ def test_field_coupling_at__series_equals_quadrature_in_the_kernel(beam, foundat
         assert worst[1] <= 1e-12 * scale[1]
     else:
         assert scale[1] == 0.0                              # no continuous foundation damping
+
+
+def _kernel_inputs(setup):
+    """run_smw's arguments for a prepared run from its static equilibrium (as run_fast)."""
+    from railsweep.kernels.simulation import (contact_flexibility, contact_vectors,
+                                              initial_state, kernel_arrays)
+    from railsweep.kernels.integrate import KernelState
+    u_t, u_v, p = initial_state(setup)
+    delta = (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
+             - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
+    state = KernelState(u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros(u_v.size),
+                        np.zeros(u_v.size), p.copy(), delta)
+    track_arrays, vehicle_arrays = kernel_arrays(setup)
+    return track_arrays, vehicle_arrays, state
+
+
+def _march(setup, track_arrays, vehicle_arrays, state, workspace):
+    from railsweep.kernels.integrate import run_smw
+    record = setup.new_recorder()
+    time = np.zeros(record.contact_force.shape[0])
+    status = run_smw(track_arrays, vehicle_arrays, setup.wheel_arrays(), setup.support_arrays(),
+                     setup.controls(), state, workspace, record, time)
+    return status, record, time
+
+
+def test_run_smw__a_reused_workspace_gives_a_fresh_one_s_results_bit_for_bit():
+    """run_smw resets every table of its workspace (the column cache above all) at each call:
+    a workspace left by another run, with its pool full of columns, changes nothing; and the
+    kernel called with a KernelState and an smw_workspace is what simulate returns."""
+    from railsweep.kernels import prepare
+    from railsweep.kernels.integrate import OK, smw_workspace
+    from railsweep.kernels.simulation import pool_slots, run_length
+    track = presets.track("ballasted_uic60")
+    car = presets.vehicle("full_car_hs")
+    speed = 300.0 / 3.6
+    profile = irregularity.sample(irregularity.psd("german_low"),
+                                  run_length(car, 3.0, 1.0), 20240501, 0, band=(3.0, 25.0))
+    options = dict(contact="hertz", irregularity=profile, dt=5e-5, evaluation_length=3.0,
+                   run_in=1.0)
+    setup = prepare(track, car, speed, **options)
+    other = prepare(track, car, 0.7 * speed, **options)      # same track, other run
+    track_arrays, vehicle_arrays, state = _kernel_inputs(setup)
+    n_v, n_w = state.u_v.size, state.p.size
+
+    fresh = _march(setup, track_arrays, vehicle_arrays,
+                   state._replace(**{f: getattr(state, f).copy() for f in state._fields}),
+                   smw_workspace(track_arrays, n_v, n_w, pool_slots(setup)))
+    reused_workspace = smw_workspace(track_arrays, n_v, n_w, pool_slots(setup))
+    _, other_vehicle, other_state = _kernel_inputs(other)
+    assert _march(other, track_arrays, other_vehicle, other_state, reused_workspace)[0] == OK
+    assert np.count_nonzero(reused_workspace.slot_dof >= 0) > 0      # left columns behind
+    reused = _march(setup, track_arrays, vehicle_arrays, state, reused_workspace)
+    assert fresh[0] == reused[0] == OK
+    np.testing.assert_array_equal(fresh[2], reused[2])
+    for name in fresh[1]._fields:
+        np.testing.assert_array_equal(getattr(fresh[1], name), getattr(reused[1], name),
+                                      err_msg=name)
+    result = simulate(track, car, speed, **options)
+    for name in fresh[1]._fields:
+        np.testing.assert_array_equal(getattr(result.record, name), getattr(fresh[1], name),
+                                      err_msg=name)
+
+
+@pytest.mark.parametrize("n_vehicle, n_wheels, pool, message", [
+    (10, 0, 60, "n_wheels must be >= 1, got 0"),
+    (-1, 4, 60, "n_vehicle must be >= 0 DOFs, got -1"),
+    (10, 4, 0, "pool must be >= 1 slots, got 0"),
+    (10, 4, np.zeros((60, 7)), r"pool must be a float64 array \(slots >= 1, {n_track}\), got "
+                               r"float64 \(60, 7\)"),
+])
+def test_smw_workspace__bad_sizes_name_field_value_and_range(n_vehicle, n_wheels, pool, message):
+    from railsweep.kernels import prepare
+    from railsweep.kernels.integrate import smw_workspace
+    from railsweep.kernels.simulation import kernel_arrays
+    setup = prepare(presets.track("ballasted_uic60"), presets.vehicle("full_car_hs"), 300.0 / 3.6,
+                    contact="hertz", dt=5e-5, evaluation_length=60.0, run_in=20.0)
+    track_arrays, _ = kernel_arrays(setup)
+    with pytest.raises(ValueError, match=message.format(n_track=track_arrays.factor.shape[0])):
+        smw_workspace(track_arrays, n_vehicle, n_wheels, pool)

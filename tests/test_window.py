@@ -69,11 +69,13 @@ def test_window_off__is_todays_kernel_bit_for_bit():
     time = np.zeros(record.contact_force.shape[0])
     delta = (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
              - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
-    status = integrate.run_smw(
-        track_arrays, vehicle_arrays, setup.wheel_arrays(), setup.support_arrays(),
-        setup.controls(), u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v,
-        np.zeros(u_v.size), np.zeros(u_v.size), p.copy(), delta,
-        np.zeros((pool_slots(setup), setup.model.n_dof)), record, time)
+    state = integrate.KernelState(u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v,
+                                  np.zeros(u_v.size), np.zeros(u_v.size), p.copy(), delta)
+    workspace = integrate.smw_workspace(track_arrays, u_v.size, p.size,
+                                        np.zeros((pool_slots(setup), setup.model.n_dof)))
+    status = integrate.run_smw(track_arrays, vehicle_arrays, setup.wheel_arrays(),
+                               setup.support_arrays(), setup.controls(), state, workspace,
+                               record, time)
     assert status == result.status == integrate.OK
     np.testing.assert_array_equal(time, result.time)
     for name in record._fields:
