@@ -17,9 +17,9 @@ never changes (track and vehicle blocks, no coupling), so per step (docs/design.
     p = law(delta)                   (linear solve, Newton, or a complementarity solve)
     u1 = y - Z p,  then the Newmark velocity / acceleration update.
 G is the rail's own flexibility inside the element under each wheel (the element clamped at its
-nodes, :func:`railsweep.kernels.track.element_point_flexibility`; off-diagonal only for two
+nodes, :func:`railsweep.kernels.elements.element_point_flexibility`; off-diagonal only for two
 wheels in one element; on a Winkler foundation the clamped element's Green's function of the beam
-on the foundation, :func:`railsweep.kernels.track.winkler_element_response`, and N the exact
+on the foundation, :func:`railsweep.kernels.elements.winkler_element_response`, and N the exact
 Winkler element's shape functions): the rail deflection under wheel i is
 N(xi_i) u + sum_j G_ij p_j, exact for a static point load anywhere in an element. G is
 k x k arithmetic, no solve.
@@ -29,20 +29,20 @@ on the rail, (1+alpha) N(xi(t1)) less the inertia of the clamped-element field G
 with the wheel. That field (the shear kink of a Timoshenko rail under the load, and the bending
 between the nodes) has mass: the nodal equations carry d^2/dt^2 (m(xi(t)) p), m(xi) =
 int rho A N_w^T G_w + rho I N_theta^T G_theta dx its kinetic coupling with the element's DOFs
-(:func:`railsweep.kernels.track.element_inertia_coupling`; evaluated per step from a Chebyshev
-series in xi built once per distinct element, :func:`railsweep.kernels.track.field_coupling_series`,
+(:func:`railsweep.kernels.elements.element_inertia_coupling`; evaluated per step from a Chebyshev
+series in xi built once per distinct element, :func:`railsweep.kernels.elements.field_coupling_series`,
 equal to the quadrature to round-off), taken as the second central
 difference of the wheel's motion at the current force,
     rail part of U_f p1 = -((1+alpha) N(t1) - (m(t2) - 2 m(t1) + m(t0)) / dt^2) p1,
 (:func:`contact_force_weights`; t2 = t1 + dt is known, the wheels move at constant speed), so a
 node crossing passes the kink's momentum to the nodes smoothly instead of at once; a continuous
 foundation's damping c acts on the field as d/dt (d(xi(t)) p), d = c int N^T G_w dx
-(:func:`railsweep.kernels.track.element_damping_coupling`), -(d(t2) - d(t0)) / (2 dt) in U_f.
+(:func:`railsweep.kernels.elements.element_damping_coupling`), -(d(t2) - d(t0)) / (2 dt) in U_f.
 Without them a Timoshenko rail carried a v/h harmonic (max |DAF - 1| 0.0124 on a smooth damped
 Winkler track at 300 km/h, 0.0039 with them). S is then not symmetric; Z uses the same cached
 columns (those of the elements under a wheel at t0, t1, t2), no extra solve.
 
-Two rails (:mod:`railsweep.kernels.tworail`): each wheel runs on rail ``WheelArrays.rail[i]``
+Two rails (:class:`railsweep.kernels.track.Track` with ``rails=2``): each wheel runs on rail ``WheelArrays.rail[i]``
 (0 left, 1 right) over its own profile row; the node maps of ``TrackArrays`` are rail-major
 (``n_rails`` blocks of nodes), and the element index of a wheel counts over both rails so that
 the cross flexibility G only couples wheels on the same rail and element. With one rail nothing
@@ -64,10 +64,10 @@ from numba import njit
 from .banded import (band_solve, band_symv_add, coo_symv_add, diagonal_pattern, influence_column,
                      pattern_symv_add)
 from .contact import adaptive_force
-from .track import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
-                    element_damping_coupling, element_inertia_coupling,
-                    element_point_flexibility, field_coupling_from_series, field_coupling_series,
-                    winkler_element_response, winkler_shape_into)
+from .elements import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
+                       element_damping_coupling, element_inertia_coupling,
+                       element_point_flexibility, field_coupling_from_series,
+                       field_coupling_series, winkler_element_response, winkler_shape_into)
 
 # status codes returned by the kernels
 OK = 0
@@ -533,14 +533,14 @@ def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs, se
                       series_terms):
     """coupling[0, level, i] <- the kinetic coupling of the clamped-element field of wheel i at
     time t with its element's four DOFs, coupling[1, level, i] <- its damping coupling
-    (foundation damping times :func:`railsweep.kernels.track.element_damping_coupling`);
+    (foundation damping times :func:`railsweep.kernels.elements.element_damping_coupling`);
     coupling_dofs[level, i] the element's DOFs (-1 off the track or when the rail carries neither
-    mass nor foundation damping), :func:`railsweep.kernels.track.element_inertia_coupling`.
+    mass nor foundation damping), :func:`railsweep.kernels.elements.element_inertia_coupling`.
     Two rails: the element of the wheel's own rail (rail-major node maps).
 
     The couplings depend on the wheel's position xi in its element only, so they are evaluated
     from a Chebyshev series in xi per distinct element (:func:`field_series_workspace`,
-    :func:`railsweep.kernels.track.field_coupling_series`; built once per run, equal to the
+    :func:`railsweep.kernels.elements.field_coupling_series`; built once per run, equal to the
     quadratures to round-off) instead of the Gauss quadratures at every step."""
     n_nodes = track.node_w_dof.size // track.n_rails
     n_el = n_nodes - 1
@@ -594,7 +594,7 @@ def contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, before, n
 
     the contact vector less the inertia and the foundation damping of the clamped-element field
     moving with the wheel (m = coupling[0], the kinetic coupling of
-    :func:`railsweep.kernels.track.element_inertia_coupling`, d = coupling[1], the damping
+    :func:`railsweep.kernels.elements.element_inertia_coupling`, d = coupling[1], the damping
     coupling, of the element under the wheel at t0, t1, t2 = ring levels before, now, after:
     central differences of m(xi(t)) p and d(xi(t)) p at the current force). Entries 0-3 are the
     element at t1, 4-7 at t2, 8-11 at t0 (-1: no DOF); an entry on a DOF an earlier entry

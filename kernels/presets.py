@@ -16,7 +16,7 @@ Tracks
     E = 207 GPa, G = 81 GPa, shear coefficient 0.34, 60 kg/m; pads 140 MN/m and 45 kN s/m;
     sleeper 270 kg (135 kg per rail) every 0.685 m; ballast 40 MN/m and 50 kN s/m.
 
-Both tracks take ``rails=2`` (two rails on common rigid sleepers, :mod:`railsweep.kernels.tworail`):
+Both tracks take ``rails=2`` (two rails on common rigid sleepers, :class:`railsweep.kernels.track.Track`, module docstring "Two rails"):
 ``freight_685`` then has the whole sleeper of [2], 270 kg with roll inertia 90 kg m^2, and a rail
 seat distance of 1.505 m; ``ballasted_uic60`` the whole sleeper of 320 kg (twice [1]'s half
 sleeper) with the roll inertia of a uniform 2.6 m bar, 320 x 2.6^2 / 12 = 180.3 kg m^2 (a
@@ -110,7 +110,7 @@ _FULL_CAR_HS = dict(
 )
 
 # rails = 2: the whole sleeper (rigid, heave and roll) and the rail seat distance; the layers
-# under each rail seat keep the one-rail values (kernels/tworail.py: "ballast per rail seat")
+# under each rail seat keep the one-rail values (kernels/track.py, "ballast per rail seat")
 _TWO_RAIL_TRACKS = {
     "ballasted_uic60": dict(sleeper_mass=320.0, sleeper_roll_inertia=320.0 * 2.6**2 / 12,
                             rail_seat_distance=1.5),

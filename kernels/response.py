@@ -22,7 +22,7 @@ Datasets say so in ``attrs["x_origin"]``.
 A point inside an element. The element's interpolation N(xi) is exact at the nodes but misses
 the kink of the rail under a point load between them, so a load or response point inside an
 element adds the element's own flexibility: the deflection of the element clamped at its two
-nodes under the unit load, :func:`railsweep.kernels.track.clamped_element_response` (exact in
+nodes under the unit load, :func:`railsweep.kernels.elements.clamped_element_response` (exact in
 statics for both beam types, because the Hermite and the interdependent Timoshenko
 interpolations are exact static solutions between point loads; quasi-static in the frequency
 domain, which is accurate far below the first clamped-element frequency, > 10 kHz for a UIC60

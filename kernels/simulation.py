@@ -40,8 +40,8 @@ from .geometry import DEFAULT_GEOMETRY, RunGeometry
 from .irregularity import RailProfile, WheelDefect
 from .track import (GRAVITY, Track, TrackModel, assemble, dof_positions, half_bandwidth,
                     lower_band)
-from .track import element_damping_coupling as _track_element_damping_coupling
-from .track import element_inertia_coupling as _track_element_inertia_coupling
+from .elements import element_damping_coupling as _track_element_damping_coupling
+from .elements import element_inertia_coupling as _track_element_inertia_coupling
 from .variables import RAIL_NAMES, RAIL_SUMMARY_VARIABLES, RUN_COORDINATES, RUN_VARIABLES
 from .vehicle import Vehicle
 
@@ -483,8 +483,8 @@ def field_inertia_vectors(setup: RunSetup, step: int) -> sp.csr_matrix:
     carry them: W_i = (m_i(t1 + dt) - 2 m_i(t1) + m_i(t1 - dt)) / dt^2
     + (d_i(t1 + dt) - d_i(t1 - dt)) / (2 dt) on the rail DOFs of the element under wheel i at
     each of the three times, m_i the kinetic coupling of wheel i's field with its element
-    (:func:`railsweep.kernels.track.element_inertia_coupling`), d_i the foundation damping
-    times :func:`railsweep.kernels.track.element_damping_coupling`. The step equation is
+    (:func:`railsweep.kernels.elements.element_inertia_coupling`), d_i the foundation damping
+    times :func:`railsweep.kernels.elements.element_damping_coupling`. The step equation is
     K0 u1 + ((1 + alpha) U + W) p1 = F^ (the reference solver's form of
     :func:`railsweep.kernels.integrate.contact_force_weights`)."""
     model, vehicle, track = setup.model, setup.vehicle, setup.track

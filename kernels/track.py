@@ -1,28 +1,13 @@
 """Track models: a rail finite-element beam on discrete supports or a continuous foundation.
 
 The rail is a 2D beam along x with nodes every ``h`` metres; each node carries the vertical
-displacement w [m] (positive downward) and the cross-section rotation theta [rad].
-Two beam theories share one element routine:
-
-* Euler-Bernoulli: cubic Hermite elements (phi = 0, no shear energy, no rotary inertia).
-* Timoshenko: the shear-locking-free interdependent interpolation element (IIE) [1, 2], whose
-  displacement and rotation interpolations depend on phi = 12 E I / (kappa G A h^2) and reduce to
-  Hermite when phi -> 0.
+displacement w [m] (positive downward) and the cross-section rotation theta [rad]. The beam
+elements (Euler-Bernoulli / Timoshenko, the clamped-element point-load flexibility under a wheel,
+the exact element of a beam on a Winkler foundation) are in :mod:`railsweep.kernels.elements`.
 
 ``rotary_inertia`` adds the rotary inertia rho I of the cross-section to the mass matrix: on by
 default for Timoshenko (the full Timoshenko beam), off by default for Euler-Bernoulli (so
 ``beam="euler_bernoulli"`` is Euler's beam; with ``rotary_inertia=True`` it is Rayleigh's).
-
-Point load inside an element. Both elements interpolate the homogeneous beam exactly (the IIE
-solves the load-free Timoshenko equations, Hermite the Euler-Bernoulli ones), so with the
-consistent load N^T P the nodal values are exact and the deflection under the load is
-N(xi) u_nodes + g(xi) P, where g is the static flexibility of the element clamped at both nodes
-at the load point (:func:`element_point_flexibility`, bending plus shear). Interpolation alone
-misses g: the shear kink and part of the bending under the load.
-
-Element matrices are integrated from the shape functions by Gauss quadrature (exact for the
-polynomial degrees involved), so the consistent mass, bending, shear and foundation matrices all
-come from one set of interpolation functions.
 
 Foundations:
 
@@ -33,10 +18,10 @@ Foundations:
 * ``winkler``: a continuous viscoelastic foundation k [N/m^2], c [N s/m^2], uniform (scalars)
   or one value per rail element (arrays: stiffness transitions and hanging zones are data, as
   on discrete supports; :meth:`Track.layer` gives the per-element values). The rail element
-  is then the exact static element of the beam on the foundation (:func:`winkler_transfer_table`:
+  is then the exact static element of the beam on the foundation (:func:`~railsweep.kernels.elements.winkler_transfer_table`:
   transfer matrix of the Timoshenko / Euler-Bernoulli beam on the foundation, its stiffness
-  :func:`winkler_element_stiffness`, shape functions :func:`winkler_shape_into`, clamped-element
-  Green's function :func:`winkler_element_response`), so nodal values and the deflection and
+  :func:`~railsweep.kernels.elements.winkler_element_stiffness`, shape functions :func:`~railsweep.kernels.elements.winkler_shape_into`, clamped-element
+  Green's function :func:`~railsweep.kernels.elements.winkler_element_response`), so nodal values and the deflection and
   moment under a point load anywhere in an element are the continuous beam's for any mesh;
   foundation damping c int N^T N dx with its shape functions, consistent mass of the IIE /
   Hermite element. With k varying along the track each element is the exact element of its own
@@ -47,26 +32,60 @@ Foundations:
 DOFs are numbered node by node (w, theta, then that node's support masses) so K, M and C are
 banded with a half-bandwidth of a few entries. Fixed DOFs (end conditions) are eliminated.
 
-References
-----------
-[1] Z. Friedman, J.B. Kosmatka, "An improved two-node Timoshenko beam finite element",
-    Computers & Structures 47 (1993) 473-481.
-[2] J.N. Reddy, "On locking-free shear deformable beam finite elements", Comput. Methods Appl.
-    Mech. Engrg. 149 (1997) 113-132.
+Two rails (``rails=2``). Left and right rails are the same finite-element beams as the one-rail track (same beam
+theory, element length, rotary inertia option, clamped-element point-load flexibility), a
+distance ``rail_seat_distance`` d [m] apart. Every sleeper is a rigid body with heave z and
+roll phi (mass m_s = ``sleeper_mass`` [kg], the whole sleeper; roll inertia J_s =
+``sleeper_roll_inertia`` [kg m^2] about its centre on the track centre line). Under each rail seat
+sits the layered support of the one-rail track: rail -(pad)- rail seat, rail seat -(ballast)-
+ground, or rail seat -(ballast)- ballast mass -(subgrade)- ground; every layer property may differ
+left and right (a scalar, one value per support, or an array of shape (n_supports, 2) with the
+left value in column 0).
+
+Generalised coordinates of a sleeper: the displacements of its two rail seats, z_l = z - (d/2) phi
+and z_r = z + (d/2) phi (downward positive, roll positive when the right seat goes down). They
+are the heave and roll of the rigid body in another basis, z = (z_l + z_r)/2,
+phi = (z_r - z_l)/d, so the kinetic energy 1/2 m_s z'^2 + 1/2 J_s phi'^2 gives the sleeper mass
+matrix
+
+    M_s = m_s/4 [[1, 1], [1, 1]] + J_s/d^2 [[1, -1], [-1, 1]]
+
+(eigenvalues m_s/2 in heave and 2 J_s/d^2 in roll), gravity m_s g/2 on each seat, and every pad
+and ballast spring acts on one seat coordinate only. With identical left and right data and
+symmetric loading z_l = z_r and each seat carries m_s/2: the one-rail track with half a sleeper
+(``sleeper_mass`` of the one-rail presets is the half sleeper per rail).
+
+Reading of "ballast per rail seat": the one-rail ballast (and ballast mass, subgrade) values of a
+preset are those under one rail seat, so on two rails the same spring-damper sits under each seat
+(the whole sleeper rests on twice the one-rail ballast stiffness, and its roll stiffness on the
+ballast is k_b d^2 / 2). With the springs under the seats, a sleeper loaded at one seat pivots
+statically about the other (force and moment balance give z_r = 0): the rails couple through the
+sleepers' mass and roll inertia and through the vehicle, not through a static load.
+
+``foundation="winkler"`` (or ``"none"``): each rail on its own continuous foundation (exact
+Winkler element) or a bare span, the rails coupled only through the vehicle; both rails share
+the foundation values.
+
+DOF numbering by position along the track, node by node: at a node without a support
+(w_l, theta_l, w_r, theta_r); at a support node
+(ballast_l, seat_l, w_l, theta_l, w_r, theta_r, seat_r, ballast_r) (ballast masses only with
+``ballast_mass > 0``), so K, M and C stay banded: the half-bandwidth is 7 with ballast masses and
+6 without at the default mesh (one rail: 5 and 4); :attr:`TrackModel.half_bandwidth` reports it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
 
 GRAVITY = 9.81  # [m/s^2]
 
+from .elements import (beam_element_matrices, beam_shape, clamped_element_response,  # noqa: E402
+                       element_point_flexibility, winkler_element, winkler_element_response,
+                       winkler_shape_into)
 from .names import BEAMS, END_CONDITIONS, FOUNDATIONS  # noqa: E402,F401  (one source)
 
 WINKLER_LAYERS = ("winkler_stiffness", "winkler_damping")   # one value per rail element
@@ -104,15 +123,90 @@ def positive_number(name: str, value: float, unit: str, allow_zero: bool = False
     return value
 
 
-def _validate_two_rails(track) -> None:
-    """Checks of a two-rail track (see :mod:`railsweep.kernels.tworail`)."""
-    from .tworail import validate_two_rail_track
-    validate_two_rail_track(track)
+RAIL_NAMES = ("left", "right")
+PER_SLEEPER = ("sleeper_mass", "sleeper_roll_inertia")
+_UNITS = {"pad_stiffness": "N/m", "pad_damping": "N s/m", "sleeper_mass": "kg",
+          "ballast_stiffness": "N/m", "ballast_damping": "N s/m", "ballast_mass": "kg",
+          "subgrade_stiffness": "N/m", "subgrade_damping": "N s/m",
+          "sleeper_roll_inertia": "kg m^2"}
+_MUST_BE_POSITIVE = ("pad_stiffness", "sleeper_mass", "ballast_stiffness", "sleeper_roll_inertia")
 
 
-def _two_rail_layer(track, name, values):
-    from .tworail import two_rail_layer
-    return two_rail_layer(track, name, values)
+def _values(name, value) -> np.ndarray:
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"track.{name} must be numbers, got {value!r}")
+    values = np.asarray(value)
+    if values.dtype.kind not in "iuf":
+        raise ValueError(f"track.{name} must be numbers, got {value!r}")
+    return values.astype(float)
+
+
+def _supports_of(name, values) -> int | None:
+    """Number of supports an array implies (None for a scalar); refuses other shapes."""
+    if values.ndim == 0:
+        return None
+    if name in PER_SLEEPER:
+        if values.ndim != 1:
+            raise ValueError(f"track.{name} must be a scalar or one value per sleeper, got shape "
+                             f"{values.shape}")
+        return values.size
+    if values.ndim == 1:
+        return values.size
+    if values.ndim == 2 and values.shape[1] == 2:
+        return values.shape[0]
+    raise ValueError(f"track.{name} must be a scalar, one value per support or shape "
+                     f"(n_supports, 2) (left, right), got shape {values.shape}")
+
+
+def validate_two_rail_track(track) -> None:
+    """The checks of ``Track.__post_init__`` for ``rails=2`` (sets n_supports from arrays)."""
+    distance = track.rail_seat_distance
+    if isinstance(distance, (bool, str)) or not np.isscalar(distance) \
+            or not np.isfinite(float(distance)) or float(distance) <= 0:
+        raise ValueError(f"track.rail_seat_distance must be > 0 m, got {distance!r}")
+    if track.foundation != "discrete":
+        # each rail on its own continuous foundation (or a bare span): the one-rail checks
+        track.replace(rails=1)
+        return
+    sizes = set()
+    for layer in SUPPORT_LAYERS + ("sleeper_roll_inertia",):
+        values = _values(layer, getattr(track, layer))
+        size = _supports_of(layer, values)
+        if size is not None:
+            sizes.add(size)
+        positive = layer in _MUST_BE_POSITIVE
+        bad = ~np.isfinite(values) | ((values <= 0) if positive else (values < 0))
+        if np.any(bad):
+            bound = "> 0" if positive else ">= 0"
+            raise ValueError(f"track.{layer} must be {bound} {_UNITS[layer]} and finite on two "
+                             f"rails, got {np.atleast_1d(values[bad])[0]:g}")
+    has_ballast_mass = np.asarray(track.ballast_mass, float) > 0
+    if np.any(has_ballast_mass) and not np.all(has_ballast_mass):
+        raise ValueError("track.ballast_mass must be > 0 at every rail seat or 0 at all")
+    if np.all(has_ballast_mass) and np.any(np.asarray(track.subgrade_stiffness, float) <= 0):
+        raise ValueError("track.subgrade_stiffness must be > 0 N/m when track.ballast_mass > 0")
+    if len(sizes) > 1:
+        raise ValueError(f"track support arrays have different numbers of supports {sorted(sizes)}")
+    if sizes:
+        (size,) = sizes
+        if track.n_supports is None:
+            object.__setattr__(track, "n_supports", size)
+        elif track.n_supports != size:
+            raise ValueError(f"track.n_supports is {track.n_supports} but support arrays have "
+                             f"{size} supports")
+    if track.n_supports is not None and track.n_supports < 2:
+        raise ValueError(f"track.n_supports must be >= 2, got {track.n_supports!r}")
+
+
+def two_rail_layer(track, name, values) -> np.ndarray:
+    """A layer property of a two-rail track: (n_supports,) for the sleeper's mass and roll
+    inertia, (n_supports, 2) (left, right) for the layers under each rail seat."""
+    n = track.n_supports
+    if name in PER_SLEEPER:
+        return np.broadcast_to(values, (n,)).copy()
+    if values.ndim == 1:
+        values = values[:, None]
+    return np.broadcast_to(values, (n, 2)).copy()
 
 
 def _layer_values(name: str, value) -> np.ndarray:
@@ -249,7 +343,7 @@ rail's rotary inertia rho I (None: True for Timoshenko, False for Euler-Bernoull
         if isinstance(self.rails, (bool, np.bool_)) or self.rails not in (1, 2):
             raise ValueError(f"track.rails must be 1 or 2, got {self.rails!r}")
         if self.rails == 2:
-            _validate_two_rails(self)
+            validate_two_rail_track(self)
             return
         if self.foundation == "discrete":
             sizes = set()
@@ -390,7 +484,7 @@ rail's rotary inertia rho I (None: True for Timoshenko, False for Euler-Bernoull
         ``WINKLER_LAYERS`` ``winkler_stiffness`` / ``winkler_damping``) per rail element."""
         values = np.asarray(getattr(self, name), dtype=float)
         if self.rails == 2 and name not in WINKLER_LAYERS:
-            return _two_rail_layer(self, name, values)
+            return two_rail_layer(self, name, values)
         size = self.n_elements if name in WINKLER_LAYERS else self.n_supports
         return np.broadcast_to(values, (size,)).copy() if values.ndim == 0 else values.copy()
 
@@ -442,7 +536,7 @@ class TrackModel:
     pad_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ballast_stiffness: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ballast_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    # exact Winkler elements: one :func:`winkler_transfer_table` per distinct k, stacked
+    # exact Winkler elements: one :func:`~railsweep.kernels.elements.winkler_transfer_table` per distinct k, stacked
     # (n_tables, n_terms + 2, 4, 4; shorter series padded with zero coefficients), and the table
     # of each element; no tables (1, 0, 4, 4): the IIE / Hermite element (element_table gives
     # the empty (0, 4, 4) table the element routines take for "no foundation element")
@@ -454,7 +548,7 @@ class TrackModel:
     unit_load: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     element_winkler_stiffness: np.ndarray = field(default_factory=lambda: np.zeros(0))
     element_winkler_damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    # two rails (:mod:`railsweep.kernels.tworail`): node maps are rail-major (left rail's nodes,
+    # two rails (module docstring, "Two rails"): node maps are rail-major (left rail's nodes,
     # then the right rail's); per-seat arrays have shape (n_supports, 2)
     n_rails: int = 1
     sleeper_mass: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -486,7 +580,7 @@ class TrackModel:
         return self.winkler_tables.shape[1] > 0
 
     def element_table(self, element: int) -> np.ndarray:
-        """The :func:`winkler_transfer_table` of one element (its own k); the empty (0, 4, 4)
+        """The :func:`~railsweep.kernels.elements.winkler_transfer_table` of one element (its own k); the empty (0, 4, 4)
         table without a Winkler foundation."""
         if not self.is_winkler_element:
             return self.winkler_tables[0]
@@ -514,8 +608,8 @@ class TrackModel:
 
     def point_flexibility(self, x: float) -> float:
         """g [m/N]: the rail deflection at x under a unit load at x beyond the interpolation
-        (the element's own clamped-clamped flexibility, :func:`element_point_flexibility`, or
-        on a Winkler foundation :func:`winkler_element_response`)."""
+        (the element's own clamped-clamped flexibility, :func:`~railsweep.kernels.elements.element_point_flexibility`, or
+        on a Winkler foundation :func:`~railsweep.kernels.elements.winkler_element_response`)."""
         element, xi = self.element_at(np.array([x]))
         if self.is_winkler_element:
             return float(winkler_element_response(float(xi[0]), float(xi[0]),
@@ -548,7 +642,7 @@ class TrackModel:
                          element: int | None = None) -> tuple[float, float]:
         """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of an element clamped
         at its nodes under a unit load at xi_load: the rail response beyond the nodal
-        interpolation (:func:`clamped_element_response`, or :func:`winkler_element_response`
+        interpolation (:func:`~railsweep.kernels.elements.clamped_element_response`, or :func:`~railsweep.kernels.elements.winkler_element_response`
         of the element's own k on a Winkler foundation; ``element`` is the element index,
         required when k varies along the track)."""
         if self.is_winkler_element:
@@ -579,325 +673,11 @@ class TrackModel:
         return w
 
 
-# -- element routines ------------------------------------------------------------------------
-
-_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(5)
-_GAUSS_X = 0.5 * (_GAUSS_X + 1.0)
-_GAUSS_W = 0.5 * _GAUSS_W
-
-
-def beam_shape(xi: float, h: float, phi: float) -> np.ndarray:
-    """Deflection shape functions N_w(xi) of the IIE / Hermite element, xi in [0, 1].
-
-    N_w1 = (2xi^3 - 3xi^2 - phi xi + 1 + phi)/(1+phi), N_w2 = h (xi^3 - (2+phi/2) xi^2 +
-    (1+phi/2) xi)/(1+phi), N_w3 = -(2xi^3 - 3xi^2 - phi xi)/(1+phi),
-    N_w4 = h (xi^3 - (1-phi/2) xi^2 - (phi/2) xi)/(1+phi)   [1, 2]; phi = 0 gives Hermite.
-    """
-    d = 1.0 + phi
-    return np.array([
-        (2 * xi**3 - 3 * xi**2 - phi * xi + 1 + phi) / d,
-        h * (xi**3 - (2 + phi / 2) * xi**2 + (1 + phi / 2) * xi) / d,
-        -(2 * xi**3 - 3 * xi**2 - phi * xi) / d,
-        h * (xi**3 - (1 - phi / 2) * xi**2 - (phi / 2) * xi) / d,
-    ])
-
-
-@njit(cache=True)
-def element_point_flexibility(xi, h, bending_stiffness, shear_flexibility):
-    """Static flexibility g [m/N] under a point load at xi of one element clamped at both nodes.
-
-    With a = xi h, b = (1 - xi) h, q = xi (1 - xi) and phi = 12 E I / (kappa G A h^2) =
-    12 shear_flexibility / h^2 (shear_flexibility = E I / (kappa G A) [m^2], 0 for
-    Euler-Bernoulli):
-
-        g = h^3 / (E I) * q (4 q^2 + phi (1 + q + phi)) / (12 (1 + phi)),
-
-    the deflection under a unit load of the clamped-clamped Timoshenko beam (bending plus shear;
-    it follows from condensing two IIE elements of lengths a and b, which are exact for the
-    load-free beam). phi = 0 gives Euler-Bernoulli's a^3 b^3 / (3 E I h^3) [3, case 7 of the
-    fixed-fixed beam table]; the pure-shear limit is a b / (kappa G A h).
-
-    [3] W.C. Young, R.G. Budynas, Roark's Formulas for Stress and Strain, 7th ed., Table 8.1.
-    """
-    q = xi * (1.0 - xi)
-    if q <= 0.0:
-        return 0.0
-    phi = 12.0 * shear_flexibility / (h * h)
-    return h**3 / bending_stiffness * q * (4.0 * q * q + phi * (1.0 + q + phi)) / (12.0 * (1.0 + phi))
-
-
-@njit(cache=True)
-def clamped_load_node(a, b, bending_stiffness, shear_flexibility):
-    """(phi_a, phi_b, w [m/N], theta [rad/N]) of the load node of an element clamped at both
-    nodes and split by a unit downward load into IIE parts of lengths a and b [m] (both > 0):
-    the parts' shear parameters and the solution of (K_a[right] + K_b[left]) (w, theta) = (1, 0)."""
-    phi_a = 12.0 * shear_flexibility / (a * a)
-    phi_b = 12.0 * shear_flexibility / (b * b)
-    fa = bending_stiffness / ((1.0 + phi_a) * a**3)
-    fb = bending_stiffness / ((1.0 + phi_b) * b**3)
-    k11 = 12.0 * fa + 12.0 * fb
-    k12 = -6.0 * a * fa + 6.0 * b * fb
-    k22 = (4.0 + phi_a) * a * a * fa + (4.0 + phi_b) * b * b * fb
-    det = k11 * k22 - k12 * k12
-    return phi_a, phi_b, k22 / det, -k12 / det
-
-
-@njit(cache=True)
-def clamped_element_response(xi_eval, xi_load, h, bending_stiffness, shear_flexibility):
-    """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of one element clamped at
-    both nodes under a unit downward load at xi_load (Timoshenko, or Euler-Bernoulli when
-    shear_flexibility = 0).
-
-    The load point splits the element into two IIE elements of lengths a = xi_load h and
-    b = h - a, exact for the load-free beam; the load node's (w, theta) solve
-    (K_a[right] + K_b[left]) (w, theta) = (1, 0), and each part is interpolated with its own
-    shape functions. The moment is M = -E I theta' (downward w, sagging positive)."""
-    a = xi_load * h
-    b = h - a
-    if a <= 0.0 or b <= 0.0:
-        return 0.0, 0.0
-    ei = bending_stiffness
-    phi_a, phi_b, w, theta = clamped_load_node(a, b, ei, shear_flexibility)
-    x = xi_eval * h
-    if x <= a:
-        z = x / a
-        d = 1.0 + phi_a
-        n3 = -(2 * z**3 - 3 * z**2 - phi_a * z) / d
-        n4 = a * (z**3 - (1 - phi_a / 2) * z**2 - (phi_a / 2) * z) / d
-        c3 = -6.0 * (2 * z - 1.0) / (d * a * a)
-        c4 = (6.0 * z - (2.0 - phi_a)) / (d * a)
-        return n3 * w + n4 * theta, -ei * (c3 * w + c4 * theta)
-    z = (x - a) / b
-    d = 1.0 + phi_b
-    n1 = (2 * z**3 - 3 * z**2 - phi_b * z + 1 + phi_b) / d
-    n2 = b * (z**3 - (2 + phi_b / 2) * z**2 + (1 + phi_b / 2) * z) / d
-    c1 = 6.0 * (2 * z - 1.0) / (d * b * b)
-    c2 = (6.0 * z - (4.0 + phi_b)) / (d * b)
-    return n1 * w + n2 * theta, -ei * (c1 * w + c2 * theta)
-
-
-@njit(cache=True)
-def curvature_shape_into(xi, h, phi, out):
-    """d N_theta / dx [1/m^2, 1/m] of the IIE / Hermite element at xi: the rail bending moment
-    from the nodal values is M = -E I sum(out * u_element) (sagging positive)."""
-    d = 1.0 + phi
-    out[0] = 6.0 * (2 * xi - 1.0) / (d * h * h)
-    out[1] = (6.0 * xi - (4.0 + phi)) / (d * h)
-    out[2] = -6.0 * (2 * xi - 1.0) / (d * h * h)
-    out[3] = (6.0 * xi - (2.0 - phi)) / (d * h)
-
-
-def _rotation_shape(xi: float, h: float, phi: float) -> np.ndarray:
-    """Rotation shape functions N_theta(xi) of the IIE (the slope of Hermite when phi = 0)."""
-    d = 1.0 + phi
-    return np.array([
-        6 * (xi**2 - xi) / (d * h),
-        (3 * xi**2 - (4 + phi) * xi + 1 + phi) / d,
-        -6 * (xi**2 - xi) / (d * h),
-        (3 * xi**2 - (2 - phi) * xi) / d,
-    ])
-
-
-def _derivative(fn, xi, h, phi, step=1e-6):
-    # The shape functions are cubic: a central difference in xi is exact to rounding.
-    return (fn(xi + step, h, phi) - fn(xi - step, h, phi)) / (2 * step * h)
-
-
-def beam_element_matrices(rail: RailSection, h: float, beam: str,
-                          rotary_inertia: bool | None = None):
-    """Element stiffness, mass and unit-foundation matrices (4x4) and phi.
-
-    K = int EI N_theta'^T N_theta' + kappa G A (N_w' - N_theta)^T (N_w' - N_theta) dx,
-    M = int rho A N_w^T N_w + [rho I N_theta^T N_theta] dx, F = int N_w^T N_w dx; the rotary
-    inertia term is kept when ``rotary_inertia`` (None: only for Timoshenko).
-    """
-    if rotary_inertia is None:
-        rotary_inertia = beam == "timoshenko"
-    rho_i = rail.rotary_inertia_per_length if rotary_inertia else 0.0
-    ei = rail.bending_stiffness
-    phi = 12.0 * ei / (rail.shear_stiffness * h * h) if beam == "timoshenko" else 0.0
-    stiffness = np.zeros((4, 4))
-    mass = np.zeros((4, 4))
-    foundation = np.zeros((4, 4))
-    for xi, weight in zip(_GAUSS_X, _GAUSS_W):
-        n_w = beam_shape(xi, h, phi)
-        n_t = _rotation_shape(xi, h, phi)
-        curvature = _derivative(_rotation_shape, xi, h, phi)
-        stiffness += weight * h * ei * np.outer(curvature, curvature)
-        if beam == "timoshenko":
-            shear = _derivative(beam_shape, xi, h, phi) - n_t
-            stiffness += weight * h * rail.shear_stiffness * np.outer(shear, shear)
-        mass += weight * h * (rail.mass_per_length * np.outer(n_w, n_w)
-                              + rho_i * np.outer(n_t, n_t))
-        foundation += weight * h * np.outer(n_w, n_w)
-    return stiffness, mass, foundation, phi
-
-
-# -- exact static element of a beam on a Winkler foundation ----------------------------------
-
-WINKLER_SERIES_TOLERANCE = 1e-18   # Taylor remainder of the transfer matrix (scaled, relative)
-_WINKLER_MAX_TERMS = 120
-
-
-def winkler_transfer_table(rail: RailSection, h: float, beam: str, k: float) -> np.ndarray:
-    """Exact static element of a beam on a Winkler foundation k [N/m^2], packed for the kernels.
-
-    The static beam on the foundation is the first-order system y' = A y in
-    y = [w, theta, m, Q] (w downward [m], theta [rad], m = E I theta' [N m], the sagging bending
-    moment being -m, Q = kappa G A (w' - theta) [N]):
-
-        w' = theta + Q / (kappa G A),  theta' = m / (E I),  m' = -Q,  Q' = k w - q,
-
-    (Timoshenko; Euler-Bernoulli drops Q / (kappa G A)), so E I w'''' + k w = q for
-    Euler-Bernoulli. Its transfer matrix Phi(x) = expm(A x) is stored as the Taylor coefficients
-    of Phi(xi h) in the element coordinate xi in [0, 1], summed until the remainder is below
-    ``WINKLER_SERIES_TOLERANCE`` in the scaled state (w / h, theta, m h / E I, Q h^2 / E I): the
-    series is entire, and nothing is interpolated, so the kernels evaluate Phi to round-off.
-
-    Layout of the returned array (n_terms + 2, 4, 4):
-    ``[0]`` C, the initial state y(0) = C u of the nodal values u = (w1, theta1, w2, theta2);
-    ``[1][:2, :2]`` the inverse of Phi_{(w, theta), (m, Q)}(h) (clamped-element solves);
-    ``[2 + n]`` the coefficient of xi^n in Phi(xi h).
-
-    References: M. Hetenyi, "Beams on Elastic Foundation", University of Michigan Press, 1946
-    (the Euler-Bernoulli solutions); W.D. Pilkey, "Formulas for Stress, Strain, and Structural
-    Matrices", 2nd ed., Wiley 2005 (transfer and stiffness matrices of beams on elastic
-    foundations, Timoshenko included).
-    """
-    ei = rail.bending_stiffness
-    shear = 1.0 / rail.shear_stiffness if beam == "timoshenko" else 0.0
-    a_mat = np.array([[0.0, 1.0, 0.0, shear], [0.0, 0.0, 1.0 / ei, 0.0],
-                      [0.0, 0.0, 0.0, -1.0], [k, 0.0, 0.0, 0.0]]) * h
-    scale = np.array([h, 1.0, ei / h, ei / h**2])           # physical = scale * scaled
-    scaled = a_mat * scale[None, :] / scale[:, None]
-    terms = [np.eye(4)]
-    while True:
-        n = len(terms)
-        terms.append(terms[-1] @ scaled / n)
-        tail = max(np.abs(t).max() for t in terms[-4:])
-        if n >= 8 and tail < WINKLER_SERIES_TOLERANCE:
-            break
-        if n >= _WINKLER_MAX_TERMS:
-            raise ValueError(f"track element length {h:g} m is too long for the Winkler element "
-                             f"(winkler_stiffness {k:g} N/m^2): raise track.elements_per_bay")
-    series = np.array(terms) * scale[None, :, None] / scale[None, None, :]
-    transfer = series.sum(axis=0)
-    clamp = np.linalg.inv(transfer[:2, 2:])
-    from_nodes = np.zeros((4, 4))
-    from_nodes[0, 0] = from_nodes[1, 1] = 1.0
-    from_nodes[2:, :2] = -clamp @ transfer[:2, :2]
-    from_nodes[2:, 2:] = clamp
-    table = np.zeros((series.shape[0] + 2, 4, 4))
-    table[0] = from_nodes
-    table[1, :2, :2] = clamp
-    table[2:] = series
-    return table
-
-
-def winkler_element_stiffness(table: np.ndarray) -> np.ndarray:
-    """4x4 stiffness (beam and foundation together) of the exact Winkler element [N/m, N, N m].
-
-    The nodal forces are (-Q(0), -m(0), Q(h), m(h)) of the homogeneous solution through the
-    nodal values (virtual work of the element's end sections); symmetric to round-off (it is
-    symmetrised)."""
-    transfer = table[2:].sum(axis=0)
-    end_state = transfer @ table[0]
-    stiffness = np.vstack([-table[0][3], -table[0][2], end_state[3], end_state[2]])
-    return 0.5 * (stiffness + stiffness.T)
-
-
-def winkler_element_integrals(table: np.ndarray, h: float):
-    """(int N_w dx [m, m^2], int N_w^T N_w dx) of the exact Winkler element: the consistent
-    load of a unit distributed load and the unit foundation matrix (d K / d k, the
-    foundation's share of the element energy). 12-point Gauss: the shape functions are entire
-    and within 1e-3 of cubics, so the quadrature error is far below round-off."""
-    points, weights = np.polynomial.legendre.leggauss(12)
-    load = np.zeros(4)
-    foundation = np.zeros((4, 4))
-    shape = np.zeros(4)
-    for xi, weight in zip(0.5 * (points + 1.0), 0.5 * weights):
-        winkler_shape_into(xi, table, 0, shape)
-        load += weight * h * shape
-        foundation += weight * h * np.outer(shape, shape)
-    return load, foundation
-
-
-@njit(cache=True)
-def _transfer_entry(table, z, i, j):
-    """Phi(z h)[i, j] of a :func:`winkler_transfer_table` (Horner in z)."""
-    last = table.shape[0] - 1
-    acc = table[last, i, j]
-    for t in range(last - 1, 1, -1):
-        acc = acc * z + table[t, i, j]
-    return acc
-
-
-@njit(cache=True)
-def winkler_shape_into(xi, table, row, out):
-    """Row ``row`` of the exact Winkler element's interpolation at xi: out[k] such that
-    y_row(xi) = sum_k out[k] u_k (row 0: deflection shape functions N_w [-, m]; row 2:
-    m = E I theta' per nodal value, so out / E I is the curvature shape)."""
-    for k in range(4):
-        out[k] = 0.0
-    for j in range(4):
-        f = _transfer_entry(table, xi, row, j)
-        if f != 0.0:
-            for k in range(4):
-                out[k] += f * table[0, j, k]
-
-
-@njit(cache=True)
-def winkler_clamped_load_state(table, xi_load):
-    """(m0 [N m/N], Q0 [N/N]) at the left end of the exact Winkler element clamped at both nodes
-    under a unit downward load at xi_load in (0, 1): the left end's state y(0) = (0, 0, m0, Q0)
-    for which the load's shear jump -1 at x0 = xi_load h leaves w(h) = theta(h) = 0, i.e.
-    (m0, Q0) = clamp Phi_{(w, theta), Q}(h - x0) (``clamp`` = table[1]). Shared by the
-    element's Green's function, its rotation and the field couplings."""
-    rest = 1.0 - xi_load
-    tail_w = _transfer_entry(table, rest, 0, 3)
-    tail_t = _transfer_entry(table, rest, 1, 3)
-    return (table[1, 0, 0] * tail_w + table[1, 0, 1] * tail_t,
-            table[1, 1, 0] * tail_w + table[1, 1, 1] * tail_t)
-
-
-@njit(cache=True)
-def winkler_element_response(xi_eval, xi_load, table):
-    """(deflection [m/N], sagging bending moment [N m/N]) at xi_eval of the exact Winkler
-    element clamped at both nodes under a unit downward load at xi_load: the clamped-clamped
-    Green's function of the beam on the foundation.
-
-    From the left end y(0) = (0, 0, m0, Q0), the load makes Q jump by -1 at x0 = xi_load h, and
-    w(h) = theta(h) = 0 give (m0, Q0) = clamp Phi_{(w, theta), Q}(h - x0)."""
-    if xi_load <= 0.0 or xi_load >= 1.0:
-        return 0.0, 0.0
-    m0, q0 = winkler_clamped_load_state(table, xi_load)
-    w = _transfer_entry(table, xi_eval, 0, 2) * m0 + _transfer_entry(table, xi_eval, 0, 3) * q0
-    m = _transfer_entry(table, xi_eval, 2, 2) * m0 + _transfer_entry(table, xi_eval, 2, 3) * q0
-    if xi_eval > xi_load:
-        w -= _transfer_entry(table, xi_eval - xi_load, 0, 3)
-        m -= _transfer_entry(table, xi_eval - xi_load, 2, 3)
-    return w, -m
-
-
-@functools.lru_cache(maxsize=4096)
-def _winkler_element(rail: RailSection, h: float, beam: str, k: float):
-    """(transfer table, stiffness, unit load, unit foundation matrix) of the exact Winkler
-    element of foundation k [N/m^2], cached: a study assembles the same elements for every run,
-    and a ramp of k has one element per distinct value. The arrays are shared: read only."""
-    table = winkler_transfer_table(rail, h, beam, k)
-    load, foundation = winkler_element_integrals(table, h)
-    arrays = (table, winkler_element_stiffness(table), load, foundation)
-    for array in arrays:
-        array.flags.writeable = False
-    return arrays
-
-
 def assemble(track: Track) -> TrackModel:
     """Assemble the reduced sparse K, M, C and gravity load of a sized track."""
     if not track.is_sized:
         raise ValueError("track is not sized: give n_supports / length or let simulate size it")
     if track.rails == 2:
-        from .tworail import assemble_two_rails
         return assemble_two_rails(track)
     if track.foundation == "discrete":
         n_elements = (track.n_supports - 1) * track.elements_per_bay
@@ -955,7 +735,7 @@ def assemble(track: Track) -> TrackModel:
         # the consistent load, the mass stays the IIE / Hermite element's consistent mass
         distinct_k, table_of_element = np.unique(kw, return_inverse=True)
         table_of_element = table_of_element.astype(np.int64).ravel()
-        elements = [_winkler_element(track.rail, float(h), track.beam, float(k))
+        elements = [winkler_element(track.rail, float(h), track.beam, float(k))
                     for k in distinct_k]
         winkler_tables = np.zeros((len(elements), max(e[0].shape[0] for e in elements), 4, 4))
         k_tables = np.empty((len(elements), 4, 4))
@@ -1046,6 +826,182 @@ def assemble(track: Track) -> TrackModel:
     )
 
 
+# -- two rails on common sleepers (module docstring, "Two rails") --------------------------
+
+def sleeper_mass_matrix(mass: float, roll_inertia: float, rail_seat_distance: float) -> np.ndarray:
+    """2x2 mass matrix [kg] of a rigid sleeper in its rail-seat coordinates (z_l, z_r):
+    m/4 [[1, 1], [1, 1]] + J/d^2 [[1, -1], [-1, 1]] (module docstring, "Two rails")."""
+    d2 = rail_seat_distance**2
+    return (mass / 4.0 * np.ones((2, 2))
+            + roll_inertia / d2 * np.array([[1.0, -1.0], [-1.0, 1.0]]))
+
+
+def _assemble_continuous(track) -> TrackModel:
+    """Two rails each on its own Winkler foundation (or two bare spans): the one-rail model
+    twice, its DOFs interleaved by position (left w, theta, right w, theta at each node)."""
+    one = assemble(track.replace(rails=1))
+    n1 = one.n_dof
+    x = np.zeros(n1)
+    for dof_map in (one.node_w_dof, one.node_theta_dof):
+        ok = dof_map >= 0
+        x[dof_map[ok]] = one.node_x[ok]
+    keys = np.concatenate([x, x]), np.repeat([0, 1], n1), np.tile(np.arange(n1), 2)
+    order = np.lexsort(keys[::-1])            # by position, then rail, then one-rail index
+    new_index = np.empty(2 * n1, np.int64)
+    new_index[order] = np.arange(2 * n1)
+
+    def both(matrix):
+        big = sp.block_diag([matrix, matrix], format="csr")
+        return big[order][:, order].tocsr()
+
+    def node_map(dof_map):
+        return np.concatenate([np.where(dof_map >= 0, new_index[np.maximum(dof_map, 0) + r * n1], -1)
+                               for r in (0, 1)])
+    stiffness, mass, damping = both(one.stiffness), both(one.mass), both(one.damping)
+    return TrackModel(
+        track=track, node_x=one.node_x, element_length=one.element_length, phi=one.phi,
+        node_w_dof=node_map(one.node_w_dof), node_theta_dof=node_map(one.node_theta_dof),
+        stiffness=stiffness, mass=mass, damping=damping,
+        gravity_load=np.concatenate([one.gravity_load, one.gravity_load])[order],
+        winkler_tables=one.winkler_tables, winkler_element_table=one.winkler_element_table,
+        unit_foundation=one.unit_foundation, unit_load=one.unit_load,
+        element_winkler_stiffness=one.element_winkler_stiffness,
+        element_winkler_damping=one.element_winkler_damping, n_rails=2,
+        half_bandwidth=half_bandwidth(abs(stiffness) + abs(mass) + abs(damping)),
+    )
+
+
+def assemble_two_rails(track) -> TrackModel:
+    """Reduced sparse K, M, C and gravity load of a sized two-rail track (module docstring,
+    "Two rails")."""
+    if track.foundation != "discrete":
+        return _assemble_continuous(track)
+    n_s = track.n_supports
+    per_bay = track.elements_per_bay
+    n_elements = (n_s - 1) * per_bay
+    h = track.sleeper_spacing / per_bay
+    n_nodes = n_elements + 1
+    node_x = np.arange(n_nodes) * h
+    support_node = np.arange(n_s) * per_bay
+    kp, cp = track.layer("pad_stiffness"), track.layer("pad_damping")
+    kb, cb = track.layer("ballast_stiffness"), track.layer("ballast_damping")
+    mb = track.layer("ballast_mass")
+    kf, cf = track.layer("subgrade_stiffness"), track.layer("subgrade_damping")
+    ms = track.layer("sleeper_mass")
+    js = track.layer("sleeper_roll_inertia")
+    has_ballast = bool(np.all(mb > 0))
+
+    # numbering node by node
+    is_support = np.zeros(n_nodes, bool)
+    is_support[support_node] = True
+    block = np.where(is_support, 8 if has_ballast else 6, 4)
+    first = np.concatenate([[0], np.cumsum(block)[:-1]])
+    n_full = int(first[-1] + block[-1])
+    lead = np.where(is_support, 2 if has_ballast else 1, 0)     # DOFs before w_l
+    w_full = np.stack([first + lead, first + lead + 2])         # (2, n_nodes): w_l, w_r
+    theta_full = w_full + 1
+    s_first = first[support_node]
+    s_lead = lead[support_node]
+    seat_full = np.stack([s_first + s_lead - 1, s_first + s_lead + 4], 1)     # (n_s, 2)
+    ballast_full = (np.stack([s_first, s_first + 7], 1) if has_ballast
+                    else -np.ones((n_s, 2), np.int64))
+
+    fixed = np.zeros(n_full, bool)
+    ends = {"free": (), "pinned": (0,), "clamped": (0, 1)}[track.end_condition]
+    for node in (0, n_nodes - 1):
+        for rail in range(2):
+            if 0 in ends:
+                fixed[w_full[rail, node]] = True
+            if 1 in ends:
+                fixed[theta_full[rail, node]] = True
+    reduced = -np.ones(n_full, np.int64)
+    reduced[~fixed] = np.arange(int((~fixed).sum()))
+
+    k_el, m_el, f_el, phi = beam_element_matrices(track.rail, h, track.beam,
+                                                  track.has_rotary_inertia)
+    rows, cols, k_vals, m_vals, c_vals = [], [], [], [], []
+
+    def add(dofs, k_blocks, m_blocks, c_blocks):
+        dofs = np.asarray(dofs)
+        d = dofs.shape[1]
+        rows.append(np.repeat(dofs, d, axis=1).ravel())
+        cols.append(np.tile(dofs, (1, d)).ravel())
+        shape = (dofs.shape[0], d, d)
+        for out, values in ((k_vals, k_blocks), (m_vals, m_blocks), (c_vals, c_blocks)):
+            out.append(np.broadcast_to(np.asarray(values, float), shape).ravel())
+
+    element = np.arange(n_elements)
+    unit_load = np.array([h / 2, h * h / 12, h / 2, -h * h / 12])
+    gravity_full = np.zeros(n_full)
+    weight = GRAVITY * track.self_weight
+    for rail in range(2):
+        dofs = np.stack([w_full[rail, element], theta_full[rail, element],
+                         w_full[rail, element + 1], theta_full[rail, element + 1]], axis=1)
+        add(dofs, k_el, m_el, 0.0)
+        if track.self_weight:
+            gravity_full += np.bincount(dofs.ravel(), minlength=n_full,
+                                        weights=np.tile(unit_load * track.rail.mass_per_length
+                                                        * GRAVITY, n_elements))
+
+    spring = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    zero = np.zeros((1, 1))
+    for rail in range(2):
+        seat = seat_full[:, rail]
+        add(np.stack([w_full[rail, support_node], seat], 1), kp[:, rail, None, None] * spring,
+            0.0, cp[:, rail, None, None] * spring)
+        if has_ballast:
+            ballast = ballast_full[:, rail]
+            add(np.stack([seat, ballast], 1), kb[:, rail, None, None] * spring, 0.0,
+                cb[:, rail, None, None] * spring)
+            add(ballast[:, None], kf[:, rail, None, None], mb[:, rail, None, None],
+                cf[:, rail, None, None])
+            gravity_full[ballast] += mb[:, rail] * weight
+        else:
+            add(seat[:, None], kb[:, rail, None, None], zero, cb[:, rail, None, None])
+    sleeper_mass = np.stack([sleeper_mass_matrix(m, j, track.rail_seat_distance)
+                             for m, j in zip(ms, js)])
+    add(seat_full, 0.0, sleeper_mass, 0.0)
+    gravity_full[seat_full[:, 0]] += 0.5 * ms * weight
+    gravity_full[seat_full[:, 1]] += 0.5 * ms * weight
+
+    rows = np.concatenate(rows)
+    cols = np.concatenate(cols)
+    keep = ~(fixed[rows] | fixed[cols])
+    r, c = reduced[rows[keep]], reduced[cols[keep]]
+    n = int((~fixed).sum())
+
+    def build(values):
+        return sp.csr_matrix((np.concatenate(values)[keep], (r, c)), shape=(n, n))
+
+    stiffness, mass, damping = build(k_vals), build(m_vals), build(c_vals)
+
+    def reduce(full):
+        return np.where(full >= 0, reduced[np.maximum(full, 0)], -1)
+
+    return TrackModel(
+        track=track, node_x=node_x, element_length=h, phi=phi,
+        node_w_dof=reduced[w_full].reshape(-1), node_theta_dof=reduced[theta_full].reshape(-1),
+        stiffness=stiffness, mass=mass, damping=damping,
+        gravity_load=gravity_full[~fixed],
+        support_x=node_x[support_node],
+        support_rail_dof=reduced[w_full[:, support_node].T],
+        sleeper_dof=reduced[seat_full], ballast_dof=reduce(ballast_full),
+        pad_stiffness=kp, pad_damping=cp, ballast_stiffness=kb, ballast_damping=cb,
+        unit_foundation=np.broadcast_to(f_el, (n_elements, 4, 4)).copy(),
+        unit_load=np.broadcast_to(unit_load, (n_elements, 4)).copy(),
+        element_winkler_stiffness=np.zeros(n_elements),
+        element_winkler_damping=np.zeros(n_elements), n_rails=2, sleeper_mass=ms,
+        sleeper_roll_inertia=js, half_bandwidth=half_bandwidth(abs(stiffness) + abs(mass) + abs(damping)),
+    )
+
+
+def sleeper_heave_roll(seat_displacement: np.ndarray, rail_seat_distance: float):
+    """(heave [m], roll [rad]) of sleepers from their rail-seat displacements (..., 2):
+    z = (z_l + z_r)/2, phi = (z_r - z_l)/d (right seat down positive)."""
+    seat = np.asarray(seat_displacement, float)
+    return 0.5 * (seat[..., 0] + seat[..., 1]), (seat[..., 1] - seat[..., 0]) / rail_seat_distance
+
+
 def lower_band(matrix: sp.spmatrix, bandwidth: int | None = None) -> np.ndarray:
     """Symmetric sparse matrix -> lower band rows: band[j, k] = A[j + k, j] (C order).
 
@@ -1063,261 +1019,6 @@ def lower_band(matrix: sp.spmatrix, bandwidth: int | None = None) -> np.ndarray:
 def half_bandwidth(matrix: sp.spmatrix) -> int:
     coo = matrix.tocoo()
     return int(np.abs(coo.row - coo.col).max()) if coo.nnz else 0
-
-
-# -- inertia of the clamped-element field under a point load ---------------------------------
-
-_COUPLING_X, _COUPLING_W = np.polynomial.legendre.leggauss(5)
-_COUPLING_X = 0.5 * (_COUPLING_X + 1.0)
-_COUPLING_W = 0.5 * _COUPLING_W
-
-
-@njit(cache=True)
-def clamped_element_rotation(xi_eval, xi_load, h, bending_stiffness, shear_flexibility):
-    """Cross-section rotation theta [rad/N] at xi_eval of one element clamped at both nodes under
-    a unit downward load at xi_load: the rotation field that goes with the deflection of
-    :func:`clamped_element_response` (the same two IIE parts, rotation shape functions
-    N_theta of each part)."""
-    a = xi_load * h
-    b = h - a
-    if a <= 0.0 or b <= 0.0:
-        return 0.0
-    phi_a, phi_b, w, theta = clamped_load_node(a, b, bending_stiffness, shear_flexibility)
-    x = xi_eval * h
-    if x <= a:
-        z = x / a
-        d = 1.0 + phi_a
-        return -6.0 * (z * z - z) / (d * a) * w + (3.0 * z * z - (2.0 - phi_a) * z) / d * theta
-    z = (x - a) / b
-    d = 1.0 + phi_b
-    return (6.0 * (z * z - z) / (d * b) * w
-            + (3.0 * z * z - (4.0 + phi_b) * z + 1.0 + phi_b) / d * theta)
-
-
-@njit(cache=True)
-def winkler_element_rotation(xi_eval, xi_load, table):
-    """Cross-section rotation theta [rad/N] at xi_eval of the exact Winkler element clamped at
-    both nodes under a unit downward load at xi_load (the rotation of
-    :func:`winkler_element_response`)."""
-    if xi_load <= 0.0 or xi_load >= 1.0:
-        return 0.0
-    m0, q0 = winkler_clamped_load_state(table, xi_load)
-    theta = _transfer_entry(table, xi_eval, 1, 2) * m0 + _transfer_entry(table, xi_eval, 1, 3) * q0
-    if xi_eval > xi_load:
-        theta -= _transfer_entry(table, xi_eval - xi_load, 1, 3)
-    return theta
-
-
-@njit(cache=True)
-def element_inertia_coupling(xi_load, h, phi, mass_per_length, rotary_mass, bending_stiffness,
-                             shear_flexibility, table, out):
-    """Kinetic coupling of the clamped-element field of a unit point load with the element's
-    nodal DOFs: out[k] = int_0^h (rho A N_w,k G_w + rho I N_theta,k G_theta) dx [kg m/N, kg m^2/N]
-    with N_w, N_theta the IIE / Hermite shape functions of the consistent mass matrix (phi its
-    shear parameter, 0 for Euler-Bernoulli) and (G_w, G_theta)(x) the deflection and rotation of
-    the element clamped at both nodes under a unit load at xi_load
-    (:func:`clamped_element_response`, :func:`clamped_element_rotation`; on a Winkler
-    foundation, a non-empty ``table``, the clamped element of the beam on the foundation). rotary_mass is rho I [kg m] (0 without rotary
-    inertia).
-
-    The rail field under a wheel force p is N u + G p, so the nodal equations carry the inertia
-    d^2/dt^2 (out(xi(t)) p) of the field G p that moves with the wheel (the Galerkin projection
-    of rho A d^2(G p)/dt^2 and rho I d^2(G_theta p)/dt^2 on the nodal shape functions). The
-    integrand is smooth on each side of the load: 5-point Gauss on [0, xi_load] and
-    [xi_load, 1], exact for the IIE element (degree 6)."""
-    for k in range(4):
-        out[k] = 0.0
-    if xi_load <= 0.0 or xi_load >= 1.0:
-        return
-    winkler = table.shape[0] > 0
-    rotary = rotary_mass > 0.0
-    d = 1.0 + phi
-    # the load point's state, computed once: (m0, Q0) at the left end of the Winkler element,
-    # or (w, theta) at the load node of the two IIE parts (as in clamped_element_response)
-    a = xi_load * h
-    b = h - a
-    m0 = q0 = w_load = t_load = phi_a = phi_b = 0.0
-    if winkler:
-        m0, q0 = winkler_clamped_load_state(table, xi_load)
-    else:
-        phi_a, phi_b, w_load, t_load = clamped_load_node(a, b, bending_stiffness,
-                                                         shear_flexibility)
-    for part in range(2):
-        lo = 0.0 if part == 0 else xi_load
-        span = xi_load if part == 0 else 1.0 - xi_load
-        for g in range(_COUPLING_X.size):
-            xi = lo + span * _COUPLING_X[g]
-            weight = span * h * _COUPLING_W[g]
-            g_t = 0.0
-            if winkler:
-                g_w = _transfer_entry(table, xi, 0, 2) * m0 + _transfer_entry(table, xi, 0, 3) * q0
-                if rotary:
-                    g_t = (_transfer_entry(table, xi, 1, 2) * m0
-                           + _transfer_entry(table, xi, 1, 3) * q0)
-                if part == 1:
-                    g_w -= _transfer_entry(table, xi - xi_load, 0, 3)
-                    if rotary:
-                        g_t -= _transfer_entry(table, xi - xi_load, 1, 3)
-            elif part == 0:
-                z = xi * h / a
-                da = 1.0 + phi_a
-                g_w = (-(2 * z**3 - 3 * z**2 - phi_a * z) / da * w_load
-                       + a * (z**3 - (1 - phi_a / 2) * z**2 - (phi_a / 2) * z) / da * t_load)
-                if rotary:
-                    g_t = (-6.0 * (z * z - z) / (da * a) * w_load
-                           + (3.0 * z * z - (2.0 - phi_a) * z) / da * t_load)
-            else:
-                z = (xi * h - a) / b
-                db = 1.0 + phi_b
-                g_w = ((2 * z**3 - 3 * z**2 - phi_b * z + 1 + phi_b) / db * w_load
-                       + b * (z**3 - (2 + phi_b / 2) * z**2 + (1 + phi_b / 2) * z) / db * t_load)
-                if rotary:
-                    g_t = (6.0 * (z * z - z) / (db * b) * w_load
-                           + (3.0 * z * z - (4.0 + phi_b) * z + 1.0 + phi_b) / db * t_load)
-            xi2 = xi * xi
-            xi3 = xi2 * xi
-            fw = weight * mass_per_length * g_w
-            out[0] += fw * (2 * xi3 - 3 * xi2 - phi * xi + 1 + phi) / d
-            out[1] += fw * h * (xi3 - (2 + phi / 2) * xi2 + (1 + phi / 2) * xi) / d
-            out[2] -= fw * (2 * xi3 - 3 * xi2 - phi * xi) / d
-            out[3] += fw * h * (xi3 - (1 - phi / 2) * xi2 - (phi / 2) * xi) / d
-            if rotary:
-                ft = weight * rotary_mass * g_t
-                out[0] += ft * 6 * (xi2 - xi) / (d * h)
-                out[1] += ft * (3 * xi2 - (4 + phi) * xi + 1 + phi) / d
-                out[2] -= ft * 6 * (xi2 - xi) / (d * h)
-                out[3] += ft * (3 * xi2 - (2 - phi) * xi) / d
-
-
-@njit(cache=True)
-def element_damping_coupling(xi_load, h, phi, bending_stiffness, shear_flexibility, table, out):
-    """out[k] = int_0^h N_k G_w dx [m^2/N, m^3/N]: the clamped-element field of a unit point load
-    at xi_load weighted by the element's deflection shape functions N (the exact Winkler
-    element's when ``table`` is not empty, else the IIE / Hermite ones with shear parameter phi)
-    - times the foundation damping c [N s/m^2] it is the coupling of the distributed damping
-    with the field G p moving with a wheel, as the damping matrix c int N^T N dx couples the
-    nodes (5-point Gauss each side of the load)."""
-    for k in range(4):
-        out[k] = 0.0
-    if xi_load <= 0.0 or xi_load >= 1.0:
-        return
-    winkler = table.shape[0] > 0
-    d = 1.0 + phi
-    shape = np.zeros(4)
-    for part in range(2):
-        lo = 0.0 if part == 0 else xi_load
-        span = xi_load if part == 0 else 1.0 - xi_load
-        for g in range(_COUPLING_X.size):
-            xi = lo + span * _COUPLING_X[g]
-            weight = span * h * _COUPLING_W[g]
-            if winkler:
-                g_w = winkler_element_response(xi, xi_load, table)[0]
-                winkler_shape_into(xi, table, 0, shape)
-            else:
-                g_w = clamped_element_response(xi, xi_load, h, bending_stiffness,
-                                               shear_flexibility)[0]
-                xi2 = xi * xi
-                xi3 = xi2 * xi
-                shape[0] = (2 * xi3 - 3 * xi2 - phi * xi + 1 + phi) / d
-                shape[1] = h * (xi3 - (2 + phi / 2) * xi2 + (1 + phi / 2) * xi) / d
-                shape[2] = -(2 * xi3 - 3 * xi2 - phi * xi) / d
-                shape[3] = h * (xi3 - (1 - phi / 2) * xi2 - (phi / 2) * xi) / d
-            for k in range(4):
-                out[k] += weight * g_w * shape[k]
-
-
-# -- the couplings as Chebyshev series in the load position ---------------------------------
-
-FIELD_SERIES_NODES = 32          # Chebyshev nodes of one element's coupling series
-FIELD_SERIES_TAIL = 1e-14        # coefficients below this share of the largest are dropped
-FIELD_SERIES_RESOLVED = 1e-13    # the series must have decayed below this by its last terms
-
-
-@njit(cache=True)
-def field_coupling_series(h, phi, mass_per_length, rotary_mass, bending_stiffness,
-                          shear_flexibility, table, coefficients):
-    """Chebyshev series in the load position xi of one element's field couplings:
-    coefficients[n, k] (k < 4) of :func:`element_inertia_coupling` and coefficients[n, 4 + k]
-    of :func:`element_damping_coupling` (unit foundation damping), on xi in [0, 1] with
-    t = 2 xi - 1, f(xi) = sum_n coefficients[n] T_n(t). Returns the number of terms kept, or -1
-    when the series has not decayed to round-off over ``coefficients.shape[0]`` terms (then the
-    caller evaluates the quadratures directly).
-
-    The couplings are integrals of the clamped element's Green's function against the shape
-    functions. For the IIE / Hermite element (no ``table``) the Green's function is piecewise
-    cubic in x with coefficients cubic in the load position, so each coupling is a polynomial
-    in xi (of degree 7) and its Chebyshev interpolant at ``FIELD_SERIES_NODES`` nodes is exact
-    to round-off; on a Winkler foundation the couplings are entire functions of xi and the
-    series converges geometrically (to round-off within ~20 terms for elements well inside the
-    Winkler element's limit). Interpolation at the Chebyshev nodes of the first kind,
-    coefficients by the discrete cosine sums [4, section 3.4.2]; trailing coefficients below
-    ``FIELD_SERIES_TAIL`` of the largest are dropped.
-
-    [4] J.C. Mason, D.C. Handscomb, Chebyshev Polynomials, Chapman & Hall/CRC 2003.
-    """
-    n_nodes = coefficients.shape[0]
-    values = np.zeros((n_nodes, 8))
-    inertia = np.zeros(4)
-    damping = np.zeros(4)
-    for j in range(n_nodes):
-        xi = 0.5 * (1.0 + np.cos(np.pi * (j + 0.5) / n_nodes))
-        element_inertia_coupling(xi, h, phi, mass_per_length, rotary_mass, bending_stiffness,
-                                 shear_flexibility, table, inertia)
-        element_damping_coupling(xi, h, phi, bending_stiffness, shear_flexibility, table,
-                                 damping)
-        for k in range(4):
-            values[j, k] = inertia[k]
-            values[j, 4 + k] = damping[k]
-    for n in range(n_nodes):
-        for k in range(8):
-            acc = 0.0
-            for j in range(n_nodes):
-                acc += values[j, k] * np.cos(np.pi * n * (j + 0.5) / n_nodes)
-            coefficients[n, k] = (1.0 if n == 0 else 2.0) * acc / n_nodes
-    terms = 1
-    for k in range(8):
-        peak = 0.0
-        for n in range(n_nodes):
-            peak = max(peak, abs(coefficients[n, k]))
-        if peak == 0.0:
-            continue
-        tail = 0.0
-        for n in range(n_nodes - 4, n_nodes):
-            tail = max(tail, abs(coefficients[n, k]))
-        if tail > FIELD_SERIES_RESOLVED * peak:
-            return -1
-        last = 0
-        for n in range(n_nodes):
-            if abs(coefficients[n, k]) > FIELD_SERIES_TAIL * peak:
-                last = n
-        terms = max(terms, last + 1)
-    return terms
-
-
-@njit(cache=True)
-def field_coupling_from_series(coefficients, terms, xi, inertia, damping):
-    """inertia[k], damping[k] <- the field couplings at xi of a :func:`field_coupling_series`
-    (its first ``terms`` coefficients; Clenshaw's recurrence); zero for xi outside (0, 1), as
-    the quadratures give."""
-    for k in range(4):
-        inertia[k] = 0.0
-        damping[k] = 0.0
-    if xi <= 0.0 or xi >= 1.0:
-        return
-    t = 2.0 * xi - 1.0
-    two_t = 2.0 * t
-    for k in range(8):
-        b1 = 0.0
-        b2 = 0.0
-        for n in range(terms - 1, 0, -1):
-            b0 = coefficients[n, k] + two_t * b1 - b2
-            b2 = b1
-            b1 = b0
-        value = coefficients[0, k] + t * b1 - b2
-        if k < 4:
-            inertia[k] = value
-        else:
-            damping[k - 4] = value
 
 
 def dof_positions(model: TrackModel) -> np.ndarray:

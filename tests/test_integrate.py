@@ -105,9 +105,9 @@ def test_field_coupling_series__equals_the_quadratures(beam, winkler_stiffness, 
     """The Chebyshev series of the inertia and damping couplings against the element's Gauss
     quadratures at 401 load positions (nodes' neighbourhoods included), to 1e-12 of each entry's
     largest value over the element; rotary inertia included."""
-    from railsweep.kernels.track import (FIELD_SERIES_NODES, element_damping_coupling,
-                                         element_inertia_coupling, field_coupling_from_series,
-                                         field_coupling_series, winkler_transfer_table)
+    from railsweep.kernels.elements import (FIELD_SERIES_NODES, element_damping_coupling,
+                                            element_inertia_coupling, field_coupling_from_series,
+                                            field_coupling_series, winkler_transfer_table)
     ei = RAIL.bending_stiffness
     shear = ei / RAIL.shear_stiffness if beam == "timoshenko" else 0.0
     phi = 12 * shear / h**2
@@ -142,7 +142,7 @@ def test_field_coupling_at__series_equals_quadrature_in_the_kernel(beam, foundat
     forced onto the quadratures (terms = -1), inertia and foundation damping, 1e-12 relative."""
     from railsweep.kernels import integrate, prepare
     from railsweep.kernels.simulation import kernel_arrays
-    from railsweep.kernels.track import FIELD_SERIES_NODES
+    from railsweep.kernels.elements import FIELD_SERIES_NODES
     setup = prepare(track, presets.vehicle("full_car_hs"), 300 / 3.6, evaluation_length=20.0)
     arrays, _ = kernel_arrays(setup)
     wheels, ctrl = setup.wheel_arrays(), setup.controls()

@@ -10,9 +10,6 @@ import pytest
 
 KERNELS = Path(__file__).resolve().parents[1] / "kernels"
 MODULES = sorted(p.stem for p in KERNELS.glob("*.py") if p.stem != "__init__")
-# track <-> tworail: track.validate calls tworail's two-rail checks, tworail builds on track's
-# elements (owned by the two-rail work; listed here so that any *new* cycle fails)
-KNOWN_CYCLES = [{"track", "tworail"}]
 
 
 def kernel_imports(path: Path) -> set:
@@ -74,9 +71,8 @@ def test_import_cycles__finds_a_cycle_written_into_the_graph(tmp_path, monkeypat
     assert import_cycles() == [{"first", "second"}]
 
 
-def test_kernel_modules__have_no_import_cycle_but_the_known_one():
-    cycles = import_cycles()
-    assert [c for c in cycles if c not in KNOWN_CYCLES] == []
+def test_kernel_modules__have_no_import_cycle():
+    assert import_cycles() == []
 
 
 def test_simulation_and_reference__do_not_import_each_other():

@@ -6,7 +6,8 @@ import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from railsweep.kernels import presets, simulate
-from railsweep.kernels.track import Track, assemble, beam_element_matrices, lower_band
+from railsweep.kernels.elements import beam_element_matrices
+from railsweep.kernels.track import Track, assemble, lower_band
 from railsweep.kernels.banded import band_factor, band_solve
 
 RAIL = presets.UIC60
@@ -194,7 +195,7 @@ def test_point_load_on_discrete_supports__is_exact_for_any_mesh(beam):
 
 
 def test_element_point_flexibility__matches_clamped_beam_closed_forms():
-    from railsweep.kernels.track import clamped_element_response, element_point_flexibility
+    from railsweep.kernels.elements import clamped_element_response, element_point_flexibility
     h, ei, ks = 0.15, RAIL.bending_stiffness, RAIL.shear_stiffness
     for xi in (0.1, 0.3, 0.5, 0.8):
         a, b = xi * h, (1 - xi) * h
@@ -267,9 +268,9 @@ def test_rotary_inertia_default__follows_the_beam_type():
 
 def _clamped_fields(beam, winkler_stiffness=0.0, h=0.15):
     """(deflection(xi_eval, xi_load), rotation(...), moment(...), table) of one clamped element."""
-    from railsweep.kernels.track import (clamped_element_response, clamped_element_rotation,
-                                         winkler_element_response, winkler_element_rotation,
-                                         winkler_transfer_table)
+    from railsweep.kernels.elements import (clamped_element_response, clamped_element_rotation,
+                                            winkler_element_response, winkler_element_rotation,
+                                            winkler_transfer_table)
     shear = RAIL.bending_stiffness / RAIL.shear_stiffness if beam == "timoshenko" else 0.0
     if winkler_stiffness:
         table = winkler_transfer_table(RAIL, h, beam, winkler_stiffness)
@@ -308,7 +309,7 @@ def test_element_inertia_coupling__vertical_share_is_the_clamped_field_mass(beam
     beam's deflection under the load per unit uniform load (Maxwell): a^2 b^2 / (24 E I) +
     a b / (2 kappa G A) [Roark, Table 8.1 case 2e, plus the shear term]; on a Winkler foundation
     (1 - N_w1 - N_w3) / k of the exact element (vertical equilibrium of the clamped element)."""
-    from railsweep.kernels.track import element_inertia_coupling, winkler_shape_into
+    from railsweep.kernels.elements import element_inertia_coupling, winkler_shape_into
     h, ei = 0.15, RAIL.bending_stiffness
     shear = ei / RAIL.shear_stiffness if beam == "timoshenko" else 0.0
     phi = 12 * shear / h**2
@@ -336,7 +337,7 @@ def test_element_damping_coupling__vertical_share_is_the_clamped_field_integral(
     """With the IIE / Hermite shapes (N_w1 + N_w3 = 1) the deflection entries sum to int G dx,
     the clamped-clamped beam's deflection under the load per unit uniform load:
     a^2 b^2 / (24 E I) + a b / (2 kappa G A)."""
-    from railsweep.kernels.track import element_damping_coupling
+    from railsweep.kernels.elements import element_damping_coupling
     h, ei = 0.15, RAIL.bending_stiffness
     shear = ei / RAIL.shear_stiffness if beam == "timoshenko" else 0.0
     out = np.zeros(4)
@@ -356,7 +357,7 @@ def test_element_inertia_coupling__equals_adaptive_quadrature_of_the_fields(beam
     against SciPy's adaptive quadrature of rho A N_w G_w + rho I N_theta G_theta from the
     element's own shape functions and clamped fields, rotary inertia included."""
     from scipy.integrate import quad
-    from railsweep.kernels.track import _rotation_shape, beam_shape, element_inertia_coupling
+    from railsweep.kernels.elements import _rotation_shape, beam_shape, element_inertia_coupling
     h, ei = 0.15, RAIL.bending_stiffness
     shear = ei / RAIL.shear_stiffness if beam == "timoshenko" else 0.0
     phi = 12 * shear / h**2

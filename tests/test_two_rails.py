@@ -1,4 +1,4 @@
-"""Two rails on common sleepers, vehicles with roll, cross-level (kernels/tworail.py).
+"""Two rails on common sleepers, vehicles with roll, cross-level (kernels/track.py, "Two rails").
 
 References are computed here: the one-rail model (symmetric and decoupled limits), the closed
 form of a rigid sleeper rolling on its supports, a direct sparse solve of a track assembled here
@@ -14,8 +14,8 @@ from railsweep.kernels import irregularity as ir
 from railsweep.kernels import presets, simulate
 from railsweep.kernels.contact import WheelFlat
 from railsweep.kernels.simulation import prepare, static_equilibrium
-from railsweep.kernels.track import GRAVITY, Track, assemble, beam_element_matrices
-from railsweep.kernels.tworail import sleeper_heave_roll
+from railsweep.kernels.elements import beam_element_matrices
+from railsweep.kernels.track import GRAVITY, Track, assemble, sleeper_heave_roll
 from railsweep.kernels.vehicle import Vehicle, freight_wheelset, moving_force
 from two_rail_studies import two_rail_study
 

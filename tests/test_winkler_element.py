@@ -14,10 +14,11 @@ import scipy.sparse.linalg as spla
 from scipy.integrate import quad
 
 from railsweep.kernels import integrate, irregularity, presets, simulate
-from railsweep.kernels.track import (Track, assemble, beam_element_matrices, beam_shape,
-                                     clamped_element_response, curvature_shape_into,
-                                     winkler_element_response, winkler_element_stiffness,
-                                     winkler_shape_into, winkler_transfer_table)
+from railsweep.kernels.elements import (beam_element_matrices, beam_shape,
+                                        clamped_element_response, curvature_shape_into,
+                                        winkler_element_response, winkler_element_stiffness,
+                                        winkler_shape_into, winkler_transfer_table)
+from railsweep.kernels.track import Track, assemble
 
 RAIL = presets.UIC60
 EI = RAIL.bending_stiffness
