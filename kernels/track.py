@@ -673,6 +673,33 @@ class TrackModel:
         return w
 
 
+class _BlockScatter:
+    """The K, M, C triplets of an assembly: element and support blocks scattered onto the full
+    DOF numbering, then reduced by the fixed DOFs into sparse matrices."""
+
+    def __init__(self):
+        self.rows, self.cols, self.values = [], [], ([], [], [])
+
+    def add(self, dofs, k_blocks, m_blocks, c_blocks):
+        """Scatter a stack of blocks: dofs (n, d), blocks (n, d, d) or broadcastable."""
+        dofs = np.asarray(dofs)
+        d = dofs.shape[1]
+        self.rows.append(np.repeat(dofs, d, axis=1).ravel())
+        self.cols.append(np.tile(dofs, (1, d)).ravel())
+        shape = (dofs.shape[0], d, d)
+        for out, block in zip(self.values, (k_blocks, m_blocks, c_blocks)):
+            out.append(np.broadcast_to(np.asarray(block, float), shape).ravel())
+
+    def matrices(self, fixed: np.ndarray, reduced: np.ndarray):
+        """(K, M, C) as CSR on the free DOFs (``reduced``: full index -> free index)."""
+        rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
+        keep = ~(fixed[rows] | fixed[cols])
+        r, c = reduced[rows[keep]], reduced[cols[keep]]
+        n = int((~fixed).sum())
+        return tuple(sp.csr_matrix((np.concatenate(values)[keep], (r, c)), shape=(n, n))
+                     for values in self.values)
+
+
 def assemble(track: Track) -> TrackModel:
     """Assemble the reduced sparse K, M, C and gravity load of a sized track."""
     if not track.is_sized:
@@ -710,17 +737,8 @@ def assemble(track: Track) -> TrackModel:
 
     k_beam, m_el, f_beam, phi = beam_element_matrices(track.rail, h, track.beam,
                                                       track.has_rotary_inertia)
-    rows, cols, k_vals, m_vals, c_vals = [], [], [], [], []
-
-    def add(dofs, k_blocks, m_blocks, c_blocks):
-        """Scatter a stack of element blocks: dofs (n, d), blocks (n, d, d) or broadcastable."""
-        dofs = np.asarray(dofs)
-        d = dofs.shape[1]
-        rows.append(np.repeat(dofs, d, axis=1).ravel())
-        cols.append(np.tile(dofs, (1, d)).ravel())
-        shape = (dofs.shape[0], d, d)
-        for out, block in ((k_vals, k_blocks), (m_vals, m_blocks), (c_vals, c_blocks)):
-            out.append(np.broadcast_to(np.asarray(block, float), shape).ravel())
+    scatter = _BlockScatter()
+    add = scatter.add
 
     element = np.arange(n_elements)
     element_dofs = np.stack([first[element], first[element] + 1, first[element + 1],
@@ -797,14 +815,7 @@ def assemble(track: Track) -> TrackModel:
             pad_stiffness=kp, pad_damping=cp, ballast_stiffness=kb, ballast_damping=cb,
         )
 
-    rows = np.concatenate(rows); cols = np.concatenate(cols)
-    keep = ~(fixed[rows] | fixed[cols])
-    r, c = reduced[rows[keep]], reduced[cols[keep]]
-    n = int((~fixed).sum())
-
-    def build(values):
-        return sp.csr_matrix((np.concatenate(values)[keep], (r, c)), shape=(n, n))
-
+    stiffness, mass, damping = scatter.matrices(fixed, reduced)
     return TrackModel(
         track=track,
         node_x=node_x,
@@ -812,9 +823,9 @@ def assemble(track: Track) -> TrackModel:
         phi=phi,
         node_w_dof=reduced[first],
         node_theta_dof=reduced[first + 1],
-        stiffness=build(k_vals),
-        mass=build(m_vals),
-        damping=build(c_vals),
+        stiffness=stiffness,
+        mass=mass,
+        damping=damping,
         gravity_load=gravity_full[~fixed],
         winkler_tables=winkler_tables,
         winkler_element_table=table_of_element,
@@ -919,16 +930,8 @@ def assemble_two_rails(track) -> TrackModel:
 
     k_el, m_el, f_el, phi = beam_element_matrices(track.rail, h, track.beam,
                                                   track.has_rotary_inertia)
-    rows, cols, k_vals, m_vals, c_vals = [], [], [], [], []
-
-    def add(dofs, k_blocks, m_blocks, c_blocks):
-        dofs = np.asarray(dofs)
-        d = dofs.shape[1]
-        rows.append(np.repeat(dofs, d, axis=1).ravel())
-        cols.append(np.tile(dofs, (1, d)).ravel())
-        shape = (dofs.shape[0], d, d)
-        for out, values in ((k_vals, k_blocks), (m_vals, m_blocks), (c_vals, c_blocks)):
-            out.append(np.broadcast_to(np.asarray(values, float), shape).ravel())
+    scatter = _BlockScatter()
+    add = scatter.add
 
     element = np.arange(n_elements)
     unit_load = np.array([h / 2, h * h / 12, h / 2, -h * h / 12])
@@ -964,16 +967,7 @@ def assemble_two_rails(track) -> TrackModel:
     gravity_full[seat_full[:, 0]] += 0.5 * ms * weight
     gravity_full[seat_full[:, 1]] += 0.5 * ms * weight
 
-    rows = np.concatenate(rows)
-    cols = np.concatenate(cols)
-    keep = ~(fixed[rows] | fixed[cols])
-    r, c = reduced[rows[keep]], reduced[cols[keep]]
-    n = int((~fixed).sum())
-
-    def build(values):
-        return sp.csr_matrix((np.concatenate(values)[keep], (r, c)), shape=(n, n))
-
-    stiffness, mass, damping = build(k_vals), build(m_vals), build(c_vals)
+    stiffness, mass, damping = scatter.matrices(fixed, reduced)
 
     def reduce(full):
         return np.where(full >= 0, reduced[np.maximum(full, 0)], -1)

@@ -70,48 +70,48 @@ def _cross_level_spectrum(name: str, column: str) -> irregularity.PSD:
     return irregularity.cross_level_psd(name)   # raises the error naming the families
 
 
-def _plot_cross_level(path: str, spectrum, band, omega, estimate, target, n_pairs: int) -> None:
+def _psd_figure(path: str, title: str, omega, estimate, estimate_label: str, estimate_color: str,
+                target, target_label: str = "target S(Omega)", decorate=None) -> None:
+    """Welch estimate against the target PSD on log axes, saved to ``path``; ``decorate(axes)``
+    adds what one check shows besides (the spectrum's valid range, the band)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=(7.0, 4.5))
     FigureCanvasAgg(figure)
     axes = figure.add_subplot()
-    axes.loglog(omega, estimate, color="C1", lw=1.2,
-                label=f"Welch estimate of r_right - r_left, {n_pairs} pair(s)")
-    axes.loglog(omega, target, color="C3", lw=1.5, ls="--", label="target S_c(Omega)")
+    if decorate is not None:
+        decorate(axes)
+    axes.loglog(omega, estimate, color=estimate_color, lw=1.2, label=estimate_label)
+    axes.loglog(omega, target, color="C3", lw=1.5, ls="--", label=target_label)
     axes.set_xlabel("spatial angular frequency Omega [rad/m]")
     axes.set_ylabel("S(Omega) [m^2/(rad/m)]")
-    axes.set_title(f"Cross-level PSD check: {spectrum.name} (band {band[0]:g} - {band[1]:g} m)")
+    axes.set_title(title)
     axes.grid(True, which="both", lw=0.3)
     axes.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=110)
+
+
+def _plot_cross_level(path: str, spectrum, band, omega, estimate, target, n_pairs: int) -> None:
+    _psd_figure(path, f"Cross-level PSD check: {spectrum.name} (band {band[0]:g} - {band[1]:g} m)",
+                omega, estimate, f"Welch estimate of r_right - r_left, {n_pairs} pair(s)", "C1",
+                target, "target S_c(Omega)")
 
 
 def _plot(path: str, spectrum, band, omega, estimate, target, n_profiles: int) -> None:
     import numpy as np
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(7.0, 4.5))
-    FigureCanvasAgg(figure)
-    axes = figure.add_subplot()
-    low, high = spectrum.valid_band
-    curve = np.geomspace(low, high, 400)
-    axes.loglog(curve, spectrum(curve), color="0.6", lw=1.0, label=f"{spectrum.name} (valid range)")
-    axes.loglog(omega, estimate, color="C0", lw=1.2,
-                label=f"Welch estimate, {n_profiles} profile(s)")
-    axes.loglog(omega, target, color="C3", lw=1.5, ls="--", label="target S(Omega)")
-    axes.axvspan(2 * np.pi / band[1], 2 * np.pi / band[0], color="C2", alpha=0.12,
-                 label=f"band {band[0]:g} - {band[1]:g} m")
-    axes.set_xlabel("spatial angular frequency Omega [rad/m]")
-    axes.set_ylabel("S(Omega) [m^2/(rad/m)]")
-    axes.set_title(f"Vertical profile PSD check: {spectrum.name}")
-    axes.grid(True, which="both", lw=0.3)
-    axes.legend(fontsize=8)
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    def decorate(axes):
+        low, high = spectrum.valid_band
+        curve = np.geomspace(low, high, 400)
+        axes.loglog(curve, spectrum(curve), color="0.6", lw=1.0,
+                    label=f"{spectrum.name} (valid range)")
+        axes.axvspan(2 * np.pi / band[1], 2 * np.pi / band[0], color="C2", alpha=0.12,
+                     label=f"band {band[0]:g} - {band[1]:g} m")
+
+    _psd_figure(path, f"Vertical profile PSD check: {spectrum.name}", omega, estimate,
+                f"Welch estimate, {n_profiles} profile(s)", "C0", target, decorate=decorate)
 
 
 MAX_PROFILE_BYTES = 2e9   # the profiles and one FFT working set [bytes]

@@ -187,6 +187,20 @@ def test_irregularity_subcommand__is_registered(capsys):
     assert "--psd" in capsys.readouterr().out
 
 
+def test_irregularity_subcommand__writes_both_psd_figures(tmp_path, capsys):
+    """--plot with a cross-level PSD writes the vertical and the cross-level check figures."""
+    from matplotlib.image import imread
+    figure = tmp_path / "psd.png"
+    assert main(["irregularity", "--psd", "fra4", "--cross-level-psd", "fra4",
+                 "--realisations", "2", "--length", "200", "--plot", str(figure)]) == 0
+    out = capsys.readouterr().out
+    assert "cross-level fra4" in out and f"figure written to {figure}" in out
+    for path in (figure, tmp_path / "psd_cross_level.png"):
+        image = imread(path)
+        assert image.shape[0] > 100 and image.shape[1] > 100
+        assert image[..., :3].std() > 0.01          # something is drawn
+
+
 # --- schema ---------------------------------------------------------------------------------
 
 def _schema_validator(tmp_path, capsys):
