@@ -2,6 +2,9 @@
 each in a fresh process, against the target of 1 s; and the fixed cost of ``railsweep run``.
 
     python benchmarks/bench_startup.py [--repeat 7] [--store PATH] [--run-rounds 3] [--no-run]
+                                       [--quick] [--wait-quiet SECONDS]
+
+``--quick``: 3 runs per command and one ``railsweep run`` round.
 
 Without ``--store`` a study store is made for ``status`` in a temporary directory: the template
 of studies/quick.toml (metadata, coordinates, no runs computed), which is what ``status``
@@ -23,7 +26,7 @@ rounds, each made of three adjacent measurements (this VM's speed drifts within 
 A ``sitecustomize`` on the commands' PYTHONPATH logs, per process, when the pipeline's
 start-up phases (store plan, Numba warm-up, cluster start, template, store install, batches,
 cluster close) begin and end, relative to the process's start; the median round's phases are
-printed. Results go to benchmarks/results.json under "startup".
+printed. Results (the commands' medians too) go to benchmarks/results.json under "startup".
 """
 
 from __future__ import annotations
@@ -212,7 +215,16 @@ def main(argv=None) -> int:
                         help="rounds of the `railsweep run` fixed-cost measurement")
     parser.add_argument("--no-run", action="store_true",
                         help="skip the `railsweep run` fixed-cost measurement")
+    parser.add_argument("--quick", action="store_true",
+                        help="3 runs per command and one `railsweep run` round")
+    parser.add_argument("--wait-quiet", type=float, default=0.0, metavar="SECONDS",
+                        help="wait up to SECONDS for the machine's CPU to be idle first")
     args = parser.parse_args(argv)
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import _common as common
+    if args.quick:
+        args.repeat, args.run_rounds = min(args.repeat, 3), 1
+    common.wait_quiet(args.wait_quiet)
     temp = None
     if args.store is None:
         temp = Path(tempfile.mkdtemp(prefix="bench_startup_"))
@@ -241,8 +253,11 @@ def main(argv=None) -> int:
         print(f"railsweep start-up, {args.repeat} alternating runs each (load average "
               f"{os.getloadavg()[0]:.1f}); target < {TARGET_S:g} s")
         print(f"  {'bare python':12s} median {statistics.median(python):.3f} s")
+        result = {"load_average": os.getloadavg()[0], "target_s": TARGET_S,
+                  "bare_python_median_s": statistics.median(python)}
         for name, values in times.items():
             median = statistics.median(values)
+            result[f"{name.lstrip('-')}_median_s"] = median
             print(f"  {name:12s} median {median:.3f} s (range {min(values):.3f}-{max(values):.3f})"
                   f" {'pass' if median < TARGET_S else 'over target'}; heavy imports: "
                   f"{heavy_modules(commands[name])}")
@@ -250,10 +265,8 @@ def main(argv=None) -> int:
         if temp is not None:
             shutil.rmtree(temp, ignore_errors=True)
     if not args.no_run:
-        result = run_fixed_cost(args.run_rounds)
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        import _common as common
-        common.write_results("startup", {"environment": common.environment(), **result})
+        result.update(run_fixed_cost(args.run_rounds))
+    common.write_results("startup", {"environment": common.environment(), **result})
     return 0
 
 

@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SCRIPTS = ("kernel", "batched", "scaling", "compile", "throughput", "two_rails", "window")
+SCRIPTS = ("kernel", "batched", "scaling", "compile", "throughput", "two_rails", "window",
+           "startup")
 
 
 def main(argv=None) -> int:
