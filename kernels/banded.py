@@ -22,27 +22,107 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["band_factor", "band_solve", "band_symv_add", "coo_symv_add", "diagonal_pattern",
-           "diagonal_symv_add", "influence_column", "pattern_symv_add"]
+__all__ = ["band_back_substitute", "band_factor", "band_forward", "band_forward_gather",
+           "band_solve", "band_symv_add", "coo_symv_add", "diagonal_pattern", "diagonal_symv_add",
+           "influence_column", "pattern_symv_add", "row_gather"]
 
 
 @njit(cache=True)
 def band_solve(factor, b):
     """Solve (L L^T) x = b in place; factor from :func:`band_factor` (lower band rows
     factor[j, k] = L[j + k, j] for k >= 1, factor[j, 0] = 1 / L[j, j])."""
+    band_forward(factor, b)
+    band_back_substitute(factor, b)
+
+
+@njit(cache=True)
+def band_forward(factor, b):
+    """Solve L z = b in place (the first half of :func:`band_solve`), row by row:
+    z_i = (b_i - sum_j L_ij z_j) / L_ii with the terms in ascending j, the order in which a
+    column sweep (b[j + k] -= L[j + k, j] z_j) subtracts them, so either form gives the same
+    numbers bit for bit. A band of width 6 (the one-rail tracks: half bandwidth 5) takes
+    straight-line code for its inner rows."""
+    band_forward_gather(factor, b, _NO_ROWS, _NO_SOURCE, _NO_VALUE, b)
+
+
+@njit(cache=True)
+def band_forward_gather(factor, b, start, source, value, x):
+    """b_i += sum_q value[q] x[source[q]] for q in [start[i], start[i + 1]) (a product in the
+    row form of :func:`row_gather`; start of size 0: none), then the forward substitution of
+    row i as :func:`band_forward`: one pass for a right-hand side's last product and L z = b.
+    x must not be b unless start is empty."""
     n, width = factor.shape
-    for j in range(n):
-        x = b[j] * factor[j, 0]
-        b[j] = x
-        top = min(width, n - j)
-        for k in range(1, top):
-            b[j + k] -= factor[j, k] * x
+    gather = start.size > 0
+    fast = width == 6
+    for i in range(n):
+        s = b[i]
+        if gather:
+            for q in range(start[i], start[i + 1]):
+                s += value[q] * x[source[q]]
+        if fast and i >= 5:
+            s -= factor[i - 5, 5] * b[i - 5]
+            s -= factor[i - 4, 4] * b[i - 4]
+            s -= factor[i - 3, 3] * b[i - 3]
+            s -= factor[i - 2, 2] * b[i - 2]
+            s -= factor[i - 1, 1] * b[i - 1]
+        else:
+            for j in range(max(0, i - width + 1), i):
+                s -= factor[j, i - j] * b[j]
+        b[i] = s * factor[i, 0]
+
+
+@njit(cache=True)
+def band_back_substitute(factor, b):
+    """Solve L^T x = z in place (the second half of :func:`band_solve`): x_j = (z_j -
+    sum_k L[j + k, j] x_(j + k)) / L_jj, k ascending; straight-line code for the inner rows of
+    a band of width 6."""
+    n, width = factor.shape
+    fast = width == 6
     for j in range(n - 1, -1, -1):
         s = b[j]
-        top = min(width, n - j)
-        for k in range(1, top):
-            s -= factor[j, k] * b[j + k]
+        if fast and j + 5 < n:
+            s -= factor[j, 1] * b[j + 1]
+            s -= factor[j, 2] * b[j + 2]
+            s -= factor[j, 3] * b[j + 3]
+            s -= factor[j, 4] * b[j + 4]
+            s -= factor[j, 5] * b[j + 5]
+        else:
+            top = min(width, n - j)
+            for k in range(1, top):
+                s -= factor[j, k] * b[j + k]
         b[j] = s * factor[j, 0]
+
+
+_NO_ROWS = np.zeros(0, np.int64)
+_NO_SOURCE = np.zeros(0, np.int64)
+_NO_VALUE = np.zeros(0)
+
+
+@njit(cache=True)
+def row_gather(rows, cols, values, n):
+    """Row form (start, source, value) of the symmetric COO product :func:`coo_symv_add`:
+    row i receives value[q] * x[source[q]] for q in [start[i], start[i + 1]) in the order the
+    COO loop adds them (by entry), so a row pass reproduces it bit for bit."""
+    count = np.zeros(n + 1, np.int64)
+    for e in range(values.size):
+        count[rows[e] + 1] += 1
+        if rows[e] != cols[e]:
+            count[cols[e] + 1] += 1
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    source = np.empty(start[n], np.int64)
+    value = np.empty(start[n])
+    for e in range(values.size):
+        r = rows[e]
+        col = cols[e]
+        source[fill[r]] = col
+        value[fill[r]] = values[e]
+        fill[r] += 1
+        if r != col:
+            source[fill[col]] = r
+            value[fill[col]] = values[e]
+            fill[col] += 1
+    return start, source, value
 
 
 @njit(cache=True)

@@ -61,8 +61,9 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .banded import (band_solve, band_symv_add, coo_symv_add, diagonal_pattern, influence_column,
-                     pattern_symv_add)
+from .banded import (band_back_substitute, band_forward_gather, band_solve, band_symv_add,
+                     coo_symv_add, diagonal_pattern, influence_column, pattern_symv_add,
+                     row_gather)
 from .contact import adaptive_force
 from .elements import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
                        element_damping_coupling, element_inertia_coupling,
@@ -141,12 +142,15 @@ SmwWorkspace = namedtuple(
     "q_m q_c y_t y_next y_v r_v q_mv q_cv shape dofs shape_old dofs_old wheel_el wheel_xi slots "
     "force_dofs force_weight coupling coupling_dofs series series_terms s_mat contact_matrices "
     "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
-    "slot_range dof_slot mass_sparse mass_start mass_index pool",
+    "slot_range dof_slot mass_sparse mass_start mass_index damping_start damping_source "
+    "damping_value pool",
 )
 # Scratch memory of run_smw, built by smw_workspace for one track, vehicle size and wheel count;
 # run_smw sets every entry before it reads it (the column cache's tables start empty at each
-# call), so one workspace serves any number of calls with the same results as fresh ones. pool:
-# the cache of influence columns of K0^-1 (slots x n_track)
+# call), so one workspace serves any number of calls with the same results as fresh ones.
+# mass_sparse/start/index: the mass product's pattern (diagonal_pattern), damping_start/source/
+# value: the track damping by rows (row_gather); pool: the cache of influence columns of K0^-1
+# (slots x n_track)
 
 
 def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
@@ -177,6 +181,8 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
     series, series_terms = field_series_workspace(track)
     contact_matrices, contact_vectors, contact_indices = contact_workspace(n_w)
     mass_sparse, mass_start, mass_index = diagonal_pattern(track.mass_diagonals)
+    damping_start, damping_source, damping_value = row_gather(
+        track.damping_rows, track.damping_cols, track.damping_values, n_t)
     return SmwWorkspace(
         q_m=np.empty(n_t), q_c=np.empty(n_t), y_t=np.empty(n_t), y_next=np.empty(n_t),
         y_v=np.empty(n_v), r_v=np.empty(n_v), q_mv=np.empty(n_v), q_cv=np.empty(n_v),
@@ -193,7 +199,8 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
         p_old=np.empty(n_w), slot_dof=np.empty(n_slots, np.int64),
         slot_used=np.empty(n_slots, np.int64), slot_range=np.zeros((n_slots, 4), np.int64),
         dof_slot=np.empty(n_t, np.int64), mass_sparse=mass_sparse, mass_start=mass_start,
-        mass_index=mass_index, pool=pool,
+        mass_index=mass_index, damping_start=damping_start, damping_source=damping_source,
+        damping_value=damping_value, pool=pool,
     )
 
 
@@ -851,6 +858,9 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     mass_sparse = work.mass_sparse
     mass_start = work.mass_start
     mass_index = work.mass_index
+    damping_start = work.damping_start
+    damping_source = work.damping_source
+    damping_value = work.damping_value
 
     record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
             time_out, True, tmp4)
@@ -862,9 +872,11 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
         # (q_m, q_c and the mass product's main diagonal came with the last step's Newmark
         # update, advance_and_load; then the off-diagonals: diagonal_symv_add's additions,
         # the sparse outer diagonals at their nonzeros)
+        # the damping product goes with the forward substitution below (Newmark) or here (HHT:
+        # its alpha terms follow the damping)
         pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
-        coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
         if alpha != 0.0:
+            coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
             band_symv_add(track.stiffness, u_t, y_t, alpha)
         for k in range(n_v):
             q_mv[k] = c[0] * u_v[k] + c[1] * v_v[k] + c[2] * a_v[k]
@@ -889,7 +901,13 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
             if wheels.has_defect[i]:
                 irr[i] += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
                                           rolled[i] + wheels.defect_start[i])
-        band_solve(track.factor, y_t)
+        if alpha == 0.0:
+            # the damping rows, each followed by its forward substitution, in one pass
+            band_forward_gather(track.factor, y_t, damping_start, damping_source, damping_value,
+                                q_c)
+            band_back_substitute(track.factor, y_t)
+        else:
+            band_solve(track.factor, y_t)
         for r in range(n_v):
             acc = 0.0
             for k in range(n_v):
