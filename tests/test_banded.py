@@ -12,12 +12,12 @@ def _spd_band(n, width, seed):
     """A random symmetric positive definite banded matrix (dense) and its lower band rows."""
     rng = np.random.default_rng(seed)
     dense = np.zeros((n, n))
-    for k in range(1, width):
+    for k in range(1, min(width, n)):
         values = rng.uniform(-1.0, 1.0, n - k)
         dense += np.diag(values, k) + np.diag(values, -k)
     dense += np.diag(np.abs(dense).sum(axis=1) + rng.uniform(0.5, 1.5, n))
     band = np.zeros((n, width))
-    for k in range(width):
+    for k in range(min(width, n)):
         band[: n - k, k] = np.diagonal(dense, -k)
     return dense, band
 
