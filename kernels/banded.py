@@ -40,8 +40,8 @@ def band_forward(factor, b):
     """Solve L z = b in place (the first half of :func:`band_solve`), row by row:
     z_i = (b_i - sum_j L_ij z_j) / L_ii with the terms in ascending j, the order in which a
     column sweep (b[j + k] -= L[j + k, j] z_j) subtracts them, so either form gives the same
-    numbers bit for bit. A band of width 6 (the one-rail tracks: half bandwidth 5) takes
-    straight-line code for its inner rows."""
+    numbers bit for bit. A band of width 6 or 8 (the one- and two-rail tracks: half bandwidth
+    5 and 7) takes straight-line code for its inner rows."""
     band_forward_gather(factor, b, _NO_ROWS, _NO_SOURCE, _NO_VALUE, b)
 
 
@@ -53,13 +53,20 @@ def band_forward_gather(factor, b, start, source, value, x):
     x must not be b unless start is empty."""
     n, width = factor.shape
     gather = start.size > 0
-    fast = width == 6
     for i in range(n):
         s = b[i]
         if gather:
             for q in range(start[i], start[i + 1]):
                 s += value[q] * x[source[q]]
-        if fast and i >= 5:
+        if width == 6 and i >= 5:
+            s -= factor[i - 5, 5] * b[i - 5]
+            s -= factor[i - 4, 4] * b[i - 4]
+            s -= factor[i - 3, 3] * b[i - 3]
+            s -= factor[i - 2, 2] * b[i - 2]
+            s -= factor[i - 1, 1] * b[i - 1]
+        elif width == 8 and i >= 7:
+            s -= factor[i - 7, 7] * b[i - 7]
+            s -= factor[i - 6, 6] * b[i - 6]
             s -= factor[i - 5, 5] * b[i - 5]
             s -= factor[i - 4, 4] * b[i - 4]
             s -= factor[i - 3, 3] * b[i - 3]
@@ -75,17 +82,24 @@ def band_forward_gather(factor, b, start, source, value, x):
 def band_back_substitute(factor, b):
     """Solve L^T x = z in place (the second half of :func:`band_solve`): x_j = (z_j -
     sum_k L[j + k, j] x_(j + k)) / L_jj, k ascending; straight-line code for the inner rows of
-    a band of width 6."""
+    a band of width 6 or 8."""
     n, width = factor.shape
-    fast = width == 6
     for j in range(n - 1, -1, -1):
         s = b[j]
-        if fast and j + 5 < n:
+        if width == 6 and j + 5 < n:
             s -= factor[j, 1] * b[j + 1]
             s -= factor[j, 2] * b[j + 2]
             s -= factor[j, 3] * b[j + 3]
             s -= factor[j, 4] * b[j + 4]
             s -= factor[j, 5] * b[j + 5]
+        elif width == 8 and j + 7 < n:
+            s -= factor[j, 1] * b[j + 1]
+            s -= factor[j, 2] * b[j + 2]
+            s -= factor[j, 3] * b[j + 3]
+            s -= factor[j, 4] * b[j + 4]
+            s -= factor[j, 5] * b[j + 5]
+            s -= factor[j, 6] * b[j + 6]
+            s -= factor[j, 7] * b[j + 7]
         else:
             top = min(width, n - j)
             for k in range(1, top):

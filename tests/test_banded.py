@@ -40,7 +40,8 @@ def _column_sweep_solve(factor, b):
     return b
 
 
-@pytest.mark.parametrize("n, width", [(1, 1), (4, 6), (40, 3), (300, 6), (300, 9)])
+@pytest.mark.parametrize("n, width", [(1, 1), (4, 6), (6, 8), (40, 3), (300, 6), (300, 8),
+                                      (300, 9)])
 def test_band_solve__rows_equal_the_column_sweep_bit_for_bit_and_solve_the_system(n, width):
     dense, band = _spd_band(n, width, seed=n + width)
     factor, ok = band_factor(band)
@@ -56,7 +57,7 @@ def test_band_solve__rows_equal_the_column_sweep_bit_for_bit_and_solve_the_syste
     np.testing.assert_array_equal(halves, x)
 
 
-@pytest.mark.parametrize("width", [3, 6, 8])
+@pytest.mark.parametrize("width", [3, 6, 8, 9])
 def test_band_forward_gather__is_the_coo_product_then_the_forward_sweep(width):
     """The damping rows added inside the forward pass: the same numbers as the COO product
     (coo_symv_add, entry order) followed by the forward substitution."""
