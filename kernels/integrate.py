@@ -139,8 +139,8 @@ KernelState = namedtuple("KernelState", "u_t v_t a_t u_v v_v a_v p delta")
 # forces p (n_wheels,) [N] and compressions delta (n_wheels,) [m] (the Newton start)
 SmwWorkspace = namedtuple(
     "SmwWorkspace",
-    "q_m q_c y_t y_next y_v r_v q_mv q_cv shape dofs shape_old dofs_old wheel_el wheel_xi slots "
-    "force_dofs force_weight coupling coupling_dofs series series_terms s_mat contact_matrices "
+    "q_m q_c y_t y_next y_v r_v q_mv q_cv shape dofs shape_old dofs_old wheel_el wheel_xi "
+    "column_count column_slot column_weight force_dofs force_weight coupling coupling_dofs series series_terms s_mat contact_matrices "
     "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
     "slot_range dof_slot mass_sparse mass_start mass_index damping_start damping_source "
     "damping_value pool",
@@ -148,6 +148,8 @@ SmwWorkspace = namedtuple(
 # Scratch memory of run_smw, built by smw_workspace for one track, vehicle size and wheel count;
 # run_smw sets every entry before it reads it (the column cache's tables start empty at each
 # call), so one workspace serves any number of calls with the same results as fresh ones.
+# column_count/slot/weight: per wheel, the cached columns its force loads this step and their
+# weights (the entries of force_dofs / force_weight that carry a column, in their order);
 # mass_sparse/start/index: the mass product's pattern (diagonal_pattern), damping_start/source/
 # value: the track damping by rows (row_gather); pool: the cache of influence columns of K0^-1
 # (slots x n_track)
@@ -189,7 +191,8 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
         shape=np.zeros((n_w, 4)), dofs=np.empty((n_w, 4), np.int64),
         shape_old=np.zeros((n_w, 4)), dofs_old=np.empty((n_w, 4), np.int64),
         wheel_el=np.zeros(n_w, np.int64), wheel_xi=np.zeros(n_w),
-        slots=np.empty((n_w, 12), np.int64), force_dofs=np.empty((n_w, 12), np.int64),
+        column_count=np.zeros(n_w, np.int64), column_slot=np.empty((n_w, 12), np.int64),
+        column_weight=np.empty((n_w, 12)), force_dofs=np.empty((n_w, 12), np.int64),
         force_weight=np.zeros((n_w, 12)), coupling=np.zeros((2, 3, n_w, 4)),
         coupling_dofs=np.empty((3, n_w, 4), np.int64), series=series,
         series_terms=series_terms, s_mat=np.empty((n_w, n_w)),
@@ -780,6 +783,45 @@ def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force
             s_mat[i, j] = acc
 
 
+@njit(cache=True)
+def condensed_matrix_packed(vehicle_inverse, wheel_dof, shape, dofs, column_count, column_slot,
+                            column_weight, pool, one_a, s_mat, slot_range):
+    """:func:`condensed_matrix` with each wheel's loaded columns packed: wheel j's force is
+    column_weight[j, q] times column column_slot[j, q] for q < column_count[j] (the entries
+    of force_slots that hold a slot, in their order), so the same sums in the same order
+    without visiting the empty entries."""
+    n_w = wheel_dof.size
+    for i in range(n_w):
+        wd = wheel_dof[i]
+        row_lo = -1
+        row_hi = -1
+        for m in range(4):
+            row = dofs[i, m]
+            if row >= 0:
+                row_lo = row if row_lo < 0 else min(row_lo, row)
+                row_hi = max(row_hi, row + 1)
+        for j in range(n_w):
+            wj = wheel_dof[j]
+            acc = one_a * vehicle_inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
+            n_q = column_count[j]
+            reach = False
+            for q in range(n_q):
+                slot = column_slot[j, q]
+                if slot_range[slot, 2] < row_hi and row_lo < slot_range[slot, 3]:
+                    reach = True
+                    break
+            if reach:
+                for m in range(4):
+                    row = dofs[i, m]
+                    if row < 0:
+                        continue
+                    inner = 0.0
+                    for q in range(n_q):
+                        inner += column_weight[j, q] * pool[column_slot[j, q], row]
+                    acc += shape[i, m] * inner
+            s_mat[i, j] = acc
+
+
 @njit(cache=True, nogil=True)   # nogil: a run in a thread leaves Ctrl-C to the main thread
 def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_out):
     """March the coupled system ctrl.n_steps steps from ``state`` (a :class:`KernelState`,
@@ -819,14 +861,16 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     wheel_xi[:] = 0.0
     if alpha != 0.0:
         wheel_elements(track, wheels, ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
-    slots = work.slots
+    column_count = work.column_count
+    column_slot = work.column_slot
+    column_weight = work.column_weight
     force_dofs = work.force_dofs
     force_weight = work.force_weight
     coupling = work.coupling
     coupling_dofs = work.coupling_dofs
     series = work.series
     series_terms = work.series_terms
-    slots[:] = -1
+    column_count[:] = 0
     force_dofs[:] = -1
     force_weight[:] = 0.0
     coupling[:] = 0.0
@@ -920,6 +964,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
                               (n + 2) % 3, dt, force_dofs, force_weight)
         # --- influence columns of the DOFs the wheels load ----------------------------------
         for i in range(n_w):
+            count = 0
             for m in range(12):
                 d = force_dofs[i, m]
                 if d >= 0 and (m < 4 or force_weight[i, m] != 0.0):
@@ -931,9 +976,10 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
                                            slot_range, x_behind)
                         if s < 0:
                             return CACHE_FULL
-                    slots[i, m] = s
-                else:
-                    slots[i, m] = -1
+                    column_slot[i, count] = s
+                    column_weight[i, count] = force_weight[i, m]
+                    count += 1
+            column_count[i] = count
         # --- condensed contact problem -------------------------------------------------------
         for i in range(n_w):
             wd = wheels.dof[i]
@@ -942,8 +988,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
                 if dofs[i, m] >= 0:
                     free -= shape[i, m] * y_t[dofs[i, m]]
             delta_free[i] = free - irr[i]
-        condensed_matrix(vehicle.inverse, wheels.dof, shape, dofs, slots, force_weight, pool,
-                         one_a, s_mat, slot_range)
+        condensed_matrix_packed(vehicle.inverse, wheels.dof, shape, dofs, column_count,
+                                column_slot, column_weight, pool, one_a, s_mat, slot_range)
         add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
                                ctrl.tolerance, ctrl.max_iter, contact)
@@ -961,13 +1007,12 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
             if wd >= 0:
                 for r in range(n_v):
                     y_v[r] -= f * vehicle.inverse[r, wd]
-            for m in range(12):
-                slot = slots[i, m]
-                if slot >= 0:
-                    col = pool[slot]
-                    w = p[i] * force_weight[i, m]
-                    for j in range(slot_range[slot, 0], slot_range[slot, 1]):
-                        y_t[j] += w * col[j]
+            for q in range(column_count[i]):
+                slot = column_slot[i, q]
+                col = pool[slot]
+                w = p[i] * column_weight[i, q]
+                for j in range(slot_range[slot, 0], slot_range[slot, 1]):
+                    y_t[j] += w * col[j]
         advance_and_load(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma, one_a, alpha, track.gravity,
                          mass_main, q_m, q_c, y_next)
         y_t, y_next = y_next, y_t
