@@ -11,7 +11,12 @@ storage layouts are used:
   by :func:`diagonal_pattern`.
 
 The damping of a discretely supported track lives in a few entries per support and is kept as a
-lower-triangle COO list (:func:`coo_symv_add`).
+lower-triangle COO list (:func:`coo_symv_add`), or by rows (:func:`row_gather`) for the forward
+pass that adds it row by row before substituting the row (:func:`band_forward_gather`).
+
+The substitutions work row by row (:func:`band_forward`, :func:`band_back_substitute`): a row
+takes its terms in the order a column sweep would subtract them, so either form gives the same
+numbers bit for bit, and the rows' independent work overlaps the chain that links them.
 
 ``band_factor`` stores the reciprocal pivots ``1 / L[j, j]`` on the diagonal so that
 ``band_solve`` and ``influence_column`` multiply instead of divide.

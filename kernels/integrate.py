@@ -140,7 +140,8 @@ KernelState = namedtuple("KernelState", "u_t v_t a_t u_v v_v a_v p delta")
 SmwWorkspace = namedtuple(
     "SmwWorkspace",
     "q_m q_c y_t y_next y_v r_v q_mv q_cv shape dofs shape_old dofs_old wheel_el wheel_xi "
-    "column_count column_slot column_weight force_dofs force_weight coupling coupling_dofs series series_terms s_mat contact_matrices "
+    "column_count column_slot column_weight force_dofs force_weight coupling coupling_dofs series "
+    "series_terms s_mat contact_matrices "
     "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
     "slot_range dof_slot mass_sparse mass_start mass_index damping_start damping_source "
     "damping_value pool",
