@@ -45,7 +45,7 @@ from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibrium
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
 
-__all__ = ["damping_gather", "run_smw_batch", "simulate_batch"]
+__all__ = ["batch_rows", "damping_gather", "run_batch_fast", "run_smw_batch", "simulate_batch"]
 
 
 def damping_gather(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, n: int):
@@ -850,13 +850,46 @@ def simulate_batch(track, vehicle, speed: float, contact: str = "hertz", irregul
     return results
 
 
+def batch_rows(track_arrays, force_general: bool = False) -> tuple:
+    """The row-pass arguments of :func:`run_smw_batch` for a track's kernel arrays:
+    (row_start, gather_source, gather_value, fast, fast_rows) (see there); computed once and
+    reused by every call on the same step matrix (the segments of the moving window).
+    force_general: the general row pass even where the unrolled one applies (tests)."""
+    n_t = track_arrays.factor.shape[0]
+    row_start, gather_source, gather_value = damping_gather(
+        track_arrays.damping_rows, track_arrays.damping_cols, track_arrays.damping_values, n_t)
+    target = np.repeat(np.arange(n_t), np.diff(row_start))
+    width = track_arrays.factor.shape[1]
+    if gather_source.size and np.abs(gather_source - target).max() >= width:
+        raise RuntimeError("track damping reaches beyond the step matrix's band")
+    fast_rows = fast_row_arrays(track_arrays, row_start, gather_source, gather_value)
+    fast = fast_rows is not None and not force_general
+    if not fast:
+        fast_rows = (np.zeros((1, 2 * FAST_WIDTH - 1)), np.zeros((1, FAST_DAMPING), np.int64),
+                     np.zeros((1, FAST_DAMPING)), np.zeros((1, FAST_WIDTH - 1)),
+                     np.zeros((1, FAST_WIDTH)), np.zeros(1, np.bool_), np.zeros(1, np.bool_))
+    return row_start, gather_source, gather_value, fast, fast_rows
+
+
+def start_delta(setup, u_t, u_v, p) -> np.ndarray:
+    """The compression consistent with the static forces (the Newton start of the first step)."""
+    return (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
+            - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
+
+
 def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult]:
     """The batched kernel on prepared runs that share their step matrix (see
-    :func:`check_shared_step_matrix`, not repeated here); one result per setup.
+    :func:`check_shared_step_matrix`, not repeated here); one result per setup. Runs with
+    ``moving_window`` set (all of them, with one tolerance) march on the moving window
+    (:func:`railsweep.kernels.window.run_window_batch`).
     force_general: use the general row pass even where the unrolled one applies (tests)."""
-    if any(getattr(setup, "moving_window", None) is not None for setup in setups):
-        raise ValueError("moving_window: the batched kernel marches the full track; run "
-                         "windowed realisations one by one (simulate) or set moving_window=None")
+    windows = {getattr(setup, "moving_window", None) for setup in setups}
+    if len(windows) > 1:
+        raise ValueError(f"moving_window differs between the runs of a batch "
+                         f"({sorted(map(repr, windows))}); a batch must share it")
+    if windows != {None}:
+        from .window import run_window_batch
+        return run_window_batch(setups, force_general=force_general)
     results = [None] * len(setups)
     starts = []
     for r, setup in enumerate(setups):
@@ -869,12 +902,6 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     first = setups[starts[0][0]]
     track_arrays, vehicle_arrays = kernel_arrays(first)
     n_t = first.model.n_dof
-    row_start, gather_source, gather_value = damping_gather(
-        track_arrays.damping_rows, track_arrays.damping_cols, track_arrays.damping_values, n_t)
-    target = np.repeat(np.arange(n_t), np.diff(row_start))
-    width = track_arrays.factor.shape[1]
-    if gather_source.size and np.abs(gather_source - target).max() >= width:
-        raise RuntimeError("track damping reaches beyond the step matrix's band")
     n_r = len(starts)
     n_v = first.vehicle.n_dof
     n_w = first.vehicle.n_wheels
@@ -888,9 +915,7 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
         u_t[:, column] = u_t_r
         u_v[:, column] = u_v_r
         p[column] = p_r
-        # compression consistent with the static forces (the Newton start of the first step)
-        delta[column] = (contact_vectors(setup, 0.0).T @ np.concatenate([u_t_r, u_v_r])
-                         - contact_flexibility(setup, 0.0) @ p_r - setup.irregularity_at(0.0))
+        delta[column] = start_delta(setup, u_t_r, u_v_r, p_r)
         wheels.append(setup.wheel_arrays())
         records.append(setup.new_recorder())
     static_rail = [setups[r].model.rail_displacement(u_t[:, column].copy())
@@ -898,14 +923,8 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     times = np.zeros((n_r, records[0].contact_force.shape[0]))
     status = np.zeros(n_r, np.int64)
     pool = np.zeros((pool_slots(first), n_t))
-    fast_rows = fast_row_arrays(track_arrays, row_start, gather_source, gather_value)
-    fast = fast_rows is not None and not force_general
-    if not fast:
-        fast_rows = (np.zeros((1, 2 * FAST_WIDTH - 1)), np.zeros((1, FAST_DAMPING), np.int64),
-                     np.zeros((1, FAST_DAMPING)), np.zeros((1, FAST_WIDTH - 1)),
-                     np.zeros((1, FAST_WIDTH)), np.zeros(1, np.bool_), np.zeros(1, np.bool_))
     run_smw_batch(track_arrays, vehicle_arrays, wheels, first.support_arrays(), first.controls(),
-                  row_start, gather_source, gather_value, fast, fast_rows, u_t, np.zeros_like(u_t),
+                  *batch_rows(track_arrays, force_general), u_t, np.zeros_like(u_t),
                   np.zeros_like(u_t), u_v, np.zeros_like(u_v), np.zeros_like(u_v), p, delta,
                   pool, records, times, status)
     for column, (r, *_) in enumerate(starts):

@@ -317,6 +317,20 @@ class _Window:
         moved[ok] += state[src[ok]] - base[src[ok]]
         state[:] = moved
 
+    def shift_columns(self, states: np.ndarray, bays: int, static: np.ndarray | None) -> None:
+        """:meth:`shift` of every column of ``states`` (n_dofs, R) in place (the runs of a
+        batch), the same operations column by column."""
+        if bays == 0:
+            return
+        src = self.shift_maps.get(bays)
+        if src is None:
+            src = self.shift_maps[bays] = _dof_map(self.keys, self.keys, bays * self.epb)
+        ok = src >= 0
+        base = np.zeros(states.shape[0]) if static is None else static
+        moved = np.repeat(base[:, None], states.shape[1], axis=1)
+        moved[ok] += states[src[ok]] - base[src[ok], None]
+        states[:] = moved
+
     def to_full(self, offset_bays: int) -> np.ndarray:
         """For every window DOF: the full-track DOF at the window's position (-1: none)."""
         return _dof_map(self.full_keys, self.keys, offset_bays * self.epb)
@@ -412,6 +426,140 @@ def run_window(setup, plan: WindowPlan | None = None):
     result = SimulationResult(setup, int(status), time, record, static_rail, "smw")
     result.window_plan = plan
     return result
+
+
+def _segment_inputs(setup, wheels0, ctrl0, window: _Window, t0: float, steps: int,
+                    offset_bays: int):
+    """The wheels and controls of one segment in window coordinates (as :func:`run_window`
+    builds them), checked to stay inside the window."""
+    speed, dt, plan = setup.speed, setup.dt, window.plan
+    offset = offset_bays * plan.bay
+    wheels = wheels0._replace(
+        x_start=wheels0.x_start + speed * t0 - offset,
+        profile_x0=wheels0.profile_x0 - offset,
+        defect_start=wheels0.defect_start + speed * t0,
+        flat_centre=wheels0.flat_centre - speed * t0 / wheels0.radius)
+    ctrl = ctrl0._replace(n_steps=steps, window_start=ctrl0.window_start - offset,
+                          window_end=ctrl0.window_end - offset)
+    lead = wheels.x_start.max() + speed * dt * steps
+    if wheels.x_start.min() < -1e-9 or (lead > plan.length + 1e-9
+                                        and offset_bays < window.max_offset_bays()):
+        raise RuntimeError("moving_window: the wheels left the window (plan error)")
+    return wheels, ctrl
+
+
+def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool = False):
+    """March prepared runs that share their step matrix (the realisations of one grid cell:
+    :func:`railsweep.kernels.batched.check_shared_step_matrix`, not repeated here) and
+    ``moving_window`` on the moving window through the batched kernel
+    (:func:`railsweep.kernels.batched.run_smw_batch`) segment by segment; one
+    :class:`~railsweep.kernels.simulation.SimulationResult` per setup, each equal to its
+    :func:`run_window`.
+
+    The window's step matrix is the same for every position of the window on a periodic
+    track, so one factor and one influence-column pool serve every run and every segment;
+    between segments every run's state is shifted by whole bays as :func:`run_window` shifts
+    one run's. A run that fails stops alone: it keeps its status and the record up to its
+    failure, and leaves the batch (the later segments march the others). ``plan``,
+    ``force_general``: as for :func:`run_window` and
+    :func:`railsweep.kernels.batched.run_batch_fast`."""
+    from numba.typed import List
+
+    from .batched import batch_rows, run_batch_fast, run_smw_batch, start_delta
+    from .simulation import SimulationResult, StaticEquilibriumError, failed_result, initial_state
+    tolerances = {setup.moving_window for setup in setups}
+    if len(tolerances) != 1 or None in tolerances:
+        raise ValueError(f"run_window_batch: every run needs the same moving_window tolerance, "
+                         f"got {sorted(map(repr, tolerances))}")
+    first = setups[0]
+    given = plan is not None
+    plan = plan if given else plan_window(first, first.moving_window)
+    if first.model.n_elements // first.track.elements_per_bay <= plan.bays and not given:
+        # the window would cover the whole track: the full-track batch is the same thing
+        results = run_batch_fast([dataclasses.replace(s, moving_window=None) for s in setups],
+                                 force_general=force_general)
+        for result in results:
+            result.window_plan = plan
+        return results
+    window = _Window(first, plan)
+    speed, dt, bay = first.speed, first.dt, plan.bay
+    n_steps = first.n_steps
+    offset_bays = window.offset_bays(float(first.x_start.min()))
+    results = [None] * len(setups)
+    runs, states, recorders, records, times, wheels0 = [], [], [], {}, {}, {}
+    for r, setup in enumerate(setups):
+        start = window_setup(setup, window, offset_bays * bay)
+        try:
+            u_t, u_v, p = initial_state(start)
+        except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+            results[r] = failed_result(setup, _integrate.STATIC_FAILED, "smw")
+            continue
+        static_full = window.gravity_full.copy()
+        to_full = window.to_full(offset_bays)
+        ok = to_full >= 0
+        static_full[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
+        records[r] = setup.new_recorder()
+        times[r] = np.zeros(records[r].contact_force.shape[0])
+        recorders.append(_SegmentRecorder(setup, window, records[r], times[r]))
+        wheels0[r] = setup.wheel_arrays()
+        states.append((u_t, u_v, p, start_delta(start, u_t, u_v, p),
+                       setup.model.rail_displacement(static_full)))
+        runs.append(r)
+    if not runs:
+        return results
+    static_rail = {r: state[4] for r, state in zip(runs, states)}
+    recorder_of = dict(zip(runs, recorders))
+    u_t = np.ascontiguousarray(np.stack([s[0] for s in states], axis=1))
+    u_v = np.ascontiguousarray(np.stack([s[1] for s in states], axis=1))
+    p = np.ascontiguousarray(np.stack([s[2] for s in states]))
+    delta = np.ascontiguousarray(np.stack([s[3] for s in states]))
+    v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
+    v_v, a_v = np.zeros_like(u_v), np.zeros_like(u_v)
+    track_arrays, vehicle_arrays = window.arrays
+    rows = batch_rows(track_arrays, force_general)
+    ctrl0 = first.controls()
+    final = {r: _integrate.OK for r in runs}
+    alive = list(runs)
+    done = 0
+    while done < n_steps and alive:
+        t0 = done * dt
+        new_offset = window.offset_bays(float(first.x_start.min() + speed * t0))
+        if new_offset != offset_bays:
+            moved = new_offset - offset_bays
+            window.shift_columns(u_t, moved, window.gravity_window)
+            window.shift_columns(v_t, moved, None)
+            window.shift_columns(a_t, moved, None)
+            offset_bays = new_offset
+        steps = min(plan.segment_steps, n_steps - done)
+        wheels, segments = List(), []
+        for column, r in enumerate(alive):
+            wheels_r, ctrl = _segment_inputs(setups[r], wheels0[r], ctrl0, window, t0, steps,
+                                             offset_bays)
+            wheels.append(wheels_r)
+            segments.append(recorder_of[r].segment(done, steps, offset_bays, wheels_r, ctrl,
+                                                   p[column]))
+        status = np.zeros(len(alive), np.int64)
+        run_smw_batch(track_arrays, vehicle_arrays, wheels, segments[0].supports, ctrl, *rows,
+                      u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
+                      List([s.record for s in segments]),
+                      np.zeros((len(alive), segments[0].time.size)), status)
+        for column, r in enumerate(alive):
+            recorder_of[r].finish(segments[column], t0)
+            final[r] = int(status[column])
+        done += steps
+        if np.any(status != _integrate.OK):
+            keep = np.flatnonzero(status == _integrate.OK)
+            alive = [alive[k] for k in keep]
+            u_t, v_t, a_t, u_v, v_v, a_v = (np.ascontiguousarray(x[:, keep])
+                                            for x in (u_t, v_t, a_t, u_v, v_v, a_v))
+            p, delta = np.ascontiguousarray(p[keep]), np.ascontiguousarray(delta[keep])
+    for r in runs:
+        recorder_of[r].close()
+        result = SimulationResult(setups[r], final[r], times[r], records[r], static_rail[r],
+                                  "smw")
+        result.window_plan = plan
+        results[r] = result
+    return results
 
 
 @dataclass

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from railsweep.kernels import integrate, irregularity, presets, simulate, window
-from railsweep.kernels.batched import simulate_batch
+from railsweep.kernels.batched import run_batch_fast, simulate_batch
 from railsweep.kernels.simulation import (contact_flexibility, contact_vectors, initial_state,
                                           kernel_arrays, pool_slots, prepare, run_length)
 from railsweep.kernels.track import assemble
@@ -250,11 +250,82 @@ def test_non_uniform_track__refused_in_one_line():
         simulate(undamped, CAR, SPEED, dt=DT, moving_window="auto")
 
 
-def test_batched_path__refuses_the_window():
-    profiles = [_profile(run_length(CAR, 4.0, 2.0), seed) for seed in (1, 2)]
-    with pytest.raises(ValueError, match="moving_window: the batched kernel"):
-        simulate_batch(TRACK, CAR, SPEED, irregularities=profiles, dt=DT, evaluation_length=4.0,
-                       run_in=2.0, moving_window="auto")
+# a short windowed case (tolerance 0.1: a 46 m window on a 66 m track, 43 segments)
+BATCH_CASE = dict(dt=DT, evaluation_length=4.0, run_in=2.0, moving_window=0.1)
+
+
+def _assert_same_run(single, batched):
+    """Status, time, every recorded history and summary of two results agree to 1e-12."""
+    assert batched.status == single.status, (batched.reason, single.reason)
+    np.testing.assert_array_equal(batched.time, single.time)
+    for name in single.record._fields:
+        a, b = getattr(single.record, name), getattr(batched.record, name)
+        finite = np.abs(a[np.isfinite(a)]) if np.size(a) else np.zeros(0)
+        scale = float(finite.max()) if finite.size else 1.0
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * scale, err_msg=name)
+    np.testing.assert_allclose(batched.static_rail, single.static_rail, rtol=1e-12)
+    for name, value in single.summaries().items():
+        np.testing.assert_allclose(batched.summaries()[name], value, rtol=1e-12, err_msg=name)
+
+
+@pytest.mark.parametrize("integrator,options", [("newmark", {}),
+                                                ("hht", dict(probes=[30.0, 41.3],
+                                                             record_every=3))])
+def test_windowed_batch__every_run_equals_its_single_windowed_run(integrator, options):
+    """Realisations sharing the step matrix and the window march through the batched kernel
+    segment by segment; run 1 diverges (a 2 m bump) and stops alone, the others go on."""
+    length = run_length(CAR, 4.0, 2.0)
+    setup = prepare(TRACK, CAR, SPEED, **BATCH_CASE)
+    profiles = [_profile(length, seed) for seed in (1, 2, 3)]
+    profiles[1] = irregularity.sinusoid(2.0, 0.2, length, dx=0.01, start=setup.window[0] - 1.0,
+                                        extent=2.0)
+    batch = simulate_batch(TRACK, CAR, SPEED, irregularities=profiles, integrator=integrator,
+                           **BATCH_CASE, **options)
+    singles = [simulate(TRACK, CAR, SPEED, irregularity=profile, integrator=integrator,
+                        **BATCH_CASE, **options) for profile in profiles]
+    assert [s.ok for s in singles] == [True, False, True]
+    assert singles[1].status == integrate.DIVERGED
+    plan = singles[0].window_plan
+    assert plan.length < setup.track.total_length - plan.bay     # the window really moves
+    assert setup.n_steps > 20 * plan.segment_steps
+    for single, batched in zip(singles, batch):
+        assert batched.window_plan == single.window_plan
+        _assert_same_run(single, batched)
+        np.testing.assert_allclose(batched.to_xarray().pad_force.values,
+                                   single.to_xarray().pad_force.values, rtol=1e-12)
+    # the runs really differ (a batch that copied one run into all would pass the above)
+    assert not np.allclose(batch[0].record.contact_force, batch[2].record.contact_force)
+
+
+def test_windowed_batch__contact_newton_failures_stop_alone():
+    """Few Newton iterations: the smooth run converges, the rough ones fail at different
+    steps (in different segments); the last segments march one run alone."""
+    length = run_length(CAR, 4.0, 2.0)
+
+    def setup(amplitude, start):
+        profile = (irregularity.sinusoid(amplitude, 0.5, length, dx=0.01, start=start,
+                                         extent=2.0) if amplitude else None)
+        return dataclasses.replace(prepare(TRACK, CAR, SPEED, irregularity=profile,
+                                           **BATCH_CASE), max_iter=4)
+
+    x0 = prepare(TRACK, CAR, SPEED, **BATCH_CASE).window[0]
+    setups = [setup(1e-2, x0 - 4.0), setup(0.0, 0.0), setup(1e-3, x0 + 1.0)]
+    singles = [window.run_window(s) for s in setups]
+    assert [s.status for s in singles] == [integrate.NEWTON_FAILED, integrate.OK,
+                                           integrate.NEWTON_FAILED]
+    segment = singles[1].window_plan.segment_steps * DT
+    assert abs(singles[0].time.max() - singles[2].time.max()) > segment
+    for single, batched in zip(singles, run_batch_fast(setups)):
+        _assert_same_run(single, batched)
+
+
+def test_windowed_batch__refuses_runs_with_different_windows():
+    length = run_length(CAR, 4.0, 2.0)
+    options = dict(BATCH_CASE, irregularity=_profile(length))
+    setups = [prepare(TRACK, CAR, SPEED, **options),
+              prepare(TRACK, CAR, SPEED, **dict(options, moving_window=0.05))]
+    with pytest.raises(ValueError, match="moving_window differs between the runs of a batch"):
+        run_batch_fast(setups)
 
 
 def test_window_as_long_as_the_track__is_the_full_track_run():
