@@ -193,7 +193,9 @@ def run_points(study: Study, points: list, profiles: dict | None = None,
     equal but for the realisation) run together through the batched kernel
     (``railsweep.kernels.batched``, bit-identical to the single-run kernel) when their
     prepared runs share the step matrix; other points (a Sobol sample is its own cell) and any
-    group that cannot be batched take the single-run path."""
+    group that cannot be batched take the single-run path. With ``[model] moving_window`` the
+    batched kernel marches the cell on the moving window
+    (:func:`railsweep.kernels.window.run_window_batch`)."""
     cells = {}
     for i, point in enumerate(points):
         cells.setdefault(_cell_key(point), []).append(i)

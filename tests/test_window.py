@@ -373,3 +373,47 @@ def test_study_bad_moving_window__refused_in_one_line(tmp_path, value, message):
     from railsweep.pipeline.study import StudyError
     with pytest.raises(StudyError, match=message):
         _study(tmp_path, f"moving_window = {value}")
+
+
+# --- the pipeline ---------------------------------------------------------------------------
+
+def test_windowed_study__batches_take_the_batched_path(module_write_study, tiny_study_text,
+                                                       monkeypatch):
+    """A study with ``moving_window``: the realisations of a cell run through the batched
+    kernel on the moving window (at 160 km/h a 18.6 m window on a 29.4 m track; at 320 km/h
+    the window covers the track and the batch is the full-track one), and every run's stored
+    values equal the single-run path's."""
+    from railsweep.kernels import batched
+    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline import store
+    from railsweep.pipeline.space import RunSpace
+    from railsweep.pipeline.study import load_study
+    text = tiny_study_text.replace("evaluation_length = 5.0", "evaluation_length = 20.0\n"
+                              "moving_window = 0.1").replace("realisations = 8",
+                                                             "realisations = 4")
+    study = load_study(module_write_study("windowed_cells", text, batch_size=8))
+    space = RunSpace(study)
+    points = [space.point(index) for index in space.batch_indices(0)]
+    assert len({pipeline_run._cell_key(p) for p in points}) == 2    # 2 cells of 4 runs
+    full_dofs = set()
+    for point in points:
+        track, vehicle, kwargs = pipeline_run.build_run(study, point)
+        full_dofs.add(prepare(track, vehicle, **kwargs).model.n_dof)
+    calls = []
+    original = batched.run_smw_batch
+
+    def counting(*args):
+        calls.append(args[10].shape)          # u_t (n_dofs, R)
+        return original(*args)
+
+    monkeypatch.setattr(batched, "run_smw_batch", counting)
+    grouped = pipeline_run.run_points(study, points, {}, store.history_time(study))
+    assert calls and min(shape[1] for shape in calls) == 4
+    # the 160 km/h cell marched on a window shorter than the track, segment by segment
+    assert sum(shape[0] < min(full_dofs) for shape in calls) > 10
+    for point, outcome in zip(points, grouped):
+        single = pipeline_run.run_point(study, point, {}, store.history_time(study))
+        assert outcome.status == single.status == 0, (outcome.message, single.message)
+        assert outcome.values.keys() == single.values.keys()
+        for name, value in single.values.items():
+            np.testing.assert_array_equal(outcome.values[name], value, err_msg=name)
