@@ -36,11 +36,14 @@ from numba import njit
 from numba.typed import List
 
 from . import integrate as _integrate
-from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
-                        add_element_flexibility, record_step, step_constants, wheel_elements,
+from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, _winkler_table,
+                        acquire_column, beam_shape_into, rail_response,
+                        add_element_flexibility, step_constants, wheel_elements,
                         condensed_matrix, contact_force_weights, field_coupling_at,
                         field_series_workspace,
                         interp_periodic, interp_profile, kinetic_energy, solve_contact)
+from .track import (clamped_element_response, curvature_shape_into, winkler_element_response,
+                    winkler_shape_into)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
@@ -452,6 +455,198 @@ def _thaw(status, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, fr
             delta[r, i] = frozen_p[1, r, i]
 
 
+SUPPORT_BUFFER_ROWS = 8   # recorded rows of the supports' histories kept before a flush
+
+
+@njit(cache=True)
+def _record_supports(supports, u_t, v_t, a_t, status, all_ok, write, slot, max_pad,
+                     max_sleeper, max_ballast, max_acceleration, pad_buffer, acceleration_buffer):
+    """The supports' part of :func:`railsweep.kernels.integrate.record_step` for every run
+    at once (the runs the inner, contiguous index): the same pad / ballast force expressions
+    and running maxima (max_* (n_supports, R)), and, when ``write``, the history row into
+    buffer row ``slot`` (pad_buffer, acceleration_buffer (SUPPORT_BUFFER_ROWS, n_supports, R)).
+    Runs whose status is not OK are left alone (``all_ok``: none is)."""
+    n_r = u_t.shape[1]
+    for j in range(supports.rail_dof.size):
+        dr = supports.rail_dof[j]
+        ds = supports.sleeper_dof[j]
+        db = supports.ballast_dof[j]
+        pad_k = supports.pad_k[j]
+        pad_c = supports.pad_c[j]
+        ballast_k = supports.ballast_k[j]
+        ballast_c = supports.ballast_c[j]
+        for r in range(n_r):
+            if not all_ok and status[r] != OK:
+                continue
+            w_r = u_t[dr, r] if dr >= 0 else 0.0
+            v_r = v_t[dr, r] if dr >= 0 else 0.0
+            w_b = u_t[db, r] if db >= 0 else 0.0
+            v_b = v_t[db, r] if db >= 0 else 0.0
+            w_s = u_t[ds, r]
+            v_s = v_t[ds, r]
+            pad = pad_k * (w_r - w_s) + pad_c * (v_r - v_s)
+            ballast = ballast_k * (w_s - w_b) + ballast_c * (v_s - v_b)
+            acceleration = a_t[ds, r]
+            max_pad[j, r] = max(max_pad[j, r], pad)
+            max_sleeper[j, r] = max(max_sleeper[j, r], w_s)
+            max_ballast[j, r] = max(max_ballast[j, r], ballast)
+            max_acceleration[j, r] = max(max_acceleration[j, r], abs(acceleration))
+            if write:
+                pad_buffer[slot, j, r] = pad
+                acceleration_buffer[slot, j, r] = acceleration
+
+
+@njit(cache=True)
+def _flush_supports(records, buffer_rows, buffer_valid, n_buffered, pad_buffer,
+                    acceleration_buffer):
+    """Copy the buffered support history rows into each run's record."""
+    n_s = pad_buffer.shape[1]
+    for r in range(len(records)):
+        rec = records[r]
+        for b in range(n_buffered):
+            if not buffer_valid[b, r]:
+                continue
+            row = buffer_rows[b]
+            for j in range(n_s):
+                rec.pad_force[row, j] = pad_buffer[b, j, r]
+                rec.sleeper_acceleration[row, j] = acceleration_buffer[b, j, r]
+
+
+@njit(cache=True)
+def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, pair_m, pair_ok,
+                 outside, tmp4):
+    """The parts of :func:`railsweep.kernels.integrate.rail_response` under each wheel that
+    depend on the wheel positions only (shared by the runs of a batch): the element DOFs, the
+    shape and curvature coefficients and the clamped-element responses to the wheels in the
+    same element; ``outside``: wheels off the track (their rail response is NaN)."""
+    n_nodes = track.node_w_dof.size // track.n_rails
+    n_el = n_nodes - 1
+    n_w = wheel_x.size
+    winkler = track.winkler_tables.shape[1] > 0
+    for i in range(n_w):
+        x = wheel_x[i]
+        outside[i] = x < -1e-9 * track.h or x > (n_nodes - 1 + 1e-9) * track.h
+        if outside[i]:
+            continue
+        rail = wheel_rail[i]
+        e = min(max(int(x / track.h), 0), n_el - 1)
+        xi = x / track.h - e
+        node = e + rail * n_nodes
+        dof_w[i, 0] = track.node_w_dof[node]
+        dof_w[i, 1] = track.node_theta_dof[node]
+        dof_w[i, 2] = track.node_w_dof[node + 1]
+        dof_w[i, 3] = track.node_theta_dof[node + 1]
+        if winkler:
+            winkler_shape_into(xi, _winkler_table(track, e), 0, tmp4)
+        else:
+            beam_shape_into(xi, track.h, track.phi, tmp4)
+        for m in range(4):
+            shape_w[i, m] = tmp4[m]
+        if winkler:
+            winkler_shape_into(xi, _winkler_table(track, e), 2, tmp4)
+            for m in range(4):
+                tmp4[m] /= track.bending_stiffness
+        else:
+            curvature_shape_into(xi, track.h, track.phi, tmp4)
+        for m in range(4):
+            moment_w[i, m] = track.bending_stiffness * tmp4[m]
+        for j in range(n_w):
+            ej = min(max(int(wheel_x[j] / track.h), 0), n_el - 1)
+            pair_ok[i, j] = wheel_rail[j] == rail and ej == e
+            if not pair_ok[i, j]:
+                continue
+            if winkler:
+                dw, dm = winkler_element_response(xi, wheel_x[j] / track.h - ej,
+                                                  _winkler_table(track, e))
+            else:
+                dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
+                                                  track.bending_stiffness,
+                                                  track.shear_flexibility)
+            pair_w[i, j] = dw
+            pair_m[i, j] = dm
+
+
+@njit(cache=True)
+def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, records, times,
+                 write, status, terms, tmp4):
+    """:func:`railsweep.kernels.integrate.record_step` of every run whose status is OK but
+    for the supports (:func:`_record_supports`): the same expressions in the same order, the
+    wheel-position parts (:func:`_wheel_terms`) computed once for all runs."""
+    wheel_x, dof_w, shape_w, moment_w, pair_w, pair_m, pair_ok, outside = terms
+    n_r = u_t.shape[1]
+    n_w = p.shape[1]
+    n_v = u_v.shape[0]
+    wheels0 = wheels[0]
+    for i in range(n_w):
+        wheel_x[i] = wheels0.x_start[i] + ctrl.speed * t
+    if write:
+        _wheel_terms(track, wheels0.rail, wheel_x, dof_w, shape_w, moment_w, pair_w, pair_m,
+                     pair_ok, outside, tmp4)
+    n_probe_el = track.node_w_dof.size // track.n_rails - 1
+    for r in range(n_r):
+        if status[r] != OK:
+            continue
+        rec = records[r]
+        wr = wheels[r]
+        for i in range(n_w):
+            rec.wheel_x[i] = wheel_x[i]
+        for i in range(n_w):
+            x = wheel_x[i]
+            force = p[r, i]
+            in_window = ctrl.window_start <= x <= ctrl.window_end
+            if in_window:
+                rec.max_contact[i] = max(rec.max_contact[i], force)
+                rec.min_contact[i] = min(rec.min_contact[i], force)
+                rec.time_in_window[i] += ctrl.dt
+                if force <= 0.0:
+                    rec.loss_time[i] += ctrl.dt
+                    if rec.in_contact[i]:
+                        rec.loss_episodes[i] += 1
+            rec.in_contact[i] = force > 0.0
+            if write:
+                if outside[i]:
+                    w_rail, moment = np.nan, np.nan
+                else:
+                    w_rail = 0.0
+                    for m in range(4):
+                        d = dof_w[i, m]
+                        if d >= 0:
+                            w_rail += shape_w[i, m] * u_t[d, r]
+                    moment = 0.0
+                    for m in range(4):
+                        d = dof_w[i, m]
+                        if d >= 0:
+                            moment -= moment_w[i, m] * u_t[d, r]
+                    for j in range(n_w):
+                        if p[r, j] == 0.0 or not pair_ok[i, j]:
+                            continue
+                        w_rail += pair_w[i, j] * p[r, j]
+                        moment += pair_m[i, j] * p[r, j]
+                irr = interp_profile(wr.profile_x0, wr.profile_dx, wr.profile[wr.rail[i]], x)
+                if wr.has_defect[i]:
+                    irr += interp_periodic(wr.defect[i], wr.defect_circ[i],
+                                           ctrl.speed * t + wr.defect_start[i])
+                rec.contact_force[row, i] = force
+                rec.rail_displacement[row, i] = w_rail
+                rec.rail_moment[row, i] = moment
+                wd = wr.dof[i]
+                rec.wheel_displacement[row, i] = u_v[wd, r] if wd >= 0 else w_rail + irr
+                rec.irregularity[row, i] = irr
+        if write:
+            times[r, row] = t
+            for k in range(n_v):
+                rec.vehicle_displacement[row, k] = u_v[k, r]
+                rec.vehicle_velocity[row, k] = v_v[k, r]
+                rec.vehicle_acceleration[row, k] = a_v[k, r]
+            for q in range(rec.probe_element.size):
+                probe_rail = rec.probe_element[q] // n_probe_el
+                x = (rec.probe_element[q] - probe_rail * n_probe_el + rec.probe_xi[q]) * track.h
+                w_probe, m_probe = rail_response(track, u_t[:, r], probe_rail, x, wheel_x,
+                                                 wr.rail, p[r], tmp4)
+                rec.probe_displacement[row, q] = w_probe
+                rec.probe_moment[row, q] = m_probe
+
+
 @njit(cache=True, nogil=True)   # nogil: see integrate.run_smw
 def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_source,
                   gather_value, fast, fast_rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, pool,
@@ -532,17 +727,45 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     slot_range = np.zeros((pool.shape[0], 4), np.int64)
     dof_slot = -np.ones(n_t, np.int64)
     wheels0 = wheels[0]
-
+    # records: the supports for all runs at once (_record_supports, the runs the inner
+    # index), the wheels, vehicle and probes by _record_runs (wheel-position terms shared)
+    n_s = supports.rail_dof.size
+    max_pad = np.empty((n_s, n_r))
+    max_sleeper = np.empty((n_s, n_r))
+    max_ballast = np.empty((n_s, n_r))
+    max_acceleration = np.empty((n_s, n_r))
     for r in range(n_r):
-        if status[r] == OK:
-            record_step(0, 0.0, track, wheels[r], supports, ctrl, u_t[:, r], v_t[:, r], a_t[:, r],
-                    u_v[:, r], v_v[:, r], a_v[:, r], p[r], records[r], times[r], True, tmp4)
-        else:
+        rec = records[r]
+        for j in range(n_s):
+            max_pad[j, r] = rec.max_pad[j]
+            max_sleeper[j, r] = rec.max_sleeper[j]
+            max_ballast[j, r] = rec.max_ballast[j]
+            max_acceleration[j, r] = rec.max_sleeper_acceleration[j]
+    pad_buffer = np.empty((SUPPORT_BUFFER_ROWS, n_s, n_r))
+    acceleration_buffer = np.empty((SUPPORT_BUFFER_ROWS, n_s, n_r))
+    buffer_rows = np.zeros(SUPPORT_BUFFER_ROWS, np.int64)
+    buffer_valid = np.zeros((SUPPORT_BUFFER_ROWS, n_r), np.bool_)
+    n_buffered = 0
+
+    terms = (np.empty(n_w), -np.ones((n_w, 4), np.int64), np.zeros((n_w, 4)),
+             np.zeros((n_w, 4)), np.zeros((n_w, n_w)), np.zeros((n_w, n_w)),
+             np.zeros((n_w, n_w), np.bool_), np.zeros(n_w, np.bool_))
+    _record_runs(0, 0.0, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, records, times,
+                 True, status, terms, tmp4)
+    for r in range(n_r):
+        if status[r] != OK:
             _freeze(r, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, frozen_p)
             p_old[r, :] = 0.0
     alive = 0
     for r in range(n_r):
         alive += status[r] == OK
+    _record_supports(supports, u_t, v_t, a_t, status, alive == n_r, True, 0, max_pad,
+                     max_sleeper, max_ballast, max_acceleration, pad_buffer,
+                     acceleration_buffer)
+    buffer_rows[0] = 0
+    for r in range(n_r):
+        buffer_valid[0, r] = status[r] == OK
+    n_buffered = 1
     for n in range(ctrl.n_steps):
         if alive == 0:
             break
@@ -737,12 +960,33 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                             frozen_p)
                     p_old[r, :] = 0.0
                     continue
-            record_step((n + 1) // ctrl.record_every, t1, track, wheels[r], supports, ctrl,
-                    u_t[:, r], v_t[:, r], a_t[:, r], u_v[:, r], v_v[:, r], a_v[:, r], p[r],
-                    records[r], times[r], write, tmp4)
+        _record_runs((n + 1) // ctrl.record_every, t1, track, wheels, ctrl, u_t, v_t, a_t, u_v,
+                     v_v, a_v, p, records, times, write, status, terms, tmp4)
+        if n_s > 0:
+            if write and n_buffered == SUPPORT_BUFFER_ROWS:
+                _flush_supports(records, buffer_rows, buffer_valid, n_buffered, pad_buffer,
+                                acceleration_buffer)
+                n_buffered = 0
+            _record_supports(supports, u_t, v_t, a_t, status, alive == n_r, write, n_buffered,
+                             max_pad, max_sleeper, max_ballast, max_acceleration, pad_buffer,
+                             acceleration_buffer)
+            if write:
+                buffer_rows[n_buffered] = (n + 1) // ctrl.record_every
+                for r in range(n_r):
+                    buffer_valid[n_buffered, r] = status[r] == OK
+                n_buffered += 1
         for r in range(n_r):
             if status[r] != OK:
                 p_old[r, :] = 0.0
+    _flush_supports(records, buffer_rows, buffer_valid, n_buffered, pad_buffer,
+                    acceleration_buffer)
+    for r in range(n_r):
+        rec = records[r]
+        for j in range(n_s):
+            rec.max_pad[j] = max_pad[j, r]
+            rec.max_sleeper[j] = max_sleeper[j, r]
+            rec.max_ballast[j] = max_ballast[j, r]
+            rec.max_sleeper_acceleration[j] = max_acceleration[j, r]
     _thaw(status, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, frozen_p)
     finished = 0
     for r in range(n_r):
