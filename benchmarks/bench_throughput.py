@@ -2,6 +2,10 @@
 a fraction of kernel time, and peak memory per worker.
 
     python benchmarks/bench_throughput.py [--quick]
+    python benchmarks/bench_throughput.py --paths [--quick] [--rounds N]
+
+(``--paths``: the batched path with the moving window against the single-run full-track path,
+see :func:`compare_paths`; the rest of this docstring describes the default measurement.)
 
 A temporary study of the standard case (full_car_hs on ballasted_uic60, hertz, German low
 3-25 m, 300 km/h, dt = 5e-5 s, 60 m evaluation window, 20 m run-in) with 200 irregularity
@@ -80,7 +84,7 @@ dt = {dt}
 evaluation_length = {evaluation_length}
 run_in = {run_in}
 boundary = {boundary}
-
+{model_extra}
 [model.track]
 preset = "ballasted_uic60"
 
@@ -189,7 +193,7 @@ QUICK_CASE = dict(speeds=[240, 280, 320, 360], realisations=8, batch_size=4, dt=
 
 def write_study(directory: Path, name: str, case: dict, **changes) -> Path:
     """The study file of ``case`` (FULL_CASE / QUICK_CASE) with ``changes`` applied."""
-    case = {**case, **changes}
+    case = {"model_extra": "", **case, **changes}
     path = directory / f"{name}.toml"
     store = (directory / f"{name}.zarr").as_posix()
     path.write_text(STUDY.format(name=name, store=store, seed=common.SEED, psd=common.PSD_NAME,
@@ -276,9 +280,10 @@ def _worker_processes(root):
     return found
 
 
-def run_cli(exe: Path, toml: Path, workers: int, cwd: Path) -> dict:
+def run_cli(exe: Path, toml: Path, workers: int, cwd: Path, extra_env: dict | None = None) -> dict:
     """Wall time, output lines (with times), worker RSS / CPU samples and the in-worker task
-    and kernel times (TASK_LOG_HOOK) of one ``railsweep run``."""
+    and kernel times (TASK_LOG_HOOK) of one ``railsweep run`` (``extra_env``: environment
+    variables added for the command)."""
     import psutil
     cmd = [str(exe), "run", str(toml), "--workers", str(workers), "--fresh", "--no-progress"]
     hook_dir = cwd / "hook"
@@ -286,7 +291,7 @@ def run_cli(exe: Path, toml: Path, workers: int, cwd: Path) -> dict:
     (hook_dir / "sitecustomize.py").write_text(TASK_LOG_HOOK)
     log = cwd / f"tasks-{toml.stem}-{workers}.log"
     log.unlink(missing_ok=True)
-    env = dict(os.environ, RAILSWEEP_BENCH_LOG=str(log), PYTHONUNBUFFERED="1",
+    env = dict(os.environ, **(extra_env or {}), RAILSWEEP_BENCH_LOG=str(log), PYTHONUNBUFFERED="1",
                PYTHONPATH=os.pathsep.join(filter(None, [str(hook_dir),
                                                         os.environ.get("PYTHONPATH")])))
     start = time.perf_counter()
@@ -542,7 +547,99 @@ class Clean:
         return best
 
 
+# --- the batched path with the moving window against the single-run, full-track path -------
+
+FIRST_ROUND_RUNS_PER_S = {1: 0.70, 2: 1.35}   # README table: the first round's study, 200 runs
+TARGET_THROUGHPUT_GAIN = 3.0
+PATHS_WORKERS = 2
+PATHS_ROUNDS = 2
+
+
+def compare_paths(argv) -> dict:
+    """``--paths [--quick] [--rounds N]``: the study as an engineer runs it, ``railsweep run
+    --workers 2``, two ways alternated within each round (the order flipped every round):
+
+    * single: the study as it is, every run through the single-run kernel on the full track
+      (RAILSWEEP_SINGLE_RUNS=1: the path of the first round's table);
+    * batched + window: the same study with ``moving_window = "auto"`` in [model]; the
+      realisations of the cell run through the batched kernel on the moving window.
+
+    Runs per core-second = runs / (wall x workers); the median over the rounds of each round's
+    ratio (batched + window / single) decides, and both are set against the first round's
+    README figures (0.70 runs/s on 1 worker, 1.35 on 2) [target: >= 3x]. Results go to
+    benchmarks/results.json under "throughput_paths"."""
+    import argparse
+    parser = argparse.ArgumentParser(description="bench_throughput --paths")
+    common.add_common_arguments(parser)
+    parser.add_argument("--rounds", type=int, default=PATHS_ROUNDS)
+    args = parser.parse_args(argv)
+    common.wait_quiet(args.wait_quiet)
+    common.header("bench_throughput --paths: batched + moving window vs single-run full track",
+                  args.quick)
+    exe = find_pipeline()
+    case = QUICK_CASE if args.quick else FULL_CASE
+    n_runs = len(case["speeds"]) * case["realisations"]
+    workers = PATHS_WORKERS
+    ways = {"single": ({}, {"RAILSWEEP_SINGLE_RUNS": "1"}),
+            "batched_window": ({"model_extra": 'moving_window = "auto"\n'}, {})}
+    out = {"environment": common.environment(), "quick": args.quick, "runs": n_runs,
+           "case": case, "workers": workers, "rounds": args.rounds}
+    results = {way: [] for way in ways}
+    loads = {way: [] for way in ways}
+    with tempfile.TemporaryDirectory(prefix="railsweep-bench-") as tmp:
+        tmp = Path(tmp)
+        tomls = {way: write_study(tmp, f"paths_{way}", case, **changes)
+                 for way, (changes, _) in ways.items()}
+        print(f"study: {n_runs} runs, batch size {case['batch_size']}, full_car_hs on "
+              f"ballasted_uic60, dt {case['dt']:g} s, {case['evaluation_length']:g} m window; "
+              f"`railsweep run --workers {workers}`", flush=True)
+        for round_index in range(args.rounds):
+            order = list(ways) if round_index % 2 == 0 else list(ways)[::-1]
+            for way in order:
+                load = common.LoadMonitor().start()
+                result = run_cli(exe, tomls[way], workers, tmp, extra_env=ways[way][1])
+                load.stop()
+                result.pop("rss_samples", None)
+                results[way].append(result)
+                loads[way].append(load)
+                print(f"  round {round_index + 1} {way:15s}: {result['wall_s']:7.1f} s wall, "
+                      f"{n_runs / result['wall_s']:.2f} runs/s, "
+                      f"{n_runs / (result['wall_s'] * workers):.3f} runs per core-second; "
+                      f"{load.line()}", flush=True)
+    walls = {way: np.array([r["wall_s"] for r in results[way]]) for way in ways}
+    ratios = walls["single"] / walls["batched_window"]
+    ratio = float(np.median(ratios))
+    per_core = {way: float(np.median(n_runs / (walls[way] * workers))) for way in ways}
+    first_round = FIRST_ROUND_RUNS_PER_S[workers] / workers
+    gain = per_core["batched_window"] / first_round
+    rows = [[way, float(np.median(walls[way])), float(np.median(n_runs / walls[way])),
+             per_core[way], per_core[way] / first_round] for way in ways]
+    print(f"\nmedian over {args.rounds} alternated rounds ({workers} workers)")
+    common.table(["path", "wall [s]", "runs/s", "runs per core-second",
+                  "x first round"], rows)
+    print(f"batched + window / single-run full track, same benchmark run: {ratio:.2f}x "
+          f"(rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
+    verdict = common.verdict(gain >= TARGET_THROUGHPUT_GAIN) if not args.quick else "quick"
+    print(f"target: runs per core-second >= {TARGET_THROUGHPUT_GAIN:g}x the first round's "
+          f"({FIRST_ROUND_RUNS_PER_S[workers]:.2f} runs/s on {workers} workers = "
+          f"{first_round:.3f} per core-second): {gain:.2f}x -> {verdict}")
+    out.update({
+        "walls_s": {way: walls[way] for way in ways},
+        "runs_per_core_second": per_core, "ratio_per_round": ratios,
+        "batched_window_over_single": ratio, "first_round_runs_per_core_second": first_round,
+        "gain_over_first_round": gain, "verdict": verdict,
+        "load": {way: [load.as_dict() for load in loads[way]] for way in ways},
+        "cli": {way: [{k: v for k, v in r.items() if k not in ("output",)}
+                      for r in results[way]] for way in ways},
+    })
+    common.write_results("throughput_paths" + ("_quick" if args.quick else ""), out)
+    return out
+
+
 def main(argv=None) -> dict:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--paths" in argv:
+        return compare_paths([a for a in argv if a != "--paths"])
     args = common.start(__doc__, "bench_throughput: study runs/s, Dask overhead, worker memory", argv)
     quick = args.quick
     try:

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime
+import functools
 import importlib.util
 import math
 import os
@@ -193,16 +194,18 @@ def run_points(study: Study, points: list, profiles: dict | None = None,
     equal but for the realisation) run together through the batched kernel
     (``railsweep.kernels.batched``, bit-identical to the single-run kernel) when their
     prepared runs share the step matrix; other points (a Sobol sample is its own cell) and any
-    group that cannot be batched take the single-run path. With ``[model] moving_window`` the
+    group that cannot be batched take the single-run path (every point does with the
+    environment variable RAILSWEEP_SINGLE_RUNS=1, for comparisons). With ``[model] moving_window`` the
     batched kernel marches the cell on the moving window
     (:func:`railsweep.kernels.window.run_window_batch`)."""
     cells = {}
     for i, point in enumerate(points):
         cells.setdefault(_cell_key(point), []).append(i)
     outcomes = [None] * len(points)
+    single_runs = os.environ.get(SINGLE_RUNS_ENV) == "1"
     for members in cells.values():
         batch = None
-        if len(members) > 1:
+        if len(members) > 1 and not single_runs:
             batch = _run_realisations(study, [points[i] for i in members], profiles, time_grid)
         if batch is None:
             batch = [run_point(study, points[i], profiles, time_grid) for i in members]
@@ -259,8 +262,37 @@ def _run_realisations(study: Study, points: list, profiles, time_grid):
 
 # --- one batch --------------------------------------------------------------------------------
 
+SINGLE_RUNS_ENV = "RAILSWEEP_SINGLE_RUNS"   # "1": every run through the single-run path
+                                           # (benchmarks/bench_throughput.py --paths compares)
+HEAP_KEEP_BYTES = 1 << 31      # freed memory a process keeps for reuse (see retain_freed_memory)
+HEAP_MMAP_BYTES = 32 << 20     # allocations above this size are mapped apart (glibc's maximum)
+
+
+@functools.lru_cache(maxsize=None)
+def retain_freed_memory() -> bool:
+    """Let this process reuse the memory of the previous runs' histories instead of returning
+    it to the system after every run (glibc ``mallopt``: trim threshold HEAP_KEEP_BYTES, mmap
+    threshold HEAP_MMAP_BYTES; Dask's nanny sets MALLOC_TRIM_THRESHOLD_ = 64 kB). A run's
+    recorder allocates tens of MB that the kernel then writes for the first time, and on this
+    VM a first touch costs about 7 ms per MB (a 24 000-step standard-case run: 0.3-0.5 s of
+    page faults in a 0.7-1.4 s run); memory freed into the heap is reused without them. The
+    process keeps at most its peak. Returns whether the C library took the settings (False
+    on other C libraries: nothing changes)."""
+    import ctypes
+    import ctypes.util
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3        # <malloc.h>
+    return bool(mallopt(m_trim_threshold, HEAP_KEEP_BYTES)
+                and mallopt(m_mmap_threshold, HEAP_MMAP_BYTES))
+
+
 def compute_batch(study: Study, space: RunSpace, batch: int) -> tuple[dict, dict]:
     """Run one batch; returns (arrays for the store, report)."""
+    retain_freed_memory()
     start = time.perf_counter()
     region = space.batch_region(batch)
     block = tuple(s.stop - s.start for s in region.values())
