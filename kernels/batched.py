@@ -29,6 +29,7 @@ complementarity failure, non-finite state, divergence, energy growth) stops alon
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -42,13 +43,16 @@ from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, _wi
                         condensed_matrix, contact_force_weights, field_coupling_at,
                         field_series_workspace,
                         interp_periodic, interp_profile, kinetic_energy, solve_contact)
-from .track import (clamped_element_response, curvature_shape_into, winkler_element_response,
+from .elements import (clamped_element_response, curvature_shape_into, winkler_element_response,
                     winkler_shape_into)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
+from .window import (SegmentRecorder, WindowModel, WindowPlan, plan_window, segment_inputs,
+                     window_setup)
 
-__all__ = ["batch_rows", "damping_gather", "run_batch_fast", "run_smw_batch", "simulate_batch"]
+__all__ = ["batch_rows", "damping_gather", "run_batch_fast", "run_smw_batch", "run_window_batch",
+           "simulate_batch"]
 
 
 def damping_gather(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, n: int):
@@ -1125,14 +1129,13 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     """The batched kernel on prepared runs that share their step matrix (see
     :func:`check_shared_step_matrix`, not repeated here); one result per setup. Runs with
     ``moving_window`` set (all of them, with one tolerance) march on the moving window
-    (:func:`railsweep.kernels.window.run_window_batch`).
+    (:func:`run_window_batch`).
     force_general: use the general row pass even where the unrolled one applies (tests)."""
     windows = {getattr(setup, "moving_window", None) for setup in setups}
     if len(windows) > 1:
         raise ValueError(f"moving_window differs between the runs of a batch "
                          f"({sorted(map(repr, windows))}); a batch must share it")
     if windows != {None}:
-        from .window import run_window_batch
         return run_window_batch(setups, force_general=force_general)
     results = [None] * len(setups)
     starts = []
@@ -1174,4 +1177,114 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     for column, (r, *_) in enumerate(starts):
         results[r] = SimulationResult(setups[r], int(status[column]), times[column].copy(),
                                       records[column], static_rail[column], "smw")
+    return results
+
+
+def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool = False):
+    """March prepared runs that share their step matrix (the realisations of one grid cell:
+    :func:`check_shared_step_matrix`, not repeated here) and
+    ``moving_window`` on the moving window through the batched kernel
+    (:func:`run_smw_batch`) segment by segment; one
+    :class:`~railsweep.kernels.simulation.SimulationResult` per setup, each equal to its
+    :func:`railsweep.kernels.window.run_window`.
+
+    The window's step matrix is the same for every position of the window on a periodic
+    track, so one factor and one influence-column pool serve every run and every segment;
+    between segments every run's state is shifted by whole bays as :func:`railsweep.kernels.window.run_window` shifts
+    one run's. A run that fails stops alone: it keeps its status and the record up to its
+    failure, and leaves the batch (the later segments march the others). ``plan``,
+    ``force_general``: as for :func:`railsweep.kernels.window.run_window` and
+    :func:`run_batch_fast`."""
+    tolerances = {setup.moving_window for setup in setups}
+    if len(tolerances) != 1 or None in tolerances:
+        raise ValueError(f"run_window_batch: every run needs the same moving_window tolerance, "
+                         f"got {sorted(map(repr, tolerances))}")
+    first = setups[0]
+    given = plan is not None
+    plan = plan if given else plan_window(first, first.moving_window)
+    if first.model.n_elements // first.track.elements_per_bay <= plan.bays and not given:
+        # the window would cover the whole track: the full-track batch is the same thing
+        results = run_batch_fast([dataclasses.replace(s, moving_window=None) for s in setups],
+                                 force_general=force_general)
+        for result in results:
+            result.window_plan = plan
+        return results
+    window = WindowModel(first, plan)
+    speed, dt, bay = first.speed, first.dt, plan.bay
+    n_steps = first.n_steps
+    offset_bays = window.offset_bays(float(first.x_start.min()))
+    results = [None] * len(setups)
+    runs, states, recorders, records, times, wheels0 = [], [], [], {}, {}, {}
+    for r, setup in enumerate(setups):
+        start = window_setup(setup, window, offset_bays * bay)
+        try:
+            u_t, u_v, p = initial_state(start)
+        except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+            results[r] = failed_result(setup, _integrate.STATIC_FAILED, "smw")
+            continue
+        static_full = window.gravity_full.copy()
+        to_full = window.to_full(offset_bays)
+        ok = to_full >= 0
+        static_full[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
+        records[r] = setup.new_recorder()
+        times[r] = np.zeros(records[r].contact_force.shape[0])
+        recorders.append(SegmentRecorder(setup, window, records[r], times[r]))
+        wheels0[r] = setup.wheel_arrays()
+        states.append((u_t, u_v, p, start_delta(start, u_t, u_v, p),
+                       setup.model.rail_displacement(static_full)))
+        runs.append(r)
+    if not runs:
+        return results
+    static_rail = {r: state[4] for r, state in zip(runs, states)}
+    recorder_of = dict(zip(runs, recorders))
+    u_t = np.ascontiguousarray(np.stack([s[0] for s in states], axis=1))
+    u_v = np.ascontiguousarray(np.stack([s[1] for s in states], axis=1))
+    p = np.ascontiguousarray(np.stack([s[2] for s in states]))
+    delta = np.ascontiguousarray(np.stack([s[3] for s in states]))
+    v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
+    v_v, a_v = np.zeros_like(u_v), np.zeros_like(u_v)
+    track_arrays, vehicle_arrays = window.arrays
+    rows = batch_rows(track_arrays, force_general)
+    ctrl0 = first.controls()
+    final = {r: _integrate.OK for r in runs}
+    alive = list(runs)
+    done = 0
+    while done < n_steps and alive:
+        t0 = done * dt
+        new_offset = window.offset_bays(float(first.x_start.min() + speed * t0))
+        if new_offset != offset_bays:
+            moved = new_offset - offset_bays
+            window.shift_columns(u_t, moved, window.gravity_window)
+            window.shift_columns(v_t, moved, None)
+            window.shift_columns(a_t, moved, None)
+            offset_bays = new_offset
+        steps = min(plan.segment_steps, n_steps - done)
+        wheels, segments = List(), []
+        for column, r in enumerate(alive):
+            wheels_r, ctrl = segment_inputs(setups[r], wheels0[r], ctrl0, window, t0, steps,
+                                             offset_bays)
+            wheels.append(wheels_r)
+            segments.append(recorder_of[r].segment(done, steps, offset_bays, wheels_r, ctrl,
+                                                   p[column]))
+        status = np.zeros(len(alive), np.int64)
+        run_smw_batch(track_arrays, vehicle_arrays, wheels, segments[0].supports, ctrl, *rows,
+                      u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
+                      List([s.record for s in segments]),
+                      np.zeros((len(alive), segments[0].time.size)), status)
+        for column, r in enumerate(alive):
+            recorder_of[r].finish(segments[column], t0)
+            final[r] = int(status[column])
+        done += steps
+        if np.any(status != _integrate.OK):
+            keep = np.flatnonzero(status == _integrate.OK)
+            alive = [alive[k] for k in keep]
+            u_t, v_t, a_t, u_v, v_v, a_v = (np.ascontiguousarray(x[:, keep])
+                                            for x in (u_t, v_t, a_t, u_v, v_v, a_v))
+            p, delta = np.ascontiguousarray(p[keep]), np.ascontiguousarray(delta[keep])
+    for r in runs:
+        recorder_of[r].close()
+        result = SimulationResult(setups[r], final[r], times[r], records[r], static_rail[r],
+                                  "smw")
+        result.window_plan = plan
+        results[r] = result
     return results

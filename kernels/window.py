@@ -266,7 +266,7 @@ def plan_window(setup, tolerance: float) -> WindowPlan:
                       bays, bay, segment_steps)
 
 
-class _Window:
+class WindowModel:
     """The window's model, kernel arrays and maps (built once per run)."""
 
     def __init__(self, setup, plan: WindowPlan):
@@ -336,7 +336,7 @@ class _Window:
         return _dof_map(self.full_keys, self.keys, offset_bays * self.epb)
 
 
-def window_setup(setup, window: _Window, offset: float):
+def window_setup(setup, window: WindowModel, offset: float):
     """The RunSetup of the window at ``offset`` [m] along the full track (at time 0: the
     wheels, the evaluation window, the profiles and the probes in window coordinates)."""
     shifted = [RailProfile(p.x0 - offset, p.dx, p.values) for p in setup.rail_profiles()]
@@ -362,7 +362,7 @@ def run_window(setup, plan: WindowPlan | None = None):
         result = run_fast(dataclasses.replace(setup, moving_window=None))
         result.window_plan = plan
         return result
-    window = _Window(setup, plan)
+    window = WindowModel(setup, plan)
     speed, dt = setup.speed, setup.dt
     full = setup.model
     bay = plan.bay
@@ -389,7 +389,7 @@ def run_window(setup, plan: WindowPlan | None = None):
     v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
     v_v, a_v = np.zeros(u_v.size), np.zeros(u_v.size)
     p = p.copy()
-    recorder = _SegmentRecorder(setup, window, record, time)
+    recorder = SegmentRecorder(setup, window, record, time)
     done = 0
     status = _integrate.OK
     while done < setup.n_steps:
@@ -428,7 +428,7 @@ def run_window(setup, plan: WindowPlan | None = None):
     return result
 
 
-def _segment_inputs(setup, wheels0, ctrl0, window: _Window, t0: float, steps: int,
+def segment_inputs(setup, wheels0, ctrl0, window: WindowModel, t0: float, steps: int,
                     offset_bays: int):
     """The wheels and controls of one segment in window coordinates (as :func:`run_window`
     builds them), checked to stay inside the window."""
@@ -448,120 +448,6 @@ def _segment_inputs(setup, wheels0, ctrl0, window: _Window, t0: float, steps: in
     return wheels, ctrl
 
 
-def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool = False):
-    """March prepared runs that share their step matrix (the realisations of one grid cell:
-    :func:`railsweep.kernels.batched.check_shared_step_matrix`, not repeated here) and
-    ``moving_window`` on the moving window through the batched kernel
-    (:func:`railsweep.kernels.batched.run_smw_batch`) segment by segment; one
-    :class:`~railsweep.kernels.simulation.SimulationResult` per setup, each equal to its
-    :func:`run_window`.
-
-    The window's step matrix is the same for every position of the window on a periodic
-    track, so one factor and one influence-column pool serve every run and every segment;
-    between segments every run's state is shifted by whole bays as :func:`run_window` shifts
-    one run's. A run that fails stops alone: it keeps its status and the record up to its
-    failure, and leaves the batch (the later segments march the others). ``plan``,
-    ``force_general``: as for :func:`run_window` and
-    :func:`railsweep.kernels.batched.run_batch_fast`."""
-    from numba.typed import List
-
-    from .batched import batch_rows, run_batch_fast, run_smw_batch, start_delta
-    from .simulation import SimulationResult, StaticEquilibriumError, failed_result, initial_state
-    tolerances = {setup.moving_window for setup in setups}
-    if len(tolerances) != 1 or None in tolerances:
-        raise ValueError(f"run_window_batch: every run needs the same moving_window tolerance, "
-                         f"got {sorted(map(repr, tolerances))}")
-    first = setups[0]
-    given = plan is not None
-    plan = plan if given else plan_window(first, first.moving_window)
-    if first.model.n_elements // first.track.elements_per_bay <= plan.bays and not given:
-        # the window would cover the whole track: the full-track batch is the same thing
-        results = run_batch_fast([dataclasses.replace(s, moving_window=None) for s in setups],
-                                 force_general=force_general)
-        for result in results:
-            result.window_plan = plan
-        return results
-    window = _Window(first, plan)
-    speed, dt, bay = first.speed, first.dt, plan.bay
-    n_steps = first.n_steps
-    offset_bays = window.offset_bays(float(first.x_start.min()))
-    results = [None] * len(setups)
-    runs, states, recorders, records, times, wheels0 = [], [], [], {}, {}, {}
-    for r, setup in enumerate(setups):
-        start = window_setup(setup, window, offset_bays * bay)
-        try:
-            u_t, u_v, p = initial_state(start)
-        except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
-            results[r] = failed_result(setup, _integrate.STATIC_FAILED, "smw")
-            continue
-        static_full = window.gravity_full.copy()
-        to_full = window.to_full(offset_bays)
-        ok = to_full >= 0
-        static_full[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
-        records[r] = setup.new_recorder()
-        times[r] = np.zeros(records[r].contact_force.shape[0])
-        recorders.append(_SegmentRecorder(setup, window, records[r], times[r]))
-        wheels0[r] = setup.wheel_arrays()
-        states.append((u_t, u_v, p, start_delta(start, u_t, u_v, p),
-                       setup.model.rail_displacement(static_full)))
-        runs.append(r)
-    if not runs:
-        return results
-    static_rail = {r: state[4] for r, state in zip(runs, states)}
-    recorder_of = dict(zip(runs, recorders))
-    u_t = np.ascontiguousarray(np.stack([s[0] for s in states], axis=1))
-    u_v = np.ascontiguousarray(np.stack([s[1] for s in states], axis=1))
-    p = np.ascontiguousarray(np.stack([s[2] for s in states]))
-    delta = np.ascontiguousarray(np.stack([s[3] for s in states]))
-    v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
-    v_v, a_v = np.zeros_like(u_v), np.zeros_like(u_v)
-    track_arrays, vehicle_arrays = window.arrays
-    rows = batch_rows(track_arrays, force_general)
-    ctrl0 = first.controls()
-    final = {r: _integrate.OK for r in runs}
-    alive = list(runs)
-    done = 0
-    while done < n_steps and alive:
-        t0 = done * dt
-        new_offset = window.offset_bays(float(first.x_start.min() + speed * t0))
-        if new_offset != offset_bays:
-            moved = new_offset - offset_bays
-            window.shift_columns(u_t, moved, window.gravity_window)
-            window.shift_columns(v_t, moved, None)
-            window.shift_columns(a_t, moved, None)
-            offset_bays = new_offset
-        steps = min(plan.segment_steps, n_steps - done)
-        wheels, segments = List(), []
-        for column, r in enumerate(alive):
-            wheels_r, ctrl = _segment_inputs(setups[r], wheels0[r], ctrl0, window, t0, steps,
-                                             offset_bays)
-            wheels.append(wheels_r)
-            segments.append(recorder_of[r].segment(done, steps, offset_bays, wheels_r, ctrl,
-                                                   p[column]))
-        status = np.zeros(len(alive), np.int64)
-        run_smw_batch(track_arrays, vehicle_arrays, wheels, segments[0].supports, ctrl, *rows,
-                      u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
-                      List([s.record for s in segments]),
-                      np.zeros((len(alive), segments[0].time.size)), status)
-        for column, r in enumerate(alive):
-            recorder_of[r].finish(segments[column], t0)
-            final[r] = int(status[column])
-        done += steps
-        if np.any(status != _integrate.OK):
-            keep = np.flatnonzero(status == _integrate.OK)
-            alive = [alive[k] for k in keep]
-            u_t, v_t, a_t, u_v, v_v, a_v = (np.ascontiguousarray(x[:, keep])
-                                            for x in (u_t, v_t, a_t, u_v, v_v, a_v))
-            p, delta = np.ascontiguousarray(p[keep]), np.ascontiguousarray(delta[keep])
-    for r in runs:
-        recorder_of[r].close()
-        result = SimulationResult(setups[r], final[r], times[r], records[r], static_rail[r],
-                                  "smw")
-        result.window_plan = plan
-        results[r] = result
-    return results
-
-
 @dataclass
 class _Segment:
     row0: int
@@ -577,11 +463,11 @@ class _Segment:
     probe_correction: tuple
 
 
-class _SegmentRecorder:
+class SegmentRecorder:
     """Builds each segment's Recorder (views of the run's histories where the layout allows,
     scratch arrays for the supports and probes inside the window) and folds it back."""
 
-    def __init__(self, setup, window: _Window, record, time):
+    def __init__(self, setup, window: WindowModel, record, time):
         self.setup, self.window, self.record, self.time = setup, window, record, time
         full = setup.model
         self.first = True

@@ -197,7 +197,7 @@ def run_points(study: Study, points: list, profiles: dict | None = None,
     group that cannot be batched take the single-run path (every point does with the
     environment variable RAILSWEEP_SINGLE_RUNS=1, for comparisons). With ``[model] moving_window`` the
     batched kernel marches the cell on the moving window
-    (:func:`railsweep.kernels.window.run_window_batch`)."""
+    (:func:`railsweep.kernels.batched.run_window_batch`)."""
     cells = {}
     for i, point in enumerate(points):
         cells.setdefault(_cell_key(point), []).append(i)

@@ -158,7 +158,7 @@ def test_window_other_tracks__match_full_track(case):
 def test_shift__moves_the_trains_part_one_bay_and_leaves_the_entering_bay_static():
     setup = prepare(TRACK, CAR, SPEED, moving_window=1e-3, dt=DT)
     plan = window.plan_window(setup, 1e-3)
-    win = window._Window(setup, plan)
+    win = window.WindowModel(setup, plan)
     model = win.model
     rng = np.random.default_rng(3)
     static = win.gravity_window
