@@ -61,8 +61,9 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .banded import (band_solve, band_symv_add, coo_symv_add, diagonal_pattern, influence_column,
-                     pattern_symv_add)
+from .banded import (band_back_substitute, band_forward_gather, band_solve, band_symv_add,
+                     coo_symv_add, diagonal_pattern, influence_column, pattern_symv_add,
+                     row_gather)
 from .contact import adaptive_force
 from .elements import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
                        element_damping_coupling, element_inertia_coupling,
@@ -132,6 +133,81 @@ Recorder = namedtuple(
 )
 
 
+KernelState = namedtuple("KernelState", "u_t v_t a_t u_v v_v a_v p delta")
+# The state run_smw marches, updated in place: track displacement, velocity, acceleration
+# (n_track,) [m, m/s, m/s^2], vehicle displacement, velocity, acceleration (n_vehicle,), contact
+# forces p (n_wheels,) [N] and compressions delta (n_wheels,) [m] (the Newton start)
+SmwWorkspace = namedtuple(
+    "SmwWorkspace",
+    "q_m q_c y_t y_next y_v r_v q_mv q_cv shape dofs shape_old dofs_old wheel_el wheel_xi "
+    "column_count column_slot column_weight force_dofs force_weight coupling coupling_dofs series "
+    "series_terms s_mat contact_matrices "
+    "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
+    "slot_range dof_slot mass_sparse mass_start mass_index damping_start damping_source "
+    "damping_value pool",
+)
+# Scratch memory of run_smw, built by smw_workspace for one track, vehicle size and wheel count;
+# run_smw sets every entry before it reads it (the column cache's tables start empty at each
+# call), so one workspace serves any number of calls with the same results as fresh ones.
+# column_count/slot/weight: per wheel, the cached columns its force loads this step and their
+# weights (the entries of force_dofs / force_weight that carry a column, in their order);
+# mass_sparse/start/index: the mass product's pattern (diagonal_pattern), damping_start/source/
+# value: the track damping by rows (row_gather); pool: the cache of influence columns of K0^-1
+# (slots x n_track)
+
+
+def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
+    """Scratch arrays of :func:`run_smw` for ``track`` (a :class:`TrackArrays`), a vehicle of
+    ``n_vehicle`` DOFs with ``n_wheels`` wheels.
+
+    ``pool`` is the influence-column cache: an array (slots, n_track) the workspace then uses
+    as it is (the moving window keeps one across its segments), or a slot count to allocate
+    one; a step may load 12 columns per wheel (the elements under it at t0, t1 and t2), so it
+    needs at least 12 n_wheels + 1 slots to run without CACHE_FULL."""
+    n_t = int(track.factor.shape[0])
+    n_v = int(n_vehicle)
+    n_w = int(n_wheels)
+    if n_v < 0:
+        raise ValueError(f"smw_workspace n_vehicle must be >= 0 DOFs, got {n_vehicle!r}")
+    if n_w < 1:
+        raise ValueError(f"smw_workspace n_wheels must be >= 1, got {n_wheels!r}")
+    if isinstance(pool, np.ndarray):
+        if pool.ndim != 2 or pool.shape[1] != n_t or pool.shape[0] < 1 or pool.dtype != np.float64:
+            raise ValueError(f"smw_workspace pool must be a float64 array (slots >= 1, {n_t}), "
+                             f"got {pool.dtype} {pool.shape}")
+    else:
+        slots = int(pool)
+        if slots < 1:
+            raise ValueError(f"smw_workspace pool must be >= 1 slots, got {pool!r}")
+        pool = np.zeros((slots, n_t))
+    n_slots = pool.shape[0]
+    series, series_terms = field_series_workspace(track)
+    contact_matrices, contact_vectors, contact_indices = contact_workspace(n_w)
+    mass_sparse, mass_start, mass_index = diagonal_pattern(track.mass_diagonals)
+    damping_start, damping_source, damping_value = row_gather(
+        track.damping_rows, track.damping_cols, track.damping_values, n_t)
+    return SmwWorkspace(
+        q_m=np.empty(n_t), q_c=np.empty(n_t), y_t=np.empty(n_t), y_next=np.empty(n_t),
+        y_v=np.empty(n_v), r_v=np.empty(n_v), q_mv=np.empty(n_v), q_cv=np.empty(n_v),
+        shape=np.zeros((n_w, 4)), dofs=np.empty((n_w, 4), np.int64),
+        shape_old=np.zeros((n_w, 4)), dofs_old=np.empty((n_w, 4), np.int64),
+        wheel_el=np.zeros(n_w, np.int64), wheel_xi=np.zeros(n_w),
+        column_count=np.zeros(n_w, np.int64), column_slot=np.empty((n_w, 12), np.int64),
+        column_weight=np.empty((n_w, 12)), force_dofs=np.empty((n_w, 12), np.int64),
+        force_weight=np.zeros((n_w, 12)), coupling=np.zeros((2, 3, n_w, 4)),
+        coupling_dofs=np.empty((3, n_w, 4), np.int64), series=series,
+        series_terms=series_terms, s_mat=np.empty((n_w, n_w)),
+        contact_matrices=contact_matrices, contact_vectors=contact_vectors,
+        contact_indices=contact_indices, tmp4=np.empty(4), delta_free=np.empty(n_w),
+        rolled=np.empty(n_w), irr=np.empty(n_w), active=np.ones(n_w, np.bool_),
+        p_old=np.empty(n_w), slot_dof=np.empty(n_slots, np.int64),
+        slot_used=np.empty(n_slots, np.int64), slot_range=np.zeros((n_slots, 4), np.int64),
+        dof_slot=np.empty(n_t, np.int64), mass_sparse=mass_sparse, mass_start=mass_start,
+        mass_index=mass_index, damping_start=damping_start, damping_source=damping_source,
+        damping_value=damping_value, pool=pool,
+    )
+
+
 def newmark_coefficients(dt: float, alpha: float = 0.0):
     """(beta, gamma) of HHT-alpha; alpha = 0 gives average acceleration (1/4, 1/2)."""
     if not -1.0 / 3.0 <= alpha <= 0.0:
@@ -169,6 +245,44 @@ def _advance(u_new, u, v, a, c, dt, gamma):
         v[i] = v[i] + dt * ((1.0 - gamma) * a[i] + gamma * a_new)
         a[i] = a_new
         u[i] = u_new[i]
+
+
+@njit(cache=True)
+def advance_and_load(u_new, u, v, a, c, dt, gamma, one_a, alpha, gravity, mass_main, q_m, q_c,
+                     load):
+    """The Newmark update of :func:`_advance` fused with the first pass of the next step's
+    right-hand side, over the same rows in one sweep:
+
+        q_m = c0 u + c1 v + c2 a,   q_c = (1 + alpha)(c3 u + c4 v + c5 a) + alpha v,
+        load = gravity + diag(M) q_m
+
+    (the main diagonal of the mass product; the off-diagonal mass and the damping products
+    follow by :func:`railsweep.kernels.banded.pattern_symv_add` and
+    :func:`railsweep.kernels.banded.coo_symv_add`). Same operations as the two separate
+    passes, so the same numbers bit for bit. load must not be u_new."""
+    for i in range(u.size):
+        a_old = a[i]
+        a_new = c[0] * (u_new[i] - u[i]) - c[1] * v[i] - c[2] * a_old
+        v_new = v[i] + dt * ((1.0 - gamma) * a_old + gamma * a_new)
+        u_now = u_new[i]
+        v[i] = v_new
+        a[i] = a_new
+        u[i] = u_now
+        q = c[0] * u_now + c[1] * v_new + c[2] * a_new
+        q_m[i] = q
+        q_c[i] = one_a * (c[3] * u_now + c[4] * v_new + c[5] * a_new) + alpha * v_new
+        load[i] = gravity[i] + mass_main[i] * q
+
+
+@njit(cache=True)
+def load_vectors(u, v, a, c, one_a, alpha, gravity, mass_main, q_m, q_c, load):
+    """The first pass of the right-hand side alone (:func:`advance_and_load` without the
+    update): for the first step."""
+    for i in range(u.size):
+        q = c[0] * u[i] + c[1] * v[i] + c[2] * a[i]
+        q_m[i] = q
+        q_c[i] = one_a * (c[3] * u[i] + c[4] * v[i] + c[5] * a[i]) + alpha * v[i]
+        load[i] = gravity[i] + mass_main[i] * q
 
 
 @njit(cache=True)
@@ -670,14 +784,55 @@ def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force
             s_mat[i, j] = acc
 
 
-@njit(cache=True, nogil=True)   # nogil: a run in a thread leaves Ctrl-C to the main thread
-def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, delta,
-            pool, record, time_out):
-    """March the coupled system ctrl.n_steps steps from the given state (updated in place).
+@njit(cache=True)
+def condensed_matrix_packed(vehicle_inverse, wheel_dof, shape, dofs, column_count, column_slot,
+                            column_weight, pool, one_a, s_mat, slot_range):
+    """:func:`condensed_matrix` with each wheel's loaded columns packed: wheel j's force is
+    column_weight[j, q] times column column_slot[j, q] for q < column_count[j] (the entries
+    of force_slots that hold a slot, in their order), so the same sums in the same order
+    without visiting the empty entries."""
+    n_w = wheel_dof.size
+    for i in range(n_w):
+        wd = wheel_dof[i]
+        row_lo = -1
+        row_hi = -1
+        for m in range(4):
+            row = dofs[i, m]
+            if row >= 0:
+                row_lo = row if row_lo < 0 else min(row_lo, row)
+                row_hi = max(row_hi, row + 1)
+        for j in range(n_w):
+            wj = wheel_dof[j]
+            acc = one_a * vehicle_inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
+            n_q = column_count[j]
+            reach = False
+            for q in range(n_q):
+                slot = column_slot[j, q]
+                if slot_range[slot, 2] < row_hi and row_lo < slot_range[slot, 3]:
+                    reach = True
+                    break
+            if reach:
+                for m in range(4):
+                    row = dofs[i, m]
+                    if row < 0:
+                        continue
+                    inner = 0.0
+                    for q in range(n_q):
+                        inner += column_weight[j, q] * pool[column_slot[j, q], row]
+                    acc += shape[i, m] * inner
+            s_mat[i, j] = acc
 
-    Histories are written every ctrl.record_every steps (row 0 = the initial state); running
-    summaries are taken while a wheel is inside [window_start, window_end]. Returns a status.
+
+@njit(cache=True, nogil=True)   # nogil: a run in a thread leaves Ctrl-C to the main thread
+def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_out):
+    """March the coupled system ctrl.n_steps steps from ``state`` (a :class:`KernelState`,
+    updated in place), with the scratch arrays of ``work`` (:func:`smw_workspace`).
+
+    Histories are written to ``record`` (a :class:`Recorder`) and ``time_out`` every
+    ctrl.record_every steps (row 0 = the initial state); running summaries are taken while a
+    wheel is inside [window_start, window_end]. Returns a status.
     """
+    u_t, v_t, a_t, u_v, v_v, a_v, p, delta = state
     n_t = u_t.size
     n_v = u_v.size
     n_w = p.size
@@ -685,61 +840,88 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
     alpha = ctrl.alpha
     one_a = 1.0 + alpha
     c = step_constants(dt, ctrl.beta, ctrl.gamma)
-    q_m = np.empty(n_t)
-    q_c = np.empty(n_t)
-    y_t = np.empty(n_t)
-    y_v = np.empty(n_v)
-    r_v = np.empty(n_v)
-    q_mv = np.empty(n_v)
-    q_cv = np.empty(n_v)
-    shape = np.zeros((n_w, 4))
-    dofs = -np.ones((n_w, 4), np.int64)
-    shape_old = np.zeros((n_w, 4))
-    dofs_old = -np.ones((n_w, 4), np.int64)
-    wheel_el = np.zeros(n_w, np.int64)
-    wheel_xi = np.zeros(n_w)
+    q_m = work.q_m
+    q_c = work.q_c
+    y_t = work.y_t
+    y_next = work.y_next        # the next step's load, written by advance_and_load
+    y_v = work.y_v
+    r_v = work.r_v
+    q_mv = work.q_mv
+    q_cv = work.q_cv
+    shape = work.shape
+    dofs = work.dofs
+    shape_old = work.shape_old
+    dofs_old = work.dofs_old
+    wheel_el = work.wheel_el
+    wheel_xi = work.wheel_xi
+    shape[:] = 0.0
+    dofs[:] = -1
+    shape_old[:] = 0.0
+    dofs_old[:] = -1
+    wheel_el[:] = 0
+    wheel_xi[:] = 0.0
     if alpha != 0.0:
         wheel_elements(track, wheels, ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
-    slots = -np.ones((n_w, 12), np.int64)
-    force_dofs = -np.ones((n_w, 12), np.int64)
-    force_weight = np.zeros((n_w, 12))
-    coupling = np.zeros((2, 3, n_w, 4))
-    coupling_dofs = -np.ones((3, n_w, 4), np.int64)
-    series, series_terms = field_series_workspace(track)
+    column_count = work.column_count
+    column_slot = work.column_slot
+    column_weight = work.column_weight
+    force_dofs = work.force_dofs
+    force_weight = work.force_weight
+    coupling = work.coupling
+    coupling_dofs = work.coupling_dofs
+    series = work.series
+    series_terms = work.series_terms
+    column_count[:] = 0
+    force_dofs[:] = -1
+    force_weight[:] = 0.0
+    coupling[:] = 0.0
+    coupling_dofs[:] = -1
+    series[:] = 0.0
+    series_terms[:] = 0
     field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs, series, series_terms)
     field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs, series, series_terms)
-    s_mat = np.empty((n_w, n_w))
-    work = contact_workspace(n_w)
-    tmp4 = np.empty(4)
-    delta_free = np.empty(n_w)
-    rolled = np.empty(n_w)
-    irr = np.empty(n_w)
-    active = np.ones(n_w, np.bool_)
+    s_mat = work.s_mat
+    contact = (work.contact_matrices, work.contact_vectors, work.contact_indices)
+    tmp4 = work.tmp4
+    delta_free = work.delta_free
+    rolled = work.rolled
+    irr = work.irr
+    active = work.active
+    p_old = work.p_old
     for i in range(n_w):
         active[i] = p[i] > 0.0
-    p_old = p.copy()
-    slot_dof = -np.ones(pool.shape[0], np.int64)
-    slot_used = -np.ones(pool.shape[0], np.int64)
-    slot_range = np.zeros((pool.shape[0], 4), np.int64)
-    dof_slot = -np.ones(n_t, np.int64)
-    mass_sparse, mass_start, mass_index = diagonal_pattern(track.mass_diagonals)
+        p_old[i] = p[i]
+    pool = work.pool
+    slot_dof = work.slot_dof
+    slot_used = work.slot_used
+    slot_range = work.slot_range
+    dof_slot = work.dof_slot
+    slot_dof[:] = -1
+    slot_used[:] = -1
+    slot_range[:] = 0
+    dof_slot[:] = -1
+    mass_sparse = work.mass_sparse
+    mass_start = work.mass_start
+    mass_index = work.mass_index
+    damping_start = work.damping_start
+    damping_source = work.damping_source
+    damping_value = work.damping_value
 
     record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
             time_out, True, tmp4)
+    mass_main = track.mass_diagonals[0]
+    load_vectors(u_t, v_t, a_t, c, one_a, alpha, track.gravity, mass_main, q_m, q_c, y_t)
     for n in range(ctrl.n_steps):
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
-        # (the mass product's main diagonal in the same pass, then the off-diagonals:
-        # diagonal_symv_add's additions, the sparse outer diagonals at their nonzeros)
-        mass_main = track.mass_diagonals[0]
-        for j in range(n_t):
-            q = c[0] * u_t[j] + c[1] * v_t[j] + c[2] * a_t[j]
-            q_m[j] = q
-            q_c[j] = one_a * (c[3] * u_t[j] + c[4] * v_t[j] + c[5] * a_t[j]) + alpha * v_t[j]
-            y_t[j] = track.gravity[j] + mass_main[j] * q
+        # (q_m, q_c and the mass product's main diagonal came with the last step's Newmark
+        # update, advance_and_load; then the off-diagonals: diagonal_symv_add's additions,
+        # the sparse outer diagonals at their nonzeros)
+        # the damping product goes with the forward substitution below (Newmark) or here (HHT:
+        # its alpha terms follow the damping)
         pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
-        coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
         if alpha != 0.0:
+            coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
             band_symv_add(track.stiffness, u_t, y_t, alpha)
         for k in range(n_v):
             q_mv[k] = c[0] * u_v[k] + c[1] * v_v[k] + c[2] * a_v[k]
@@ -764,7 +946,13 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
             if wheels.has_defect[i]:
                 irr[i] += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
                                           rolled[i] + wheels.defect_start[i])
-        band_solve(track.factor, y_t)
+        if alpha == 0.0:
+            # the damping rows, each followed by its forward substitution, in one pass
+            band_forward_gather(track.factor, y_t, damping_start, damping_source, damping_value,
+                                q_c)
+            band_back_substitute(track.factor, y_t)
+        else:
+            band_solve(track.factor, y_t)
         for r in range(n_v):
             acc = 0.0
             for k in range(n_v):
@@ -777,16 +965,22 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                               (n + 2) % 3, dt, force_dofs, force_weight)
         # --- influence columns of the DOFs the wheels load ----------------------------------
         for i in range(n_w):
+            count = 0
             for m in range(12):
                 d = force_dofs[i, m]
                 if d >= 0 and (m < 4 or force_weight[i, m] != 0.0):
-                    s = acquire_column(d, n, track, pool, slot_dof, dof_slot, slot_used,
-                                        slot_range, x_behind)
-                    if s < 0:
-                        return CACHE_FULL
-                    slots[i, m] = s
-                else:
-                    slots[i, m] = -1
+                    s = dof_slot[d]
+                    if s >= 0:          # cached (acquire_column's first lines, inline)
+                        slot_used[s] = n
+                    else:
+                        s = acquire_column(d, n, track, pool, slot_dof, dof_slot, slot_used,
+                                           slot_range, x_behind)
+                        if s < 0:
+                            return CACHE_FULL
+                    column_slot[i, count] = s
+                    column_weight[i, count] = force_weight[i, m]
+                    count += 1
+            column_count[i] = count
         # --- condensed contact problem -------------------------------------------------------
         for i in range(n_w):
             wd = wheels.dof[i]
@@ -795,11 +989,11 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
                 if dofs[i, m] >= 0:
                     free -= shape[i, m] * y_t[dofs[i, m]]
             delta_free[i] = free - irr[i]
-        condensed_matrix(vehicle.inverse, wheels.dof, shape, dofs, slots, force_weight, pool,
-                         one_a, s_mat, slot_range)
+        condensed_matrix_packed(vehicle.inverse, wheels.dof, shape, dofs, column_count,
+                                column_slot, column_weight, pool, one_a, s_mat, slot_range)
         add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         status = solve_contact(wheels.law, wheels, delta_free, s_mat, rolled, p, delta, active,
-                               ctrl.tolerance, ctrl.max_iter, work)
+                               ctrl.tolerance, ctrl.max_iter, contact)
         if status != OK:
             return status
         for i in range(n_w):
@@ -814,14 +1008,15 @@ def run_smw(track, vehicle, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v
             if wd >= 0:
                 for r in range(n_v):
                     y_v[r] -= f * vehicle.inverse[r, wd]
-            for m in range(12):
-                slot = slots[i, m]
-                if slot >= 0:
-                    col = pool[slot]
-                    w = p[i] * force_weight[i, m]
-                    for j in range(slot_range[slot, 0], slot_range[slot, 1]):
-                        y_t[j] += w * col[j]
-        _advance(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma)
+            for q in range(column_count[i]):
+                slot = column_slot[i, q]
+                col = pool[slot]
+                w = p[i] * column_weight[i, q]
+                for j in range(slot_range[slot, 0], slot_range[slot, 1]):
+                    y_t[j] += w * col[j]
+        advance_and_load(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma, one_a, alpha, track.gravity,
+                         mass_main, q_m, q_c, y_next)
+        y_t, y_next = y_next, y_t
         _advance(y_v, u_v, v_v, a_v, c, dt, ctrl.gamma)
         for i in range(n_w):
             p_old[i] = p[i]
