@@ -266,7 +266,7 @@ def plan_window(setup, tolerance: float) -> WindowPlan:
                       bays, bay, segment_steps)
 
 
-class _Window:
+class WindowModel:
     """The window's model, kernel arrays and maps (built once per run)."""
 
     def __init__(self, setup, plan: WindowPlan):
@@ -317,12 +317,26 @@ class _Window:
         moved[ok] += state[src[ok]] - base[src[ok]]
         state[:] = moved
 
+    def shift_columns(self, states: np.ndarray, bays: int, static: np.ndarray | None) -> None:
+        """:meth:`shift` of every column of ``states`` (n_dofs, R) in place (the runs of a
+        batch), the same operations column by column."""
+        if bays == 0:
+            return
+        src = self.shift_maps.get(bays)
+        if src is None:
+            src = self.shift_maps[bays] = _dof_map(self.keys, self.keys, bays * self.epb)
+        ok = src >= 0
+        base = np.zeros(states.shape[0]) if static is None else static
+        moved = np.repeat(base[:, None], states.shape[1], axis=1)
+        moved[ok] += states[src[ok]] - base[src[ok], None]
+        states[:] = moved
+
     def to_full(self, offset_bays: int) -> np.ndarray:
         """For every window DOF: the full-track DOF at the window's position (-1: none)."""
         return _dof_map(self.full_keys, self.keys, offset_bays * self.epb)
 
 
-def window_setup(setup, window: _Window, offset: float):
+def window_setup(setup, window: WindowModel, offset: float):
     """The RunSetup of the window at ``offset`` [m] along the full track (at time 0: the
     wheels, the evaluation window, the profiles and the probes in window coordinates)."""
     shifted = [RailProfile(p.x0 - offset, p.dx, p.values) for p in setup.rail_profiles()]
@@ -348,7 +362,7 @@ def run_window(setup, plan: WindowPlan | None = None):
         result = run_fast(dataclasses.replace(setup, moving_window=None))
         result.window_plan = plan
         return result
-    window = _Window(setup, plan)
+    window = WindowModel(setup, plan)
     speed, dt = setup.speed, setup.dt
     full = setup.model
     bay = plan.bay
@@ -375,7 +389,7 @@ def run_window(setup, plan: WindowPlan | None = None):
     v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
     v_v, a_v = np.zeros(u_v.size), np.zeros(u_v.size)
     p = p.copy()
-    recorder = _SegmentRecorder(setup, window, record, time)
+    recorder = SegmentRecorder(setup, window, record, time)
     done = 0
     status = _integrate.OK
     while done < setup.n_steps:
@@ -416,6 +430,26 @@ def run_window(setup, plan: WindowPlan | None = None):
     return result
 
 
+def segment_inputs(setup, wheels0, ctrl0, window: WindowModel, t0: float, steps: int,
+                    offset_bays: int):
+    """The wheels and controls of one segment in window coordinates (as :func:`run_window`
+    builds them), checked to stay inside the window."""
+    speed, dt, plan = setup.speed, setup.dt, window.plan
+    offset = offset_bays * plan.bay
+    wheels = wheels0._replace(
+        x_start=wheels0.x_start + speed * t0 - offset,
+        profile_x0=wheels0.profile_x0 - offset,
+        defect_start=wheels0.defect_start + speed * t0,
+        flat_centre=wheels0.flat_centre - speed * t0 / wheels0.radius)
+    ctrl = ctrl0._replace(n_steps=steps, window_start=ctrl0.window_start - offset,
+                          window_end=ctrl0.window_end - offset)
+    lead = wheels.x_start.max() + speed * dt * steps
+    if wheels.x_start.min() < -1e-9 or (lead > plan.length + 1e-9
+                                        and offset_bays < window.max_offset_bays()):
+        raise RuntimeError("moving_window: the wheels left the window (plan error)")
+    return wheels, ctrl
+
+
 @dataclass
 class _Segment:
     row0: int
@@ -431,11 +465,11 @@ class _Segment:
     probe_correction: tuple
 
 
-class _SegmentRecorder:
+class SegmentRecorder:
     """Builds each segment's Recorder (views of the run's histories where the layout allows,
     scratch arrays for the supports and probes inside the window) and folds it back."""
 
-    def __init__(self, setup, window: _Window, record, time):
+    def __init__(self, setup, window: WindowModel, record, time):
         self.setup, self.window, self.record, self.time = setup, window, record, time
         full = setup.model
         self.first = True
