@@ -37,38 +37,22 @@ from numba import njit
 from numba.typed import List
 
 from . import integrate as _integrate
-from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, _winkler_table,
-                        acquire_column, beam_shape_into, rail_response,
-                        add_element_flexibility, step_constants, wheel_elements,
-                        condensed_matrix, contact_force_weights, field_coupling_at,
-                        field_series_workspace,
-                        interp_periodic, interp_profile, kinetic_energy, solve_contact)
+from .banded import row_gather
 from .elements import (clamped_element_response, curvature_shape_into, winkler_element_response,
-                    winkler_shape_into)
+                       winkler_shape_into)
+from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
+                        add_element_flexibility, beam_shape_into, condensed_matrix,
+                        contact_force_weights, element_winkler_table, field_coupling_at,
+                        field_series_workspace, interp_periodic, interp_profile, kinetic_energy,
+                        rail_response, solve_contact, step_constants, wheel_elements)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
 from .window import (SegmentRecorder, WindowModel, WindowPlan, plan_window, segment_inputs,
                      window_setup)
 
-__all__ = ["batch_rows", "damping_gather", "run_batch_fast", "run_smw_batch", "run_window_batch",
+__all__ = ["batch_rows", "run_batch_fast", "run_smw_batch", "run_window_batch",
            "simulate_batch"]
-
-
-def damping_gather(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, n: int):
-    """Row-wise form (row_start, source, value) of the symmetric COO product
-    :func:`railsweep.kernels.banded.coo_symv_add`: row i receives value[q] * x[source[q]]
-    for q in [row_start[i], row_start[i + 1]) in the order the COO loop adds them (by entry,
-    the lower entry before its mirror), so a fused row pass reproduces it bit for bit."""
-    target = np.concatenate([rows, cols[rows != cols]])
-    source = np.concatenate([cols, rows[rows != cols]])
-    value = np.concatenate([values, values[rows != cols]])
-    entry = np.concatenate([np.arange(rows.size), np.flatnonzero(rows != cols)])
-    order = np.lexsort((entry, target))
-    start = np.zeros(n + 1, np.int64)
-    np.add.at(start, target + 1, 1)
-    return (np.cumsum(start).astype(np.int64), source[order].astype(np.int64),
-            value[order].astype(float))
 
 
 @njit(cache=True)
@@ -541,13 +525,13 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
         dof_w[i, 2] = track.node_w_dof[node + 1]
         dof_w[i, 3] = track.node_theta_dof[node + 1]
         if winkler:
-            winkler_shape_into(xi, _winkler_table(track, e), 0, tmp4)
+            winkler_shape_into(xi, element_winkler_table(track, e), 0, tmp4)
         else:
             beam_shape_into(xi, track.h, track.phi, tmp4)
         for m in range(4):
             shape_w[i, m] = tmp4[m]
         if winkler:
-            winkler_shape_into(xi, _winkler_table(track, e), 2, tmp4)
+            winkler_shape_into(xi, element_winkler_table(track, e), 2, tmp4)
             for m in range(4):
                 tmp4[m] /= track.bending_stiffness
         else:
@@ -561,7 +545,7 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
                 continue
             if winkler:
                 dw, dm = winkler_element_response(xi, wheel_x[j] / track.h - ej,
-                                                  _winkler_table(track, e))
+                                                  element_winkler_table(track, e))
             else:
                 dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
                                                   track.bending_stiffness,
@@ -659,7 +643,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
 
     track, vehicle, supports, ctrl: shared (as for :func:`railsweep.kernels.integrate.run_smw`);
     wheels, records: typed lists of each run's WheelArrays / Recorder; (row_start,
-    gather_source, gather_value): :func:`damping_gather` of the track damping; fast: whether
+    gather_source, gather_value): :func:`railsweep.kernels.banded.row_gather` of the track damping; fast: whether
     ``fast_rows`` = :func:`fast_row_arrays` holds (the unrolled row pass), else dummies; u_t, v_t, a_t
     (n_track, R), u_v, v_v, a_v (n_vehicle, R); p, delta (R, n_wheels); pool: the shared
     influence-column cache; times (R, n_rows); status (R,) int64, OK on entry (a run entering
@@ -1104,7 +1088,7 @@ def batch_rows(track_arrays, force_general: bool = False) -> tuple:
     reused by every call on the same step matrix (the segments of the moving window).
     force_general: the general row pass even where the unrolled one applies (tests)."""
     n_t = track_arrays.factor.shape[0]
-    row_start, gather_source, gather_value = damping_gather(
+    row_start, gather_source, gather_value = row_gather(
         track_arrays.damping_rows, track_arrays.damping_cols, track_arrays.damping_values, n_t)
     target = np.repeat(np.arange(n_t), np.diff(row_start))
     width = track_arrays.factor.shape[1]

@@ -678,12 +678,12 @@ def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs, se
         if series_terms[kind] == 0:
             series_terms[kind] = field_coupling_series(
                 h, track.phi, track.mass_per_length, track.rotary_mass, track.bending_stiffness,
-                track.shear_flexibility, _winkler_table(track, e), series[kind])
+                track.shear_flexibility, element_winkler_table(track, e), series[kind])
         if series_terms[kind] > 0:
             field_coupling_from_series(series[kind], series_terms[kind], xi,
                                        coupling[0, level, i], coupling[1, level, i])
         else:
-            table = _winkler_table(track, e)
+            table = element_winkler_table(track, e)
             element_inertia_coupling(xi, h, track.phi, track.mass_per_length, track.rotary_mass,
                                      track.bending_stiffness, track.shear_flexibility,
                                      table, coupling[0, level, i])
@@ -1060,7 +1060,7 @@ def kinetic_energy(track_mass, v_t, vehicle_mass, v_v):
 
 
 @njit(cache=True)
-def _winkler_table(track, e):
+def element_winkler_table(track, e):
     """The exact Winkler element of element e (its own foundation k); an empty (0, 4, 4) table
     (the IIE / Hermite element) without a Winkler foundation. On two rails e may count over
     both rails (:func:`wheel_elements`); both rails have the same elements."""
@@ -1075,7 +1075,7 @@ def _element_at(track, x, shape_out):
     n_el = track.node_w_dof.size // track.n_rails - 1
     e = min(max(int(x / track.h), 0), n_el - 1)
     if track.winkler_tables.shape[1]:
-        winkler_shape_into(x / track.h - e, _winkler_table(track, e), 0, shape_out)
+        winkler_shape_into(x / track.h - e, element_winkler_table(track, e), 0, shape_out)
     else:
         beam_shape_into(x / track.h - e, track.h, track.phi, shape_out)
     return e
@@ -1093,7 +1093,7 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
             continue
         if winkler:
             s_mat[i, i] += winkler_element_response(wheel_xi[i], wheel_xi[i],
-                                                    _winkler_table(track, wheel_el[i]))[0]
+                                                    element_winkler_table(track, wheel_el[i]))[0]
         else:
             s_mat[i, i] += element_point_flexibility(wheel_xi[i], track.h,
                                                      track.bending_stiffness,
@@ -1102,7 +1102,7 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
             if j != i and wheel_el[j] == wheel_el[i]:
                 if winkler:
                     s_mat[i, j] += winkler_element_response(
-                        wheel_xi[i], wheel_xi[j], _winkler_table(track, wheel_el[i]))[0]
+                        wheel_xi[i], wheel_xi[j], element_winkler_table(track, wheel_el[i]))[0]
                 else:
                     s_mat[i, j] += clamped_element_response(
                         wheel_xi[i], wheel_xi[j], track.h, track.bending_stiffness,
@@ -1165,7 +1165,7 @@ def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
          track.node_theta_dof[node + 1])
     winkler = track.winkler_tables.shape[1] > 0
     if winkler:
-        winkler_shape_into(xi, _winkler_table(track, e), 0, tmp4)
+        winkler_shape_into(xi, element_winkler_table(track, e), 0, tmp4)
     else:
         beam_shape_into(xi, track.h, track.phi, tmp4)
     w = 0.0
@@ -1173,7 +1173,7 @@ def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
         if d[m] >= 0:
             w += tmp4[m] * u_t[d[m]]
     if winkler:
-        winkler_shape_into(xi, _winkler_table(track, e), 2, tmp4)   # E I theta' per nodal value
+        winkler_shape_into(xi, element_winkler_table(track, e), 2, tmp4)   # E I theta' per nodal value
         for m in range(4):
             tmp4[m] /= track.bending_stiffness
     else:
@@ -1190,7 +1190,7 @@ def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
             continue
         if winkler:
             dw, dm = winkler_element_response(xi, wheel_x[j] / track.h - ej,
-                                              _winkler_table(track, e))
+                                              element_winkler_table(track, e))
         else:
             dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
                                               track.bending_stiffness, track.shear_flexibility)

@@ -86,3 +86,41 @@ def test_kernel_module__imports_alone_in_a_fresh_interpreter(module):
     done = subprocess.run([sys.executable, "-c", f"import railsweep.kernels.{module}"],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr.strip().splitlines()[-1:]
+
+
+def private_uses(paths) -> list:
+    """(file, name) for every underscore name a module takes from another railsweep module:
+    ``from .x import _name`` or ``alias._name`` on an imported module."""
+    found = []
+    for path in paths:
+        tree = ast.parse(path.read_text())
+        modules = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.level >= 1 or
+                                                     (node.module or "").startswith("railsweep")):
+                for alias in node.names:
+                    modules.add(alias.asname or alias.name)
+                    if alias.name.startswith("_") and not alias.name.startswith("__"):
+                        found.append((path.name, alias.name))
+            elif isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.name.startswith("railsweep"):
+                        modules.add(alias.asname or alias.name.split(".")[0])
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                    and node.value.id in modules and node.attr.startswith("_") \
+                    and not node.attr.startswith("__"):
+                found.append((path.name, f"{node.value.id}.{node.attr}"))
+    return found
+
+
+def test_private_uses__finds_an_underscore_import_and_attribute(tmp_path):
+    (tmp_path / "user.py").write_text("from .other import _hidden\nfrom . import other as o\n"
+                                      "x = o._secret\n")
+    assert private_uses([tmp_path / "user.py"]) == [("user.py", "_hidden"), ("user.py", "o._secret")]
+
+
+def test_no_module_uses_another_modules_underscore_names():
+    pipeline = KERNELS.parent / "pipeline"
+    paths = sorted(KERNELS.glob("*.py")) + sorted(pipeline.glob("*.py"))
+    assert private_uses(paths) == []
