@@ -41,7 +41,7 @@ from .banded import row_gather
 from .elements import (clamped_element_response, curvature_shape_into, winkler_element_response,
                        winkler_shape_into)
 from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
-                        add_element_flexibility, beam_shape_into, condensed_matrix,
+                        add_element_flexibility, beam_shape_into, condensed_matrix_packed,
                         contact_force_weights, element_winkler_table, field_coupling_at,
                         field_series_workspace, interp_periodic, interp_profile, kinetic_energy,
                         rail_response, solve_contact, step_constants, wheel_elements)
@@ -682,7 +682,9 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     wheel_xi = np.zeros(n_w)
     if alpha != 0.0:
         wheel_elements(track, wheels[0], ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
-    slots = -np.ones((n_w, 12), np.int64)
+    column_count = np.zeros(n_w, np.int64)
+    column_slot = -np.ones((n_w, 12), np.int64)
+    column_weight = np.zeros((n_w, 12))
     force_dofs = -np.ones((n_w, 12), np.int64)
     force_weight = np.zeros((n_w, 12))
     coupling = np.zeros((2, 3, n_w, 4))
@@ -838,8 +840,10 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, n % 3, (n + 1) % 3,
                               (n + 2) % 3, dt, force_dofs, force_weight)
         # --- influence columns (shared: they depend on K0 and the wheel positions only) ----
+        # (packed per wheel as in run_smw: column_slot[i, q], column_weight[i, q], q < count)
         full = False
         for i in range(n_w):
+            count = 0
             for m in range(12):
                 d = force_dofs[i, m]
                 if d >= 0 and (m < 4 or force_weight[i, m] != 0.0):
@@ -847,9 +851,11 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                                         slot_range, x_behind)
                     if s < 0:
                         full = True
-                    slots[i, m] = s
-                else:
-                    slots[i, m] = -1
+                        continue
+                    column_slot[i, count] = s
+                    column_weight[i, count] = force_weight[i, m]
+                    count += 1
+            column_count[i] = count
         if full:
             for r in range(n_r):
                 if status[r] == OK:
@@ -859,8 +865,8 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             alive = 0
             break
         # --- condensed contact problem: S shared, delta_free and the law per run -------------
-        condensed_matrix(vehicle.inverse, wheels0.dof, shape, dofs, slots, force_weight, pool,
-                         one_a, s_mat, slot_range)
+        condensed_matrix_packed(vehicle.inverse, wheels0.dof, shape, dofs, column_count,
+                                column_slot, column_weight, pool, one_a, s_mat, slot_range)
         add_element_flexibility(track, wheel_el, wheel_xi, s_mat)
         for r in range(n_r):
             if status[r] != OK:
@@ -896,14 +902,12 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                 if p[r, i] != 0.0 and wd >= 0:
                     for row in range(n_v):
                         y_v[row, r] -= f * vehicle.inverse[row, wd]
-            for m in range(12):
-                slot = slots[i, m]
-                if slot < 0:
-                    continue
+            for q in range(column_count[i]):
+                slot = column_slot[i, q]
                 any_force = False
                 for r in range(n_r):
                     f = p[r, i]
-                    weight[r] = f * force_weight[i, m] if f != 0.0 else 0.0
+                    weight[r] = f * column_weight[i, q] if f != 0.0 else 0.0
                     any_force = any_force or f != 0.0
                 if not any_force:
                     continue

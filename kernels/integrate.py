@@ -740,8 +740,8 @@ def contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, before, n
 
 
 @njit(cache=True)
-def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force_weight, pool,
-                     one_a, s_mat, slot_range):
+def condensed_matrix_packed(vehicle_inverse, wheel_dof, shape, dofs, column_count, column_slot,
+                            column_weight, pool, one_a, s_mat, slot_range):
     """s_mat = U^T K0^-1 U_f over the wheels (no element term): U the contact vectors (+1 at
     the wheel DOF, -N(xi) on the rail), U_f the step equation's force vectors ((1 + alpha) on
     the wheel DOF, -force_weight on the rail, :func:`contact_force_weights`); the vehicle
@@ -749,48 +749,12 @@ def condensed_matrix(vehicle_inverse, wheel_dof, shape, dofs, force_slots, force
 
     A column is read only inside the range its solve wrote (slot_range[:, 2:4]; it is exactly
     zero outside), so the rail part of a pair of wheels whose rows lie outside all of the other
-    wheel's columns (wheels on other bogies) is skipped: the same sums, less reading."""
-    n_w = wheel_dof.size
-    n_f = force_slots.shape[1]
-    for i in range(n_w):
-        wd = wheel_dof[i]
-        row_lo = -1
-        row_hi = -1
-        for m in range(4):
-            row = dofs[i, m]
-            if row >= 0:
-                row_lo = row if row_lo < 0 else min(row_lo, row)
-                row_hi = max(row_hi, row + 1)
-        for j in range(n_w):
-            wj = wheel_dof[j]
-            acc = one_a * vehicle_inverse[wd, wj] if (wd >= 0 and wj >= 0) else 0.0
-            reach = False
-            for q in range(n_f):
-                slot = force_slots[j, q]
-                if slot >= 0 and slot_range[slot, 2] < row_hi and row_lo < slot_range[slot, 3]:
-                    reach = True
-                    break
-            if reach:
-                for m in range(4):
-                    row = dofs[i, m]
-                    if row < 0:
-                        continue
-                    inner = 0.0
-                    for q in range(n_f):
-                        slot = force_slots[j, q]
-                        if slot >= 0:
-                            inner += force_weight[j, q] * pool[slot, row]
-                    acc += shape[i, m] * inner
-            s_mat[i, j] = acc
+    wheel's columns (wheels on other bogies) is skipped: the same sums, less reading.
 
-
-@njit(cache=True)
-def condensed_matrix_packed(vehicle_inverse, wheel_dof, shape, dofs, column_count, column_slot,
-                            column_weight, pool, one_a, s_mat, slot_range):
-    """:func:`condensed_matrix` with each wheel's loaded columns packed: wheel j's force is
-    column_weight[j, q] times column column_slot[j, q] for q < column_count[j] (the entries
-    of force_slots that hold a slot, in their order), so the same sums in the same order
-    without visiting the empty entries."""
+    Each wheel's loaded columns come packed: wheel j's force on the rail is column_weight[j, q]
+    times the cached column column_slot[j, q] for q < column_count[j] (the entries of
+    :func:`contact_force_weights` that carry a column, in their order), so the sums skip the
+    empty entries."""
     n_w = wheel_dof.size
     for i in range(n_w):
         wd = wheel_dof[i]

@@ -390,6 +390,10 @@ def run_window(setup, plan: WindowPlan | None = None):
     v_v, a_v = np.zeros(u_v.size), np.zeros(u_v.size)
     p = p.copy()
     recorder = SegmentRecorder(setup, window, record, time)
+    # one state and one workspace for all segments (window.shift moves the state in place;
+    # run_smw resets the workspace's tables at each call)
+    state = _integrate.KernelState(u_t, v_t, a_t, u_v, v_v, a_v, p, delta)
+    work = _integrate.smw_workspace(track_arrays, u_v.size, p.size, window.pool)
     done = 0
     status = _integrate.OK
     while done < setup.n_steps:
@@ -401,25 +405,11 @@ def run_window(setup, plan: WindowPlan | None = None):
             window.shift(v_t, moved, None)
             window.shift(a_t, moved, None)
             offset_bays = new_offset
-        offset = offset_bays * bay
         steps = min(plan.segment_steps, setup.n_steps - done)
-        wheels = wheels0._replace(
-            x_start=wheels0.x_start + speed * t0 - offset,
-            profile_x0=wheels0.profile_x0 - offset,
-            defect_start=wheels0.defect_start + speed * t0,
-            flat_centre=wheels0.flat_centre - speed * t0 / wheels0.radius)
-        ctrl = ctrl0._replace(n_steps=steps, window_start=ctrl0.window_start - offset,
-                              window_end=ctrl0.window_end - offset)
-        lead = wheels.x_start.max() + speed * dt * steps
-        if wheels.x_start.min() < -1e-9 or (lead > plan.length + 1e-9
-                                            and offset_bays < window.max_offset_bays()):
-            raise RuntimeError("moving_window: the wheels left the window (plan error)")
+        wheels, ctrl = segment_inputs(setup, wheels0, ctrl0, window, t0, steps, offset_bays)
         segment = recorder.segment(done, steps, offset_bays, wheels, ctrl, p)
-        status = _integrate.run_smw(
-            track_arrays, vehicle_arrays, wheels, segment.supports, ctrl,
-            _integrate.KernelState(u_t, v_t, a_t, u_v, v_v, a_v, p, delta),
-            _integrate.smw_workspace(track_arrays, u_v.size, p.size, window.pool),
-            segment.record, segment.time)
+        status = _integrate.run_smw(track_arrays, vehicle_arrays, wheels, segment.supports, ctrl,
+                                    state, work, segment.record, segment.time)
         recorder.finish(segment, t0)
         if status != _integrate.OK:
             break
