@@ -38,13 +38,12 @@ from numba.typed import List
 
 from . import integrate as _integrate
 from .banded import row_gather
-from .elements import (clamped_element_response, curvature_shape_into, winkler_element_response,
-                       winkler_shape_into)
 from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
-                        add_element_flexibility, beam_shape_into, condensed_matrix_packed,
-                        contact_force_weights, element_winkler_table, field_coupling_at,
-                        field_series_workspace, interp_periodic, interp_profile, kinetic_energy,
-                        rail_response, solve_contact, step_constants, wheel_elements)
+                        add_element_flexibility, condensed_matrix_packed, contact_force_weights,
+                        element_curvature_weights, element_field_response,
+                        element_shape_weights, field_coupling_at, field_series_workspace,
+                        interp_periodic, interp_profile, kinetic_energy, rail_response,
+                        solve_contact, step_constants, wheel_elements)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
@@ -510,7 +509,6 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
     n_nodes = track.node_w_dof.size // track.n_rails
     n_el = n_nodes - 1
     n_w = wheel_x.size
-    winkler = track.winkler_tables.shape[1] > 0
     for i in range(n_w):
         x = wheel_x[i]
         outside[i] = x < -1e-9 * track.h or x > (n_nodes - 1 + 1e-9) * track.h
@@ -524,18 +522,10 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
         dof_w[i, 1] = track.node_theta_dof[node]
         dof_w[i, 2] = track.node_w_dof[node + 1]
         dof_w[i, 3] = track.node_theta_dof[node + 1]
-        if winkler:
-            winkler_shape_into(xi, element_winkler_table(track, e), 0, tmp4)
-        else:
-            beam_shape_into(xi, track.h, track.phi, tmp4)
+        element_shape_weights(track, e, xi, tmp4)
         for m in range(4):
             shape_w[i, m] = tmp4[m]
-        if winkler:
-            winkler_shape_into(xi, element_winkler_table(track, e), 2, tmp4)
-            for m in range(4):
-                tmp4[m] /= track.bending_stiffness
-        else:
-            curvature_shape_into(xi, track.h, track.phi, tmp4)
+        element_curvature_weights(track, e, xi, tmp4)
         for m in range(4):
             moment_w[i, m] = track.bending_stiffness * tmp4[m]
         for j in range(n_w):
@@ -543,13 +533,7 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
             pair_ok[i, j] = wheel_rail[j] == rail and ej == e
             if not pair_ok[i, j]:
                 continue
-            if winkler:
-                dw, dm = winkler_element_response(xi, wheel_x[j] / track.h - ej,
-                                                  element_winkler_table(track, e))
-            else:
-                dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
-                                                  track.bending_stiffness,
-                                                  track.shear_flexibility)
+            dw, dm = element_field_response(track, e, xi, wheel_x[j] / track.h - ej)
             pair_w[i, j] = dw
             pair_m[i, j] = dm
 
@@ -1241,10 +1225,7 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
         t0 = done * dt
         new_offset = window.offset_bays(float(first.x_start.min() + speed * t0))
         if new_offset != offset_bays:
-            moved = new_offset - offset_bays
-            window.shift_columns(u_t, moved, window.gravity_window)
-            window.shift_columns(v_t, moved, None)
-            window.shift_columns(a_t, moved, None)
+            window.shift_state(u_t, v_t, a_t, new_offset - offset_bays)
             offset_bays = new_offset
         steps = min(plan.segment_steps, n_steps - done)
         wheels, segments = List(), []

@@ -1115,6 +1115,38 @@ def _scatter_contact(i, force, wheels, shape, dofs, y_t, r_v):
 
 
 @njit(cache=True)
+def element_shape_weights(track, e, xi, out):
+    """out <- the deflection shape functions of element e at xi (exact Winkler element or IIE /
+    Hermite)."""
+    if track.winkler_tables.shape[1] > 0:
+        winkler_shape_into(xi, element_winkler_table(track, e), 0, out)
+    else:
+        beam_shape_into(xi, track.h, track.phi, out)
+
+
+@njit(cache=True)
+def element_curvature_weights(track, e, xi, out):
+    """out <- the curvature theta' per nodal value of element e at xi [1/m^2 per unit DOF]; the
+    bending moment is -E I out . u_element."""
+    if track.winkler_tables.shape[1] > 0:
+        winkler_shape_into(xi, element_winkler_table(track, e), 2, out)   # E I theta' per value
+        for m in range(4):
+            out[m] /= track.bending_stiffness
+    else:
+        curvature_shape_into(xi, track.h, track.phi, out)
+
+
+@njit(cache=True)
+def element_field_response(track, e, xi_eval, xi_load):
+    """(deflection [m/N], moment [N m/N]) at xi_eval of element e clamped at its nodes under a
+    unit load at xi_load (exact Winkler element or the beam's own)."""
+    if track.winkler_tables.shape[1] > 0:
+        return winkler_element_response(xi_eval, xi_load, element_winkler_table(track, e))
+    return clamped_element_response(xi_eval, xi_load, track.h, track.bending_stiffness,
+                                    track.shear_flexibility)
+
+
+@njit(cache=True)
 def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
     """(deflection [m], sagging bending moment [N m]) of rail ``rail`` at x: the element's
     nodal interpolation plus the clamped-element response to the wheel forces p [N] at wheel_x
@@ -1127,21 +1159,12 @@ def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
     node = e + rail * n_nodes
     d = (track.node_w_dof[node], track.node_theta_dof[node], track.node_w_dof[node + 1],
          track.node_theta_dof[node + 1])
-    winkler = track.winkler_tables.shape[1] > 0
-    if winkler:
-        winkler_shape_into(xi, element_winkler_table(track, e), 0, tmp4)
-    else:
-        beam_shape_into(xi, track.h, track.phi, tmp4)
+    element_shape_weights(track, e, xi, tmp4)
     w = 0.0
     for m in range(4):
         if d[m] >= 0:
             w += tmp4[m] * u_t[d[m]]
-    if winkler:
-        winkler_shape_into(xi, element_winkler_table(track, e), 2, tmp4)   # E I theta' per nodal value
-        for m in range(4):
-            tmp4[m] /= track.bending_stiffness
-    else:
-        curvature_shape_into(xi, track.h, track.phi, tmp4)
+    element_curvature_weights(track, e, xi, tmp4)
     moment = 0.0
     for m in range(4):
         if d[m] >= 0:
@@ -1152,12 +1175,7 @@ def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
         ej = min(max(int(wheel_x[j] / track.h), 0), n_el - 1)
         if ej != e:
             continue
-        if winkler:
-            dw, dm = winkler_element_response(xi, wheel_x[j] / track.h - ej,
-                                              element_winkler_table(track, e))
-        else:
-            dw, dm = clamped_element_response(xi, wheel_x[j] / track.h - ej, track.h,
-                                              track.bending_stiffness, track.shear_flexibility)
+        dw, dm = element_field_response(track, e, xi, wheel_x[j] / track.h - ej)
         w += dw * p[j]
         moment += dm * p[j]
     return w, moment

@@ -303,33 +303,28 @@ class WindowModel:
         return min(max(want, 0), self.max_offset_bays())
 
     def shift(self, state, bays: int, static: np.ndarray | None):
-        """Move a window state vector forward by ``bays`` bays in place: entries whose DOF leaves
-        are dropped, entering DOFs take ``static`` (or 0); with ``static`` the shift acts on
-        the train's part u - static."""
+        """Move a window state forward by ``bays`` bays in place: ``state`` is (n_dofs,) for one
+        run or (n_dofs, R) for the runs of a batch (column by column the same operations);
+        entries whose DOF leaves are dropped, entering DOFs take ``static`` (or 0); with
+        ``static`` the shift acts on the train's part u - static."""
         if bays == 0:
             return
         src = self.shift_maps.get(bays)
         if src is None:
             src = self.shift_maps[bays] = _dof_map(self.keys, self.keys, bays * self.epb)
         ok = src >= 0
-        base = np.zeros(state.size) if static is None else static
-        moved = base.copy()
+        base = np.zeros(state.shape[0]) if static is None else static
+        base = base.reshape((-1,) + (1,) * (state.ndim - 1))
+        moved = np.broadcast_to(base, state.shape).copy()
         moved[ok] += state[src[ok]] - base[src[ok]]
         state[:] = moved
 
-    def shift_columns(self, states: np.ndarray, bays: int, static: np.ndarray | None) -> None:
-        """:meth:`shift` of every column of ``states`` (n_dofs, R) in place (the runs of a
-        batch), the same operations column by column."""
-        if bays == 0:
-            return
-        src = self.shift_maps.get(bays)
-        if src is None:
-            src = self.shift_maps[bays] = _dof_map(self.keys, self.keys, bays * self.epb)
-        ok = src >= 0
-        base = np.zeros(states.shape[0]) if static is None else static
-        moved = np.repeat(base[:, None], states.shape[1], axis=1)
-        moved[ok] += states[src[ok]] - base[src[ok], None]
-        states[:] = moved
+    def shift_state(self, u_t, v_t, a_t, bays: int) -> None:
+        """:meth:`shift` of a track state: the displacements about the window's own-weight
+        state, velocities and accelerations about rest."""
+        self.shift(u_t, bays, self.gravity_window)
+        self.shift(v_t, bays, None)
+        self.shift(a_t, bays, None)
 
     def to_full(self, offset_bays: int) -> np.ndarray:
         """For every window DOF: the full-track DOF at the window's position (-1: none)."""
@@ -400,10 +395,7 @@ def run_window(setup, plan: WindowPlan | None = None):
         t0 = done * dt
         new_offset = window.offset_bays(float(setup.x_start.min() + speed * t0))
         if new_offset != offset_bays:
-            moved = new_offset - offset_bays
-            window.shift(u_t, moved, window.gravity_window)
-            window.shift(v_t, moved, None)
-            window.shift(a_t, moved, None)
+            window.shift_state(u_t, v_t, a_t, new_offset - offset_bays)
             offset_bays = new_offset
         steps = min(plan.segment_steps, setup.n_steps - done)
         wheels, ctrl = segment_inputs(setup, wheels0, ctrl0, window, t0, steps, offset_bays)
