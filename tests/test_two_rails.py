@@ -686,19 +686,7 @@ def test_study_schema__cross_level_rail_and_wheelset_keys():
     assert not validator.is_valid(raw)
 
 
-DEFECT_STUDY = """
-[study]
-name = "two_rail_defects"
-[model]
-dt = 1e-4
-evaluation_length = 3.0
-run_in = 1.0
-boundary = 3.0
-[model.track]
-preset = "freight_685"
-rails = 2
-[model.vehicle]
-preset = "freight_wagon"
+DEFECT_STUDY = two_rail_study("two_rail_defects", """
 [model.irregularity.dipped_joint]
 total_angle_mrad = 12.0
 length_m = 1.0
@@ -719,7 +707,7 @@ psd = "german_high"
 cross_level_psd = "german_high"
 [outputs]
 store = "defects.zarr"
-"""
+""", evaluation_length=3.0)
 
 
 def _api_defect_run(study, angle, realisation):
