@@ -787,6 +787,30 @@ def condensed_matrix_packed(vehicle_inverse, wheel_dof, shape, dofs, column_coun
             s_mat[i, j] = acc
 
 
+@njit(cache=True)
+def clear_tables(work):
+    """Empty the tables of an :class:`SmwWorkspace` that carry state from one step to the next
+    (elements under the wheels, loaded columns, field couplings and their series, the column
+    cache's bookkeeping), as a fresh workspace has them."""
+    work.shape[:] = 0.0
+    work.dofs[:] = -1
+    work.shape_old[:] = 0.0
+    work.dofs_old[:] = -1
+    work.wheel_el[:] = 0
+    work.wheel_xi[:] = 0.0
+    work.column_count[:] = 0
+    work.force_dofs[:] = -1
+    work.force_weight[:] = 0.0
+    work.coupling[:] = 0.0
+    work.coupling_dofs[:] = -1
+    work.series[:] = 0.0
+    work.series_terms[:] = 0
+    work.slot_dof[:] = -1
+    work.slot_used[:] = -1
+    work.slot_range[:] = 0
+    work.dof_slot[:] = -1
+
+
 @njit(cache=True, nogil=True)   # nogil: a run in a thread leaves Ctrl-C to the main thread
 def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_out):
     """March the coupled system ctrl.n_steps steps from ``state`` (a :class:`KernelState`,
@@ -797,6 +821,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     wheel is inside [window_start, window_end]. Returns a status.
     """
     u_t, v_t, a_t, u_v, v_v, a_v, p, delta = state
+    clear_tables(work)
     n_t = u_t.size
     n_v = u_v.size
     n_w = p.size
@@ -818,12 +843,6 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     dofs_old = work.dofs_old
     wheel_el = work.wheel_el
     wheel_xi = work.wheel_xi
-    shape[:] = 0.0
-    dofs[:] = -1
-    shape_old[:] = 0.0
-    dofs_old[:] = -1
-    wheel_el[:] = 0
-    wheel_xi[:] = 0.0
     if alpha != 0.0:
         wheel_elements(track, wheels, ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
     column_count = work.column_count
@@ -835,13 +854,6 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     coupling_dofs = work.coupling_dofs
     series = work.series
     series_terms = work.series_terms
-    column_count[:] = 0
-    force_dofs[:] = -1
-    force_weight[:] = 0.0
-    coupling[:] = 0.0
-    coupling_dofs[:] = -1
-    series[:] = 0.0
-    series_terms[:] = 0
     field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs, series, series_terms)
     field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs, series, series_terms)
     s_mat = work.s_mat
@@ -860,10 +872,6 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     slot_used = work.slot_used
     slot_range = work.slot_range
     dof_slot = work.dof_slot
-    slot_dof[:] = -1
-    slot_used[:] = -1
-    slot_range[:] = 0
-    dof_slot[:] = -1
     mass_sparse = work.mass_sparse
     mass_start = work.mass_start
     mass_index = work.mass_index
