@@ -673,6 +673,20 @@ class TrackModel:
         return w
 
 
+def _end_fixity(end_condition: str, n_full: int, end_w: np.ndarray, end_theta: np.ndarray):
+    """(fixed, reduced) of an assembly: which of the n_full DOFs the end condition fixes (w at
+    the end nodes when pinned, w and theta when clamped; end_w / end_theta: those DOFs) and the
+    map full index -> free index (-1 for a fixed DOF)."""
+    fixed = np.zeros(n_full, bool)
+    if end_condition in ("pinned", "clamped"):
+        fixed[end_w] = True
+    if end_condition == "clamped":
+        fixed[end_theta] = True
+    reduced = -np.ones(n_full, np.int64)
+    reduced[~fixed] = np.arange(int((~fixed).sum()))
+    return fixed, reduced
+
+
 class _BlockScatter:
     """The K, M, C triplets of an assembly: element and support blocks scattered onto the full
     DOF numbering, then reduced by the fixed DOFs into sparse matrices."""
@@ -727,13 +741,8 @@ def assemble(track: Track) -> TrackModel:
     # full numbering node by node: w, theta, [sleeper, [ballast]]
     first = np.concatenate([[0], np.cumsum(2 + masses_at_node)[:-1]])
     n_full = int(first[-1] + 2 + masses_at_node[-1])
-    fixed = np.zeros(n_full, bool)
-    ends = {"free": (), "pinned": (0,), "clamped": (0, 1)}[track.end_condition]
-    for node in (0, n_nodes - 1):
-        for offset in ends:
-            fixed[first[node] + offset] = True
-    reduced = -np.ones(n_full, np.int64)
-    reduced[~fixed] = np.arange(int((~fixed).sum()))
+    ends = first[[0, n_nodes - 1]]
+    fixed, reduced = _end_fixity(track.end_condition, n_full, ends, ends + 1)
 
     k_beam, m_el, f_beam, phi = beam_element_matrices(track.rail, h, track.beam,
                                                       track.has_rotary_inertia)
@@ -917,16 +926,9 @@ def assemble_two_rails(track) -> TrackModel:
     ballast_full = (np.stack([s_first, s_first + 7], 1) if has_ballast
                     else -np.ones((n_s, 2), np.int64))
 
-    fixed = np.zeros(n_full, bool)
-    ends = {"free": (), "pinned": (0,), "clamped": (0, 1)}[track.end_condition]
-    for node in (0, n_nodes - 1):
-        for rail in range(2):
-            if 0 in ends:
-                fixed[w_full[rail, node]] = True
-            if 1 in ends:
-                fixed[theta_full[rail, node]] = True
-    reduced = -np.ones(n_full, np.int64)
-    reduced[~fixed] = np.arange(int((~fixed).sum()))
+    ends = [0, n_nodes - 1]
+    fixed, reduced = _end_fixity(track.end_condition, n_full, w_full[:, ends].ravel(),
+                                 theta_full[:, ends].ravel())
 
     k_el, m_el, f_el, phi = beam_element_matrices(track.rail, h, track.beam,
                                                   track.has_rotary_inertia)
