@@ -13,13 +13,23 @@ machine state; the order of the batch sizes flips every round):
 
 * the floor: ``n_steps`` bare ``band_solve`` calls with the same K0 factor in one njit loop;
 * the single-run kernel ``integrate.run_smw`` on realisation 0;
-* the batched kernel ``batched.run_smw_batch`` on realisations 0 .. R-1 for R = 1, 4, 8, 16.
+* the batched kernel ``batched.run_smw_batch`` on realisations 0 .. R-1 for R = 1, 4, 8, 16;
+* the same R = 16 realisations with ``moving_window = "auto"``: the batched kernel on the moving
+  window (``batched.run_window_batch``, the pipeline's path for a study with
+  ``[model] moving_window``), its segments' ``run_smw_batch`` calls summed ("kernel"), and the
+  whole march ("whole": window set-up, static equilibria on the window and the segments'
+  bookkeeping included; with ``--quick`` these are spread over 1 500 steps instead of 24 000).
 
-Kernel time only (static equilibria, factorisation and result wrapping excluded). The verdicts
-use the median over the rounds of each round's ratio. Before timing, every batched run is
-checked against its single run (max |difference| of the contact force).
+Kernel time only for the full-track rows (static equilibria, factorisation and result wrapping
+excluded). Every ratio is against the bare solve of the FULL track (the floor row), so the
+window rows say what a realisation-step of the windowed batch costs against the full-track
+floor; the window's accuracy against the full track is bench_window's (contact force within
+1e-3 of the static wheel load, DAF within 1e-4). The verdicts use the median over the rounds of
+each round's ratio. Before timing, every batched run is checked against its single run (max
+|difference| of the contact force; windowed: against its single windowed run).
 
-Target: batched kernel at R = 16 <= 0.7x one bare banded solve per realisation-step.
+Target: batched kernel at R = 16 <= 0.7x one bare banded solve (of the full track) per
+realisation-step; judged on the full-track row and, separately, on the window row.
 """
 
 from __future__ import annotations
@@ -37,6 +47,7 @@ from bench_kernel import repeated_band_solves  # noqa: E402
 
 from railsweep.kernels import batched, prepare  # noqa: E402
 from railsweep.kernels.simulation import run_fast, run_length  # noqa: E402
+from railsweep.kernels.window import run_window  # noqa: E402
 
 BATCH_SIZES = (1, 4, 8, 16)
 TARGET_FLOOR_RATIO = 0.7
@@ -61,15 +72,29 @@ def batch_timer():
         batched.run_smw_batch = original
 
 
-def realisation_setups(n_runs: int, quick: bool):
+def realisation_setups(n_runs: int, quick: bool, moving_window=None):
+    """Prepared runs of realisations 0 .. n_runs - 1 of the standard case (``moving_window``:
+    as for :func:`railsweep.kernels.prepare`)."""
     track, vehicle, options, _ = common.standard_case()
     length = run_length(vehicle, common.EVALUATION_LENGTH, 20.0)
     track = prepare(track, vehicle, common.SPEED, **options).track      # the standard 140 m
     if quick:
         options = {**options, "travel": 1500 * common.DT * common.SPEED}
-    return [prepare(track, vehicle, common.SPEED,
+    return [prepare(track, vehicle, common.SPEED, moving_window=moving_window,
                     **{**options, "irregularity": common.irregularity_profile(
                         length, realisation=r)[0]}) for r in range(n_runs)]
+
+
+def time_window_batch(setups, times: list) -> tuple[float, float]:
+    """(kernel seconds, whole seconds) of one ``run_window_batch`` of ``setups``: the kernel
+    its segments' ``run_smw_batch`` calls (``times``: the list :func:`batch_timer` fills)."""
+    first = len(times)
+    start = time.perf_counter()
+    results = batched.run_window_batch(setups)
+    whole = time.perf_counter() - start
+    if not all(r.ok for r in results):
+        raise RuntimeError("a windowed benchmark run failed")
+    return float(sum(times[first:])), whole
 
 
 def main(argv=None) -> dict:
@@ -98,9 +123,19 @@ def main(argv=None) -> dict:
         raise RuntimeError("a benchmark run failed")
     print(f"batched vs single runs (4 realisations): max |contact force difference| "
           f"{deviation:.3g} N")
+    window_setups = realisation_setups(max(BATCH_SIZES), quick, moving_window="auto")
+    window_singles = [run_window(s) for s in window_setups[:4]]
+    with batch_timer():
+        window_check = batched.run_window_batch(window_setups[:4])
+    window_deviation = max(float(np.abs(b.record.contact_force - s.record.contact_force).max())
+                           for b, s in zip(window_check, window_singles))
+    plan = window_check[0].window_plan
+    print(f"windowed batch vs single windowed runs (4 realisations): max |contact force "
+          f"difference| {window_deviation:.3g} N; {plan.describe()}")
 
     rounds = 4 if quick else 3
     floor, single, per_batch = [], [], {r: [] for r in BATCH_SIZES}
+    window_kernel, window_whole = [], []
     load = common.LoadMonitor().start()
     with batch_timer() as times:
         for round_index in range(rounds):
@@ -113,6 +148,9 @@ def main(argv=None) -> dict:
             for n_runs in order:
                 batched.run_batch_fast(setups[:n_runs])
                 per_batch[n_runs].append(times[-1] / (n_runs * n_steps))
+            kernel_s, whole_s = time_window_batch(window_setups, times)
+            window_kernel.append(kernel_s / (len(window_setups) * n_steps))
+            window_whole.append(whole_s / (len(window_setups) * n_steps))
     load.stop()
     floor_a, single_a = np.array(floor), np.array(single)
     rows, results = [], {}
@@ -128,19 +166,37 @@ def main(argv=None) -> dict:
         results[str(n_runs)] = {"us_per_realisation_step": values * 1e6,
                                 "over_floor_per_round": values / floor_a,
                                 "over_floor": over_floor, "over_single": over_single}
+    n_window = len(window_setups)
+    for label, values in (("kernel", window_kernel), ("whole", window_whole)):
+        values = np.array(values)
+        over_floor = float(np.median(values / floor_a))
+        over_single = float(np.median(values / single_a))
+        rows.append([f"batched on the {plan.length:.1f} m moving window, R = {n_window} "
+                     f"({label})", n_window, np.median(values) * 1e6, over_floor, over_single])
+        results[f"window_{label}"] = {"us_per_realisation_step": values * 1e6,
+                                      "over_floor_per_round": values / floor_a,
+                                      "over_floor": over_floor, "over_single": over_single}
+    results["window_plan"] = plan.describe()
     print(f"\nper realisation-step, median of {rounds} alternated rounds "
           f"({base.model.n_dof} x {bandwidth + 1} band)")
     common.table(["kernel", "R", "us / realisation-step", "x floor", "x single run"], rows)
     ratio = results[str(max(BATCH_SIZES))]["over_floor"]
     verdict = common.verdict(ratio <= TARGET_FLOOR_RATIO)
     print(f"target batched R = {max(BATCH_SIZES)} <= {TARGET_FLOOR_RATIO}x one bare banded solve "
-          f"per realisation-step: {ratio:.2f}x -> {verdict}")
+          f"of the full track per realisation-step: full track {ratio:.2f}x -> {verdict}")
+    window_ratio = results["window_kernel"]["over_floor"]
+    window_verdict = common.verdict(window_ratio <= TARGET_FLOOR_RATIO)
+    print(f"  on the {plan.length:.1f} m moving window ({n_window} runs, the same full-track "
+          f"floor): kernel {window_ratio:.2f}x -> {window_verdict}; whole march "
+          f"{results['window_whole']['over_floor']:.2f}x")
     print(load.line())
     out["floor_us_per_step"] = floor_a * 1e6
     out["single_us_per_step"] = single_a * 1e6
     out["single_over_floor"] = float(np.median(single_a / floor_a))
     out["batched"] = results
     out["max_contact_force_difference_N"] = deviation
+    out["window_max_contact_force_difference_N"] = window_deviation
+    out["window_verdict"] = window_verdict
     out["target"] = f"R = 16 <= {TARGET_FLOOR_RATIO}x floor"
     out["verdict"] = verdict
     out["load"] = load.as_dict()
