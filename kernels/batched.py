@@ -54,6 +54,32 @@ __all__ = ["batch_rows", "run_batch_fast", "run_smw_batch", "run_window_batch",
            "simulate_batch"]
 
 
+def _noalias_option() -> dict:
+    """``{"_noalias": True}`` where this Numba has the compiler flag ``noalias`` (it marks every
+    pointer argument of the compiled function as not aliasing any other; Numba sets it for the
+    kernels of its parallel loops), registered as an njit option of the CPU target; ``{}``
+    where it has not (the functions then compile without it: the same results, slower).
+
+    The unrolled row pass (:func:`_rhs_and_forward_fast`) writes its rows of y and the q_m,
+    q_c rings while it reads them and u, v, a, all separate allocations of
+    :func:`run_smw_batch`; without the flag LLVM guards each row's vectorised loop over the
+    runs with about fifteen pointer-overlap checks and register spills (measured, standard
+    track, R = 16: 9.2 -> 7.2 us per realisation-step for the pass, results bit-identical)."""
+    try:
+        from numba.core import compiler, cpu, options
+        if "noalias" not in compiler.Flags.options:
+            return {}
+        if not isinstance(getattr(cpu.CPUTargetOptions, "_noalias", None),
+                          options.TargetOptions.Mapping):
+            cpu.CPUTargetOptions._noalias = options.TargetOptions.Mapping("noalias")
+    except (ImportError, AttributeError, TypeError):
+        return {}
+    return {"_noalias": True}
+
+
+NOALIAS = _noalias_option()
+
+
 @njit(cache=True)
 def _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t, a_t,
                      q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc):
@@ -188,7 +214,7 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
     return mass, damping_source, damping_value, forward, backward, narrow, narrow_back
 
 
-@njit(cache=True)
+@njit(cache=True, **NOALIAS)    # its arrays never alias (see _noalias_option)
 def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, narrow, c,
                           alpha, u_t, v_t, a_t, q_m, q_c, y_pad, scatter_row, scatter_force,
                           n_scatter, acc):
