@@ -564,6 +564,11 @@ def compare_paths(argv) -> dict:
     * batched + window: the same study with ``moving_window = "auto"`` in [model]; the
       realisations of the cell run through the batched kernel on the moving window.
 
+    Both studies run with ``--batch-size N`` runs per batch (default: the pipeline's own
+    default, ``execution.batch_size`` of a study that does not set it, 20; the default
+    measurement above keeps 10): a batch's realisations are the R runs of one batched kernel
+    call, so N sets R (10 batches of 20 share out evenly over 2 workers).
+
     Runs per core-second = runs / (wall x workers); the median over the rounds of each round's
     ratio (batched + window / single) decides, and both are set against the first round's
     README figures (0.70 runs/s on 1 worker, 1.35 on 2) [target: >= 3x]. Results go to
@@ -572,12 +577,20 @@ def compare_paths(argv) -> dict:
     parser = argparse.ArgumentParser(description="bench_throughput --paths")
     common.add_common_arguments(parser)
     parser.add_argument("--rounds", type=int, default=PATHS_ROUNDS)
+    parser.add_argument("--batch-size", type=int, default=None,
+                        help="runs per batch (default: the pipeline's default batch size)")
     args = parser.parse_args(argv)
     common.wait_quiet(args.wait_quiet)
     common.header("bench_throughput --paths: batched + moving window vs single-run full track",
                   args.quick)
     exe = find_pipeline()
     case = QUICK_CASE if args.quick else FULL_CASE
+    if not args.quick:
+        from railsweep.pipeline.validation import SECTION_DEFAULTS
+        batch_size = args.batch_size or SECTION_DEFAULTS["execution.batch_size"]
+        case = {**case, "batch_size": int(batch_size)}
+    elif args.batch_size:
+        case = {**case, "batch_size": args.batch_size}
     n_runs = len(case["speeds"]) * case["realisations"]
     workers = PATHS_WORKERS
     ways = {"single": ({}, {"RAILSWEEP_SINGLE_RUNS": "1"}),

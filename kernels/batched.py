@@ -658,7 +658,10 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     (n_track, R), u_v, v_v, a_v (n_vehicle, R); p, delta (R, n_wheels); pool: the shared
     influence-column cache; times (R, n_rows); status (R,) int64, OK on entry (a run entering
     with another code is left alone). Each run's status, state and record end as
-    :func:`run_smw` leaves them. Returns the number of runs that finished OK.
+    :func:`run_smw` leaves them, but that records whose support histories (pad_force,
+    sleeper_acceleration) have no rows (all of a batch's or none: see
+    :func:`batch_recorder`) keep the supports' running maxima only. Returns the number of
+    runs that finished OK.
     """
     n_t, n_r = u_t.shape
     n_v = u_v.shape[0]
@@ -741,6 +744,8 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             max_sleeper[j, r] = rec.max_sleeper[j]
             max_ballast[j, r] = rec.max_ballast[j]
             max_acceleration[j, r] = rec.max_sleeper_acceleration[j]
+    # records without support history rows keep the supports' maxima only
+    support_history = n_s > 0 and records[0].pad_force.shape[0] > 0
     pad_buffer = np.empty((SUPPORT_BUFFER_ROWS, n_s, n_r))
     acceleration_buffer = np.empty((SUPPORT_BUFFER_ROWS, n_s, n_r))
     buffer_rows = np.zeros(SUPPORT_BUFFER_ROWS, np.int64)
@@ -759,13 +764,14 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     alive = 0
     for r in range(n_r):
         alive += status[r] == OK
-    _record_supports(supports, u_t, v_t, a_t, status, alive == n_r, True, 0, max_pad,
-                     max_sleeper, max_ballast, max_acceleration, pad_buffer,
+    _record_supports(supports, u_t, v_t, a_t, status, alive == n_r, support_history, 0,
+                     max_pad, max_sleeper, max_ballast, max_acceleration, pad_buffer,
                      acceleration_buffer)
-    buffer_rows[0] = 0
-    for r in range(n_r):
-        buffer_valid[0, r] = status[r] == OK
-    n_buffered = 1
+    if support_history:
+        buffer_rows[0] = 0
+        for r in range(n_r):
+            buffer_valid[0, r] = status[r] == OK
+        n_buffered = 1
     for n in range(ctrl.n_steps):
         if alive == 0:
             break
@@ -965,14 +971,15 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         _record_runs((n + 1) // ctrl.record_every, t1, track, wheels, ctrl, u_t, v_t, a_t, u_v,
                      v_v, a_v, p, records, times, write, status, terms, tmp4)
         if n_s > 0:
-            if write and n_buffered == SUPPORT_BUFFER_ROWS:
+            write_supports = write and support_history
+            if write_supports and n_buffered == SUPPORT_BUFFER_ROWS:
                 _flush_supports(records, buffer_rows, buffer_valid, n_buffered, pad_buffer,
                                 acceleration_buffer)
                 n_buffered = 0
-            _record_supports(supports, u_t, v_t, a_t, status, alive == n_r, write, n_buffered,
-                             max_pad, max_sleeper, max_ballast, max_acceleration, pad_buffer,
-                             acceleration_buffer)
-            if write:
+            _record_supports(supports, u_t, v_t, a_t, status, alive == n_r, write_supports,
+                             n_buffered, max_pad, max_sleeper, max_ballast, max_acceleration,
+                             pad_buffer, acceleration_buffer)
+            if write_supports:
                 buffer_rows[n_buffered] = (n + 1) // ctrl.record_every
                 for r in range(n_r):
                     buffer_valid[n_buffered, r] = status[r] == OK
@@ -1117,24 +1124,42 @@ def batch_rows(track_arrays, force_general: bool = False) -> tuple:
     return row_start, gather_source, gather_value, fast, fast_rows
 
 
+def batch_recorder(setup, support_histories: bool = True):
+    """The run's :class:`~railsweep.kernels.integrate.Recorder`; without ``support_histories``
+    its pad force and sleeper acceleration histories have no rows (the kernel then keeps the
+    supports' running maxima, which every summary uses, and writes no history of them: about
+    40 MB per standard-case run that a study storing summaries never reads; such a result's
+    ``to_xarray`` is not available)."""
+    record = setup.new_recorder()
+    if support_histories:
+        return record
+    n_s = record.pad_force.shape[1]
+    return record._replace(pad_force=np.zeros((0, n_s)),
+                           sleeper_acceleration=np.zeros((0, n_s)))
+
+
 def start_delta(setup, u_t, u_v, p) -> np.ndarray:
     """The compression consistent with the static forces (the Newton start of the first step)."""
     return (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
             - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
 
 
-def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult]:
+def run_batch_fast(setups, force_general: bool = False,
+                   support_histories: bool = True) -> list[SimulationResult]:
     """The batched kernel on prepared runs that share their step matrix (see
     :func:`check_shared_step_matrix`, not repeated here); one result per setup. Runs with
     ``moving_window`` set (all of them, with one tolerance) march on the moving window
     (:func:`run_window_batch`).
-    force_general: use the general row pass even where the unrolled one applies (tests)."""
+    force_general: use the general row pass even where the unrolled one applies (tests);
+    support_histories: False to record no pad force / sleeper acceleration histories
+    (:func:`batch_recorder`; summaries and every other record unchanged)."""
     windows = {getattr(setup, "moving_window", None) for setup in setups}
     if len(windows) > 1:
         raise ValueError(f"moving_window differs between the runs of a batch "
                          f"({sorted(map(repr, windows))}); a batch must share it")
     if windows != {None}:
-        return run_window_batch(setups, force_general=force_general)
+        return run_window_batch(setups, force_general=force_general,
+                                support_histories=support_histories)
     results = [None] * len(setups)
     starts = []
     for r, setup in enumerate(setups):
@@ -1162,7 +1187,7 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
         p[column] = p_r
         delta[column] = start_delta(setup, u_t_r, u_v_r, p_r)
         wheels.append(setup.wheel_arrays())
-        records.append(setup.new_recorder())
+        records.append(batch_recorder(setup, support_histories))
     static_rail = [setups[r].model.rail_displacement(u_t[:, column].copy())
                    for column, (r, *_) in enumerate(starts)]
     times = np.zeros((n_r, records[0].contact_force.shape[0]))
@@ -1178,7 +1203,8 @@ def run_batch_fast(setups, force_general: bool = False) -> list[SimulationResult
     return results
 
 
-def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool = False):
+def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool = False,
+                     support_histories: bool = True):
     """March prepared runs that share their step matrix (the realisations of one grid cell:
     :func:`check_shared_step_matrix`, not repeated here) and
     ``moving_window`` on the moving window through the batched kernel
@@ -1191,8 +1217,8 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
     between segments every run's state is shifted by whole bays as :func:`railsweep.kernels.window.run_window` shifts
     one run's. A run that fails stops alone: it keeps its status and the record up to its
     failure, and leaves the batch (the later segments march the others). ``plan``,
-    ``force_general``: as for :func:`railsweep.kernels.window.run_window` and
-    :func:`run_batch_fast`."""
+    ``force_general``, ``support_histories``: as for
+    :func:`railsweep.kernels.window.run_window` and :func:`run_batch_fast`."""
     tolerances = {setup.moving_window for setup in setups}
     if len(tolerances) != 1 or None in tolerances:
         raise ValueError(f"run_window_batch: every run needs the same moving_window tolerance, "
@@ -1203,7 +1229,8 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
     if first.model.n_elements // first.track.elements_per_bay <= plan.bays and not given:
         # the window would cover the whole track: the full-track batch is the same thing
         results = run_batch_fast([dataclasses.replace(s, moving_window=None) for s in setups],
-                                 force_general=force_general)
+                                 force_general=force_general,
+                                 support_histories=support_histories)
         for result in results:
             result.window_plan = plan
         return results
@@ -1224,7 +1251,7 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
         to_full = window.to_full(offset_bays)
         ok = to_full >= 0
         static_full[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
-        records[r] = setup.new_recorder()
+        records[r] = batch_recorder(setup, support_histories)
         times[r] = np.zeros(records[r].contact_force.shape[0])
         recorders.append(SegmentRecorder(setup, window, records[r], times[r]))
         wheels0[r] = setup.wheel_arrays()

@@ -548,6 +548,8 @@ class SegmentRecorder:
                     if p[i] <= 0.0:
                         rec.loss_time[i] -= ctrl.dt
         view = slice(row0, row0 + rows)
+        # a record without support history rows (batched.batch_recorder) keeps maxima only
+        history_rows = rows if rec.pad_force.shape[0] else 0
         segment_record = rec._replace(
             contact_force=rec.contact_force[view], wheel_displacement=rec.wheel_displacement[view],
             rail_displacement=rec.rail_displacement[view], irregularity=rec.irregularity[view],
@@ -555,7 +557,8 @@ class SegmentRecorder:
             vehicle_displacement=rec.vehicle_displacement[view],
             vehicle_velocity=rec.vehicle_velocity[view],
             vehicle_acceleration=rec.vehicle_acceleration[view],
-            pad_force=np.zeros((rows, n_in)), sleeper_acceleration=np.zeros((rows, n_in)),
+            pad_force=np.zeros((history_rows, n_in)),
+            sleeper_acceleration=np.zeros((history_rows, n_in)),
             max_pad=np.full(n_in, -np.inf), max_sleeper=np.full(n_in, -np.inf),
             max_ballast=np.full(n_in, -np.inf), max_sleeper_acceleration=np.full(n_in, -np.inf),
             probe_element=element.astype(np.int64), probe_xi=xi.astype(float),
@@ -574,8 +577,9 @@ class SegmentRecorder:
         self.time[view] = steps * self.setup.dt
         if self.seat_support.size:
             inside = _as_slice(s.seats_in)
-            rec.pad_force[view, inside] = s.record.pad_force + s.seat_correction["pad"]
-            rec.sleeper_acceleration[view, inside] = s.record.sleeper_acceleration
+            if rec.pad_force.shape[0]:
+                rec.pad_force[view, inside] = s.record.pad_force + s.seat_correction["pad"]
+                rec.sleeper_acceleration[view, inside] = s.record.sleeper_acceleration
             for name, key in (("max_pad", "pad"), ("max_sleeper", "sleeper"),
                               ("max_ballast", "ballast")):
                 target = getattr(rec, name)

@@ -247,7 +247,9 @@ def _run_realisations(study: Study, points: list, profiles, time_grid):
         return None
     try:
         batched.check_shared_step_matrix(setups)
-        results = batched.run_batch_fast(setups)
+        # the store keeps summaries and per-wheel histories only: no support histories
+        # (tens of MB per run, written and first touched for nothing)
+        results = batched.run_batch_fast(setups, support_histories=time_grid is not None)
     except Exception:   # noqa: BLE001 - not batchable: the single-run path decides
         return None
     for i, result, vehicle in zip(members, results, vehicles):

@@ -155,3 +155,38 @@ def test_winkler_foundation_batch__equals_single_runs():
     batch = simulate_batch(track, VEHICLE, SPEED, irregularities=profiles, **SHORT)
     for profile, batched in zip(profiles, batch):
         _assert_same_run(simulate(track, VEHICLE, SPEED, irregularity=profile, **SHORT), batched)
+
+
+def _assert_same_but_support_histories(full, lean):
+    """``lean`` (a batch run without support histories) equals ``full`` in status, time,
+    summaries and every record but the pad force / sleeper acceleration histories, which
+    have no rows; the supports' maxima are the same."""
+    assert lean.status == full.status
+    np.testing.assert_array_equal(lean.time, full.time)
+    for name in full.record._fields:
+        a, b = getattr(full.record, name), getattr(lean.record, name)
+        if name in ("pad_force", "sleeper_acceleration"):
+            assert b.shape == (0, a.shape[1]), name
+            continue
+        np.testing.assert_array_equal(b, a, err_msg=name)
+    for name, value in full.summaries().items():
+        np.testing.assert_array_equal(lean.summaries()[name], value, err_msg=name)
+
+
+@pytest.mark.parametrize("integrator", ["newmark", "hht"])
+def test_batch_without_support_histories__keeps_every_summary_and_other_record(integrator):
+    # run 1 is thrown beyond 1 m and stops alone: its maxima freeze at its failure either way
+    setup = prepare(TRACK, VEHICLE, SPEED, **SHORT)
+    profiles = _profiles(3)
+    profiles[1] = irregularity.sinusoid(2.0, 0.2, LENGTH, dx=0.01, start=setup.window[0] - 1.0,
+                                        extent=2.0)
+    setups = [prepare(TRACK, VEHICLE, SPEED, irregularity=profile, integrator=integrator,
+                      **SHORT) for profile in profiles]
+    full = run_batch_fast(setups)
+    lean = run_batch_fast(setups, support_histories=False)
+    assert [r.ok for r in full] == [True, False, True]
+    assert full[0].record.pad_force.shape[0] == full[0].time.size        # full has histories
+    for a, b in zip(full, lean):
+        _assert_same_but_support_histories(a, b)
+    # the maxima are those of the recorded history (the same expressions every step)
+    np.testing.assert_array_equal(full[0].record.max_pad, full[0].record.pad_force.max(axis=0))

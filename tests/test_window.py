@@ -419,3 +419,18 @@ def test_windowed_study__batches_take_the_batched_path(module_write_study, tiny_
         assert outcome.values.keys() == single.values.keys()
         for name, value in single.values.items():
             np.testing.assert_array_equal(outcome.values[name], value, err_msg=name)
+
+
+def test_windowed_batch_without_support_histories__keeps_every_summary_and_other_record():
+    from test_batched import _assert_same_but_support_histories
+
+    from railsweep.kernels.batched import run_window_batch
+    length = run_length(CAR, 4.0, 2.0)
+    setups = [prepare(TRACK, CAR, SPEED, irregularity=_profile(length, seed), **BATCH_CASE)
+              for seed in (1, 2)]
+    full = run_window_batch(setups)
+    lean = run_window_batch(setups, support_histories=False)
+    assert full[0].window_plan.length < setups[0].track.total_length - full[0].window_plan.bay
+    for a, b in zip(full, lean):
+        assert a.ok
+        _assert_same_but_support_histories(a, b)
