@@ -94,6 +94,20 @@ def test_wheel_flat_impact__does_not_depend_on_the_mesh(contact):
 # So even with every node crossing on a step the 4 vs 16 per bay spread is 2.5 % (1.082 vs
 # 1.056 at 28 / 7 steps per element) and it depends on dt: the 2 % target has no converged
 # answer to meet.
+# Two remedies were tried and do not meet it (quarter_bogie, HHT, 360 km/h, 3 m window):
+# - pads of finite width: the rail on 0.15 m wide pad patches (a Winkler foundation along the
+#   track, k = k_pad / b over the pad's elements, the exact beam-on-foundation element, rigid
+#   base) gives 1.167 / 1.119 / 1.092 at 4 / 8 / 16 per bay, while Hertz contact on the same
+#   tracks at 300 km/h agrees to 0.13 % (peak 1.0450 vs 1.0463 at 4 / 16 per bay, v/h harmonic
+#   1e-4 of the wheel load): without the support kinks the node crossings still make force
+#   spikes under rigid contact (+3 to +9 % of the wheel load at each node at 4 per bay);
+# - the rail field's own inertia inside the element under the wheel added to the compression
+#   (delta += m^T a, m the kinetic coupling of the moving field, the transposed partner of its
+#   nodal term), implicit: 1.199 vs 1.098 (4 / 16 per bay), lagged one step: 1.111 vs 1.081.
+#   The implicit term is not small beside N at this dt (c0 m up to 0.41 at 4 per bay, 0.025 at
+#   16, where N is at most 1): the quasi-static interior correction does not hold at the
+#   frequencies rigid contact excites (up to 1 / dt, where a 0.15 m Timoshenko element's own
+#   shear mode lies, sqrt(kappa G A / rho A) / 2 h = 6.8 kHz).
 @pytest.mark.xfail(strict=True, reason=(
     "Timoshenko rail: DAF 1.142 (4 per bay) vs 1.087 (16) at the default dt; 1.082 vs 1.056 with "
     "every node crossing on a step; the supports' slope jumps under point pad forces are "
