@@ -565,11 +565,28 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
 
 
 @njit(cache=True)
-def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, records, times,
-                 write, status, terms, tmp4):
+def _irregularity_under_wheels(wheels, ctrl, t, out):
+    """out[i] = the irregularity [m] under wheel i of one run at time t [s]: its rail profile at
+    the wheel plus its wheel defect (record_step's expressions, in its order)."""
+    for i in range(out.size):
+        x = wheels.x_start[i] + ctrl.speed * t
+        value = interp_profile(wheels.profile_x0, wheels.profile_dx,
+                               wheels.profile[wheels.rail[i]], x)
+        if wheels.has_defect[i]:
+            value += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
+                                     ctrl.speed * t + wheels.defect_start[i])
+        out[i] = value
+
+
+@njit(cache=True)
+def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, irr, records,
+                 times, write, status, terms, tmp4):
     """:func:`railsweep.kernels.integrate.record_step` of every run whose status is OK but
     for the supports (:func:`_record_supports`): the same expressions in the same order, the
-    wheel-position parts (:func:`_wheel_terms`) computed once for all runs."""
+    wheel-position parts (:func:`_wheel_terms`) computed once for all runs; irr (R, n_wheels):
+    each run's :func:`_irregularity_under_wheels` at t (the step computed them for its
+    contact problem). The wheel DOFs and rails are the batch's (shared), so no run's wheel
+    arrays are fetched from the typed list here (each fetch costs about 0.2 us)."""
     wheel_x, dof_w, shape_w, moment_w, pair_w, pair_m, pair_ok, outside = terms
     n_r = u_t.shape[1]
     n_w = p.shape[1]
@@ -585,7 +602,6 @@ def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, r
         if status[r] != OK:
             continue
         rec = records[r]
-        wr = wheels[r]
         for i in range(n_w):
             rec.wheel_x[i] = wheel_x[i]
         for i in range(n_w):
@@ -620,16 +636,12 @@ def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, r
                             continue
                         w_rail += pair_w[i, j] * p[r, j]
                         moment += pair_m[i, j] * p[r, j]
-                irr = interp_profile(wr.profile_x0, wr.profile_dx, wr.profile[wr.rail[i]], x)
-                if wr.has_defect[i]:
-                    irr += interp_periodic(wr.defect[i], wr.defect_circ[i],
-                                           ctrl.speed * t + wr.defect_start[i])
                 rec.contact_force[row, i] = force
                 rec.rail_displacement[row, i] = w_rail
                 rec.rail_moment[row, i] = moment
-                wd = wr.dof[i]
-                rec.wheel_displacement[row, i] = u_v[wd, r] if wd >= 0 else w_rail + irr
-                rec.irregularity[row, i] = irr
+                wd = wheels0.dof[i]
+                rec.wheel_displacement[row, i] = u_v[wd, r] if wd >= 0 else w_rail + irr[r, i]
+                rec.irregularity[row, i] = irr[r, i]
         if write:
             times[r, row] = t
             for k in range(n_v):
@@ -640,7 +652,7 @@ def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, r
                 probe_rail = rec.probe_element[q] // n_probe_el
                 x = (rec.probe_element[q] - probe_rail * n_probe_el + rec.probe_xi[q]) * track.h
                 w_probe, m_probe = rail_response(track, u_t[:, r], probe_rail, x, wheel_x,
-                                                 wr.rail, p[r], tmp4)
+                                                 wheels0.rail, p[r], tmp4)
                 rec.probe_displacement[row, q] = w_probe
                 rec.probe_moment[row, q] = m_probe
 
@@ -755,8 +767,10 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     terms = (np.empty(n_w), -np.ones((n_w, 4), np.int64), np.zeros((n_w, 4)),
              np.zeros((n_w, 4)), np.zeros((n_w, n_w)), np.zeros((n_w, n_w)),
              np.zeros((n_w, n_w), np.bool_), np.zeros(n_w, np.bool_))
-    _record_runs(0, 0.0, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, records, times,
-                 True, status, terms, tmp4)
+    for r in range(n_r):
+        _irregularity_under_wheels(wheels[r], ctrl, 0.0, irr[r])
+    _record_runs(0, 0.0, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, irr, records,
+                 times, True, status, terms, tmp4)
     for r in range(n_r):
         if status[r] != OK:
             _freeze(r, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, frozen_t, frozen_v, frozen_p)
@@ -821,14 +835,6 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         x_behind = wheel_elements(track, wheels0, ctrl, t1, shape, dofs, wheel_el, wheel_xi)
         for i in range(n_w):
             rolled[i] = ctrl.speed * t1
-        for r in range(n_r):
-            wr = wheels[r]
-            for i in range(n_w):
-                x = wr.x_start[i] + ctrl.speed * t1
-                irr[r, i] = interp_profile(wr.profile_x0, wr.profile_dx, wr.profile[wr.rail[i]], x)
-                if wr.has_defect[i]:
-                    irr[r, i] += interp_periodic(wr.defect[i], wr.defect_circ[i],
-                                                 rolled[i] + wr.defect_start[i])
         # --- track: F^ and y = K0^-1 F^ ----------------------------------------------------------
         if fast:
             _rhs_and_forward_fast(track, mass_rows, damping_source, damping_value, forward_rows,
@@ -887,6 +893,8 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         for r in range(n_r):
             if status[r] != OK:
                 continue
+            wr = wheels[r]          # one fetch per run and step (see _record_runs)
+            _irregularity_under_wheels(wr, ctrl, t1, irr[r])
             for i in range(n_w):
                 wd = wheels0.dof[i]
                 free = y_v[wd, r] if wd >= 0 else 0.0
@@ -894,7 +902,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                     if dofs[i, m] >= 0:
                         free -= shape[i, m] * y_t[dofs[i, m], r]
                 delta_free[r, i] = free - irr[r, i]
-            code = solve_contact(wheels[r].law, wheels[r], delta_free[r], s_mat, rolled, p[r],
+            code = solve_contact(wr.law, wr, delta_free[r], s_mat, rolled, p[r],
                                  delta[r], active[r], ctrl.tolerance, ctrl.max_iter,
                                  (work_matrices[r], work_vectors[r], work_index[r]))
             if code != OK:
@@ -969,7 +977,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                     p_old[r, :] = 0.0
                     continue
         _record_runs((n + 1) // ctrl.record_every, t1, track, wheels, ctrl, u_t, v_t, a_t, u_v,
-                     v_v, a_v, p, records, times, write, status, terms, tmp4)
+                     v_v, a_v, p, irr, records, times, write, status, terms, tmp4)
         if n_s > 0:
             write_supports = write and support_history
             if write_supports and n_buffered == SUPPORT_BUFFER_ROWS:
