@@ -1109,6 +1109,32 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
 
 # --- Python entry point ----------------------------------------------------------------------
 
+@njit(cache=True)
+def _typed_list_with(first):
+    items = List()
+    items.append(first)
+    return items
+
+
+@njit(cache=True)
+def _typed_list_append(items, item):
+    items.append(item)
+
+
+def typed_list(values) -> List:
+    """A Numba typed List of ``values`` (one or more, all of one type) for the kernels, built
+    by two cached njit functions: ``List(values)`` / ``List.append`` compile the list's methods
+    for every new item type in every process (about 1.9 s for a batch's wheel arrays and
+    records, in each Dask worker's first batch and in the command's warm-up); these load from
+    Numba's cache. Index the Python sequence, not the returned List (its Python-side methods
+    compile too)."""
+    values = list(values)
+    items = _typed_list_with(values[0])
+    for value in values[1:]:
+        _typed_list_append(items, value)
+    return items
+
+
 def _same_sparse(a, b) -> bool:
     return a.shape == b.shape and (a != b).nnz == 0
 
@@ -1283,7 +1309,7 @@ def run_batch_fast(setups, force_general: bool = False,
     u_v = np.empty((n_v, n_r))
     p = np.empty((n_r, n_w))
     delta = np.empty((n_r, n_w))
-    wheels, records = List(), List()
+    wheels, records = [], []
     for column, (r, u_t_r, u_v_r, p_r) in enumerate(starts):
         setup = setups[r]
         u_t[:, column] = u_t_r
@@ -1297,10 +1323,10 @@ def run_batch_fast(setups, force_general: bool = False,
     times = np.zeros((n_r, records[0].contact_force.shape[0]))
     status = np.zeros(n_r, np.int64)
     pool = np.zeros((pool_slots(first), n_t))
-    run_smw_batch(track_arrays, vehicle_arrays, wheels, first.support_arrays(), first.controls(),
-                  *batch_rows(track_arrays, force_general), u_t, np.zeros_like(u_t),
-                  np.zeros_like(u_t), u_v, np.zeros_like(u_v), np.zeros_like(u_v), p, delta,
-                  pool, records, times, status)
+    run_smw_batch(track_arrays, vehicle_arrays, typed_list(wheels), first.support_arrays(),
+                  first.controls(), *batch_rows(track_arrays, force_general), u_t,
+                  np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros_like(u_v),
+                  np.zeros_like(u_v), p, delta, pool, typed_list(records), times, status)
     for column, (r, *_) in enumerate(starts):
         results[r] = SimulationResult(setups[r], int(status[column]), times[column].copy(),
                                       records[column], static_rail[column], "smw")
@@ -1385,7 +1411,7 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
             window.shift_state(u_t, v_t, a_t, new_offset - offset_bays)
             offset_bays = new_offset
         steps = min(plan.segment_steps, n_steps - done)
-        wheels, segments = List(), []
+        wheels, segments = [], []
         for column, r in enumerate(alive):
             wheels_r, ctrl = segment_inputs(setups[r], wheels0[r], ctrl0, window, t0, steps,
                                              offset_bays)
@@ -1393,9 +1419,9 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
             segments.append(recorder_of[r].segment(done, steps, offset_bays, wheels_r, ctrl,
                                                    p[column]))
         status = np.zeros(len(alive), np.int64)
-        run_smw_batch(track_arrays, vehicle_arrays, wheels, segments[0].supports, ctrl, *rows,
-                      u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
-                      List([s.record for s in segments]),
+        run_smw_batch(track_arrays, vehicle_arrays, typed_list(wheels), segments[0].supports,
+                      ctrl, *rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
+                      typed_list([s.record for s in segments]),
                       np.zeros((len(alive), segments[0].time.size)), status)
         for column, r in enumerate(alive):
             recorder_of[r].finish(segments[column], t0)
