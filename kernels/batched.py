@@ -22,7 +22,9 @@ assembled in the same order of additions as the single-run kernel and eliminated
 every run of a batch is bit-identical to its single run.
 
 Each run's contact problem goes through :func:`railsweep.kernels.integrate.solve_contact`, its
-coordinate-descent fallback for a stalled Newton on two rails included. A run that fails (contact Newton /
+coordinate-descent fallback for a stalled Newton on two rails included; for the nonlinear Hertz
+law the same Newton iteration runs first on plain arrays (:func:`_hertz_newton`) and
+solve_contact takes over, from the same start, wherever that does not settle. A run that fails (contact Newton /
 complementarity failure, non-finite state, divergence, energy growth) stops alone: its status is kept, its state and record frozen at the failure
 (exactly what :func:`run_smw` returns), the other runs go on.
 """
