@@ -326,19 +326,30 @@ def interp_periodic(values, circumference, s):
 @njit(cache=True)
 def contact_law(law, delta, param, rolled, wheels, i):
     """Contact force p [N] and tangent dp/ddelta [N/m] of one wheel."""
-    if law == LINEAR:
-        return param[0] * delta, param[0]
-    if law == HERTZ:
-        if delta <= 0.0:
-            return 0.0, 0.0
-        root = np.sqrt(delta)
-        return param[0] * delta * root, 1.5 * param[0] * root
     if law == ADAPTIVE:
         radius = wheels.radius[i]
         return adaptive_force(delta, wheels.flat_centre[i] - rolled / radius, radius,
                               wheels.radial_stiffness[i], wheels.flat_kind[i],
                               wheels.flat_length[i], wheels.flat_depth[i])
-    return param[0], 0.0
+    return point_contact_law(law, delta, param[0])
+
+
+@njit(cache=True)
+def point_contact_law(law, delta, constant):
+    """:func:`contact_law` of the laws that need only the wheel's law constant (linear k_H
+    [N/m], Hertz C_H [N/m^1.5], the moving force's load [N]; not the adaptive contact).
+
+    The kernels call it in their per-wheel loops instead of :func:`contact_law`: handing a
+    function the whole WheelArrays tuple costs a reference count per array (about 0.2 us a
+    call), ten times the law itself."""
+    if law == LINEAR:
+        return constant * delta, constant
+    if law == HERTZ:
+        if delta <= 0.0:
+            return 0.0, 0.0
+        root = np.sqrt(delta)
+        return constant * delta * root, 1.5 * constant * root
+    return constant, 0.0
 
 
 @njit(cache=True)
@@ -380,8 +391,26 @@ def solve_dense(a, b, x):
 def _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g):
     """g = delta + S p(delta) - delta_free with p, dp evaluated at delta; returns max |g|."""
     k = delta.size
+    if law != ADAPTIVE:
+        return _point_contact_residual(law, wheels.param, delta, delta_free, s_mat, p, dp, g)
     for i in range(k):
         p[i], dp[i] = contact_law(law, delta[i], wheels.param[i], rolled[i], wheels, i)
+    return _residual_norm(delta, delta_free, s_mat, p, g)
+
+
+@njit(cache=True)
+def _point_contact_residual(law, param, delta, delta_free, s_mat, p, dp, g):
+    """:func:`_contact_residual` of the laws of :func:`point_contact_law` (param: the wheels'
+    law constants, WheelArrays.param), without the WheelArrays tuple."""
+    for i in range(delta.size):
+        p[i], dp[i] = point_contact_law(law, delta[i], param[i, 0])
+    return _residual_norm(delta, delta_free, s_mat, p, g)
+
+
+@njit(cache=True)
+def _residual_norm(delta, delta_free, s_mat, p, g):
+    """g = delta + S p - delta_free; returns max |g|."""
+    k = delta.size
     norm = 0.0
     for i in range(k):
         acc = delta[i] - delta_free[i]
@@ -472,7 +501,12 @@ def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tole
     # nonlinear scalar laws: Newton in delta
     g = vectors[3]
     trial = vectors[4]
-    norm = _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g)
+    param = wheels.param
+    point = law != ADAPTIVE
+    if point:
+        norm = _point_contact_residual(law, param, delta, delta_free, s_mat, p, dp, g)
+    else:
+        norm = _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g)
     stalled = False
     for it in range(max_iter):
         if norm <= tolerance * scale:
@@ -489,7 +523,12 @@ def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tole
         for ls in range(30):
             for i in range(k):
                 trial[i] = delta[i] + lam * step[i]
-            trial_norm = _contact_residual(law, wheels, trial, delta_free, s_mat, rolled, p, dp, g)
+            if point:
+                trial_norm = _point_contact_residual(law, param, trial, delta_free, s_mat, p,
+                                                     dp, g)
+            else:
+                trial_norm = _contact_residual(law, wheels, trial, delta_free, s_mat, rolled, p,
+                                               dp, g)
             if trial_norm < norm or trial_norm <= tolerance * scale:
                 improved = True
                 break
