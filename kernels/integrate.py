@@ -1075,20 +1075,31 @@ def element_winkler_table(track, e):
     """The exact Winkler element of element e (its own foundation k); an empty (0, 4, 4) table
     (the IIE / Hermite element) without a Winkler foundation. On two rails e may count over
     both rails (:func:`wheel_elements`); both rails have the same elements."""
-    if track.winkler_tables.shape[1] == 0:
-        return track.winkler_tables[0]
-    return track.winkler_tables[track.winkler_element_table[e % track.winkler_element_table.size]]
+    return _element_table(track.winkler_tables, track.winkler_element_table, e)
+
+
+# The per-wheel helpers below take the track's arrays one by one, not the TrackArrays tuple:
+# handing a function a tuple of arrays costs a reference count per array (about 0.2 us a call
+# for TrackArrays or WheelArrays), far more than their arithmetic.
+
+@njit(cache=True)
+def _element_table(winkler_tables, winkler_element_table, e):
+    """:func:`element_winkler_table` from TrackArrays.winkler_tables / winkler_element_table."""
+    if winkler_tables.shape[1] == 0:
+        return winkler_tables[0]
+    return winkler_tables[winkler_element_table[e % winkler_element_table.size]]
 
 
 @njit(cache=True)
-def _element_at(track, x, shape_out):
-    """Index of the rail element under position x [m]; its shape functions go to shape_out."""
-    n_el = track.node_w_dof.size // track.n_rails - 1
-    e = min(max(int(x / track.h), 0), n_el - 1)
-    if track.winkler_tables.shape[1]:
-        winkler_shape_into(x / track.h - e, element_winkler_table(track, e), 0, shape_out)
+def _element_at(h, phi, n_el, winkler_tables, winkler_element_table, x, shape_out):
+    """Index of the rail element under position x [m] (n_el elements of length h, shear
+    parameter phi, the track's Winkler tables); its shape functions go to shape_out."""
+    e = min(max(int(x / h), 0), n_el - 1)
+    if winkler_tables.shape[1]:
+        winkler_shape_into(x / h - e, _element_table(winkler_tables, winkler_element_table, e),
+                           0, shape_out)
     else:
-        beam_shape_into(x / track.h - e, track.h, track.phi, shape_out)
+        beam_shape_into(x / h - e, h, phi, shape_out)
     return e
 
 
@@ -1099,12 +1110,14 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
     clamped element's Green's function of the beam on the foundation)."""
     n_w = wheel_el.size
     winkler = track.winkler_tables.shape[1] > 0
+    tables = track.winkler_tables
+    element_table = track.winkler_element_table
     for i in range(n_w):
         if wheel_el[i] < 0:
             continue
         if winkler:
-            s_mat[i, i] += winkler_element_response(wheel_xi[i], wheel_xi[i],
-                                                    element_winkler_table(track, wheel_el[i]))[0]
+            s_mat[i, i] += winkler_element_response(
+                wheel_xi[i], wheel_xi[i], _element_table(tables, element_table, wheel_el[i]))[0]
         else:
             s_mat[i, i] += element_point_flexibility(wheel_xi[i], track.h,
                                                      track.bending_stiffness,
@@ -1113,7 +1126,8 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
             if j != i and wheel_el[j] == wheel_el[i]:
                 if winkler:
                     s_mat[i, j] += winkler_element_response(
-                        wheel_xi[i], wheel_xi[j], element_winkler_table(track, wheel_el[i]))[0]
+                        wheel_xi[i], wheel_xi[j],
+                        _element_table(tables, element_table, wheel_el[i]))[0]
                 else:
                     s_mat[i, j] += clamped_element_response(
                         wheel_xi[i], wheel_xi[j], track.h, track.bending_stiffness,
@@ -1138,7 +1152,8 @@ def wheel_elements(track, wheels, ctrl, t, shape, dofs, element_out, xi_out):
                 shape[i, m] = 0.0
                 dofs[i, m] = -1
             continue
-        e = _element_at(track, x, shape[i])
+        e = _element_at(track.h, track.phi, n_nodes - 1, track.winkler_tables,
+                        track.winkler_element_table, x, shape[i])
         # element index over both rails (rail-major), so that "same element" means same rail
         element_out[i] = e + wheels.rail[i] * (n_nodes - 1)
         xi_out[i] = x / track.h - e
@@ -1199,30 +1214,56 @@ def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
     nodal interpolation plus the clamped-element response to the wheel forces p [N] at wheel_x
     [m] on the same rail (wheel_rail) inside the same element (exact for static point loads,
     see :func:`run_smw`)."""
-    n_nodes = track.node_w_dof.size // track.n_rails
+    return _rail_response(track.node_w_dof, track.node_theta_dof, track.n_rails, track.h,
+                          track.phi, track.bending_stiffness, track.shear_flexibility,
+                          track.winkler_tables, track.winkler_element_table, u_t, rail, x,
+                          wheel_x, wheel_rail, p, tmp4)
+
+
+@njit(cache=True)
+def _rail_response(node_w_dof, node_theta_dof, n_rails, h, phi, bending_stiffness,
+                   shear_flexibility, winkler_tables, winkler_element_table, u_t, rail, x,
+                   wheel_x, wheel_rail, p, tmp4):
+    """:func:`rail_response` from the TrackArrays entries it reads (the per-wheel form,
+    without the tuple); the same operations as :func:`element_shape_weights`,
+    :func:`element_curvature_weights` and :func:`element_field_response`."""
+    n_nodes = node_w_dof.size // n_rails
     n_el = n_nodes - 1
-    e = min(max(int(x / track.h), 0), n_el - 1)
-    xi = x / track.h - e
+    e = min(max(int(x / h), 0), n_el - 1)
+    xi = x / h - e
     node = e + rail * n_nodes
-    d = (track.node_w_dof[node], track.node_theta_dof[node], track.node_w_dof[node + 1],
-         track.node_theta_dof[node + 1])
-    element_shape_weights(track, e, xi, tmp4)
+    d = (node_w_dof[node], node_theta_dof[node], node_w_dof[node + 1], node_theta_dof[node + 1])
+    winkler = winkler_tables.shape[1] > 0
+    table = _element_table(winkler_tables, winkler_element_table, e)
+    if winkler:
+        winkler_shape_into(xi, table, 0, tmp4)
+    else:
+        beam_shape_into(xi, h, phi, tmp4)
     w = 0.0
     for m in range(4):
         if d[m] >= 0:
             w += tmp4[m] * u_t[d[m]]
-    element_curvature_weights(track, e, xi, tmp4)
+    if winkler:
+        winkler_shape_into(xi, table, 2, tmp4)   # E I theta' per value
+        for m in range(4):
+            tmp4[m] /= bending_stiffness
+    else:
+        curvature_shape_into(xi, h, phi, tmp4)
     moment = 0.0
     for m in range(4):
         if d[m] >= 0:
-            moment -= track.bending_stiffness * tmp4[m] * u_t[d[m]]
+            moment -= bending_stiffness * tmp4[m] * u_t[d[m]]
     for j in range(wheel_x.size):
         if p[j] == 0.0 or wheel_rail[j] != rail:
             continue
-        ej = min(max(int(wheel_x[j] / track.h), 0), n_el - 1)
+        ej = min(max(int(wheel_x[j] / h), 0), n_el - 1)
         if ej != e:
             continue
-        dw, dm = element_field_response(track, e, xi, wheel_x[j] / track.h - ej)
+        if winkler:
+            dw, dm = winkler_element_response(xi, wheel_x[j] / h - ej, table)
+        else:
+            dw, dm = clamped_element_response(xi, wheel_x[j] / h - ej, h, bending_stiffness,
+                                              shear_flexibility)
         w += dw * p[j]
         moment += dm * p[j]
     return w, moment
@@ -1252,8 +1293,11 @@ def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, 
                                            + 1e-9) * track.h:
                 w_rail, moment = np.nan, np.nan
             else:
-                w_rail, moment = rail_response(track, u_t, wheels.rail[i], x, wheel_x,
-                                               wheels.rail, p, tmp4)
+                w_rail, moment = _rail_response(
+                    track.node_w_dof, track.node_theta_dof, track.n_rails, track.h, track.phi,
+                    track.bending_stiffness, track.shear_flexibility, track.winkler_tables,
+                    track.winkler_element_table, u_t, wheels.rail[i], x, wheel_x, wheels.rail, p,
+                    tmp4)
             irr = interp_profile(wheels.profile_x0, wheels.profile_dx,
                                  wheels.profile[wheels.rail[i]], x)
             if wheels.has_defect[i]:
@@ -1293,8 +1337,10 @@ def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, 
             # probe_element counts rail-major (rail * n_elements + element) on two rails
             probe_rail = rec.probe_element[q] // n_probe_el
             x = (rec.probe_element[q] - probe_rail * n_probe_el + rec.probe_xi[q]) * track.h
-            w_probe, m_probe = rail_response(track, u_t, probe_rail, x, wheel_x, wheels.rail, p,
-                                             tmp4)
+            w_probe, m_probe = _rail_response(
+                track.node_w_dof, track.node_theta_dof, track.n_rails, track.h, track.phi,
+                track.bending_stiffness, track.shear_flexibility, track.winkler_tables,
+                track.winkler_element_table, u_t, probe_rail, x, wheel_x, wheels.rail, p, tmp4)
             rec.probe_displacement[row, q] = w_probe
             rec.probe_moment[row, q] = m_probe
 
