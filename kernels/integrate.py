@@ -62,8 +62,8 @@ import numpy as np
 from numba import njit
 
 from .banded import (band_back_substitute, band_forward_gather, band_solve, band_symv_add,
-                     coo_symv_add, diagonal_pattern, influence_column, pattern_symv_add,
-                     row_gather)
+                     coo_symv_add, diagonal_pattern, diagonal_rows_symv_add, influence_column,
+                     pattern_symv_add, row_gather)
 from .contact import adaptive_force
 from .elements import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
                        element_damping_coupling, element_inertia_coupling,
@@ -914,6 +914,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     mass_sparse = work.mass_sparse
     mass_start = work.mass_start
     mass_index = work.mass_index
+    mass_width = track.mass_diagonals.shape[0]
+    mass_by_rows = mass_width == 6 or mass_width == 8     # diagonal_rows_symv_add's fast bands
     damping_start = work.damping_start
     damping_source = work.damping_source
     damping_value = work.damping_value
@@ -926,11 +928,15 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
         # (q_m, q_c and the mass product's main diagonal came with the last step's Newmark
-        # update, advance_and_load; then the off-diagonals: diagonal_symv_add's additions,
-        # the sparse outer diagonals at their nonzeros)
+        # update, advance_and_load; then the off-diagonals: diagonal_symv_add's additions, by
+        # rows for the one- and two-rail bands, else the sparse outer diagonals at their
+        # nonzeros)
         # the damping product goes with the forward substitution below (Newmark) or here (HHT:
         # its alpha terms follow the damping)
-        pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
+        if mass_by_rows:
+            diagonal_rows_symv_add(track.mass_diagonals, q_m, y_t)
+        else:
+            pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
         if alpha != 0.0:
             coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
             band_symv_add(track.stiffness, u_t, y_t, alpha)
