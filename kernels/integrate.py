@@ -827,6 +827,58 @@ def condensed_matrix_packed(vehicle_inverse, wheel_dof, shape, dofs, column_coun
 
 
 @njit(cache=True)
+def add_loaded_columns(y, pool, slots, weights, count, slot_range, force):
+    """y[j] += (force weights[q]) pool[slots[q], j] for q < count, each column over its range
+    slot_range[slot, 0:2] (:func:`acquire_column`): one wheel's part of u1 = y - K0^-1 U_f p.
+
+    Every y[j] takes its terms in ascending q, as a pass per column adds them, so the numbers
+    are those of the column passes bit for bit; the first four columns (the element under the
+    wheel, whose ranges nearly coincide) go in one pass where all four reach, so y is read and
+    written once there instead of four times."""
+    first = 0
+    if count >= 4:
+        s0, s1, s2, s3 = slots[0], slots[1], slots[2], slots[3]
+        lo = max(max(slot_range[s0, 0], slot_range[s1, 0]),
+                 max(slot_range[s2, 0], slot_range[s3, 0]))
+        hi = min(min(slot_range[s0, 1], slot_range[s1, 1]),
+                 min(slot_range[s2, 1], slot_range[s3, 1]))
+        if lo < hi:
+            w0 = force * weights[0]
+            w1 = force * weights[1]
+            w2 = force * weights[2]
+            w3 = force * weights[3]
+            c0 = pool[s0, lo:hi]
+            c1 = pool[s1, lo:hi]
+            c2 = pool[s2, lo:hi]
+            c3 = pool[s3, lo:hi]
+            rows = y[lo:hi]
+            for j in range(hi - lo):
+                s = rows[j]
+                s += w0 * c0[j]
+                s += w1 * c1[j]
+                s += w2 * c2[j]
+                s += w3 * c3[j]
+                rows[j] = s
+            # the four columns outside [lo, hi), each in its turn (every such row takes its
+            # terms in ascending q)
+            for q in range(4):
+                slot = slots[q]
+                col = pool[slot]
+                w = force * weights[q]
+                for j in range(slot_range[slot, 0], min(lo, slot_range[slot, 1])):
+                    y[j] += w * col[j]
+                for j in range(max(hi, slot_range[slot, 0]), slot_range[slot, 1]):
+                    y[j] += w * col[j]
+            first = 4
+    for q in range(first, count):
+        slot = slots[q]
+        col = pool[slot]
+        w = force * weights[q]
+        for j in range(slot_range[slot, 0], slot_range[slot, 1]):
+            y[j] += w * col[j]
+
+
+@njit(cache=True)
 def clear_tables(work):
     """Empty the tables of an :class:`SmwWorkspace` that carry state from one step to the next
     (elements under the wheels, loaded columns, field couplings and their series, the column
@@ -1025,12 +1077,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
             if wd >= 0:
                 for r in range(n_v):
                     y_v[r] -= f * vehicle.inverse[r, wd]
-            for q in range(column_count[i]):
-                slot = column_slot[i, q]
-                col = pool[slot]
-                w = p[i] * column_weight[i, q]
-                for j in range(slot_range[slot, 0], slot_range[slot, 1]):
-                    y_t[j] += w * col[j]
+            add_loaded_columns(y_t, pool, column_slot[i], column_weight[i], column_count[i],
+                               slot_range, p[i])
         advance_and_load(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma, one_a, alpha, track.gravity,
                          mass_main, q_m, q_c, y_next)
         y_t, y_next = y_next, y_t
