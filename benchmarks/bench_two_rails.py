@@ -14,10 +14,23 @@ pairs), and each case's kernel time over one bare banded solve with its own K0 f
 
 Targets (issue 12): two-rail per step <= 2.5x the one-rail kernel; two-rail kernel <= 2x its own
 bare banded solve.
+
+Memory: every run allocates its recorder, which the kernel fills step by step. The two-rail
+case's histories (pad force and sleeper acceleration of 200 rail seats over 24 001 steps, 38 MB
+each) lie above glibc's 32 MB mmap limit, so by default each run gets fresh pages from the
+system and the kernel takes their first-touch faults, while the one-rail case's arrays (19 MB)
+are recycled from the heap after the first run. On this VM that first touch costs up to ~1 s
+per 77 MB (pages the hypervisor has not backed yet), 10-40 us per two-rail step, at random. The
+script therefore serves both cases from the heap and keeps freed memory in the process
+(mallopt M_MMAP_MAX = 0, M_TRIM_THRESHOLD = 2 GB), so both kernels write to resident pages and
+the ratios compare the kernels; RAILSWEEP_BENCH_FRESH_MEMORY=1 keeps glibc's defaults (the
+first-touch faults then land in the two-rail timings).
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
 import sys
 import time
 from pathlib import Path
@@ -33,6 +46,22 @@ from railsweep.kernels.simulation import run_length  # noqa: E402
 
 TARGET_TWO_RAIL_RATIO = 2.5
 TARGET_FLOOR_RATIO = 2.0
+M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4          # glibc mallopt parameters (malloc.h)
+
+
+def keep_memory_resident() -> str:
+    """Serve every allocation from the heap and never hand freed memory back (glibc mallopt),
+    so that runs recycle resident pages instead of faulting in fresh ones (module docstring,
+    "Memory"); returns a note for the printout."""
+    if os.environ.get("RAILSWEEP_BENCH_FRESH_MEMORY"):
+        return "glibc defaults (RAILSWEEP_BENCH_FRESH_MEMORY): runs may fault in fresh pages"
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        ok = libc.mallopt(M_MMAP_MAX, 0) == 1 and libc.mallopt(M_TRIM_THRESHOLD, 2**31 - 1) == 1
+    except OSError:
+        ok = False
+    return ("recorders on recycled heap memory (mallopt M_MMAP_MAX 0, M_TRIM_THRESHOLD 2 GB)"
+            if ok else "mallopt unavailable: glibc defaults, runs may fault in fresh pages")
 
 
 def setups(evaluation_length: float):
@@ -51,6 +80,7 @@ def setups(evaluation_length: float):
 
 def main(argv=None) -> int:
     args = common.start(__doc__, "two rails vs one rail, per step", argv)
+    memory = keep_memory_resident()
     quick = args.quick
     one, two, note = setups(10.0 if quick else common.EVALUATION_LENGTH)
     floors = {}
@@ -88,7 +118,7 @@ def main(argv=None) -> int:
           f"{common.verdict(pair_ratio <= TARGET_TWO_RAIL_RATIO)}")
     print(f"two-rail kernel / its bare banded solve: {floor_ratio['two rails']:.2f} (target <= "
           f"{TARGET_FLOOR_RATIO}): {common.verdict(floor_ratio['two rails'] <= TARGET_FLOOR_RATIO)}")
-    print(f"other processes kept {load.foreign_cores:.2f} cores busy")
+    print(f"other processes kept {load.foreign_cores:.2f} cores busy; memory: {memory}")
     common.write_results("two_rails", {
         "quick": quick, "n_steps": two.n_steps,
         "one_rail_dofs": one.model.n_dof, "two_rail_dofs": two.model.n_dof,
@@ -96,7 +126,8 @@ def main(argv=None) -> int:
         "two_rail_half_bandwidth": floors["two rails"][2],
         "kernel_step_seconds": kernel, "band_solve_step_seconds": floor,
         "two_over_one_rail": pair_ratio, "kernel_over_band_solve": floor_ratio,
-        "other_cores_busy": load.foreign_cores, "environment": common.environment(),
+        "other_cores_busy": load.foreign_cores, "memory": memory,
+        "environment": common.environment(),
     })
     return 0
 
