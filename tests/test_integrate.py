@@ -251,3 +251,54 @@ def test_smw_workspace__bad_sizes_name_field_value_and_range(n_vehicle, n_wheels
     track_arrays, _ = kernel_arrays(setup)
     with pytest.raises(ValueError, match=message.format(n_track=track_arrays.factor.shape[0])):
         smw_workspace(track_arrays, n_vehicle, n_wheels, pool)
+
+
+@pytest.mark.parametrize("count", [1, 3, 4, 6])
+def test_add_loaded_columns__equals_one_pass_per_column_bit_for_bit(count):
+    """One wheel's part of u1 = y - K0^-1 U_f p with the first four columns in one pass where
+    they all reach: the numbers of one pass per column (y[j] += (force w_q) col_q[j] over each
+    column's range, q ascending) bit for bit, for ranges that overlap partly, nest, or miss."""
+    from railsweep.kernels.integrate import add_loaded_columns
+    rng = np.random.default_rng(count)
+    n, slots = 300, 8
+    pool = rng.standard_normal((slots, n))
+    slot_range = np.zeros((slots, 4), np.int64)
+    bounds = [(40, 200), (35, 190), (60, 260), (50, 210), (0, 300), (120, 130), (5, 6), (250, 299)]
+    for s, (lo, hi) in enumerate(bounds):
+        slot_range[s] = (lo, hi, lo, hi)
+    column_slot = rng.permutation(slots)[:count].astype(np.int64)
+    weights = rng.uniform(-2.0, 2.0, count)
+    force = 1.7e5
+    y = rng.standard_normal(n)
+    expected = y.copy()
+    for q in range(count):
+        lo, hi = slot_range[column_slot[q], :2]
+        w = force * weights[q]
+        for j in range(lo, hi):
+            expected[j] += w * pool[column_slot[q], j]
+    add_loaded_columns(y, pool, column_slot, weights, count, slot_range, force)
+    np.testing.assert_array_equal(y, expected)
+
+
+def test_point_contact_law__is_contact_law_for_linear_hertz_and_force():
+    """The per-wheel law without the WheelArrays tuple gives contact_law's force and tangent
+    (closed forms: k delta, C delta^1.5 and 1.5 C delta^0.5 in contact, 0 out of it, the moving
+    force's constant load)."""
+    from railsweep.kernels import prepare
+    from railsweep.kernels.integrate import (FORCE, HERTZ, LINEAR, contact_law,
+                                             point_contact_law)
+    setup = prepare(presets.track("ballasted_uic60"), presets.vehicle("full_car_hs"), 20.0,
+                    duration=1e-3)
+    wheels = setup.wheel_arrays()
+    constant = 8.7e10
+    param = np.array([constant, 0.0])
+    for law in (LINEAR, HERTZ, FORCE):
+        for delta in (-1e-4, 0.0, 3e-5):
+            assert point_contact_law(law, delta, constant) == contact_law(law, delta, param, 0.0,
+                                                                          wheels, 0)
+    np.testing.assert_allclose(point_contact_law(HERTZ, 4e-6, constant),
+                               (constant * 4e-6 * 2e-3, 1.5 * constant * 2e-3), rtol=1e-15)
+    assert point_contact_law(HERTZ, -1e-6, constant) == (0.0, 0.0)
+    np.testing.assert_allclose(point_contact_law(LINEAR, 2e-6, constant),
+                               (constant * 2e-6, constant), rtol=1e-15)
+    assert point_contact_law(FORCE, 5e-5, constant) == (constant, 0.0)
