@@ -30,8 +30,8 @@ from numba import njit
 
 __all__ = ["band_back_substitute", "band_factor", "band_forward", "band_forward_gather",
            "band_solve", "band_symv_add", "coo_symv_add", "diagonal_pattern",
-           "diagonal_rows_symv_add", "diagonal_symv_add", "influence_column", "pattern_symv_add",
-           "row_gather"]
+           "diagonal_rows_symv_add", "diagonal_symv_add", "empty_diagonals", "influence_column",
+           "pattern_symv_add", "row_gather"]
 
 
 @njit(cache=True)
@@ -216,17 +216,21 @@ def diagonal_symv_add(diagonals, x, out, scale):
 
 
 @njit(cache=True)
-def diagonal_rows_symv_add(diagonals, x, out):
+def diagonal_rows_symv_add(diagonals, empty, x, out):
     """out += (A - diag(A)) x for a symmetric A stored by diagonals (diagonals[k, j] =
     A[j + k, j]), row by row: row i adds, for k = 1 .. width - 1, diagonals[k, i] x[i + k] and
     then diagonals[k, i - k] x[i - k], the order in which :func:`diagonal_symv_add` (after its
     main diagonal) and :func:`pattern_symv_add` add them, so the result is theirs bit for bit
-    (pattern_symv_add's dropped terms are 0 * x, which changes no finite sum).
+    (pattern_symv_add's dropped terms are 0 * x, which changes no finite sum). empty[k]: the
+    diagonal k holds only zeros (:func:`empty_diagonals`).
 
     A band of width 6 or 8 (the one- and two-rail tracks) takes straight-line code for its inner
     rows, written over views so that every index is the loop's own: the loop then vectorises
     across rows, and each row's sum stays in a register instead of being read and written once
-    per diagonal as the diagonal passes do (0.6x their time on the two-rail track's mass)."""
+    per diagonal as the diagonal passes do (0.6x their time on the two-rail track's mass). The
+    two-rail track's mass has no entries two rows off the diagonal (its support node orders
+    ballast, seat, rail, rail, seat, ballast), and a band of width 8 with diagonal 2 empty
+    skips it (0.8x)."""
     width, n = diagonals.shape
     inner = min(width - 1, n)
     end = max(n - width + 1, inner)
@@ -265,6 +269,46 @@ def diagonal_rows_symv_add(diagonals, x, out):
             s += l4[j] * xl4[j]
             s += u5[j] * xu5[j]
             s += l5[j] * xl5[j]
+            rows[j] = s
+    elif width == 8 and empty[2]:
+        u1 = diagonals[1, inner:]
+        xu1 = x[inner + 1:]
+        l1 = diagonals[1, inner - 1:]
+        xl1 = x[inner - 1:]
+        u3 = diagonals[3, inner:]
+        xu3 = x[inner + 3:]
+        l3 = diagonals[3, inner - 3:]
+        xl3 = x[inner - 3:]
+        u4 = diagonals[4, inner:]
+        xu4 = x[inner + 4:]
+        l4 = diagonals[4, inner - 4:]
+        xl4 = x[inner - 4:]
+        u5 = diagonals[5, inner:]
+        xu5 = x[inner + 5:]
+        l5 = diagonals[5, inner - 5:]
+        xl5 = x[inner - 5:]
+        u6 = diagonals[6, inner:]
+        xu6 = x[inner + 6:]
+        l6 = diagonals[6, inner - 6:]
+        xl6 = x[inner - 6:]
+        u7 = diagonals[7, inner:]
+        xu7 = x[inner + 7:]
+        l7 = diagonals[7, inner - 7:]
+        xl7 = x[inner - 7:]
+        for j in range(count):
+            s = rows[j]
+            s += u1[j] * xu1[j]
+            s += l1[j] * xl1[j]
+            s += u3[j] * xu3[j]
+            s += l3[j] * xl3[j]
+            s += u4[j] * xu4[j]
+            s += l4[j] * xl4[j]
+            s += u5[j] * xu5[j]
+            s += l5[j] * xl5[j]
+            s += u6[j] * xu6[j]
+            s += l6[j] * xl6[j]
+            s += u7[j] * xu7[j]
+            s += l7[j] * xl7[j]
             rows[j] = s
     elif width == 8:
         u1 = diagonals[1, inner:]
@@ -318,6 +362,20 @@ def diagonal_rows_symv_add(diagonals, x, out):
         _diagonal_row_add(diagonals, x, out, i)
     for i in range(end, n):
         _diagonal_row_add(diagonals, x, out, i)
+
+
+@njit(cache=True)
+def empty_diagonals(diagonals):
+    """empty[k]: diagonal k of a matrix stored by diagonals holds only zeros (the flags of
+    :func:`diagonal_rows_symv_add`)."""
+    width, n = diagonals.shape
+    empty = np.ones(width, np.bool_)
+    for k in range(width):
+        for j in range(n - k):
+            if diagonals[k, j] != 0.0:
+                empty[k] = False
+                break
+    return empty
 
 
 @njit(cache=True)

@@ -62,8 +62,8 @@ import numpy as np
 from numba import njit
 
 from .banded import (band_back_substitute, band_forward_gather, band_solve, band_symv_add,
-                     coo_symv_add, diagonal_pattern, diagonal_rows_symv_add, influence_column,
-                     pattern_symv_add, row_gather)
+                     coo_symv_add, diagonal_pattern, diagonal_rows_symv_add, empty_diagonals,
+                     influence_column, pattern_symv_add, row_gather)
 from .contact import adaptive_force
 from .elements import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
                        element_damping_coupling, element_inertia_coupling,
@@ -143,15 +143,16 @@ SmwWorkspace = namedtuple(
     "column_count column_slot column_weight force_dofs force_weight coupling coupling_dofs series "
     "series_terms s_mat contact_matrices "
     "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
-    "slot_range dof_slot mass_sparse mass_start mass_index damping_start damping_source "
-    "damping_value pool",
+    "slot_range dof_slot mass_sparse mass_start mass_index mass_empty damping_start "
+    "damping_source damping_value pool",
 )
 # Scratch memory of run_smw, built by smw_workspace for one track, vehicle size and wheel count;
 # run_smw sets every entry before it reads it (the column cache's tables start empty at each
 # call), so one workspace serves any number of calls with the same results as fresh ones.
 # column_count/slot/weight: per wheel, the cached columns its force loads this step and their
 # weights (the entries of force_dofs / force_weight that carry a column, in their order);
-# mass_sparse/start/index: the mass product's pattern (diagonal_pattern), damping_start/source/
+# mass_sparse/start/index: the mass product's pattern (diagonal_pattern), mass_empty: its empty
+# diagonals (empty_diagonals, for diagonal_rows_symv_add), damping_start/source/
 # value: the track damping by rows (row_gather); pool: the cache of influence columns of K0^-1
 # (slots x n_track)
 
@@ -203,7 +204,8 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
         p_old=np.empty(n_w), slot_dof=np.empty(n_slots, np.int64),
         slot_used=np.empty(n_slots, np.int64), slot_range=np.zeros((n_slots, 4), np.int64),
         dof_slot=np.empty(n_t, np.int64), mass_sparse=mass_sparse, mass_start=mass_start,
-        mass_index=mass_index, damping_start=damping_start, damping_source=damping_source,
+        mass_index=mass_index, mass_empty=empty_diagonals(track.mass_diagonals),
+        damping_start=damping_start, damping_source=damping_source,
         damping_value=damping_value, pool=pool,
     )
 
@@ -968,6 +970,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     mass_index = work.mass_index
     mass_width = track.mass_diagonals.shape[0]
     mass_by_rows = mass_width == 6 or mass_width == 8     # diagonal_rows_symv_add's fast bands
+    mass_empty = work.mass_empty
     damping_start = work.damping_start
     damping_source = work.damping_source
     damping_value = work.damping_value
@@ -986,7 +989,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
         # the damping product goes with the forward substitution below (Newmark) or here (HHT:
         # its alpha terms follow the damping)
         if mass_by_rows:
-            diagonal_rows_symv_add(track.mass_diagonals, q_m, y_t)
+            diagonal_rows_symv_add(track.mass_diagonals, mass_empty, q_m, y_t)
         else:
             pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
         if alpha != 0.0:

@@ -7,7 +7,8 @@ import pytest
 from railsweep.kernels.banded import (band_back_substitute, band_factor, band_forward,
                                       band_forward_gather, band_solve, coo_symv_add,
                                       diagonal_pattern, diagonal_rows_symv_add,
-                                      diagonal_symv_add, pattern_symv_add, row_gather)
+                                      diagonal_symv_add, empty_diagonals, pattern_symv_add,
+                                      row_gather)
 
 
 def _spd_band(n, width, seed):
@@ -90,21 +91,27 @@ def test_band_forward_gather__is_the_coo_product_then_the_forward_sweep(width):
 
 @pytest.mark.parametrize("n, width", [(1, 1), (4, 6), (6, 8), (7, 8), (40, 3), (300, 6),
                                       (300, 8), (300, 9)])
-def test_diagonal_rows_symv_add__equals_the_diagonal_passes_bit_for_bit(n, width):
+@pytest.mark.parametrize("empty_second", [False, True])
+def test_diagonal_rows_symv_add__equals_the_diagonal_passes_bit_for_bit(n, width, empty_second):
     """The row form of the off-diagonal product gives the numbers of diagonal_symv_add (after
     its main diagonal) and of pattern_symv_add bit for bit, with sparse and empty diagonals (a
     track's mass matrix has both), and the product of the dense matrix to round-off."""
     rng = np.random.default_rng(n + 10 * width)
     diagonals = np.zeros((width, n))
     for k in range(min(width, n)):
-        fill = rng.random(n - k) < (1.0 if k < 2 else 0.2 if k % 3 else 0.0)
+        # full, sparse and empty diagonals; diagonal 2 full or empty (as the two-rail
+        # track's mass)
+        fill = rng.random(n - k) < (1.0 if k < 2 or (k == 2 and not empty_second)
+                                    else 0.0 if k % 3 == 0 or k == 2 else 0.2)
         diagonals[k, : n - k] = np.where(fill, rng.uniform(-1.0, 1.0, n - k), 0.0)
     x = rng.standard_normal(n)
     start = rng.standard_normal(n)
     main = start + diagonals[0] * x            # the main diagonal, as the kernels add it first
 
+    empty = empty_diagonals(diagonals)
+    np.testing.assert_array_equal(empty, ~diagonals.any(axis=1))
     rows = main.copy()
-    diagonal_rows_symv_add(diagonals, x, rows)
+    diagonal_rows_symv_add(diagonals, empty, x, rows)
     passes = start.copy()
     diagonal_symv_add(diagonals, x, passes, 1.0)
     np.testing.assert_array_equal(rows, passes)
