@@ -24,9 +24,10 @@ every run of a batch is bit-identical to its single run.
 Each run's contact problem goes through :func:`railsweep.kernels.integrate.solve_contact`, its
 coordinate-descent fallback for a stalled Newton on two rails included; for the nonlinear Hertz
 law the same Newton iteration runs first on plain arrays (:func:`_hertz_newton`) and
-solve_contact takes over, from the same start, wherever that does not settle. A run that fails (contact Newton /
-complementarity failure, non-finite state, divergence, energy growth) stops alone: its status is kept, its state and record frozen at the failure
-(exactly what :func:`run_smw` returns), the other runs go on.
+solve_contact takes over, from the same start, wherever that does not settle. A run that fails
+(contact Newton / complementarity failure, non-finite state, divergence, energy growth) stops
+alone: its status is kept, its state and record frozen at the failure (exactly what
+:func:`run_smw` returns), the other runs go on.
 """
 
 from __future__ import annotations
@@ -42,11 +43,11 @@ from . import integrate as _integrate
 from .banded import row_gather
 from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, HERTZ, NON_FINITE, OK,
                         acquire_column, add_element_flexibility, condensed_matrix_packed,
-                        contact_force_weights,
-                        element_curvature_weights, element_field_response,
-                        element_shape_weights, field_coupling_at, field_series_workspace,
-                        interp_periodic, interp_profile, kinetic_energy, rail_response,
-                        solve_contact, solve_dense, step_constants, wheel_elements)
+                        contact_force_weights, element_curvature_weights,
+                        element_field_response, element_shape_weights, field_coupling_at,
+                        field_series_workspace, interp_periodic, interp_profile, kinetic_energy,
+                        rail_response, solve_contact, solve_dense, step_constants,
+                        wheel_elements)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)

@@ -62,8 +62,8 @@ import numpy as np
 from numba import njit
 
 from .banded import (band_back_substitute, band_forward_gather, band_solve, band_symv_add,
-                     coo_symv_add, diagonal_pattern, influence_column, pattern_symv_add,
-                     row_gather)
+                     coo_symv_add, diagonal_pattern, diagonal_rows_symv_add, empty_diagonals,
+                     influence_column, pattern_symv_add, row_gather)
 from .contact import adaptive_force
 from .elements import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
                        element_damping_coupling, element_inertia_coupling,
@@ -143,15 +143,16 @@ SmwWorkspace = namedtuple(
     "column_count column_slot column_weight force_dofs force_weight coupling coupling_dofs series "
     "series_terms s_mat contact_matrices "
     "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
-    "slot_range dof_slot mass_sparse mass_start mass_index damping_start damping_source "
-    "damping_value pool",
+    "slot_range dof_slot mass_sparse mass_start mass_index mass_empty damping_start "
+    "damping_source damping_value pool",
 )
 # Scratch memory of run_smw, built by smw_workspace for one track, vehicle size and wheel count;
 # run_smw sets every entry before it reads it (the column cache's tables start empty at each
 # call), so one workspace serves any number of calls with the same results as fresh ones.
 # column_count/slot/weight: per wheel, the cached columns its force loads this step and their
 # weights (the entries of force_dofs / force_weight that carry a column, in their order);
-# mass_sparse/start/index: the mass product's pattern (diagonal_pattern), damping_start/source/
+# mass_sparse/start/index: the mass product's pattern (diagonal_pattern), mass_empty: its empty
+# diagonals (empty_diagonals, for diagonal_rows_symv_add), damping_start/source/
 # value: the track damping by rows (row_gather); pool: the cache of influence columns of K0^-1
 # (slots x n_track)
 
@@ -203,7 +204,8 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
         p_old=np.empty(n_w), slot_dof=np.empty(n_slots, np.int64),
         slot_used=np.empty(n_slots, np.int64), slot_range=np.zeros((n_slots, 4), np.int64),
         dof_slot=np.empty(n_t, np.int64), mass_sparse=mass_sparse, mass_start=mass_start,
-        mass_index=mass_index, damping_start=damping_start, damping_source=damping_source,
+        mass_index=mass_index, mass_empty=empty_diagonals(track.mass_diagonals),
+        damping_start=damping_start, damping_source=damping_source,
         damping_value=damping_value, pool=pool,
     )
 
@@ -326,19 +328,30 @@ def interp_periodic(values, circumference, s):
 @njit(cache=True)
 def contact_law(law, delta, param, rolled, wheels, i):
     """Contact force p [N] and tangent dp/ddelta [N/m] of one wheel."""
-    if law == LINEAR:
-        return param[0] * delta, param[0]
-    if law == HERTZ:
-        if delta <= 0.0:
-            return 0.0, 0.0
-        root = np.sqrt(delta)
-        return param[0] * delta * root, 1.5 * param[0] * root
     if law == ADAPTIVE:
         radius = wheels.radius[i]
         return adaptive_force(delta, wheels.flat_centre[i] - rolled / radius, radius,
                               wheels.radial_stiffness[i], wheels.flat_kind[i],
                               wheels.flat_length[i], wheels.flat_depth[i])
-    return param[0], 0.0
+    return point_contact_law(law, delta, param[0])
+
+
+@njit(cache=True)
+def point_contact_law(law, delta, constant):
+    """:func:`contact_law` of the laws that need only the wheel's law constant (linear k_H
+    [N/m], Hertz C_H [N/m^1.5], the moving force's load [N]; not the adaptive contact).
+
+    The kernels call it in their per-wheel loops instead of :func:`contact_law`: handing a
+    function the whole WheelArrays tuple costs a reference count per array (about 0.2 us a
+    call), ten times the law itself."""
+    if law == LINEAR:
+        return constant * delta, constant
+    if law == HERTZ:
+        if delta <= 0.0:
+            return 0.0, 0.0
+        root = np.sqrt(delta)
+        return constant * delta * root, 1.5 * constant * root
+    return constant, 0.0
 
 
 @njit(cache=True)
@@ -380,8 +393,26 @@ def solve_dense(a, b, x):
 def _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g):
     """g = delta + S p(delta) - delta_free with p, dp evaluated at delta; returns max |g|."""
     k = delta.size
+    if law != ADAPTIVE:
+        return _point_contact_residual(law, wheels.param, delta, delta_free, s_mat, p, dp, g)
     for i in range(k):
         p[i], dp[i] = contact_law(law, delta[i], wheels.param[i], rolled[i], wheels, i)
+    return _residual_norm(delta, delta_free, s_mat, p, g)
+
+
+@njit(cache=True)
+def _point_contact_residual(law, param, delta, delta_free, s_mat, p, dp, g):
+    """:func:`_contact_residual` of the laws of :func:`point_contact_law` (param: the wheels'
+    law constants, WheelArrays.param), without the WheelArrays tuple."""
+    for i in range(delta.size):
+        p[i], dp[i] = point_contact_law(law, delta[i], param[i, 0])
+    return _residual_norm(delta, delta_free, s_mat, p, g)
+
+
+@njit(cache=True)
+def _residual_norm(delta, delta_free, s_mat, p, g):
+    """g = delta + S p - delta_free; returns max |g|."""
+    k = delta.size
     norm = 0.0
     for i in range(k):
         acc = delta[i] - delta_free[i]
@@ -472,7 +503,12 @@ def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tole
     # nonlinear scalar laws: Newton in delta
     g = vectors[3]
     trial = vectors[4]
-    norm = _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g)
+    param = wheels.param
+    point = law != ADAPTIVE
+    if point:
+        norm = _point_contact_residual(law, param, delta, delta_free, s_mat, p, dp, g)
+    else:
+        norm = _contact_residual(law, wheels, delta, delta_free, s_mat, rolled, p, dp, g)
     stalled = False
     for it in range(max_iter):
         if norm <= tolerance * scale:
@@ -489,7 +525,12 @@ def solve_contact(law, wheels, delta_free, s_mat, rolled, p, delta, active, tole
         for ls in range(30):
             for i in range(k):
                 trial[i] = delta[i] + lam * step[i]
-            trial_norm = _contact_residual(law, wheels, trial, delta_free, s_mat, rolled, p, dp, g)
+            if point:
+                trial_norm = _point_contact_residual(law, param, trial, delta_free, s_mat, p,
+                                                     dp, g)
+            else:
+                trial_norm = _contact_residual(law, wheels, trial, delta_free, s_mat, rolled, p,
+                                               dp, g)
             if trial_norm < norm or trial_norm <= tolerance * scale:
                 improved = True
                 break
@@ -788,6 +829,58 @@ def condensed_matrix_packed(vehicle_inverse, wheel_dof, shape, dofs, column_coun
 
 
 @njit(cache=True)
+def add_loaded_columns(y, pool, slots, weights, count, slot_range, force):
+    """y[j] += (force weights[q]) pool[slots[q], j] for q < count, each column over its range
+    slot_range[slot, 0:2] (:func:`acquire_column`): one wheel's part of u1 = y - K0^-1 U_f p.
+
+    Every y[j] takes its terms in ascending q, as a pass per column adds them, so the numbers
+    are those of the column passes bit for bit; the first four columns (the element under the
+    wheel, whose ranges nearly coincide) go in one pass where all four reach, so y is read and
+    written once there instead of four times."""
+    first = 0
+    if count >= 4:
+        s0, s1, s2, s3 = slots[0], slots[1], slots[2], slots[3]
+        lo = max(max(slot_range[s0, 0], slot_range[s1, 0]),
+                 max(slot_range[s2, 0], slot_range[s3, 0]))
+        hi = min(min(slot_range[s0, 1], slot_range[s1, 1]),
+                 min(slot_range[s2, 1], slot_range[s3, 1]))
+        if lo < hi:
+            w0 = force * weights[0]
+            w1 = force * weights[1]
+            w2 = force * weights[2]
+            w3 = force * weights[3]
+            c0 = pool[s0, lo:hi]
+            c1 = pool[s1, lo:hi]
+            c2 = pool[s2, lo:hi]
+            c3 = pool[s3, lo:hi]
+            rows = y[lo:hi]
+            for j in range(hi - lo):
+                s = rows[j]
+                s += w0 * c0[j]
+                s += w1 * c1[j]
+                s += w2 * c2[j]
+                s += w3 * c3[j]
+                rows[j] = s
+            # the four columns outside [lo, hi), each in its turn (every such row takes its
+            # terms in ascending q)
+            for q in range(4):
+                slot = slots[q]
+                col = pool[slot]
+                w = force * weights[q]
+                for j in range(slot_range[slot, 0], min(lo, slot_range[slot, 1])):
+                    y[j] += w * col[j]
+                for j in range(max(hi, slot_range[slot, 0]), slot_range[slot, 1]):
+                    y[j] += w * col[j]
+            first = 4
+    for q in range(first, count):
+        slot = slots[q]
+        col = pool[slot]
+        w = force * weights[q]
+        for j in range(slot_range[slot, 0], slot_range[slot, 1]):
+            y[j] += w * col[j]
+
+
+@njit(cache=True)
 def clear_tables(work):
     """Empty the tables of an :class:`SmwWorkspace` that carry state from one step to the next
     (elements under the wheels, loaded columns, field couplings and their series, the column
@@ -875,6 +968,9 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     mass_sparse = work.mass_sparse
     mass_start = work.mass_start
     mass_index = work.mass_index
+    mass_width = track.mass_diagonals.shape[0]
+    mass_by_rows = mass_width == 6 or mass_width == 8     # diagonal_rows_symv_add's fast bands
+    mass_empty = work.mass_empty
     damping_start = work.damping_start
     damping_source = work.damping_source
     damping_value = work.damping_value
@@ -887,11 +983,15 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
         # (q_m, q_c and the mass product's main diagonal came with the last step's Newmark
-        # update, advance_and_load; then the off-diagonals: diagonal_symv_add's additions,
-        # the sparse outer diagonals at their nonzeros)
+        # update, advance_and_load; then the off-diagonals: diagonal_symv_add's additions, by
+        # rows for the one- and two-rail bands, else the sparse outer diagonals at their
+        # nonzeros)
         # the damping product goes with the forward substitution below (Newmark) or here (HHT:
         # its alpha terms follow the damping)
-        pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
+        if mass_by_rows:
+            diagonal_rows_symv_add(track.mass_diagonals, mass_empty, q_m, y_t)
+        else:
+            pattern_symv_add(track.mass_diagonals, mass_sparse, mass_start, mass_index, q_m, y_t)
         if alpha != 0.0:
             coo_symv_add(track.damping_rows, track.damping_cols, track.damping_values, q_c, y_t)
             band_symv_add(track.stiffness, u_t, y_t, alpha)
@@ -980,12 +1080,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
             if wd >= 0:
                 for r in range(n_v):
                     y_v[r] -= f * vehicle.inverse[r, wd]
-            for q in range(column_count[i]):
-                slot = column_slot[i, q]
-                col = pool[slot]
-                w = p[i] * column_weight[i, q]
-                for j in range(slot_range[slot, 0], slot_range[slot, 1]):
-                    y_t[j] += w * col[j]
+            add_loaded_columns(y_t, pool, column_slot[i], column_weight[i], column_count[i],
+                               slot_range, p[i])
         advance_and_load(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma, one_a, alpha, track.gravity,
                          mass_main, q_m, q_c, y_next)
         y_t, y_next = y_next, y_t
@@ -1036,20 +1132,31 @@ def element_winkler_table(track, e):
     """The exact Winkler element of element e (its own foundation k); an empty (0, 4, 4) table
     (the IIE / Hermite element) without a Winkler foundation. On two rails e may count over
     both rails (:func:`wheel_elements`); both rails have the same elements."""
-    if track.winkler_tables.shape[1] == 0:
-        return track.winkler_tables[0]
-    return track.winkler_tables[track.winkler_element_table[e % track.winkler_element_table.size]]
+    return _element_table(track.winkler_tables, track.winkler_element_table, e)
+
+
+# The per-wheel helpers below take the track's arrays one by one, not the TrackArrays tuple:
+# handing a function a tuple of arrays costs a reference count per array (about 0.2 us a call
+# for TrackArrays or WheelArrays), far more than their arithmetic.
+
+@njit(cache=True)
+def _element_table(winkler_tables, winkler_element_table, e):
+    """:func:`element_winkler_table` from TrackArrays.winkler_tables / winkler_element_table."""
+    if winkler_tables.shape[1] == 0:
+        return winkler_tables[0]
+    return winkler_tables[winkler_element_table[e % winkler_element_table.size]]
 
 
 @njit(cache=True)
-def _element_at(track, x, shape_out):
-    """Index of the rail element under position x [m]; its shape functions go to shape_out."""
-    n_el = track.node_w_dof.size // track.n_rails - 1
-    e = min(max(int(x / track.h), 0), n_el - 1)
-    if track.winkler_tables.shape[1]:
-        winkler_shape_into(x / track.h - e, element_winkler_table(track, e), 0, shape_out)
+def _element_at(h, phi, n_el, winkler_tables, winkler_element_table, x, shape_out):
+    """Index of the rail element under position x [m] (n_el elements of length h, shear
+    parameter phi, the track's Winkler tables); its shape functions go to shape_out."""
+    e = min(max(int(x / h), 0), n_el - 1)
+    if winkler_tables.shape[1]:
+        winkler_shape_into(x / h - e, _element_table(winkler_tables, winkler_element_table, e),
+                           0, shape_out)
     else:
-        beam_shape_into(x / track.h - e, track.h, track.phi, shape_out)
+        beam_shape_into(x / h - e, h, phi, shape_out)
     return e
 
 
@@ -1060,12 +1167,14 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
     clamped element's Green's function of the beam on the foundation)."""
     n_w = wheel_el.size
     winkler = track.winkler_tables.shape[1] > 0
+    tables = track.winkler_tables
+    element_table = track.winkler_element_table
     for i in range(n_w):
         if wheel_el[i] < 0:
             continue
         if winkler:
-            s_mat[i, i] += winkler_element_response(wheel_xi[i], wheel_xi[i],
-                                                    element_winkler_table(track, wheel_el[i]))[0]
+            s_mat[i, i] += winkler_element_response(
+                wheel_xi[i], wheel_xi[i], _element_table(tables, element_table, wheel_el[i]))[0]
         else:
             s_mat[i, i] += element_point_flexibility(wheel_xi[i], track.h,
                                                      track.bending_stiffness,
@@ -1074,7 +1183,8 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
             if j != i and wheel_el[j] == wheel_el[i]:
                 if winkler:
                     s_mat[i, j] += winkler_element_response(
-                        wheel_xi[i], wheel_xi[j], element_winkler_table(track, wheel_el[i]))[0]
+                        wheel_xi[i], wheel_xi[j],
+                        _element_table(tables, element_table, wheel_el[i]))[0]
                 else:
                     s_mat[i, j] += clamped_element_response(
                         wheel_xi[i], wheel_xi[j], track.h, track.bending_stiffness,
@@ -1099,7 +1209,8 @@ def wheel_elements(track, wheels, ctrl, t, shape, dofs, element_out, xi_out):
                 shape[i, m] = 0.0
                 dofs[i, m] = -1
             continue
-        e = _element_at(track, x, shape[i])
+        e = _element_at(track.h, track.phi, n_nodes - 1, track.winkler_tables,
+                        track.winkler_element_table, x, shape[i])
         # element index over both rails (rail-major), so that "same element" means same rail
         element_out[i] = e + wheels.rail[i] * (n_nodes - 1)
         xi_out[i] = x / track.h - e
@@ -1160,30 +1271,56 @@ def rail_response(track, u_t, rail, x, wheel_x, wheel_rail, p, tmp4):
     nodal interpolation plus the clamped-element response to the wheel forces p [N] at wheel_x
     [m] on the same rail (wheel_rail) inside the same element (exact for static point loads,
     see :func:`run_smw`)."""
-    n_nodes = track.node_w_dof.size // track.n_rails
+    return _rail_response(track.node_w_dof, track.node_theta_dof, track.n_rails, track.h,
+                          track.phi, track.bending_stiffness, track.shear_flexibility,
+                          track.winkler_tables, track.winkler_element_table, u_t, rail, x,
+                          wheel_x, wheel_rail, p, tmp4)
+
+
+@njit(cache=True)
+def _rail_response(node_w_dof, node_theta_dof, n_rails, h, phi, bending_stiffness,
+                   shear_flexibility, winkler_tables, winkler_element_table, u_t, rail, x,
+                   wheel_x, wheel_rail, p, tmp4):
+    """:func:`rail_response` from the TrackArrays entries it reads (the per-wheel form,
+    without the tuple); the same operations as :func:`element_shape_weights`,
+    :func:`element_curvature_weights` and :func:`element_field_response`."""
+    n_nodes = node_w_dof.size // n_rails
     n_el = n_nodes - 1
-    e = min(max(int(x / track.h), 0), n_el - 1)
-    xi = x / track.h - e
+    e = min(max(int(x / h), 0), n_el - 1)
+    xi = x / h - e
     node = e + rail * n_nodes
-    d = (track.node_w_dof[node], track.node_theta_dof[node], track.node_w_dof[node + 1],
-         track.node_theta_dof[node + 1])
-    element_shape_weights(track, e, xi, tmp4)
+    d = (node_w_dof[node], node_theta_dof[node], node_w_dof[node + 1], node_theta_dof[node + 1])
+    winkler = winkler_tables.shape[1] > 0
+    table = _element_table(winkler_tables, winkler_element_table, e)
+    if winkler:
+        winkler_shape_into(xi, table, 0, tmp4)
+    else:
+        beam_shape_into(xi, h, phi, tmp4)
     w = 0.0
     for m in range(4):
         if d[m] >= 0:
             w += tmp4[m] * u_t[d[m]]
-    element_curvature_weights(track, e, xi, tmp4)
+    if winkler:
+        winkler_shape_into(xi, table, 2, tmp4)   # E I theta' per value
+        for m in range(4):
+            tmp4[m] /= bending_stiffness
+    else:
+        curvature_shape_into(xi, h, phi, tmp4)
     moment = 0.0
     for m in range(4):
         if d[m] >= 0:
-            moment -= track.bending_stiffness * tmp4[m] * u_t[d[m]]
+            moment -= bending_stiffness * tmp4[m] * u_t[d[m]]
     for j in range(wheel_x.size):
         if p[j] == 0.0 or wheel_rail[j] != rail:
             continue
-        ej = min(max(int(wheel_x[j] / track.h), 0), n_el - 1)
+        ej = min(max(int(wheel_x[j] / h), 0), n_el - 1)
         if ej != e:
             continue
-        dw, dm = element_field_response(track, e, xi, wheel_x[j] / track.h - ej)
+        if winkler:
+            dw, dm = winkler_element_response(xi, wheel_x[j] / h - ej, table)
+        else:
+            dw, dm = clamped_element_response(xi, wheel_x[j] / h - ej, h, bending_stiffness,
+                                              shear_flexibility)
         w += dw * p[j]
         moment += dm * p[j]
     return w, moment
@@ -1213,8 +1350,11 @@ def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, 
                                            + 1e-9) * track.h:
                 w_rail, moment = np.nan, np.nan
             else:
-                w_rail, moment = rail_response(track, u_t, wheels.rail[i], x, wheel_x,
-                                               wheels.rail, p, tmp4)
+                w_rail, moment = _rail_response(
+                    track.node_w_dof, track.node_theta_dof, track.n_rails, track.h, track.phi,
+                    track.bending_stiffness, track.shear_flexibility, track.winkler_tables,
+                    track.winkler_element_table, u_t, wheels.rail[i], x, wheel_x, wheels.rail, p,
+                    tmp4)
             irr = interp_profile(wheels.profile_x0, wheels.profile_dx,
                                  wheels.profile[wheels.rail[i]], x)
             if wheels.has_defect[i]:
@@ -1254,8 +1394,10 @@ def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, 
             # probe_element counts rail-major (rail * n_elements + element) on two rails
             probe_rail = rec.probe_element[q] // n_probe_el
             x = (rec.probe_element[q] - probe_rail * n_probe_el + rec.probe_xi[q]) * track.h
-            w_probe, m_probe = rail_response(track, u_t, probe_rail, x, wheel_x, wheels.rail, p,
-                                             tmp4)
+            w_probe, m_probe = _rail_response(
+                track.node_w_dof, track.node_theta_dof, track.n_rails, track.h, track.phi,
+                track.bending_stiffness, track.shear_flexibility, track.winkler_tables,
+                track.winkler_element_table, u_t, probe_rail, x, wheel_x, wheels.rail, p, tmp4)
             rec.probe_displacement[row, q] = w_probe
             rec.probe_moment[row, q] = m_probe
 
