@@ -22,9 +22,7 @@ assembled in the same order of additions as the single-run kernel and eliminated
 every run of a batch is bit-identical to its single run.
 
 Each run's contact problem goes through :func:`railsweep.kernels.integrate.solve_contact`, its
-coordinate-descent fallback for a stalled Newton on two rails included; for the nonlinear Hertz
-law the same Newton iteration runs first on plain arrays (:func:`_hertz_newton`) and
-solve_contact takes over, from the same start, wherever that does not settle. A run that fails
+coordinate-descent fallback for a stalled Newton on two rails included. A run that fails
 (contact Newton / complementarity failure, non-finite state, divergence, energy growth) stops
 alone: its status is kept, its state and record frozen at the failure (exactly what
 :func:`run_smw` returns), the other runs go on.
@@ -41,13 +39,12 @@ from numba.typed import List
 
 from . import integrate as _integrate
 from .banded import row_gather
-from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, HERTZ, NON_FINITE, OK,
-                        acquire_column, add_element_flexibility, condensed_matrix_packed,
-                        contact_force_weights, element_curvature_weights,
-                        element_field_response, element_shape_weights, field_coupling_at,
-                        field_series_workspace, interp_periodic, interp_profile, kinetic_energy,
-                        rail_response, solve_contact, solve_dense, step_constants,
-                        wheel_elements)
+from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
+                        add_element_flexibility, condensed_matrix_packed, contact_force_weights,
+                        element_curvature_weights, element_field_response,
+                        element_shape_weights, field_coupling_at, field_series_workspace,
+                        interp_periodic, interp_profile, kinetic_energy, rail_response,
+                        solve_contact, step_constants, wheel_elements)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
@@ -568,75 +565,6 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
             pair_m[i, j] = dm
 
 
-NOT_SETTLED = -1     # _hertz_newton: no verdict, solve_contact decides from the same start
-
-
-@njit(cache=True)
-def _hertz_residual(delta, delta_free, s_mat, hertz, p, dp, g):
-    """:func:`railsweep.kernels.integrate._contact_residual` for the nonlinear Hertz law
-    (p = C_H delta^(3/2) for delta > 0, else 0) with the constants ``hertz`` [N/m^1.5] given
-    as an array: the same expressions in the same order; returns max |g|."""
-    k = delta.size
-    for i in range(k):
-        d = delta[i]
-        if d <= 0.0:
-            p[i], dp[i] = 0.0, 0.0
-        else:
-            root = np.sqrt(d)
-            p[i], dp[i] = hertz[i] * d * root, 1.5 * hertz[i] * root
-    norm = 0.0
-    for i in range(k):
-        acc = delta[i] - delta_free[i]
-        for j in range(k):
-            acc += s_mat[i, j] * p[j]
-        g[i] = acc
-        norm = max(norm, abs(acc))
-    return norm
-
-
-@njit(cache=True)
-def _hertz_newton(delta_free, s_mat, hertz, p, delta, tolerance, max_iter, a, rhs, step, dp, g,
-                  trial):
-    """The Newton iteration of :func:`railsweep.kernels.integrate.solve_contact` for the
-    nonlinear Hertz law, operation for operation, on plain arrays: OK when it converges (p,
-    delta then exactly what solve_contact leaves), else NOT_SETTLED (p, delta changed: the
-    caller restores them and lets solve_contact decide, so failures, stalls and the two-rail
-    coordinate descent stay solve_contact's own). solve_contact takes the run's wheel
-    arrays (18 arrays) through every call of its residual and contact law; this costs about
-    a third of its time on the standard case."""
-    k = delta_free.size
-    scale = 1e-12
-    for i in range(k):
-        scale = max(scale, abs(delta_free[i]))
-    norm = _hertz_residual(delta, delta_free, s_mat, hertz, p, dp, g)
-    for it in range(max_iter):
-        if norm <= tolerance * scale:
-            return OK
-        for i in range(k):
-            for j in range(k):
-                a[i, j] = s_mat[i, j] * dp[j]
-            a[i, i] += 1.0
-            rhs[i] = -g[i]
-        if not solve_dense(a, rhs, step):
-            return NOT_SETTLED
-        lam = 1.0
-        improved = False
-        for ls in range(30):
-            for i in range(k):
-                trial[i] = delta[i] + lam * step[i]
-            trial_norm = _hertz_residual(trial, delta_free, s_mat, hertz, p, dp, g)
-            if trial_norm < norm or trial_norm <= tolerance * scale:
-                improved = True
-                break
-            lam *= 0.5
-        if not improved:
-            return NOT_SETTLED
-        for i in range(k):
-            delta[i] = trial[i]
-        norm = trial_norm
-    return NOT_SETTLED
-
-
 @njit(cache=True)
 def _irregularity_under_wheels(wheels, ctrl, t, out):
     """out[i] = the irregularity [m] under wheel i of one run at time t [s]: its rail profile at
@@ -800,18 +728,6 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     delta_free = np.empty((n_r, n_w))
     rolled = np.empty(n_w)
     irr = np.empty((n_r, n_w))
-    # the Hertz runs' contact Newton on plain arrays (_hertz_newton), its start kept for
-    # solve_contact when it does not settle
-    hertz = np.zeros((n_r, n_w))
-    is_hertz = np.zeros(n_r, np.bool_)
-    for r in range(n_r):
-        is_hertz[r] = wheels[r].law == HERTZ
-        for i in range(n_w):
-            hertz[r, i] = wheels[r].param[i, 0]
-    newton_a = np.empty((n_w, n_w))
-    newton_vectors = np.empty((5, n_w))
-    start_p = np.empty(n_w)
-    start_delta = np.empty(n_w)
     active = np.ones((n_r, n_w), np.bool_)
     for r in range(n_r):
         for i in range(n_w):
@@ -987,23 +903,9 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                     if dofs[i, m] >= 0:
                         free -= shape[i, m] * y_t[dofs[i, m], r]
                 delta_free[r, i] = free - irr[r, i]
-            code = NOT_SETTLED
-            if is_hertz[r]:
-                for i in range(n_w):
-                    start_p[i] = p[r, i]
-                    start_delta[i] = delta[r, i]
-                code = _hertz_newton(delta_free[r], s_mat, hertz[r], p[r], delta[r],
-                                     ctrl.tolerance, ctrl.max_iter, newton_a,
-                                     newton_vectors[0], newton_vectors[1], newton_vectors[2],
-                                     newton_vectors[3], newton_vectors[4])
-                if code != OK:
-                    for i in range(n_w):
-                        p[r, i] = start_p[i]
-                        delta[r, i] = start_delta[i]
-            if code != OK:
-                code = solve_contact(wr.law, wr, delta_free[r], s_mat, rolled, p[r],
-                                     delta[r], active[r], ctrl.tolerance, ctrl.max_iter,
-                                     (work_matrices[r], work_vectors[r], work_index[r]))
+            code = solve_contact(wr.law, wr, delta_free[r], s_mat, rolled, p[r],
+                                 delta[r], active[r], ctrl.tolerance, ctrl.max_iter,
+                                 (work_matrices[r], work_vectors[r], work_index[r]))
             if code != OK:
                 status[r] = code
                 alive -= 1

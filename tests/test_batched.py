@@ -190,37 +190,3 @@ def test_batch_without_support_histories__keeps_every_summary_and_other_record(i
         _assert_same_but_support_histories(a, b)
     # the maxima are those of the recorded history (the same expressions every step)
     np.testing.assert_array_equal(full[0].record.max_pad, full[0].record.pad_force.max(axis=0))
-
-
-def test_hertz_newton__is_solve_contact_operation_for_operation():
-    # random condensed problems of 4 Hertz wheels (S = U^T Z + G is SPD), from cold and warm
-    # starts and with too few iterations: where the plain-array Newton settles its p and delta
-    # are solve_contact's bit for bit, and where it does not it says so
-    from railsweep.kernels.batched import NOT_SETTLED, _hertz_newton
-    setup = prepare(TRACK, VEHICLE, SPEED, **SHORT)
-    wheels = setup.wheel_arrays()
-    assert wheels.law == integrate.HERTZ
-    hertz = wheels.param[:, 0].copy()
-    rng = np.random.default_rng(7)
-    settled = 0
-    for trial in range(200):
-        basis = rng.standard_normal((4, 4))
-        s_mat = (basis @ basis.T + 4 * np.eye(4)) * 10.0 ** rng.uniform(-10, -8)
-        delta_free = rng.uniform(-2e-5, 2e-4, 4)
-        start = np.where(rng.random(4) < 0.5, 0.0, rng.uniform(0, 2e-4, 4))
-        max_iter = int(rng.choice([2, 3, 60]))
-        p_ref, delta_ref = np.zeros(4), start.copy()
-        code = integrate.solve_contact(wheels.law, wheels, delta_free, s_mat, np.zeros(4), p_ref,
-                                       delta_ref, np.ones(4, np.bool_), 1e-12, max_iter,
-                                       integrate.contact_workspace(4))
-        p, delta = np.zeros(4), start.copy()
-        work = [np.empty((4, 4))] + [np.empty(4) for _ in range(5)]
-        fast = _hertz_newton(delta_free, s_mat, hertz, p, delta, 1e-12, max_iter, *work)
-        if fast == integrate.OK:
-            settled += 1
-            assert code == integrate.OK
-            np.testing.assert_array_equal(p, p_ref)
-            np.testing.assert_array_equal(delta, delta_ref)
-        else:
-            assert fast == NOT_SETTLED
-    assert 50 < settled < 200          # both outcomes occur
