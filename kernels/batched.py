@@ -42,9 +42,9 @@ from .banded import row_gather
 from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
                         add_element_flexibility, condensed_matrix_packed, contact_force_weights,
                         element_curvature_weights, element_field_response,
-                        element_shape_weights, field_coupling_at, field_series_workspace,
-                        interp_periodic, interp_profile, kinetic_energy, rail_response,
-                        solve_contact, step_constants, wheel_elements)
+                        element_shape_weights, element_winkler_table, field_coupling_at,
+                        field_series_workspace, interp_periodic, interp_profile, kinetic_energy,
+                        rail_response, solve_contact, step_constants, wheel_elements)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
@@ -549,10 +549,11 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
         dof_w[i, 1] = track.node_theta_dof[node]
         dof_w[i, 2] = track.node_w_dof[node + 1]
         dof_w[i, 3] = track.node_theta_dof[node + 1]
-        element_shape_weights(track, e, xi, tmp4)
+        table = element_winkler_table(track.winkler_tables, track.winkler_element_table, e)
+        element_shape_weights(table, track.h, track.phi, xi, tmp4)
         for m in range(4):
             shape_w[i, m] = tmp4[m]
-        element_curvature_weights(track, e, xi, tmp4)
+        element_curvature_weights(table, track.h, track.phi, track.bending_stiffness, xi, tmp4)
         for m in range(4):
             moment_w[i, m] = track.bending_stiffness * tmp4[m]
         for j in range(n_w):
@@ -560,7 +561,8 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
             pair_ok[i, j] = wheel_rail[j] == rail and ej == e
             if not pair_ok[i, j]:
                 continue
-            dw, dm = element_field_response(track, e, xi, wheel_x[j] / track.h - ej)
+            dw, dm = element_field_response(table, track.h, track.bending_stiffness,
+                                            track.shear_flexibility, xi, wheel_x[j] / track.h - ej)
             pair_w[i, j] = dw
             pair_m[i, j] = dm
 

@@ -719,12 +719,14 @@ def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs, se
         if series_terms[kind] == 0:
             series_terms[kind] = field_coupling_series(
                 h, track.phi, track.mass_per_length, track.rotary_mass, track.bending_stiffness,
-                track.shear_flexibility, element_winkler_table(track, e), series[kind])
+                track.shear_flexibility,
+                element_winkler_table(track.winkler_tables, track.winkler_element_table, e),
+                series[kind])
         if series_terms[kind] > 0:
             field_coupling_from_series(series[kind], series_terms[kind], xi,
                                        coupling[0, level, i], coupling[1, level, i])
         else:
-            table = element_winkler_table(track, e)
+            table = element_winkler_table(track.winkler_tables, track.winkler_element_table, e)
             element_inertia_coupling(xi, h, track.phi, track.mass_per_length, track.rotary_mass,
                                      track.bending_stiffness, track.shear_flexibility,
                                      table, coupling[0, level, i])
@@ -1127,21 +1129,16 @@ def kinetic_energy(track_mass, v_t, vehicle_mass, v_v):
     return energy
 
 
-@njit(cache=True)
-def element_winkler_table(track, e):
-    """The exact Winkler element of element e (its own foundation k); an empty (0, 4, 4) table
-    (the IIE / Hermite element) without a Winkler foundation. On two rails e may count over
-    both rails (:func:`wheel_elements`); both rails have the same elements."""
-    return _element_table(track.winkler_tables, track.winkler_element_table, e)
-
-
-# The per-wheel helpers below take the track's arrays one by one, not the TrackArrays tuple:
-# handing a function a tuple of arrays costs a reference count per array (about 0.2 us a call
-# for TrackArrays or WheelArrays), far more than their arithmetic.
+# The per-element and per-wheel helpers below take the track's arrays one by one, not the
+# TrackArrays tuple: handing a function a tuple of arrays costs a reference count per array
+# (about 0.2 us a call for TrackArrays or WheelArrays), far more than their arithmetic.
 
 @njit(cache=True)
-def _element_table(winkler_tables, winkler_element_table, e):
-    """:func:`element_winkler_table` from TrackArrays.winkler_tables / winkler_element_table."""
+def element_winkler_table(winkler_tables, winkler_element_table, e):
+    """The exact Winkler element of element e (its own foundation k) from
+    TrackArrays.winkler_tables / winkler_element_table; an empty (0, 4, 4) table (the IIE /
+    Hermite element) without a Winkler foundation. On two rails e may count over both rails
+    (:func:`wheel_elements`); both rails have the same elements."""
     if winkler_tables.shape[1] == 0:
         return winkler_tables[0]
     return winkler_tables[winkler_element_table[e % winkler_element_table.size]]
@@ -1152,11 +1149,8 @@ def _element_at(h, phi, n_el, winkler_tables, winkler_element_table, x, shape_ou
     """Index of the rail element under position x [m] (n_el elements of length h, shear
     parameter phi, the track's Winkler tables); its shape functions go to shape_out."""
     e = min(max(int(x / h), 0), n_el - 1)
-    if winkler_tables.shape[1]:
-        winkler_shape_into(x / h - e, _element_table(winkler_tables, winkler_element_table, e),
-                           0, shape_out)
-    else:
-        beam_shape_into(x / h - e, h, phi, shape_out)
+    element_shape_weights(element_winkler_table(winkler_tables, winkler_element_table, e), h,
+                          phi, x / h - e, shape_out)
     return e
 
 
@@ -1174,7 +1168,8 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
             continue
         if winkler:
             s_mat[i, i] += winkler_element_response(
-                wheel_xi[i], wheel_xi[i], _element_table(tables, element_table, wheel_el[i]))[0]
+                wheel_xi[i], wheel_xi[i],
+                element_winkler_table(tables, element_table, wheel_el[i]))[0]
         else:
             s_mat[i, i] += element_point_flexibility(wheel_xi[i], track.h,
                                                      track.bending_stiffness,
@@ -1184,7 +1179,7 @@ def add_element_flexibility(track, wheel_el, wheel_xi, s_mat):
                 if winkler:
                     s_mat[i, j] += winkler_element_response(
                         wheel_xi[i], wheel_xi[j],
-                        _element_table(tables, element_table, wheel_el[i]))[0]
+                        element_winkler_table(tables, element_table, wheel_el[i]))[0]
                 else:
                     s_mat[i, j] += clamped_element_response(
                         wheel_xi[i], wheel_xi[j], track.h, track.bending_stiffness,
@@ -1234,35 +1229,37 @@ def _scatter_contact(i, force, wheels, shape, dofs, y_t, r_v):
 
 
 @njit(cache=True)
-def element_shape_weights(track, e, xi, out):
-    """out <- the deflection shape functions of element e at xi (exact Winkler element or IIE /
-    Hermite)."""
-    if track.winkler_tables.shape[1] > 0:
-        winkler_shape_into(xi, element_winkler_table(track, e), 0, out)
+def element_shape_weights(table, h, phi, xi, out):
+    """out <- the deflection shape functions at xi of an element of length h [m]: the exact
+    Winkler element ``table`` (:func:`element_winkler_table`) or, for an empty table, the IIE /
+    Hermite element of shear parameter phi."""
+    if table.shape[0] > 0:
+        winkler_shape_into(xi, table, 0, out)
     else:
-        beam_shape_into(xi, track.h, track.phi, out)
+        beam_shape_into(xi, h, phi, out)
 
 
 @njit(cache=True)
-def element_curvature_weights(track, e, xi, out):
-    """out <- the curvature theta' per nodal value of element e at xi [1/m^2 per unit DOF]; the
-    bending moment is -E I out . u_element."""
-    if track.winkler_tables.shape[1] > 0:
-        winkler_shape_into(xi, element_winkler_table(track, e), 2, out)   # E I theta' per value
+def element_curvature_weights(table, h, phi, bending_stiffness, xi, out):
+    """out <- the curvature theta' per nodal value at xi of the element of
+    :func:`element_shape_weights` [1/m^2 per unit DOF]; the bending moment is
+    -E I out . u_element (E I = bending_stiffness [N m^2])."""
+    if table.shape[0] > 0:
+        winkler_shape_into(xi, table, 2, out)   # E I theta' per value
         for m in range(4):
-            out[m] /= track.bending_stiffness
+            out[m] /= bending_stiffness
     else:
-        curvature_shape_into(xi, track.h, track.phi, out)
+        curvature_shape_into(xi, h, phi, out)
 
 
 @njit(cache=True)
-def element_field_response(track, e, xi_eval, xi_load):
-    """(deflection [m/N], moment [N m/N]) at xi_eval of element e clamped at its nodes under a
-    unit load at xi_load (exact Winkler element or the beam's own)."""
-    if track.winkler_tables.shape[1] > 0:
-        return winkler_element_response(xi_eval, xi_load, element_winkler_table(track, e))
-    return clamped_element_response(xi_eval, xi_load, track.h, track.bending_stiffness,
-                                    track.shear_flexibility)
+def element_field_response(table, h, bending_stiffness, shear_flexibility, xi_eval, xi_load):
+    """(deflection [m/N], moment [N m/N]) at xi_eval of the element of
+    :func:`element_shape_weights` clamped at its nodes under a unit load at xi_load (exact
+    Winkler element or the beam's own)."""
+    if table.shape[0] > 0:
+        return winkler_element_response(xi_eval, xi_load, table)
+    return clamped_element_response(xi_eval, xi_load, h, bending_stiffness, shear_flexibility)
 
 
 @njit(cache=True)
@@ -1282,30 +1279,20 @@ def _rail_response(node_w_dof, node_theta_dof, n_rails, h, phi, bending_stiffnes
                    shear_flexibility, winkler_tables, winkler_element_table, u_t, rail, x,
                    wheel_x, wheel_rail, p, tmp4):
     """:func:`rail_response` from the TrackArrays entries it reads (the per-wheel form,
-    without the tuple); the same operations as :func:`element_shape_weights`,
-    :func:`element_curvature_weights` and :func:`element_field_response`."""
+    without the tuple)."""
     n_nodes = node_w_dof.size // n_rails
     n_el = n_nodes - 1
     e = min(max(int(x / h), 0), n_el - 1)
     xi = x / h - e
     node = e + rail * n_nodes
     d = (node_w_dof[node], node_theta_dof[node], node_w_dof[node + 1], node_theta_dof[node + 1])
-    winkler = winkler_tables.shape[1] > 0
-    table = _element_table(winkler_tables, winkler_element_table, e)
-    if winkler:
-        winkler_shape_into(xi, table, 0, tmp4)
-    else:
-        beam_shape_into(xi, h, phi, tmp4)
+    table = element_winkler_table(winkler_tables, winkler_element_table, e)
+    element_shape_weights(table, h, phi, xi, tmp4)
     w = 0.0
     for m in range(4):
         if d[m] >= 0:
             w += tmp4[m] * u_t[d[m]]
-    if winkler:
-        winkler_shape_into(xi, table, 2, tmp4)   # E I theta' per value
-        for m in range(4):
-            tmp4[m] /= bending_stiffness
-    else:
-        curvature_shape_into(xi, h, phi, tmp4)
+    element_curvature_weights(table, h, phi, bending_stiffness, xi, tmp4)
     moment = 0.0
     for m in range(4):
         if d[m] >= 0:
@@ -1316,11 +1303,8 @@ def _rail_response(node_w_dof, node_theta_dof, n_rails, h, phi, bending_stiffnes
         ej = min(max(int(wheel_x[j] / h), 0), n_el - 1)
         if ej != e:
             continue
-        if winkler:
-            dw, dm = winkler_element_response(xi, wheel_x[j] / h - ej, table)
-        else:
-            dw, dm = clamped_element_response(xi, wheel_x[j] / h - ej, h, bending_stiffness,
-                                              shear_flexibility)
+        dw, dm = element_field_response(table, h, bending_stiffness, shear_flexibility, xi,
+                                        wheel_x[j] / h - ej)
         w += dw * p[j]
         moment += dm * p[j]
     return w, moment
