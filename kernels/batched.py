@@ -43,7 +43,7 @@ from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acq
                         add_element_flexibility, condensed_matrix_packed, contact_force_weights,
                         element_curvature_weights, element_field_response,
                         element_shape_weights, element_winkler_table, field_coupling_at,
-                        field_series_workspace, interp_periodic, interp_profile, kinetic_energy,
+                        field_series_workspace, irregularity_under_wheels, kinetic_energy,
                         rail_response, solve_contact, step_constants, wheel_elements)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
@@ -568,27 +568,13 @@ def _wheel_terms(track, wheel_rail, wheel_x, dof_w, shape_w, moment_w, pair_w, p
 
 
 @njit(cache=True)
-def _irregularity_under_wheels(wheels, ctrl, t, out):
-    """out[i] = the irregularity [m] under wheel i of one run at time t [s]: its rail profile at
-    the wheel plus its wheel defect (record_step's expressions, in its order)."""
-    for i in range(out.size):
-        x = wheels.x_start[i] + ctrl.speed * t
-        value = interp_profile(wheels.profile_x0, wheels.profile_dx,
-                               wheels.profile[wheels.rail[i]], x)
-        if wheels.has_defect[i]:
-            value += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
-                                     ctrl.speed * t + wheels.defect_start[i])
-        out[i] = value
-
-
-@njit(cache=True)
 def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, irr, records,
                  times, write, status, terms, tmp4):
     """:func:`railsweep.kernels.integrate.record_step` of every run whose status is OK but
     for the supports (:func:`_record_supports`): the same expressions in the same order, the
     wheel-position parts (:func:`_wheel_terms`) computed once for all runs; irr (R, n_wheels):
-    each run's :func:`_irregularity_under_wheels` at t (the step computed them for its
-    contact problem). The wheel DOFs and rails are the batch's (shared), so no run's wheel
+    each run's :func:`railsweep.kernels.integrate.irregularity_under_wheels` at t (the step
+    computed them for its contact problem). The wheel DOFs and rails are the batch's (shared), so no run's wheel
     arrays are fetched from the typed list here (each fetch costs about 0.2 us)."""
     wheel_x, dof_w, shape_w, moment_w, pair_w, pair_m, pair_ok, outside = terms
     n_r = u_t.shape[1]
@@ -771,7 +757,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
              np.zeros((n_w, 4)), np.zeros((n_w, n_w)), np.zeros((n_w, n_w)),
              np.zeros((n_w, n_w), np.bool_), np.zeros(n_w, np.bool_))
     for r in range(n_r):
-        _irregularity_under_wheels(wheels[r], ctrl, 0.0, irr[r])
+        irregularity_under_wheels(wheels[r], ctrl, 0.0, irr[r])
     _record_runs(0, 0.0, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, irr, records,
                  times, True, status, terms, tmp4)
     for r in range(n_r):
@@ -897,7 +883,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             if status[r] != OK:
                 continue
             wr = wheels[r]          # one fetch per run and step (see _record_runs)
-            _irregularity_under_wheels(wr, ctrl, t1, irr[r])
+            irregularity_under_wheels(wr, ctrl, t1, irr[r])
             for i in range(n_w):
                 wd = wheels0.dof[i]
                 free = y_v[wd, r] if wd >= 0 else 0.0

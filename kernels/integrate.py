@@ -977,8 +977,9 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     damping_source = work.damping_source
     damping_value = work.damping_value
 
-    record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, record,
-            time_out, True, tmp4)
+    irregularity_under_wheels(wheels, ctrl, 0.0, irr)
+    record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, irr,
+                record, time_out, True, tmp4)
     mass_main = track.mass_diagonals[0]
     load_vectors(u_t, v_t, a_t, c, one_a, alpha, track.gravity, mass_main, q_m, q_c, y_t)
     for n in range(ctrl.n_steps):
@@ -1013,13 +1014,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
                 _scatter_contact(i, alpha * p_old[i], wheels, shape_old, dofs_old, y_t, r_v)
         x_behind = wheel_elements(track, wheels, ctrl, t1, shape, dofs, wheel_el, wheel_xi)
         for i in range(n_w):
-            x = wheels.x_start[i] + ctrl.speed * t1
             rolled[i] = ctrl.speed * t1
-            irr[i] = interp_profile(wheels.profile_x0, wheels.profile_dx,
-                                    wheels.profile[wheels.rail[i]], x)
-            if wheels.has_defect[i]:
-                irr[i] += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
-                                          rolled[i] + wheels.defect_start[i])
+        irregularity_under_wheels(wheels, ctrl, t1, irr)     # record_step reads it too
         if alpha == 0.0:
             # the damping rows, each followed by its forward substitution, in one pass
             band_forward_gather(track.factor, y_t, damping_start, damping_source, damping_value,
@@ -1108,7 +1104,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
                 return ENERGY_GROWTH
         write = (n + 1) % ctrl.record_every == 0
         record_step((n + 1) // ctrl.record_every, t1, track, wheels, supports, ctrl, u_t, v_t, a_t,
-                u_v, v_v, a_v, p, record, time_out, write, tmp4)
+                    u_v, v_v, a_v, p, irr, record, time_out, write, tmp4)
     return OK
 
 
@@ -1311,8 +1307,26 @@ def _rail_response(node_w_dof, node_theta_dof, n_rails, h, phi, bending_stiffnes
 
 
 @njit(cache=True)
-def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, rec,
-            time_out, write, tmp4):
+def irregularity_under_wheels(wheels, ctrl, t, out):
+    """out[i] = the irregularity [m] under wheel i at time t [s]: its rail's profile at the
+    wheel plus its wheel defect (computed once per step: the contact problem and the recorder
+    both read it)."""
+    for i in range(out.size):
+        x = wheels.x_start[i] + ctrl.speed * t
+        value = interp_profile(wheels.profile_x0, wheels.profile_dx,
+                               wheels.profile[wheels.rail[i]], x)
+        if wheels.has_defect[i]:
+            value += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
+                                     ctrl.speed * t + wheels.defect_start[i])
+        out[i] = value
+
+
+@njit(cache=True)
+def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, irr,
+                rec, time_out, write, tmp4):
+    """Record step ``row`` at time t [s]: the window maxima and contact-loss bookkeeping of
+    every wheel, and (``write``) the wheel, rail and support histories; irr [m]: the
+    irregularity under each wheel at t (:func:`irregularity_under_wheels`)."""
     n_w = p.size
     wheel_x = rec.wheel_x
     for i in range(n_w):
@@ -1339,17 +1353,12 @@ def record_step(row, t, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, 
                     track.bending_stiffness, track.shear_flexibility, track.winkler_tables,
                     track.winkler_element_table, u_t, wheels.rail[i], x, wheel_x, wheels.rail, p,
                     tmp4)
-            irr = interp_profile(wheels.profile_x0, wheels.profile_dx,
-                                 wheels.profile[wheels.rail[i]], x)
-            if wheels.has_defect[i]:
-                irr += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
-                                       ctrl.speed * t + wheels.defect_start[i])
             rec.contact_force[row, i] = p[i]
             rec.rail_displacement[row, i] = w_rail
             rec.rail_moment[row, i] = moment
             wd = wheels.dof[i]
-            rec.wheel_displacement[row, i] = u_v[wd] if wd >= 0 else w_rail + irr
-            rec.irregularity[row, i] = irr
+            rec.wheel_displacement[row, i] = u_v[wd] if wd >= 0 else w_rail + irr[i]
+            rec.irregularity[row, i] = irr[i]
     for j in range(supports.rail_dof.size):
         dr = supports.rail_dof[j]
         ds = supports.sleeper_dof[j]

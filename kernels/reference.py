@@ -54,8 +54,10 @@ def run_reference(setup) -> SimulationResult:
     active = p > 0.0
     track_view = _track_view(setup)
     tmp4 = np.empty(4)
+    irr = np.empty(p.size)
+    _integrate.irregularity_under_wheels(wheels, ctrl, 0.0, irr)
     _integrate.record_step(0, 0.0, track_view, wheels, supports, ctrl, u[:n_t], v[:n_t], a[:n_t],
-                       u[n_t:], v[n_t:], a[n_t:], p, record, time, True, tmp4)
+                           u[n_t:], v[n_t:], a[n_t:], p, irr, record, time, True, tmp4)
     delta = u_mat_old.T @ u - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0)
     status = _integrate.OK
     for n in range(setup.n_steps):
@@ -102,9 +104,10 @@ def run_reference(setup) -> SimulationResult:
                 status = _integrate.ENERGY_GROWTH
                 break
         write = (n + 1) % setup.record_every == 0
+        _integrate.irregularity_under_wheels(wheels, ctrl, t1, irr)
         _integrate.record_step((n + 1) // setup.record_every, t1, track_view, wheels, supports, ctrl,
-                           u[:n_t], v[:n_t], a[:n_t], u[n_t:], v[n_t:], a[n_t:], p, record, time,
-                           write, tmp4)
+                               u[:n_t], v[:n_t], a[:n_t], u[n_t:], v[n_t:], a[n_t:], p, irr, record,
+                               time, write, tmp4)
     return SimulationResult(setup, int(status), time, record, static_rail, "reference")
 
 
