@@ -1013,9 +1013,16 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
             for i in range(n_w):
                 _scatter_contact(i, alpha * p_old[i], wheels, shape_old, dofs_old, y_t, r_v)
         x_behind = wheel_elements(track, wheels, ctrl, t1, shape, dofs, wheel_el, wheel_xi)
+        # irregularity_under_wheels written out: as a call (the WheelArrays tuple handed over)
+        # it made the step about 1 us slower; record_step reads irr
         for i in range(n_w):
+            x = wheels.x_start[i] + ctrl.speed * t1
             rolled[i] = ctrl.speed * t1
-        irregularity_under_wheels(wheels, ctrl, t1, irr)     # record_step reads it too
+            irr[i] = interp_profile(wheels.profile_x0, wheels.profile_dx,
+                                    wheels.profile[wheels.rail[i]], x)
+            if wheels.has_defect[i]:
+                irr[i] += interp_periodic(wheels.defect[i], wheels.defect_circ[i],
+                                          rolled[i] + wheels.defect_start[i])
         if alpha == 0.0:
             # the damping rows, each followed by its forward substitution, in one pass
             band_forward_gather(track.factor, y_t, damping_start, damping_source, damping_value,
