@@ -75,25 +75,27 @@ def test_wheel_flat_impact__does_not_depend_on_the_mesh(contact):
     assert daf[4] == pytest.approx(daf[16], rel=0.02)
 
 
-# Rigid contact makes the wheel follow the rail deflection under it exactly, so every slope jump
-# of the rail under the wheel's path is a velocity jump of the wheel, an impulse resolved only by
-# dt. A Timoshenko rail has such jumps: physically over each support (the pad force is a point
-# force: slope jump R / (kappa G A)), and in the mesh at every node (the IIE element's shear
-# strain is constant per element). The Euler-Bernoulli (C1 Hermite) rail gives 1.0106 for every
-# mesh and step below. Measured (quarter_bogie, HHT, 360 km/h, 20 m window), the two parts separate:
-# - the mesh part is the phase of the node crossings inside a time step. With the default dt
-#   (28.08 steps per element at 4 per bay) the DAF is 1.142 / 1.116 / 1.087 at 4 / 8 / 16 per
-#   bay; with a whole number of steps per element (every crossing on a step) 1.082 (28 steps)
-#   and 1.083 (56) at 4 per bay, 1.056 (7) and 1.061 (14) at 16 per bay; 28.5 steps per element
-#   gives 1.147 (4 per bay) and 1.072 (16). At dt = 4.6875e-5 s (a whole number of steps per
-#   element for every mesh): 1.071 / 1.057 / 1.053 / 1.043 / 1.039 at 4 / 8 / 16 / 32 / 64 per bay;
-# - the physical part grows as dt falls at a fixed mesh (crossings on steps): 16 per bay 1.053
-#   (8 steps per element), 1.056 (7), 1.061 (14), 1.069 (16); 32 per bay 1.043 (4), 1.064 (8):
-#   the velocity jump over each support, which a point pad force makes, has no dt-converged
-#   impulse under rigid contact (a pad of finite width would remove the kink).
-# So even with every node crossing on a step the 4 vs 16 per bay spread is 2.5 % (1.082 vs
-# 1.056 at 28 / 7 steps per element) and it depends on dt: the 2 % target has no converged
-# answer to meet.
+# Rigid contact makes the wheel follow the rail deflection under it exactly. On a Timoshenko rail
+# the field under the wheel carries the shear kink (slope jump p / (kappa G A)) inside the element
+# as the clamped-element field; when the wheel crosses a node the nodal field must take the kink
+# over, which the quasi-static kinematics ask as a jump of the nodal velocities (the kink's
+# momentum, rho A h v p / (kappa G A) = p (v / c_s)^2 h / v per crossing, c_s = 2033 m/s for
+# UIC60). The consistent nodal masses cannot jump, so the rail under the wheel lags for a moment;
+# a Hertz wheel absorbs that (4 vs 16 per bay agree to 0.13 %), a rigid one takes it as a force
+# spike that grows with N_s = h / (v dt), the steps per element crossing (the momentum within
+# one step would be p (v / c_s)^2 N_s: 0.068 p at 4 per bay and the default dt, N_s = 28.08;
+# measured on the uniform foundation 0.119 p, about as N_s^0.6). The continuous beam has no node: the kink's
+# momentum flux is a steady p (v / c_s)^2 (0.24 % at 360 km/h). The uniform-foundation tests
+# below show the same artefact without any support. Measured here (quarter_bogie, HHT,
+# 360 km/h, 20 m window), the DAF is a function of N_s rather than of the mesh:
+# - N_s = 28 / 14 / 7 / 3.5: 4 per bay 1.142 / 1.106 / 1.082 / 1.065, 8 per bay - / 1.116 /
+#   1.082 / 1.063, 16 per bay - / - / 1.087 / -; at the default dt N_s is 28 at 4 per bay and 7
+#   at 16, hence 1.142 vs 1.087;
+# - at a fixed mesh the DAF grows as dt falls (4 per bay 1.142 / 1.182 / 1.243 / 1.549 at dt /
+#   1, 2, 4, 8; 16 per bay 1.087 / 1.122 / 1.163 / 1.190) and at a fixed dt it falls with the
+#   mesh (dt / 8: 1.549 / 1.240 / 1.190 / 1.089 at 4 / 8 / 16 / 32 per bay; 64 per bay 1.048 /
+#   1.052 / 1.068 at 2.3e-5 / 1.2e-5 / 5.9e-6 s, 128 per bay 1.043 / 1.063 at 1.2e-5 / 5.9e-6 s).
+# An Euler-Bernoulli (C1 Hermite) rail has no kink and gives 1.0106 for every mesh and step.
 # Two remedies were tried and do not meet it (quarter_bogie, HHT, 360 km/h, 3 m window):
 # - pads of finite width: the rail on 0.15 m wide pad patches (a Winkler foundation along the
 #   track, k = k_pad / b over the pad's elements, the exact beam-on-foundation element, rigid
@@ -108,10 +110,13 @@ def test_wheel_flat_impact__does_not_depend_on_the_mesh(contact):
 #   16, where N is at most 1): the quasi-static interior correction does not hold at the
 #   frequencies rigid contact excites (up to 1 / dt, where a 0.15 m Timoshenko element's own
 #   shear mode lies, sqrt(kappa G A / rho A) / 2 h = 6.8 kHz).
+# Meeting it needs a field under the wheel whose kink does not pass nodes: an enrichment that
+# moves with the wheel over a fixed length, or a mesh that moves with it on a uniform track.
+@pytest.mark.filterwarnings("ignore:rigid contact on a Timoshenko rail:RuntimeWarning")
 @pytest.mark.xfail(strict=True, reason=(
-    "Timoshenko rail: DAF 1.142 (4 per bay) vs 1.087 (16) at the default dt; 1.082 vs 1.056 with "
-    "every node crossing on a step; the supports' slope jumps under point pad forces are "
-    "impulses that grow as dt falls (see above)"))
+    "Timoshenko rail: DAF 1.142 (4 per bay) vs 1.087 (16) at the default dt; the node "
+    "crossings of the shear kink under the wheel make force spikes that scale with the steps "
+    "per element crossing (see above)"))
 def test_rigid_contact_on_smooth_track__does_not_depend_on_the_mesh():
     daf = {}
     for elements_per_bay in (4, 16):
@@ -121,3 +126,38 @@ def test_rigid_contact_on_smooth_track__does_not_depend_on_the_mesh():
         assert res.ok
         daf[elements_per_bay] = float(np.nanmax(res.summaries()["dynamic_amplification"]))
     assert daf[4] == pytest.approx(daf[16], rel=0.02)
+
+
+# The same question without supports: on a uniform Winkler foundation a steady moving load has
+# DAF 1 exactly (the wheel rides on a deflection basin that moves with it), so under rigid
+# contact any force change on a smooth rail is the mesh. A C1 Hermite (Euler-Bernoulli) rail
+# meets it at every mesh. A Timoshenko rail does not: the contact force rings after every node
+# crossing (a decaying oscillation near 3.5 kHz at 4 elements per bay, peaks beating with the
+# crossing's phase inside the step), max |p / P - 1| 0.134 at 4 per bay, falling with the mesh
+# (DAF 1.119 / 1.087 / 1.054 / 1.011 at 4 / 8 / 16 / 32 per bay) and growing as dt falls at a
+# fixed mesh (1.119 / 1.141 / 1.191 at dt, dt / 2, dt / 4 with 4 per bay), while equal steps
+# per element crossing give equal DAFs on different meshes (N_s = 7: 1.055 / 1.054 / 1.054 at 4 /
+# 8 / 16 per bay). So the mesh part of the discrete-support case above is not the supports' slope
+# jumps: it is there without them.
+def _rigid_on_winkler(beam, elements_per_bay):
+    track = Track(rail=presets.UIC60, beam=beam, foundation="winkler", winkler_stiffness=50e6,
+                  winkler_damping=30e3, elements_per_bay=elements_per_bay)
+    res = simulate(track, presets.vehicle("quarter_bogie"), 360 / 3.6, contact="rigid",
+                   integrator="hht", evaluation_length=20.0)
+    assert res.ok
+    ratio = res.record.contact_force[: res.time.size] / res.setup.vehicle.wheel_loads
+    return np.abs(ratio[res.wheel_in_window()] - 1).max()
+
+
+@pytest.mark.parametrize("elements_per_bay", [2, 4, 16])
+def test_rigid_contact_on_uniform_winkler_foundation__euler_bernoulli_daf_is_one(elements_per_bay):
+    assert _rigid_on_winkler("euler_bernoulli", elements_per_bay) <= 1e-3
+
+
+@pytest.mark.filterwarnings("ignore:rigid contact on a Timoshenko rail:RuntimeWarning")
+@pytest.mark.xfail(strict=True, reason=(
+    "Timoshenko rail under rigid contact: max |p / P - 1| 0.134 at 4 elements per bay (ringing "
+    "after each node crossing; see above)"))
+@pytest.mark.parametrize("elements_per_bay", [4, 16])
+def test_rigid_contact_on_uniform_winkler_foundation__timoshenko_daf_is_one(elements_per_bay):
+    assert _rigid_on_winkler("timoshenko", elements_per_bay) <= 5e-3
