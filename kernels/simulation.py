@@ -892,7 +892,8 @@ class SimulationResult:
                 "lowpass_cutoff": setup.lowpass_cutoff,
                 "point_load_compliance": "exact: nodal interpolation + clamped-element "
                                          "flexibility under each wheel",
-                **({"rigid_contact_note": RIGID_CONTACT_NOTE} if setup.contact == "rigid" else {}),
+                **({"rigid_contact_note": rigid_contact_note(setup.track)}
+                   if setup.contact == "rigid" else {}),
                 **({"moving_window": self.window_plan.describe()} if self.window_plan else {}),
             },
         )
@@ -903,6 +904,20 @@ RIGID_CONTACT_NOTE = (
     "contact; after a loss of contact the re-contact impact is resolved by the time step "
     "(peaks grow as dt falls) and repeated losses are chaotic: use Hertz contact for impacts"
 )
+
+RIGID_TIMOSHENKO_NOTE = (
+    "rigid contact on a Timoshenko rail: each node crossing of the shear kink under a wheel is a "
+    "contact-force spike that grows with the steps per element crossing h / (v dt) (DAF 1.14 at "
+    "4 elements per bay and 1.09 at 16 on a smooth track at 360 km/h, 1.12 where it must be 1 on "
+    "a uniform Winkler foundation): use an Euler-Bernoulli rail or Hertz contact"
+)
+
+
+def rigid_contact_note(track) -> str:
+    """What a rigid-contact run's results can be trusted for on this track (the run's attrs)."""
+    if track.beam == "timoshenko":
+        return f"{RIGID_CONTACT_NOTE}; {RIGID_TIMOSHENKO_NOTE}"
+    return RIGID_CONTACT_NOTE
 
 
 class StaticEquilibriumError(RuntimeError):
