@@ -40,11 +40,14 @@ from numba.typed import List
 from . import integrate as _integrate
 from .banded import row_gather
 from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
-                        add_element_flexibility, condensed_matrix_packed, contact_force_weights,
+                        add_element_flexibility, condensed_matrix_packed,
                         element_curvature_weights, element_field_response,
                         element_shape_weights, element_winkler_table, field_coupling_at,
-                        field_series_workspace, irregularity_under_wheels, kinetic_energy,
-                        rail_response, solve_contact, step_constants, wheel_elements)
+                        field_advance_and_load, field_entries, field_load,
+                        field_series_workspace, field_span, irregularity_under_wheels,
+                        kinetic_energy,
+                        rail_response, solve_contact, step_constants, step_force_weights,
+                        wheel_elements)
 from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
                          pool_slots, contact_flexibility, contact_vectors, failed_result,
                          initial_state, kernel_arrays, prepare)
@@ -83,8 +86,9 @@ NOALIAS = _noalias_option()
 
 @njit(cache=True)
 def _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t, a_t,
-                     q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc):
-    """One row pass: F^ of every run (mass by diagonals, damping by rows, HHT stiffness, the
+                     field, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc):
+    """One row pass: F^ of every run (gravity and the moving field's part ``field`` (n_track,
+    R), mass by diagonals, damping by rows, HHT stiffness, the
     HHT contact forces scatter_force[s, r] at scatter_row[s]) and the forward substitution
     L x = F^ (x left in y_t), in the single-run kernel's order of additions per row."""
     n_t, n_r = u_t.shape
@@ -114,7 +118,8 @@ def _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_
         g = track.gravity[i]
         d0 = diagonals[0, i]
         for r in range(n_r):
-            y_t[i, r] = g + d0 * q_m[i, r]
+            gr = g + field[r, i] if hht else g
+            y_t[i, r] = gr + d0 * q_m[i, r]
         for k in range(1, mass_width):
             if i + k < n_t:
                 dk = diagonals[k, i]
@@ -217,8 +222,8 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
 
 @njit(cache=True, **NOALIAS)    # its arrays never alias (see _noalias_option)
 def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, narrow, c,
-                          alpha, u_t, v_t, a_t, q_m, q_c, y_pad, scatter_row, scatter_force,
-                          n_scatter, acc):
+                          alpha, u_t, v_t, a_t, field, q_m, q_c, y_pad, scatter_row,
+                          scatter_force, n_scatter, acc):
     """:func:`_rhs_and_forward` unrolled for a band of FAST_WIDTH: q_m, q_c are rings of
     RING rows (track row j in ring row (j + FAST_WIDTH - 1) & (RING - 1), zero beyond the
     track), y_pad has FAST_WIDTH - 1 zero rows above and below the track rows, so every row
@@ -317,7 +322,7 @@ def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, n
             continue
         out = y_pad[row]
         for r in range(n_r):
-            s = g + m0 * q_m[k0, r]
+            s = (g + field[r, i]) + m0 * q_m[k0, r]
             s += m1 * q_m[kp1, r]
             s += m2 * q_m[km1, r]
             s += m3 * q_m[kp2, r]
@@ -648,15 +653,17 @@ def _record_runs(row, t, track, wheels, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, i
 
 @njit(cache=True, nogil=True)   # nogil: see integrate.run_smw
 def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_source,
-                  gather_value, fast, fast_rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, pool,
-                  records, times, status):
+                  gather_value, fast, fast_rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta,
+                  field_v, field_a, damp_v, damp_a, pool, records, times, status):
     """March R runs sharing one step matrix ctrl.n_steps steps from their states (in place).
 
     track, vehicle, supports, ctrl: shared (as for :func:`railsweep.kernels.integrate.run_smw`);
     wheels, records: typed lists of each run's WheelArrays / Recorder; (row_start,
     gather_source, gather_value): :func:`railsweep.kernels.banded.row_gather` of the track damping; fast: whether
     ``fast_rows`` = :func:`fast_row_arrays` holds (the unrolled row pass), else dummies; u_t, v_t, a_t
-    (n_track, R), u_v, v_v, a_v (n_vehicle, R); p, delta (R, n_wheels); pool: the shared
+    (n_track, R), u_v, v_v, a_v (n_vehicle, R); p, delta (R, n_wheels); field_v, field_a,
+    damp_v, damp_a (R, n_track): each run's rates of the moving field (as
+    :class:`railsweep.kernels.integrate.KernelState`, used with HHT); pool: the shared
     influence-column cache; times (R, n_rows); status (R,) int64, OK on entry (a run entering
     with another code is left alone). Each run's status, state and record end as
     :func:`run_smw` leaves them, but that records whose support histories (pad_force,
@@ -704,10 +711,29 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     coupling = np.zeros((2, 3, n_w, 4))
     coupling_dofs = -np.ones((3, n_w, 4), np.int64)
     series, series_terms = field_series_workspace(track)
+    # the moving field's entries (DOFs shared, values per run) at t = 0 and its part of the
+    # first right-hand side, run by run as integrate.run_smw has them
+    damped = False
+    for e in range(track.foundation_damping.size):
+        damped = damped or track.foundation_damping[e] > 0.0
+    field = np.zeros((n_r, n_t))            # each run's field part of the right-hand side
+    spans = np.zeros((n_r, 2), np.int64)
+    field_dofs = -np.ones((2, n_w, 4), np.int64)
+    field_q = np.zeros((2, n_r, n_w, 4))
+    field_r = np.zeros((2, n_r, n_w, 4))
+    consistent = alpha != 0.0
     field_coupling_at(track, wheels[0], ctrl, 0.0, 0, coupling, coupling_dofs, series,
                       series_terms)
-    field_coupling_at(track, wheels[0], ctrl, dt, 1, coupling, coupling_dofs, series,
-                      series_terms)
+    if consistent:
+        for r in range(n_r):
+            field_entries(coupling, coupling_dofs, 0, p[r], field_dofs[0], field_q[0, r],
+                          field_r[0, r])
+            field_load(c, one_a, alpha, damped, field_v[r], field_a[r], damp_v[r], damp_a[r],
+                       field_dofs[0], field_q[0, r], field_r[0, r], field[r])
+            field_span(field_v[r], field_a[r], damp_v[r], damp_a[r], spans[r])
+    else:
+        field_coupling_at(track, wheels[0], ctrl, dt, 1, coupling, coupling_dofs, series,
+                          series_terms)
     s_mat = np.empty((n_w, n_w))
     work_matrices = np.empty((n_r, 2, n_w, n_w))
     work_vectors = np.empty((n_r, 5, n_w))
@@ -827,11 +853,12 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         # --- track: F^ and y = K0^-1 F^ ----------------------------------------------------------
         if fast:
             _rhs_and_forward_fast(track, mass_rows, damping_source, damping_value, forward_rows,
-                                  narrow, c, alpha, u_t, v_t, a_t, q_m_ring, q_c_ring, y_pad, scatter_row,
-                                  scatter_force, n_scatter, acc)
+                                  narrow, c, alpha, u_t, v_t, a_t, field, q_m_ring, q_c_ring,
+                                  y_pad, scatter_row, scatter_force, n_scatter, acc)
         else:
             _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t,
-                             a_t, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter, acc)
+                             a_t, field, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter,
+                             acc)
         if fast:
             _backward_fast(backward_rows, narrow_back, y_pad)
         else:
@@ -846,10 +873,8 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             for r in range(n_r):
                 y_v[row, r] = acc[r]
         # --- the wheels' forces on the rail, with the moving clamped-element field's inertia --
-        field_coupling_at(track, wheels0, ctrl, (n + 2) * dt, (n + 2) % 3, coupling,
-                          coupling_dofs, series, series_terms)
-        contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, n % 3, (n + 1) % 3,
-                              (n + 2) % 3, dt, force_dofs, force_weight)
+        step_force_weights(track, wheels0, ctrl, n, consistent, shape, dofs, one_a, c, coupling,
+                           coupling_dofs, series, series_terms, force_dofs, force_weight)
         # --- influence columns (shared: they depend on K0 and the wheel positions only) ----
         # (packed per wheel as in run_smw: column_slot[i, q], column_weight[i, q], q < count)
         full = False
@@ -929,6 +954,16 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                     cj = col[j]
                     for r in range(n_r):
                         y_t[j, r] += weight[r] * cj
+        if consistent:
+            old, new = n % 2, (n + 1) % 2
+            for r in range(n_r):
+                field_entries(coupling, coupling_dofs, (n + 1) % 3, p[r], field_dofs[new],
+                              field_q[new, r], field_r[new, r])
+                if status[r] == OK:
+                    field_advance_and_load(c, dt, ctrl.gamma, one_a, alpha, damped, field_v[r],
+                                           field_a[r], damp_v[r], damp_a[r], field_dofs[old],
+                                           field_q[old, r], field_r[old, r], field_dofs[new],
+                                           field_q[new, r], field_r[new, r], field[r], spans[r])
         _advance_batch(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma)
         _advance_batch(y_v, u_v, v_v, a_v, c, dt, ctrl.gamma)
         for r in range(n_r):
@@ -1219,7 +1254,8 @@ def run_batch_fast(setups, force_general: bool = False,
     run_smw_batch(track_arrays, vehicle_arrays, typed_list(wheels), first.support_arrays(),
                   first.controls(), *batch_rows(track_arrays, force_general), u_t,
                   np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros_like(u_v),
-                  np.zeros_like(u_v), p, delta, pool, typed_list(records), times, status)
+                  np.zeros_like(u_v), p, delta, *(np.zeros((n_r, n_t)) for _ in range(4)), pool,
+                  typed_list(records), times, status)
     for column, (r, *_) in enumerate(starts):
         results[r] = SimulationResult(setups[r], int(status[column]), times[column].copy(),
                                       records[column], static_rail[column], "smw")
@@ -1291,6 +1327,9 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
     delta = np.ascontiguousarray(np.stack([s[3] for s in states]))
     v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
     v_v, a_v = np.zeros_like(u_v), np.zeros_like(u_v)
+    # the moving field's rates (field_v, field_a, damp_v, damp_a; (R, n_track)), shifted with
+    # the state
+    rates = [np.zeros(u_t.shape[::-1]) for _ in range(4)]
     track_arrays, vehicle_arrays = window.arrays
     rows = batch_rows(track_arrays, force_general)
     ctrl0 = first.controls()
@@ -1301,7 +1340,8 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
         t0 = done * dt
         new_offset = window.offset_bays(float(first.x_start.min() + speed * t0))
         if new_offset != offset_bays:
-            window.shift_state(u_t, v_t, a_t, new_offset - offset_bays)
+            window.shift_state(u_t, [v_t, a_t, *(rate.T for rate in rates)],
+                               new_offset - offset_bays)
             offset_bays = new_offset
         steps = min(plan.segment_steps, n_steps - done)
         wheels, segments = [], []
@@ -1313,7 +1353,7 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
                                                    p[column]))
         status = np.zeros(len(alive), np.int64)
         run_smw_batch(track_arrays, vehicle_arrays, typed_list(wheels), segments[0].supports,
-                      ctrl, *rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, window.pool,
+                      ctrl, *rows, u_t, v_t, a_t, u_v, v_v, a_v, p, delta, *rates, window.pool,
                       typed_list([s.record for s in segments]),
                       np.zeros((len(alive), segments[0].time.size)), status)
         for column, r in enumerate(alive):
@@ -1325,6 +1365,7 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
             alive = [alive[k] for k in keep]
             u_t, v_t, a_t, u_v, v_v, a_v = (np.ascontiguousarray(x[:, keep])
                                             for x in (u_t, v_t, a_t, u_v, v_v, a_v))
+            rates = [np.ascontiguousarray(x[keep]) for x in rates]
             p, delta = np.ascontiguousarray(p[keep]), np.ascontiguousarray(delta[keep])
     for r in runs:
         recorder_of[r].close()

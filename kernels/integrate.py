@@ -31,16 +31,25 @@ between the nodes) has mass: the nodal equations carry d^2/dt^2 (m(xi(t)) p), m(
 int rho A N_w^T G_w + rho I N_theta^T G_theta dx its kinetic coupling with the element's DOFs
 (:func:`railsweep.kernels.elements.element_inertia_coupling`; evaluated per step from a Chebyshev
 series in xi built once per distinct element, :func:`railsweep.kernels.elements.field_coupling_series`,
-equal to the quadrature to round-off), taken as the second central
-difference of the wheel's motion at the current force,
-    rail part of U_f p1 = -((1+alpha) N(t1) - (m(t2) - 2 m(t1) + m(t0)) / dt^2) p1,
-(:func:`contact_force_weights`; t2 = t1 + dt is known, the wheels move at constant speed), so a
-node crossing passes the kink's momentum to the nodes smoothly instead of at once; a continuous
-foundation's damping c acts on the field as d/dt (d(xi(t)) p), d = c int N^T G_w dx
-(:func:`railsweep.kernels.elements.element_damping_coupling`), -(d(t2) - d(t0)) / (2 dt) in U_f.
-Without them a Timoshenko rail carried a v/h harmonic (max |DAF - 1| 0.0124 on a smooth damped
-Winkler track at 300 km/h, 0.0039 with them). S is then not symmetric; Z uses the same cached
-columns (those of the elements under a wheel at t0, t1, t2), no extra solve.
+equal to the quadrature to round-off), and a continuous foundation's damping c acts on the field
+as d/dt (d(xi(t)) p), d = c int N^T G_w dx
+(:func:`railsweep.kernels.elements.element_damping_coupling`). With HHT, Q = m p and R = d p take
+the integrator's own discrete derivatives, with rates of their own in the state
+(:class:`KernelState`): the step holds their implicit parts,
+    rail part of U_f p1 = -((1+alpha) N(t1) - c0 m(t1) - (1+alpha) c3 d(t1)) p1,
+and the right-hand side their history (:func:`field_advance_and_load`), so at a node crossing
+the nodes take the shear kink's momentum through the same derivatives the field gives it up
+with and no impulse reaches the wheel (rigid contact on a Timoshenko rail: DAF 1.041 at 4
+elements per bay against 1.142 with central differences). With average acceleration, whose
+highest mode does not decay (the nodes' velocity jump would ring for ever), they are the
+central differences of the wheel's motion at the current force,
+    rail part of U_f p1 = -((1+alpha) N(t1) - (m(t2) - 2 m(t1) + m(t0)) / dt^2
+                           - (d(t2) - d(t0)) / (2 dt)) p1,
+(:func:`contact_force_weights`; t2 = t1 + dt is known, the wheels move at constant speed), a
+crossing handing the momentum over across two steps. Without either a Timoshenko rail carried a
+v/h harmonic (max |DAF - 1| 0.0124 on a smooth damped Winkler track at 300 km/h, 0.0039 with
+them). S is then not symmetric; Z uses the same cached columns (those of the elements under a
+wheel at t0, t1, t2), no extra solve.
 
 Two rails (:class:`railsweep.kernels.track.Track` with ``rails=2``): each wheel runs on rail ``WheelArrays.rail[i]``
 (0 left, 1 right) over its own profile row; the node maps of ``TrackArrays`` are rail-major
@@ -133,15 +142,28 @@ Recorder = namedtuple(
 )
 
 
-KernelState = namedtuple("KernelState", "u_t v_t a_t u_v v_v a_v p delta")
+KernelState = namedtuple(
+    "KernelState", "u_t v_t a_t u_v v_v a_v p delta field_v field_a damp_v damp_a")
 # The state run_smw marches, updated in place: track displacement, velocity, acceleration
 # (n_track,) [m, m/s, m/s^2], vehicle displacement, velocity, acceleration (n_vehicle,), contact
-# forces p (n_wheels,) [N] and compressions delta (n_wheels,) [m] (the Newton start)
+# forces p (n_wheels,) [N] and compressions delta (n_wheels,) [m] (the Newton start), and the
+# integrator's state of the moving clamped-element field: field_v, field_a (n_track,) the
+# Newmark rates of its kinetic coupling Q = sum_i m_i(xi_i) p_i [kg m/s, kg m/s^2 per DOF],
+# damp_v, damp_a those of its damping coupling R = sum_i d_i(xi_i) p_i (see
+# :func:`field_advance_and_load`; Q and R themselves follow from the wheels' positions and p).
+
+
+def kernel_state(u_t, u_v, p, delta) -> KernelState:
+    """A :class:`KernelState` at rest: displacements u_t, u_v, forces p, compressions delta,
+    every rate (and the field's) zero."""
+    return KernelState(u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros_like(u_v),
+                       np.zeros_like(u_v), p, delta, np.zeros_like(u_t), np.zeros_like(u_t),
+                       np.zeros_like(u_t), np.zeros_like(u_t))
 SmwWorkspace = namedtuple(
     "SmwWorkspace",
     "q_m q_c y_t y_next y_v r_v q_mv q_cv shape dofs shape_old dofs_old wheel_el wheel_xi "
     "column_count column_slot column_weight force_dofs force_weight coupling coupling_dofs series "
-    "series_terms s_mat contact_matrices "
+    "series_terms field_load field_dofs field_q field_r field_span s_mat contact_matrices "
     "contact_vectors contact_indices tmp4 delta_free rolled irr active p_old slot_dof slot_used "
     "slot_range dof_slot mass_sparse mass_start mass_index mass_empty damping_start "
     "damping_source damping_value pool",
@@ -151,6 +173,9 @@ SmwWorkspace = namedtuple(
 # call), so one workspace serves any number of calls with the same results as fresh ones.
 # column_count/slot/weight: per wheel, the cached columns its force loads this step and their
 # weights (the entries of force_dofs / force_weight that carry a column, in their order);
+# field_load: the moving field's part of the next right-hand side (field_advance_and_load),
+# field_dofs / field_q / field_r: each wheel's entries of Q and R at the last step (two levels),
+# field_span: the DOFs [lo, hi) whose field rates may be nonzero;
 # mass_sparse/start/index: the mass product's pattern (diagonal_pattern), mass_empty: its empty
 # diagonals (empty_diagonals, for diagonal_rows_symv_add), damping_start/source/
 # value: the track damping by rows (row_gather); pool: the cache of influence columns of K0^-1
@@ -197,7 +222,10 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
         column_weight=np.empty((n_w, 12)), force_dofs=np.empty((n_w, 12), np.int64),
         force_weight=np.zeros((n_w, 12)), coupling=np.zeros((2, 3, n_w, 4)),
         coupling_dofs=np.empty((3, n_w, 4), np.int64), series=series,
-        series_terms=series_terms, s_mat=np.empty((n_w, n_w)),
+        series_terms=series_terms, field_load=np.zeros(n_t),
+        field_dofs=np.empty((2, n_w, 4), np.int64), field_q=np.zeros((2, n_w, 4)),
+        field_r=np.zeros((2, n_w, 4)), field_span=np.zeros(2, np.int64),
+        s_mat=np.empty((n_w, n_w)),
         contact_matrices=contact_matrices, contact_vectors=contact_vectors,
         contact_indices=contact_indices, tmp4=np.empty(4), delta_free=np.empty(n_w),
         rolled=np.empty(n_w), irr=np.empty(n_w), active=np.ones(n_w, np.bool_),
@@ -250,14 +278,16 @@ def _advance(u_new, u, v, a, c, dt, gamma):
 
 
 @njit(cache=True)
-def advance_and_load(u_new, u, v, a, c, dt, gamma, one_a, alpha, gravity, mass_main, q_m, q_c,
-                     load):
+def advance_and_load(u_new, u, v, a, c, dt, gamma, one_a, alpha, gravity, with_field, field,
+                     mass_main, q_m, q_c, load):
     """The Newmark update of :func:`_advance` fused with the first pass of the next step's
     right-hand side, over the same rows in one sweep:
 
         q_m = c0 u + c1 v + c2 a,   q_c = (1 + alpha)(c3 u + c4 v + c5 a) + alpha v,
-        load = gravity + diag(M) q_m
+        load = gravity + field + diag(M) q_m
 
+    (field: the moving clamped-element field's part with HHT, :func:`field_advance_and_load`,
+    read only when ``with_field``)
     (the main diagonal of the mass product; the off-diagonal mass and the damping products
     follow by :func:`railsweep.kernels.banded.pattern_symv_add` and
     :func:`railsweep.kernels.banded.coo_symv_add`). Same operations as the two separate
@@ -273,18 +303,21 @@ def advance_and_load(u_new, u, v, a, c, dt, gamma, one_a, alpha, gravity, mass_m
         q = c[0] * u_now + c[1] * v_new + c[2] * a_new
         q_m[i] = q
         q_c[i] = one_a * (c[3] * u_now + c[4] * v_new + c[5] * a_new) + alpha * v_new
-        load[i] = gravity[i] + mass_main[i] * q
+        g = gravity[i] + field[i] if with_field else gravity[i]
+        load[i] = g + mass_main[i] * q
 
 
 @njit(cache=True)
-def load_vectors(u, v, a, c, one_a, alpha, gravity, mass_main, q_m, q_c, load):
+def load_vectors(u, v, a, c, one_a, alpha, gravity, with_field, field, mass_main, q_m, q_c,
+                 load):
     """The first pass of the right-hand side alone (:func:`advance_and_load` without the
     update): for the first step."""
     for i in range(u.size):
         q = c[0] * u[i] + c[1] * v[i] + c[2] * a[i]
         q_m[i] = q
         q_c[i] = one_a * (c[3] * u[i] + c[4] * v[i] + c[5] * a[i]) + alpha * v[i]
-        load[i] = gravity[i] + mass_main[i] * q
+        g = gravity[i] + field[i] if with_field else gravity[i]
+        load[i] = g + mass_main[i] * q
 
 
 @njit(cache=True)
@@ -742,22 +775,42 @@ def field_coupling_at(track, wheels, ctrl, t, level, coupling, coupling_dofs, se
 
 
 @njit(cache=True)
-def contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, before, now, after, dt,
-                          force_dofs, force_weight):
+def contact_force_weights(shape, dofs, one_a, c, dt, consistent, coupling, coupling_dofs, before,
+                          now, after, force_dofs, force_weight):
     """Rail DOFs and weights of each wheel's force on the rail in the step equation, per unit
-    contact force p1 at t1:
+    contact force p1 at t1: the contact vector less the inertia and the foundation damping of
+    the clamped-element field moving with the wheel (m = coupling[0], its kinetic coupling,
+    :func:`railsweep.kernels.elements.element_inertia_coupling`, d = coupling[1], its damping
+    coupling, of the element under the wheel at t0, t1, t2 = ring levels before, now, after).
+
+    ``consistent`` (HHT, alpha < 0): Q = m p and R = d p are taken with the integrator's own
+    discrete derivatives, whose history parts come with the right-hand side
+    (:func:`field_advance_and_load`); the step holds their implicit parts,
+
+        (1 + alpha) N(t1) - c0 m(t1) - (1 + alpha) c3 d(t1)     (entries 0-3).
+
+    Otherwise (average acceleration, whose highest mode does not decay: a velocity jump of the
+    nodes would ring for ever, see :func:`field_advance_and_load`): central differences at the
+    current force,
 
         (1 + alpha) N(t1) - (m(t2) - 2 m(t1) + m(t0)) / dt^2 - (d(t2) - d(t0)) / (2 dt)
 
-    the contact vector less the inertia and the foundation damping of the clamped-element field
-    moving with the wheel (m = coupling[0], the kinetic coupling of
-    :func:`railsweep.kernels.elements.element_inertia_coupling`, d = coupling[1], the damping
-    coupling, of the element under the wheel at t0, t1, t2 = ring levels before, now, after:
-    central differences of m(xi(t)) p and d(xi(t)) p at the current force). Entries 0-3 are the
-    element at t1, 4-7 at t2, 8-11 at t0 (-1: no DOF); an entry on a DOF an earlier entry
-    already has is added to that one and dropped (the usual case: the wheel stays in one element
-    over t0..t2), so a step away from a node crossing combines four influence columns per wheel,
-    as the plain contact vector does."""
+    entries 0-3 the element at t1, 4-7 at t2, 8-11 at t0 (-1: no DOF); an entry on a DOF an
+    earlier entry already has is added to that one and dropped (the usual case: the wheel stays
+    in one element over t0..t2), so a step away from a node crossing combines four influence
+    columns per wheel, as the plain contact vector does."""
+    if consistent:
+        c0 = c[0]
+        c3 = one_a * c[3]
+        for i in range(shape.shape[0]):
+            for m in range(4):
+                force_dofs[i, m] = dofs[i, m]
+                force_weight[i, m] = (one_a * shape[i, m] - c0 * coupling[0, now, i, m]
+                                      - c3 * coupling[1, now, i, m])
+            for q in range(4, 12):
+                force_dofs[i, q] = -1
+                force_weight[i, q] = 0.0
+        return
     inv_dt2 = 1.0 / (dt * dt)
     half_inv_dt = 0.5 / dt
     for i in range(shape.shape[0]):
@@ -780,6 +833,185 @@ def contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, before, n
                     force_dofs[i, q] = -1
                     force_weight[i, q] = 0.0
                     break
+
+
+FIELD_FLOOR = 1e-200
+# rates of the moving field below this are zero: with HHT a tail behind the wheels decays
+# geometrically and would reach subnormal numbers, whose arithmetic is tens of times slower
+
+
+@njit(cache=True)
+def step_force_weights(track, wheels, ctrl, n, consistent, shape, dofs, one_a, c, coupling,
+                       coupling_dofs, series, series_terms, force_dofs, force_weight):
+    """Step n's field couplings and the wheels' force weights (:func:`contact_force_weights`):
+    with the integrator's rates the couplings at t1 into ring level (n + 1) % 3, with central
+    differences those at t2 into level (n + 2) % 3 (t0 and t1 came with the steps before)."""
+    dt = ctrl.dt
+    if consistent:
+        field_coupling_at(track, wheels, ctrl, (n + 1) * dt, (n + 1) % 3, coupling,
+                          coupling_dofs, series, series_terms)
+    else:
+        field_coupling_at(track, wheels, ctrl, (n + 2) * dt, (n + 2) % 3, coupling,
+                          coupling_dofs, series, series_terms)
+    contact_force_weights(shape, dofs, one_a, c, dt, consistent, coupling, coupling_dofs, n % 3,
+                          (n + 1) % 3, (n + 2) % 3, force_dofs, force_weight)
+
+
+@njit(cache=True)
+def field_entries(coupling, coupling_dofs, level, p, field_dofs, field_q, field_r):
+    """Each wheel's entries of the field's couplings at the current step: Q = m p and R = d p
+    on the DOFs of the element under it (ring level ``level`` of coupling_dofs, -1: none)."""
+    for i in range(p.size):
+        for m in range(4):
+            field_dofs[i, m] = coupling_dofs[level, i, m]
+            field_q[i, m] = coupling[0, level, i, m] * p[i]
+            field_r[i, m] = coupling[1, level, i, m] * p[i]
+
+
+@njit(cache=True)
+def field_load_at(c, one_a, alpha, damped, field_v, field_a, damp_v, damp_a, j):
+    """The field's right-hand-side term at DOF j from its rates alone:
+    c1 Q' + c2 Q'' (+ (1 + alpha)(c4 R' + c5 R'') + alpha R' with foundation damping)."""
+    value = c[1] * field_v[j] + c[2] * field_a[j]
+    if damped:
+        value += one_a * (c[4] * damp_v[j] + c[5] * damp_a[j]) + alpha * damp_v[j]
+    return value
+
+
+@njit(cache=True)
+def field_rate_decay(v0, a0, c1, c2, dt, gamma):
+    """One step of the rates' free recurrence (Q1 = Q0): (v1, a1), both zero once they fall
+    below FIELD_FLOOR (a decayed tail: zero, not subnormal, whose arithmetic is slow)."""
+    a1 = -c1 * v0 - c2 * a0
+    v1 = v0 + dt * ((1.0 - gamma) * a0 + gamma * a1)
+    if abs(v1) < FIELD_FLOOR and abs(a1) < FIELD_FLOOR:
+        return 0.0, 0.0
+    return v1, a1
+
+
+@njit(cache=True)
+def field_span(field_v, field_a, damp_v, damp_a, span):
+    """span <- [lo, hi): the first and one past the last DOF with a nonzero field rate (lo = hi
+    = 0: none), for :func:`field_advance_and_load`."""
+    lo, hi = 0, 0
+    for j in range(field_v.size):
+        if field_v[j] != 0.0 or field_a[j] != 0.0 or damp_v[j] != 0.0 or damp_a[j] != 0.0:
+            if hi == 0:
+                lo = j
+            hi = j + 1
+    span[0], span[1] = lo, hi
+
+
+@njit(cache=True)
+def field_load(c, one_a, alpha, damped, field_v, field_a, damp_v, damp_a, field_dofs, field_q,
+               field_r, load):
+    """load <- the moving clamped-element field's part of the next right-hand side from its
+    state: the rates' terms (:func:`field_load_at`) on every DOF, plus c0 Q + (1 + alpha) c3 R
+    on the wheels' entries (as the mass and damping predictors c0 u + ..., (1 + alpha) c3 u +
+    ... of the nodal displacements)."""
+    c1, c2, c4, c5 = c[1], c[2], c[4], c[5]
+    for j in range(load.size):
+        value = c1 * field_v[j] + c2 * field_a[j]
+        if damped:
+            value += one_a * (c4 * damp_v[j] + c5 * damp_a[j]) + alpha * damp_v[j]
+        load[j] = value
+    field_entry_loads(c, one_a, field_dofs, field_q, field_r, load)
+
+
+@njit(cache=True)
+def field_advance_and_load(c, dt, gamma, one_a, alpha, damped, field_v, field_a, damp_v,
+                           damp_a, old_dofs, old_q, old_r, new_dofs, new_q, new_r, load, span):
+    """Advance the Newmark state of the field's couplings from Q0, R0 (old entries) to Q1, R1
+    (new entries) and write the next right-hand side's field part into ``load``.
+
+    The moving clamped-element field G p carries inertia and, on a continuous foundation,
+    damping; the nodal equations hold them as d^2 Q / dt^2 and d R / dt, Q = sum_i m_i(xi_i) p_i,
+    R = sum_i d_i(xi_i) p_i, taken with the integrator's own rule,
+
+        Q''_1 = c0 (Q1 - Q0) - c1 Q'_0 - c2 Q''_0,   Q'_1 = Q'_0 + dt ((1 - gamma) Q''_0 + gamma Q''_1)
+
+    (R alike), as the nodal accelerations and velocities are: a node crossing then hands the
+    shear kink's momentum from the field to the nodes with the same discrete derivatives the
+    nodes take it with, so the two cancel and no impulse reaches the wheel. Q and R live on the
+    elements under the wheels, their rates on the DOFs the wheels have passed until the tail
+    there has decayed (below FIELD_FLOOR: zero): one pass over those, span = [lo, hi) (an int64
+    pair, updated), with Q1 = Q0 (the rates' free recurrence), then the entries' changes.
+
+    Used with HHT (alpha < 0) only: the nodes take the kink's momentum as a velocity jump, and
+    the average-acceleration rule (alpha = 0) keeps any velocity jump met between two steps as
+    a two-step oscillation of the velocities that never decays (and of the accelerations that
+    grows), seen in the pad dampers' forces; there the field's inertia is taken by central
+    differences (:func:`contact_force_weights`). HHT damps that mode within a few steps."""
+    c1, c2, c4, c5 = c[1], c[2], c[4], c[5]
+    # the DOFs whose rates may be nonzero: span [lo, hi) grown by the entries, shrunk where
+    # the rates have decayed to zero (outside it rates and load are exactly 0)
+    lo, hi = span[0], span[1]
+    for i in range(old_dofs.shape[0]):
+        for m in range(4):
+            for d in (old_dofs[i, m], new_dofs[i, m]):
+                if d >= 0:
+                    lo = d if hi <= lo else min(lo, d)
+                    hi = d + 1 if hi <= lo else max(hi, d + 1)
+    for j in range(lo, hi):
+        # field_load_at written out (a call per DOF with the arrays costs more than the
+        # arithmetic; field_rate_decay takes scalars only)
+        v_new, a_new = field_rate_decay(field_v[j], field_a[j], c1, c2, dt, gamma)
+        field_v[j] = v_new
+        field_a[j] = a_new
+        value = c1 * v_new + c2 * a_new
+        if damped:
+            v_new, a_new = field_rate_decay(damp_v[j], damp_a[j], c1, c2, dt, gamma)
+            damp_v[j] = v_new
+            damp_a[j] = a_new
+            value += one_a * (c4 * v_new + c5 * a_new) + alpha * v_new
+        load[j] = value
+    rate = dt * gamma * c[0]
+    for i in range(old_dofs.shape[0]):
+        for m in range(4):
+            d = old_dofs[i, m]
+            if d >= 0:
+                field_a[d] -= c[0] * old_q[i, m]
+                field_v[d] -= rate * old_q[i, m]
+                if damped:
+                    damp_a[d] -= c[0] * old_r[i, m]
+                    damp_v[d] -= rate * old_r[i, m]
+            d = new_dofs[i, m]
+            if d >= 0:
+                field_a[d] += c[0] * new_q[i, m]
+                field_v[d] += rate * new_q[i, m]
+                if damped:
+                    damp_a[d] += c[0] * new_r[i, m]
+                    damp_v[d] += rate * new_r[i, m]
+    # the rates' terms again where an entry changed them, then the entries' own terms
+    for i in range(old_dofs.shape[0]):
+        for m in range(4):
+            d = old_dofs[i, m]
+            if d >= 0:
+                load[d] = field_load_at(c, one_a, alpha, damped, field_v, field_a, damp_v,
+                                        damp_a, d)
+            d = new_dofs[i, m]
+            if d >= 0:
+                load[d] = field_load_at(c, one_a, alpha, damped, field_v, field_a, damp_v,
+                                        damp_a, d)
+    field_entry_loads(c, one_a, new_dofs, new_q, new_r, load)
+    while lo < hi and field_v[lo] == 0.0 and field_a[lo] == 0.0 and (
+            not damped or (damp_v[lo] == 0.0 and damp_a[lo] == 0.0)):
+        lo += 1
+    while hi > lo and field_v[hi - 1] == 0.0 and field_a[hi - 1] == 0.0 and (
+            not damped or (damp_v[hi - 1] == 0.0 and damp_a[hi - 1] == 0.0)):
+        hi -= 1
+    span[0], span[1] = lo, hi
+
+
+@njit(cache=True)
+def field_entry_loads(c, one_a, field_dofs, field_q, field_r, load):
+    """load += c0 Q + (1 + alpha) c3 R on the wheels' entries."""
+    c3 = one_a * c[3]
+    for i in range(field_dofs.shape[0]):
+        for m in range(4):
+            d = field_dofs[i, m]
+            if d >= 0:
+                load[d] += c[0] * field_q[i, m] + c3 * field_r[i, m]
 
 
 @njit(cache=True)
@@ -898,6 +1130,10 @@ def clear_tables(work):
     work.force_weight[:] = 0.0
     work.coupling[:] = 0.0
     work.coupling_dofs[:] = -1
+    work.field_dofs[:] = -1
+    work.field_q[:] = 0.0
+    work.field_r[:] = 0.0
+    work.field_span[:] = 0
     work.series[:] = 0.0
     work.series_terms[:] = 0
     work.slot_dof[:] = -1
@@ -915,7 +1151,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     ctrl.record_every steps (row 0 = the initial state); running summaries are taken while a
     wheel is inside [window_start, window_end]. Returns a status.
     """
-    u_t, v_t, a_t, u_v, v_v, a_v, p, delta = state
+    u_t, v_t, a_t, u_v, v_v, a_v, p, delta, field_v, field_a, damp_v, damp_a = state
     clear_tables(work)
     n_t = u_t.size
     n_v = u_v.size
@@ -949,8 +1185,25 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     coupling_dofs = work.coupling_dofs
     series = work.series
     series_terms = work.series_terms
+    field = work.field_load
+    field_dofs = work.field_dofs
+    field_q = work.field_q
+    field_r = work.field_r
+    damped = False
+    for e in range(track.foundation_damping.size):
+        damped = damped or track.foundation_damping[e] > 0.0
+    # the moving field's inertia: with the integrator's rates (HHT) or central differences
+    consistent = alpha != 0.0
     field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs, series, series_terms)
-    field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs, series, series_terms)
+    if consistent:
+        # its entries at t = 0 and its part of the first right-hand side
+        field_entries(coupling, coupling_dofs, 0, p, field_dofs[0], field_q[0], field_r[0])
+        field_load(c, one_a, alpha, damped, field_v, field_a, damp_v, damp_a, field_dofs[0],
+                   field_q[0], field_r[0], field)
+        field_span(field_v, field_a, damp_v, damp_a, work.field_span)
+    else:
+        field_coupling_at(track, wheels, ctrl, dt, 1, coupling, coupling_dofs, series,
+                          series_terms)
     s_mat = work.s_mat
     contact = (work.contact_matrices, work.contact_vectors, work.contact_indices)
     tmp4 = work.tmp4
@@ -981,7 +1234,8 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     record_step(0, 0.0, track, wheels, supports, ctrl, u_t, v_t, a_t, u_v, v_v, a_v, p, irr,
                 record, time_out, True, tmp4)
     mass_main = track.mass_diagonals[0]
-    load_vectors(u_t, v_t, a_t, c, one_a, alpha, track.gravity, mass_main, q_m, q_c, y_t)
+    load_vectors(u_t, v_t, a_t, c, one_a, alpha, track.gravity, consistent, field, mass_main,
+                 q_m, q_c, y_t)
     for n in range(ctrl.n_steps):
         t1 = (n + 1) * dt
         # --- right-hand side F^ (track: banded products; vehicle: dense) ----------------
@@ -1036,10 +1290,16 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
                 acc += vehicle.inverse[r, k] * r_v[k]
             y_v[r] = acc
         # --- the wheels' forces on the rail, with the moving clamped-element field's inertia --
-        field_coupling_at(track, wheels, ctrl, (n + 2) * dt, (n + 2) % 3, coupling, coupling_dofs,
-                          series, series_terms)
-        contact_force_weights(shape, dofs, one_a, coupling, coupling_dofs, n % 3, (n + 1) % 3,
-                              (n + 2) % 3, dt, force_dofs, force_weight)
+        # (written out: as a call handing over the TrackArrays and WheelArrays tuples the step
+        # measured about 2 us slower; batched calls step_force_weights)
+        if consistent:
+            field_coupling_at(track, wheels, ctrl, t1, (n + 1) % 3, coupling, coupling_dofs,
+                              series, series_terms)
+        else:
+            field_coupling_at(track, wheels, ctrl, (n + 2) * dt, (n + 2) % 3, coupling,
+                              coupling_dofs, series, series_terms)
+        contact_force_weights(shape, dofs, one_a, c, dt, consistent, coupling, coupling_dofs,
+                              n % 3, (n + 1) % 3, (n + 2) % 3, force_dofs, force_weight)
         # --- influence columns of the DOFs the wheels load ----------------------------------
         for i in range(n_w):
             count = 0
@@ -1087,8 +1347,16 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
                     y_v[r] -= f * vehicle.inverse[r, wd]
             add_loaded_columns(y_t, pool, column_slot[i], column_weight[i], column_count[i],
                                slot_range, p[i])
+        if consistent:
+            old, new = n % 2, (n + 1) % 2
+            field_entries(coupling, coupling_dofs, (n + 1) % 3, p, field_dofs[new], field_q[new],
+                          field_r[new])
+            field_advance_and_load(c, dt, ctrl.gamma, one_a, alpha, damped, field_v, field_a,
+                                   damp_v, damp_a, field_dofs[old], field_q[old], field_r[old],
+                                   field_dofs[new], field_q[new], field_r[new], field,
+                                   work.field_span)
         advance_and_load(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma, one_a, alpha, track.gravity,
-                         mass_main, q_m, q_c, y_next)
+                         consistent, field, mass_main, q_m, q_c, y_next)
         y_t, y_next = y_next, y_t
         _advance(y_v, u_v, v_v, a_v, c, dt, ctrl.gamma)
         for i in range(n_w):

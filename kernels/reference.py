@@ -3,10 +3,14 @@
 At every step the full sparse step matrix of vehicle + track
     K^(t) = K0 + sum_i k_i u_f,i c_i^T,   U_f = (1 + alpha) U + W
 is assembled and factored with SciPy's sparse LU (every Newton iteration for nonlinear Hertz),
-with no condensation, no banded storage and no cached influence columns. W is the inertia of
-the clamped-element field moving with each wheel
-(:func:`railsweep.kernels.simulation.field_inertia_vectors`, the kernel's
-:func:`railsweep.kernels.integrate.contact_force_weights`). The rail's own flexibility G under
+with no condensation, no banded storage and no cached influence columns. W holds the inertia
+and foundation damping of the clamped-element field moving with each wheel, as the kernel's
+:func:`railsweep.kernels.integrate.contact_force_weights` has them: with HHT the implicit parts
+c0 m + (1 + alpha) c3 d (:func:`railsweep.kernels.simulation.field_couplings`; Q = m p and
+R = d p carry their own rates, whose history enters the right-hand side as the nodal
+displacements' does, :func:`railsweep.kernels.integrate.field_advance_and_load`), with average
+acceleration central differences (:func:`railsweep.kernels.simulation.field_inertia_vectors`).
+The rail's own flexibility G under
 the wheels enters as in the kernel (delta = U^T u - G p - r): linearised Hertz with the series
 stiffness (k_H^-1 + G)^-1, nonlinear laws by Newton on (u, delta) with the full sparse
 Jacobian. Rigid contact solves the saddle-point system [[K0, U_f,A], [U_A^T, -G_AA]] for the
@@ -23,7 +27,8 @@ import scipy.sparse.linalg as spla
 
 from . import integrate as _integrate
 from .simulation import (SimulationResult, StaticEquilibriumError, contact_flexibility,
-                         contact_vectors, failed_result, field_inertia_vectors, full_matrices,
+                         contact_vectors, failed_result, field_couplings, field_inertia_vectors,
+                         full_matrices,
                          initial_state, law_force, on_track)
 
 
@@ -50,6 +55,13 @@ def run_reference(setup) -> SimulationResult:
     v = np.zeros_like(u)
     a = np.zeros_like(u)
     u_mat_old = contact_vectors(setup, 0.0)
+    # the moving field's couplings Q = m p, R = d p and their rates (at rest at t = 0), with
+    # HHT; with average acceleration central differences (field_inertia_vectors)
+    consistent = alpha != 0.0
+    m_old, d_old = field_couplings(setup, 0.0)
+    q, r_field = (m_old @ p, d_old @ p) if consistent else (0.0 * (m_old @ p), 0.0 * (d_old @ p))
+    q_v, q_a = np.zeros_like(q), np.zeros_like(q)
+    r_v, r_a = np.zeros_like(q), np.zeros_like(q)
     p_old = p.copy()
     active = p > 0.0
     track_view = _track_view(setup)
@@ -64,10 +76,16 @@ def run_reference(setup) -> SimulationResult:
         t1 = (n + 1) * dt
         rhs = (gravity + mass @ (c[0] * u + c[1] * v + c[2] * a)
                + damping @ (one_a * (c[3] * u + c[4] * v + c[5] * a) + alpha * v)
-               + alpha * (stiffness @ u) + alpha * (u_mat_old @ p_old))
+               + alpha * (stiffness @ u) + alpha * (u_mat_old @ p_old)
+               + (c[0] * q + c[1] * q_v + c[2] * q_a)
+               + (one_a * (c[3] * r_field + c[4] * r_v + c[5] * r_a) + alpha * r_v))
         u_mat = contact_vectors(setup, t1)
         # the step equation's force vectors: contact plus the moving clamped-element field
-        u_force = (one_a * u_mat + field_inertia_vectors(setup, n + 1)).tocsr()
+        if consistent:
+            m_new, d_new = field_couplings(setup, t1)
+            u_force = (one_a * u_mat + c[0] * m_new + one_a * c[3] * d_new).tocsr()
+        else:
+            u_force = (one_a * u_mat + field_inertia_vectors(setup, n + 1)).tocsr()
         flexibility = contact_flexibility(setup, t1)
         r = setup.irregularity_at(t1)
         if setup.contact == "force":
@@ -93,6 +111,11 @@ def run_reference(setup) -> SimulationResult:
         _integrate.newmark_update(u_new, u, v, a, c, dt, gamma, v_new, a_new)
         u, v, a = u_new, v_new, a_new
         u_mat_old, p_old = u_mat, p.copy()
+        if consistent:
+            q_new, r_new = m_new @ p, d_new @ p
+            for value, old, rate, second in ((q_new, q, q_v, q_a), (r_new, r_field, r_v, r_a)):
+                _integrate.newmark_update(value, old, rate, second, c, dt, gamma, rate, second)
+            q, r_field = q_new, r_new
         if not np.all(np.isfinite(u)):
             status = _integrate.NON_FINITE
             break
@@ -133,7 +156,7 @@ def _track_view(setup):
 def _newton_step(k0, u_force, u_mat, flexibility, rhs, r, u_guess, delta_guess, setup, wheels,
                  t1):
     """Newton on R(u, delta) = (K0 u + U_f p(delta) - rhs, U^T u - G p(delta) - r - delta)
-    (U_f = (1+alpha) U + W, :func:`railsweep.kernels.simulation.field_inertia_vectors`) with a
+    (U_f = (1+alpha) U + W, W the moving field's implicit part, see the module) with a
     fresh LU of the full Jacobian per iteration."""
     u = u_guess.copy()
     delta = delta_guess.copy()

@@ -486,43 +486,52 @@ def field_inertia_vectors(setup: RunSetup, step: int) -> sp.csr_matrix:
     (:func:`railsweep.kernels.elements.element_inertia_coupling`), d_i the foundation damping
     times :func:`railsweep.kernels.elements.element_damping_coupling`. The step equation is
     K0 u1 + ((1 + alpha) U + W) p1 = F^ (the reference solver's form of
-    :func:`railsweep.kernels.integrate.contact_force_weights`)."""
+    :func:`railsweep.kernels.integrate.contact_force_weights` with average acceleration; with
+    HHT see :func:`field_couplings`)."""
+    dt = setup.dt
+    (m2, d2), (m1, _), (m0, d0) = (field_couplings(setup, level * dt)
+                                   for level in (step + 1, step, step - 1))
+    return ((m2 - 2.0 * m1 + m0) / (dt * dt) + (d2 - d0) / (2.0 * dt)).tocsr()
+
+
+def field_couplings(setup: RunSetup, t: float):
+    """(m, d), each (n_track + n_vehicle, k) sparse: the kinetic coupling m_i of the
+    clamped-element field moving with wheel i with the rail DOFs of the element under it at
+    time t (:func:`railsweep.kernels.elements.element_inertia_coupling`), and its damping
+    coupling d_i (the foundation damping times
+    :func:`railsweep.kernels.elements.element_damping_coupling`). The nodal equations carry
+    d^2/dt^2 (m p) + d/dt (d p), with HHT taken with the integrator's own discrete derivatives
+    (:func:`railsweep.kernels.integrate.field_advance_and_load`)."""
     model, vehicle, track = setup.model, setup.vehicle, setup.track
     inertia = rail_inertia(track)
     h = float(model.element_length)
-    dt = setup.dt
-    inv_dt2 = 1.0 / (dt * dt)
     damping = model.element_winkler_damping          # c [N s/m^2] per element
-    half_inv_dt = 0.5 / dt
-    rows, cols, vals = [], [], []
+    rows, cols, masses, dampings = [], [], [], []
     coupling = np.zeros(4)
     damping_coupling = np.zeros(4)
     ei, shear = float(track.rail.bending_stiffness), float(track.shear_flexibility)
     if inertia["mass_per_length"] > 0.0 or inertia["rotary_mass"] > 0.0 or np.any(damping > 0.0):
-        for level, factor, damping_factor in ((step + 1, inv_dt2, half_inv_dt),
-                                              (step, -2.0 * inv_dt2, 0.0),
-                                              (step - 1, inv_dt2, -half_inv_dt)):
-            for i, x in enumerate(setup.x_start + setup.speed * (level * dt)):
-                if not on_track(model, x):
-                    continue
-                element = min(max(int(x / h), 0), model.n_elements - 1)
-                xi = x / h - element
-                table = model.element_table(element)
-                _track_element_inertia_coupling(
-                    xi, h, float(model.phi), inertia["mass_per_length"], inertia["rotary_mass"],
-                    ei, shear, table, coupling)
-                damping_coupling[:] = 0.0
-                if damping[element] > 0.0:
-                    _track_element_damping_coupling(xi, h, float(model.phi), ei, shear,
-                                                    table, damping_coupling)
-                    damping_coupling *= damping[element]
-                dofs = model.element_dofs(element, int(vehicle.wheel_rails[i]))
-                for dof, value, damped in zip(dofs, coupling, damping_coupling):
-                    total = factor * value + damping_factor * damped
-                    if dof >= 0 and total != 0.0:
-                        rows.append(dof); cols.append(i); vals.append(total)
-    return sp.csr_matrix((vals, (rows, cols)), shape=(model.n_dof + vehicle.n_dof,
-                                                      vehicle.n_wheels))
+        for i, x in enumerate(setup.x_start + setup.speed * t):
+            if not on_track(model, x):
+                continue
+            element = min(max(int(x / h), 0), model.n_elements - 1)
+            xi = x / h - element
+            table = model.element_table(element)
+            _track_element_inertia_coupling(
+                xi, h, float(model.phi), inertia["mass_per_length"], inertia["rotary_mass"],
+                ei, shear, table, coupling)
+            damping_coupling[:] = 0.0
+            if damping[element] > 0.0:
+                _track_element_damping_coupling(xi, h, float(model.phi), ei, shear, table,
+                                                damping_coupling)
+                damping_coupling *= damping[element]
+            for dof, value, damped in zip(model.element_dofs(element, int(vehicle.wheel_rails[i])),
+                                          coupling, damping_coupling):
+                if dof >= 0:
+                    rows.append(dof); cols.append(i); masses.append(value); dampings.append(damped)
+    shape = (model.n_dof + vehicle.n_dof, vehicle.n_wheels)
+    return (sp.csr_matrix((masses, (rows, cols)), shape=shape),
+            sp.csr_matrix((dampings, (rows, cols)), shape=shape))
 
 
 def on_track(model: TrackModel, x: float) -> bool:
@@ -906,16 +915,16 @@ RIGID_CONTACT_NOTE = (
 )
 
 RIGID_TIMOSHENKO_NOTE = (
-    "rigid contact on a Timoshenko rail: each node crossing of the shear kink under a wheel is a "
-    "contact-force spike that grows with the steps per element crossing h / (v dt) (DAF 1.14 at "
-    "4 elements per bay and 1.09 at 16 on a smooth track at 360 km/h, 1.12 where it must be 1 on "
-    "a uniform Winkler foundation): use an Euler-Bernoulli rail or Hertz contact"
+    "on a Timoshenko rail on discrete supports each pad's point force puts a slope jump in the "
+    "rail over its support, which a rigid wheel meets as a velocity jump: the peaks grow as dt "
+    "falls (DAF 1.041 / 1.077 / 1.106 at dt, dt/2, dt/4 on a smooth track at 360 km/h, 4 "
+    "elements per bay; 1.032 at 16 per bay and the default dt)"
 )
 
 
 def rigid_contact_note(track) -> str:
     """What a rigid-contact run's results can be trusted for on this track (the run's attrs)."""
-    if track.beam == "timoshenko":
+    if track.beam == "timoshenko" and track.foundation == "discrete":
         return f"{RIGID_CONTACT_NOTE}; {RIGID_TIMOSHENKO_NOTE}"
     return RIGID_CONTACT_NOTE
 
@@ -1019,7 +1028,7 @@ def run_fast(setup: RunSetup) -> SimulationResult:
     except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
         return failed_result(setup, _integrate.STATIC_FAILED, "smw")
     static_rail = setup.model.rail_displacement(u_t)
-    model, vehicle = setup.model, setup.vehicle
+    vehicle = setup.vehicle
     n_v = vehicle.n_dof
     track_arrays, vehicle_arrays = kernel_arrays(setup)
     workspace = _integrate.smw_workspace(track_arrays, n_v, vehicle.n_wheels, pool_slots(setup))
@@ -1031,8 +1040,7 @@ def run_fast(setup: RunSetup) -> SimulationResult:
     u_full = np.concatenate([u_t, u_v])
     delta[:] = (contact_vectors(setup, 0.0).T @ u_full - contact_flexibility(setup, 0.0) @ p
                 - setup.irregularity_at(0.0))
-    state = _integrate.KernelState(u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v,
-                                   np.zeros(n_v), np.zeros(n_v), p.copy(), delta)
+    state = _integrate.kernel_state(u_t, u_v, p.copy(), delta)
     status = _integrate.run_smw(track_arrays, vehicle_arrays, wheels, setup.support_arrays(),
                                 setup.controls(), state, workspace, record, time)
     return SimulationResult(setup, int(status), time, record, static_rail, "smw")

@@ -16,8 +16,7 @@ import numpy as np
 
 from .irregularity import RailProfile
 from .reference import run_reference
-from .simulation import (RIGID_CONTACT_NOTE, RIGID_TIMOSHENKO_NOTE, SimulationResult,
-                         prepare, run_fast)
+from .simulation import RIGID_CONTACT_NOTE, SimulationResult, prepare, run_fast
 from .track import Track
 from .vehicle import Vehicle
 from .window import run_window
@@ -67,8 +66,7 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     moving wheel has mass: its inertia reaches the nodal equations
     (:func:`railsweep.kernels.simulation.field_inertia_vectors`), so the shear kink of a
     Timoshenko rail passes the nodes without a v/h artefact. Rigid contact: see
-    ``RIGID_CONTACT_NOTE`` (a run with more than one loss of contact on a wheel warns) and, on a
-    Timoshenko rail, ``RIGID_TIMOSHENKO_NOTE`` (every such run warns).
+    ``RIGID_CONTACT_NOTE`` (a run with more than one loss of contact on a wheel warns).
 
     A run that fails numerically (non-finite state, contact Newton failure, ...) returns a result
     with ``ok == False``, its ``reason`` and NaN summaries instead of raising.
@@ -77,8 +75,6 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
     setup = prepare(track, vehicle, speed, contact=contact, irregularity=irregularity,
                     integrator=integrator, dt=dt, **options)
-    if setup.contact == "rigid" and setup.track.beam == "timoshenko":
-        warnings.warn(RIGID_TIMOSHENKO_NOTE, RuntimeWarning, stacklevel=2)
     result = run_prepared(setup, solver)
     if setup.contact == "rigid" and result.ok and np.any(result.record.loss_episodes > 1):
         warnings.warn(

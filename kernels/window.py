@@ -319,12 +319,13 @@ class WindowModel:
         moved[ok] += state[src[ok]] - base[src[ok]]
         state[:] = moved
 
-    def shift_state(self, u_t, v_t, a_t, bays: int) -> None:
-        """:meth:`shift` of a track state: the displacements about the window's own-weight
-        state, velocities and accelerations about rest."""
+    def shift_state(self, u_t, rates, bays: int) -> None:
+        """:meth:`shift` of a track state: the displacements u_t about the window's own-weight
+        state, the arrays of ``rates`` (velocities, accelerations, the moving field's rates)
+        about rest."""
         self.shift(u_t, bays, self.gravity_window)
-        self.shift(v_t, bays, None)
-        self.shift(a_t, bays, None)
+        for rate in rates:
+            self.shift(rate, bays, None)
 
     def to_full(self, offset_bays: int) -> np.ndarray:
         """For every window DOF: the full-track DOF at the window's position (-1: none)."""
@@ -381,13 +382,11 @@ def run_window(setup, plan: WindowPlan | None = None):
     ctrl0 = setup.controls()
     record = setup.new_recorder()
     time = np.zeros(record.contact_force.shape[0])
-    v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
-    v_v, a_v = np.zeros(u_v.size), np.zeros(u_v.size)
     p = p.copy()
     recorder = SegmentRecorder(setup, window, record, time)
     # one state and one workspace for all segments (window.shift moves the state in place;
     # run_smw resets the workspace's tables at each call)
-    state = _integrate.KernelState(u_t, v_t, a_t, u_v, v_v, a_v, p, delta)
+    state = _integrate.kernel_state(u_t, u_v, p, delta)
     work = _integrate.smw_workspace(track_arrays, u_v.size, p.size, window.pool)
     done = 0
     status = _integrate.OK
@@ -395,7 +394,8 @@ def run_window(setup, plan: WindowPlan | None = None):
         t0 = done * dt
         new_offset = window.offset_bays(float(setup.x_start.min() + speed * t0))
         if new_offset != offset_bays:
-            window.shift_state(u_t, v_t, a_t, new_offset - offset_bays)
+            window.shift_state(u_t, (state.v_t, state.a_t, state.field_v, state.field_a,
+                                     state.damp_v, state.damp_a), new_offset - offset_bays)
             offset_bays = new_offset
         steps = min(plan.segment_steps, setup.n_steps - done)
         wheels, ctrl = segment_inputs(setup, wheels0, ctrl0, window, t0, steps, offset_bays)

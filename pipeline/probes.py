@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import itertools
 import math
-import warnings
 
 from .model_sections import check_field_value
 from .sections import NO_PSD
-from .validation import StudyError, StudyWarning, one_line, show
+from .validation import StudyError, one_line, show
 
 MAX_HISTORY_SAMPLES = 1_000_000   # history samples per run and channel (one run's time grid)
 # The time step: at most MAX_DT_FACTOR times the kernel's rule
@@ -192,13 +191,9 @@ def _check_defects(spec, fields: dict) -> None:
 def check_runs(model: dict, axes: list, sampled: dict, spec) -> None:
     """Let the kernel validate every kind of run the study makes (its ``prepare``: contact law
     against integrator and vehicle, wheel flats, geometry), and check each time step against
-    the kernel's rule at the fastest speed: dt in [MIN_DT_FACTOR, MAX_DT_FACTOR] x the rule.
-    Rigid contact on a Timoshenko rail warns (``StudyWarning``, once): its node-crossing force
-    spikes depend on the time step (``RIGID_TIMOSHENKO_NOTE``)."""
-    from railsweep.kernels.simulation import RIGID_TIMOSHENKO_NOTE
+    the kernel's rule at the fastest speed: dt in [MIN_DT_FACTOR, MAX_DT_FACTOR] x the rule."""
     speed = max(v for a in axes if a["kind"] == "speed" for v in a["values"]) / 3.6
     rule, rule_where = math.inf, ""
-    warned = False
     for i, (where, fields) in enumerate(_probe_runs(model, axes, sampled)):
         try:
             setup = _build_probe(spec, fields, speed)
@@ -212,9 +207,6 @@ def check_runs(model: dict, axes: list, sampled: dict, spec) -> None:
                                  f"defect: {one_line(error)}") from None
         if setup.dt < rule:
             rule, rule_where = setup.dt, ("" if i == 0 else f" with {where}")
-        if setup.contact == "rigid" and setup.track.beam == "timoshenko" and not warned:
-            warnings.warn(f"{where}: {RIGID_TIMOSHENKO_NOTE}", StudyWarning, stacklevel=3)
-            warned = True
     steps = []
     if model["dt"] is not None:
         steps.append(("model.dt", model["dt"]))

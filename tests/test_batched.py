@@ -145,16 +145,19 @@ def test_general_row_pass__equals_single_runs(integrator):
         _assert_same_run(run_fast(setup), batched)
 
 
-def test_winkler_foundation_batch__equals_single_runs():
+@pytest.mark.parametrize("integrator", ["newmark", "hht"])
+def test_winkler_foundation_batch__equals_single_runs(integrator):
     # the exact Winkler element (shape functions, flexibility) and the foundation damping of the
-    # field moving with the wheels flow into the batched kernel
+    # field moving with the wheels flow into the batched kernel (with HHT: the field's rates)
     from railsweep.kernels.track import Track
     track = Track(rail=presets.UIC60, foundation="winkler", winkler_stiffness=50e6,
                   winkler_damping=30e3, sleeper_spacing=0.6, elements_per_bay=2)
     profiles = _profiles(2, seed=3)
-    batch = simulate_batch(track, VEHICLE, SPEED, irregularities=profiles, **SHORT)
+    options = dict(SHORT, integrator=integrator)
+    batch = simulate_batch(track, VEHICLE, SPEED, irregularities=profiles, **options)
     for profile, batched in zip(profiles, batch):
-        _assert_same_run(simulate(track, VEHICLE, SPEED, irregularity=profile, **SHORT), batched)
+        _assert_same_run(simulate(track, VEHICLE, SPEED, irregularity=profile, **options),
+                         batched)
 
 
 def _assert_same_but_support_histories(full, lean):

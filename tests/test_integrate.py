@@ -178,12 +178,11 @@ def _kernel_inputs(setup):
     """run_smw's arguments for a prepared run from its static equilibrium (as run_fast)."""
     from railsweep.kernels.simulation import (contact_flexibility, contact_vectors,
                                               initial_state, kernel_arrays)
-    from railsweep.kernels.integrate import KernelState
+    from railsweep.kernels.integrate import kernel_state
     u_t, u_v, p = initial_state(setup)
     delta = (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
              - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
-    state = KernelState(u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros(u_v.size),
-                        np.zeros(u_v.size), p.copy(), delta)
+    state = kernel_state(u_t, u_v, p.copy(), delta)
     track_arrays, vehicle_arrays = kernel_arrays(setup)
     return track_arrays, vehicle_arrays, state
 
@@ -302,3 +301,52 @@ def test_point_contact_law__is_contact_law_for_linear_hertz_and_force():
     np.testing.assert_allclose(point_contact_law(LINEAR, 2e-6, constant),
                                (constant * 2e-6, constant), rtol=1e-15)
     assert point_contact_law(FORCE, 5e-5, constant) == (constant, 0.0)
+
+
+@pytest.mark.parametrize("alpha", [-0.1, -0.3])
+def test_field_advance_and_load__is_the_integrators_recurrence_of_the_dense_couplings(alpha):
+    """The moving field's rates, advanced by one pass with Q1 = Q0 and the entries' changes,
+    equal newmark_update of the dense Q and R sequences, and the load is the predictor
+    c0 Q + c1 Q' + c2 Q'' + (1 + alpha)(c3 R + c4 R' + c5 R'') + alpha R' of that state."""
+    from railsweep.kernels.integrate import (field_advance_and_load, field_load, newmark_coefficients,
+                                             newmark_update, step_constants)
+    rng = np.random.default_rng(7)
+    n_t, n_w, dt = 40, 2, 5e-5
+    beta, gamma = newmark_coefficients(dt, alpha)
+    c = step_constants(dt, beta, gamma)
+    one_a = 1.0 + alpha
+    fv, fa, gv, ga = (np.zeros(n_t) for _ in range(4))
+    q_dense, r_dense = np.zeros(n_t), np.zeros(n_t)
+    qv, qa, rv, ra = (np.zeros(n_t) for _ in range(4))
+    load = np.zeros(n_t)
+    span = np.zeros(2, np.int64)
+    old = (-np.ones((n_w, 4), np.int64), np.zeros((n_w, 4)), np.zeros((n_w, 4)))
+    worst = 0.0
+    for step in range(60):
+        # each wheel on an element that moves on every 7 steps; both wheels in one element once
+        element = [3 + (step // 7) + 2 * i * (step < 50) for i in range(n_w)]
+        dofs = np.array([[2 * e, 2 * e + 1, 2 * e + 2, 2 * e + 3] for e in element], np.int64)
+        dofs[0, 1] = -1 if step % 11 == 0 else dofs[0, 1]             # a fixed DOF now and then
+        new = (dofs, rng.normal(size=(n_w, 4)), rng.normal(size=(n_w, 4)))
+        field_advance_and_load(c, dt, gamma, one_a, alpha, True, fv, fa, gv, ga, *old, *new, load,
+                               span)
+        q_new, r_new = np.zeros(n_t), np.zeros(n_t)
+        for i in range(n_w):
+            for m in range(4):
+                if dofs[i, m] >= 0:
+                    q_new[dofs[i, m]] += new[1][i, m]
+                    r_new[dofs[i, m]] += new[2][i, m]
+        newmark_update(q_new, q_dense, qv, qa, c, dt, gamma, qv, qa)
+        newmark_update(r_new, r_dense, rv, ra, c, dt, gamma, rv, ra)
+        q_dense, r_dense = q_new, r_new
+        expected = (c[0] * q_dense + c[1] * qv + c[2] * qa
+                    + one_a * (c[3] * r_dense + c[4] * rv + c[5] * ra) + alpha * rv)
+        scale = np.abs(expected).max()
+        worst = max(worst, np.abs(load - expected).max() / scale,
+                    np.abs(fa - qa).max() / np.abs(qa).max(), np.abs(gv - rv).max() / np.abs(rv).max())
+        old = new
+    assert worst <= 1e-12
+    # the load from the state alone (a run's first step, a window segment's start) is the same
+    from_state = np.empty(n_t)
+    field_load(c, one_a, alpha, True, fv, fa, gv, ga, *old, from_state)
+    np.testing.assert_allclose(from_state, load, rtol=0, atol=1e-12 * np.abs(load).max())

@@ -1,7 +1,5 @@
 """simulate(): inputs, run geometry, the results contract."""
 
-import warnings
-
 import numpy as np
 import pytest
 
@@ -156,17 +154,14 @@ def test_rigid_contact__carries_the_caveat_and_warns_on_repeated_loss_of_contact
     assert bumpy.to_xarray().contact_loss_episodes.max() > 1
 
 
-def test_rigid_contact_on_a_timoshenko_rail__warns_and_says_so_in_the_attrs():
-    with pytest.warns(RuntimeWarning, match="rigid contact on a Timoshenko rail"):
-        timoshenko = simulate(TRACK, presets.vehicle("quarter_bogie"), 30.0, contact="rigid",
-                              integrator="hht", **SHORT)
-    assert "Timoshenko" in timoshenko.to_xarray().attrs["rigid_contact_note"]
+def test_rigid_contact_on_discrete_supports__the_attrs_name_the_support_caveat():
+    timoshenko = simulate(TRACK, presets.vehicle("quarter_bogie"), 30.0, contact="rigid",
+                          integrator="hht", **SHORT)
+    assert "slope jump" in timoshenko.to_xarray().attrs["rigid_contact_note"]
     euler = presets.track("ballasted_uic60", beam="euler_bernoulli", elements_per_bay=2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", RuntimeWarning)
-        res = simulate(euler, presets.vehicle("quarter_bogie"), 30.0, contact="rigid",
-                       integrator="hht", **SHORT)
-    assert "Timoshenko" not in res.to_xarray().attrs["rigid_contact_note"]
+    res = simulate(euler, presets.vehicle("quarter_bogie"), 30.0, contact="rigid",
+                   integrator="hht", **SHORT)
+    assert "slope jump" not in res.to_xarray().attrs["rigid_contact_note"]
 
 
 def _winkler_eb(elements_per_bay):

@@ -802,18 +802,3 @@ def test_foundation_axis_with_support_defects__is_refused_in_one_line(tmp_path):
         'axes."track.foundation": \'winkler\' differs from model.track\'s \'discrete\', whose '
         "layers model.irregularity.stiffness_transition scale; accepted: ['discrete'] "
         "(one foundation per study)")
-
-
-def test_rigid_contact_on_a_timoshenko_rail__warns_once_at_validation(tmp_path):
-    rigid = 'contact = "rigid"\nintegrator = "hht"\n'
-    path = write(tmp_path, study_text(model=rigid + PRESET_MODEL,
-                                      axes="speed_kmh = [160, 320]\n"))
-    with pytest.warns(StudyWarning, match="rigid contact on a Timoshenko rail") as caught:
-        load_study(path)
-    assert sum("Timoshenko" in str(w.message) for w in caught) == 1
-    euler = PRESET_MODEL.replace('preset = "ballasted_uic60"\n',
-                                 'preset = "ballasted_uic60"\nbeam = "euler_bernoulli"\n')
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", StudyWarning)
-        load_study(write(tmp_path, study_text(model=rigid + euler,
-                                              axes="speed_kmh = [160, 320]\n"), "euler"))

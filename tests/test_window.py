@@ -69,8 +69,7 @@ def test_window_off__is_todays_kernel_bit_for_bit():
     time = np.zeros(record.contact_force.shape[0])
     delta = (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
              - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
-    state = integrate.KernelState(u_t, np.zeros_like(u_t), np.zeros_like(u_t), u_v,
-                                  np.zeros(u_v.size), np.zeros(u_v.size), p.copy(), delta)
+    state = integrate.kernel_state(u_t, u_v, p.copy(), delta)
     workspace = integrate.smw_workspace(track_arrays, u_v.size, p.size,
                                         np.zeros((pool_slots(setup), setup.model.n_dof)))
     status = integrate.run_smw(track_arrays, vehicle_arrays, setup.wheel_arrays(),
@@ -134,14 +133,16 @@ def test_window_600m_track__matches_full_track():
     assert windowed.window_plan.length < 0.2 * full.setup.track.total_length
 
 
-@pytest.mark.parametrize("case", ["two_rails", "winkler", "hht_probes"])
+@pytest.mark.parametrize("case", ["two_rails", "winkler", "winkler_hht", "hht_probes"])
 def test_window_other_tracks__match_full_track(case):
     vehicle, track, options = CAR, TRACK, {}
     if case == "two_rails":
         vehicle, track = presets.vehicle("full_car_hs_3d"), presets.track("ballasted_uic60",
                                                                            rails=2)
-    elif case == "winkler":
+    elif case.startswith("winkler"):
+        # with HHT the moving field's rates (inertia and foundation damping) shift with the state
         track = TRACK.replace(foundation="winkler", winkler_stiffness=80e6, winkler_damping=60e3)
+        options = dict(integrator="hht") if case == "winkler_hht" else {}
     else:
         options = dict(integrator="hht", probes=[40.0, 52.3], record_every=2)
     length = run_length(vehicle, 20.0)

@@ -209,13 +209,15 @@ def test_kernel_contact_flexibility__uses_the_winkler_green_function():
     assert s_mat[0, 1] > 0 and s_mat[0, 2] == 0.0
 
 
+@pytest.mark.parametrize("integrator", ["newmark", "hht"])
 @pytest.mark.parametrize("beam", BEAMS)
-def test_fast_kernel__matches_reference_solver_on_winkler_foundation(beam):
+def test_fast_kernel__matches_reference_solver_on_winkler_foundation(beam, integrator):
+    # with HHT the moving field's inertia and foundation damping carry their own rates
     track = Track(rail=RAIL, beam=beam, foundation="winkler", winkler_stiffness=50e6,
                   winkler_damping=30e3, elements_per_bay=2)
     profile = irregularity.sinusoid(2e-4, 0.9, 200.0, dx=0.01)
     kwargs = dict(evaluation_length=2.0, run_in=1.0, boundary=3.0, travel=1.0, dt=1e-4,
-                  irregularity=profile, contact="hertz")
+                  irregularity=profile, contact="hertz", integrator=integrator)
     fast = simulate(track, presets.vehicle("quarter_bogie"), 83.3, **kwargs)
     slow = simulate(track, presets.vehicle("quarter_bogie"), 83.3, solver="reference", **kwargs)
     assert fast.ok and slow.ok
