@@ -916,9 +916,10 @@ RIGID_CONTACT_NOTE = (
 
 RIGID_TIMOSHENKO_NOTE = (
     "on a Timoshenko rail on discrete supports each pad's point force puts a slope jump in the "
-    "rail over its support, which a rigid wheel meets as a velocity jump: the peaks grow as dt "
-    "falls (DAF 1.041 / 1.077 / 1.106 at dt, dt/2, dt/4 on a smooth track at 360 km/h, 4 "
-    "elements per bay; 1.032 at 16 per bay and the default dt)"
+    "rail over its support, which a rigid wheel meets as a velocity jump: on a coarse mesh the "
+    "peaks grow as dt falls below the default (DAF 1.041 / 1.077 / 1.106 at dt, dt/2, dt/4 at "
+    "4 elements per bay, smooth track, 360 km/h), while 32-64 per bay give 1.032 at every dt: "
+    "refine the mesh with dt"
 )
 
 

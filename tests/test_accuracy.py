@@ -87,11 +87,14 @@ def test_wheel_flat_impact__does_not_depend_on_the_mesh(contact):
 # field's coupling Q = m p carries the integrator's own rates, so the nodes and the field
 # exchange the momentum through the same discrete derivatives and the spike is gone
 # (integrate.field_advance_and_load). Measured (quarter_bogie, HHT, 360 km/h, 20 m window): DAF
-# 1.0407 / 1.0317 / 1.0323 at 4 / 8 / 16 per bay (0.8 % apart). What is left grows as dt falls
-# at a fixed mesh (4 per bay: 1.041 / 1.077 / 1.106 at dt, dt / 2, dt / 4): a point pad force
-# puts a slope jump R / (kappa G A) in the rail over each support, which a rigid wheel meets as
-# a velocity jump; the mesh's nodes there answer it with their mass, the continuous beam with
-# its shear-wave impedance. An Euler-Bernoulli (C1 Hermite) rail gives 1.0106 for every mesh.
+# 1.0407 / 1.0317 / 1.0323 at 4 / 8 / 16 per bay (0.8 % apart), and the answer converges in
+# mesh and step together: 1.0322 / 1.0327 / 1.0323 at 32 per bay and dt / 1, 2, 4 (the default
+# dt there 4.7e-5 s), 1.0326 / 1.0323 / 1.0320 at 64 per bay. On a coarse mesh the DAF still
+# grows as dt falls below the default (4 per bay: 1.041 / 1.077 / 1.106 at dt, dt / 2, dt / 4):
+# a point pad force puts a slope jump R / (kappa G A) in the rail over each support, which a
+# rigid wheel meets as a velocity jump, and a 0.15 m element's nodes answer the frequencies a
+# small dt resolves with their mass where the continuous beam has its shear-wave impedance.
+# An Euler-Bernoulli (C1 Hermite) rail gives 1.0106 for every mesh.
 def test_rigid_contact_on_smooth_track__does_not_depend_on_the_mesh():
     daf = {}
     for elements_per_bay in (4, 16):
@@ -101,6 +104,19 @@ def test_rigid_contact_on_smooth_track__does_not_depend_on_the_mesh():
         assert res.ok
         daf[elements_per_bay] = float(np.nanmax(res.summaries()["dynamic_amplification"]))
     assert daf[4] == pytest.approx(daf[16], rel=0.02)
+
+
+def test_rigid_contact_on_smooth_track__converges_in_the_time_step_on_a_fine_mesh():
+    # the converged answer exists: 32 elements per bay at the default dt and at dt / 4
+    track = presets.track("ballasted_uic60", elements_per_bay=32)
+    vehicle = presets.vehicle("quarter_bogie")
+    options = dict(contact="rigid", integrator="hht", evaluation_length=10.0)
+    coarse = simulate(track, vehicle, 360 / 3.6, **options)
+    fine = simulate(track, vehicle, 360 / 3.6, dt=coarse.setup.dt / 4, **options)
+    assert coarse.ok and fine.ok
+    daf = [float(np.nanmax(r.summaries()["dynamic_amplification"])) for r in (coarse, fine)]
+    assert daf[0] > 1.01                                  # sleeper passing is being checked
+    assert daf[0] == pytest.approx(daf[1], rel=0.005)
 
 
 # The same question without supports: on a uniform Winkler foundation a steady moving load has
