@@ -59,9 +59,8 @@ def run_reference(setup) -> SimulationResult:
     # HHT; with average acceleration central differences (field_inertia_vectors)
     consistent = alpha != 0.0
     m_old, d_old = field_couplings(setup, 0.0)
-    q, r_field = (m_old @ p, d_old @ p) if consistent else (0.0 * (m_old @ p), 0.0 * (d_old @ p))
-    q_v, q_a = np.zeros_like(q), np.zeros_like(q)
-    r_v, r_a = np.zeros_like(q), np.zeros_like(q)
+    q, r_field = m_old @ p, d_old @ p
+    q_v, q_a, r_v, r_a = (np.zeros_like(q) for _ in range(4))
     p_old = p.copy()
     active = p > 0.0
     track_view = _track_view(setup)
@@ -76,9 +75,10 @@ def run_reference(setup) -> SimulationResult:
         t1 = (n + 1) * dt
         rhs = (gravity + mass @ (c[0] * u + c[1] * v + c[2] * a)
                + damping @ (one_a * (c[3] * u + c[4] * v + c[5] * a) + alpha * v)
-               + alpha * (stiffness @ u) + alpha * (u_mat_old @ p_old)
-               + (c[0] * q + c[1] * q_v + c[2] * q_a)
-               + (one_a * (c[3] * r_field + c[4] * r_v + c[5] * r_a) + alpha * r_v))
+               + alpha * (stiffness @ u) + alpha * (u_mat_old @ p_old))
+        if consistent:
+            rhs += ((c[0] * q + c[1] * q_v + c[2] * q_a)
+                    + (one_a * (c[3] * r_field + c[4] * r_v + c[5] * r_a) + alpha * r_v))
         u_mat = contact_vectors(setup, t1)
         # the step equation's force vectors: contact plus the moving clamped-element field
         if consistent:
