@@ -95,11 +95,13 @@ def test_wheel_flat_impact__does_not_depend_on_the_mesh(contact):
 # rigid wheel meets as a velocity jump, and a 0.15 m element's nodes answer the frequencies a
 # small dt resolves with their mass where the continuous beam has its shear-wave impedance.
 # An Euler-Bernoulli (C1 Hermite) rail gives 1.0106 for every mesh.
-def test_rigid_contact_on_smooth_track__does_not_depend_on_the_mesh():
+@pytest.mark.parametrize("speed_kmh", [120.0, 360.0])
+def test_rigid_contact_on_smooth_track__does_not_depend_on_the_mesh(speed_kmh):
+    # at 120 km/h an element crossing takes 84 steps (28 at 360 km/h)
     daf = {}
     for elements_per_bay in (4, 16):
         track = presets.track("ballasted_uic60", elements_per_bay=elements_per_bay)
-        res = simulate(track, presets.vehicle("quarter_bogie"), 360 / 3.6, contact="rigid",
+        res = simulate(track, presets.vehicle("quarter_bogie"), speed_kmh / 3.6, contact="rigid",
                        integrator="hht", evaluation_length=20.0)
         assert res.ok
         daf[elements_per_bay] = float(np.nanmax(res.summaries()["dynamic_amplification"]))
