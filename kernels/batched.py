@@ -713,10 +713,9 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     series, series_terms = field_series_workspace(track)
     # the moving field's entries (DOFs shared, values per run) at t = 0 and its part of the
     # first right-hand side, run by run as integrate.run_smw has them
-    damped = False
-    for e in range(track.foundation_damping.size):
-        damped = damped or track.foundation_damping[e] > 0.0
-    field = np.zeros((n_r, n_t))            # each run's field part of the right-hand side
+    damped = track.foundation_damping.size > 0 and track.foundation_damping.max() > 0.0
+    # each run's field part of the right-hand side (HHT only: read by its row pass alone)
+    field = np.zeros((n_r, n_t if alpha != 0.0 else 0))
     spans = np.zeros((n_r, 2), np.int64)
     field_dofs = -np.ones((2, n_w, 4), np.int64)
     field_q = np.zeros((2, n_r, n_w, 4))

@@ -869,12 +869,12 @@ def field_entries(coupling, coupling_dofs, level, p, field_dofs, field_q, field_
 
 
 @njit(cache=True)
-def field_load_at(c, one_a, alpha, damped, field_v, field_a, damp_v, damp_a, j):
-    """The field's right-hand-side term at DOF j from its rates alone:
+def field_rate_load(v, a, damp_v, damp_a, c1, c2, c4, c5, one_a, alpha, damped):
+    """The field's right-hand-side term at one DOF from its rates alone (scalars):
     c1 Q' + c2 Q'' (+ (1 + alpha)(c4 R' + c5 R'') + alpha R' with foundation damping)."""
-    value = c[1] * field_v[j] + c[2] * field_a[j]
+    value = c1 * v + c2 * a
     if damped:
-        value += one_a * (c[4] * damp_v[j] + c[5] * damp_a[j]) + alpha * damp_v[j]
+        value += one_a * (c4 * damp_v + c5 * damp_a) + alpha * damp_v
     return value
 
 
@@ -906,15 +906,13 @@ def field_span(field_v, field_a, damp_v, damp_a, span):
 def field_load(c, one_a, alpha, damped, field_v, field_a, damp_v, damp_a, field_dofs, field_q,
                field_r, load):
     """load <- the moving clamped-element field's part of the next right-hand side from its
-    state: the rates' terms (:func:`field_load_at`) on every DOF, plus c0 Q + (1 + alpha) c3 R
+    state: the rates' terms (:func:`field_rate_load`) on every DOF, plus c0 Q + (1 + alpha) c3 R
     on the wheels' entries (as the mass and damping predictors c0 u + ..., (1 + alpha) c3 u +
     ... of the nodal displacements)."""
     c1, c2, c4, c5 = c[1], c[2], c[4], c[5]
     for j in range(load.size):
-        value = c1 * field_v[j] + c2 * field_a[j]
-        if damped:
-            value += one_a * (c4 * damp_v[j] + c5 * damp_a[j]) + alpha * damp_v[j]
-        load[j] = value
+        load[j] = field_rate_load(field_v[j], field_a[j], damp_v[j], damp_a[j], c1, c2, c4, c5,
+                                  one_a, alpha, damped)
     field_entry_loads(c, one_a, field_dofs, field_q, field_r, load)
 
 
@@ -953,46 +951,34 @@ def field_advance_and_load(c, dt, gamma, one_a, alpha, damped, field_v, field_a,
                     lo = d if hi <= lo else min(lo, d)
                     hi = d + 1 if hi <= lo else max(hi, d + 1)
     for j in range(lo, hi):
-        # field_load_at written out (a call per DOF with the arrays costs more than the
-        # arithmetic; field_rate_decay takes scalars only)
-        v_new, a_new = field_rate_decay(field_v[j], field_a[j], c1, c2, dt, gamma)
-        field_v[j] = v_new
-        field_a[j] = a_new
-        value = c1 * v_new + c2 * a_new
+        # scalar helpers only: a call per DOF handing over the arrays costs more than the
+        # arithmetic
+        field_v[j], field_a[j] = field_rate_decay(field_v[j], field_a[j], c1, c2, dt, gamma)
         if damped:
-            v_new, a_new = field_rate_decay(damp_v[j], damp_a[j], c1, c2, dt, gamma)
-            damp_v[j] = v_new
-            damp_a[j] = a_new
-            value += one_a * (c4 * v_new + c5 * a_new) + alpha * v_new
-        load[j] = value
-    rate = dt * gamma * c[0]
+            damp_v[j], damp_a[j] = field_rate_decay(damp_v[j], damp_a[j], c1, c2, dt, gamma)
+        load[j] = field_rate_load(field_v[j], field_a[j], damp_v[j], damp_a[j], c1, c2, c4, c5,
+                                  one_a, alpha, damped)
+    # the entries' changes Q1 - Q0 (old entries out, new ones in), then the rates' terms again
+    # where they changed them and the entries' own terms
+    c0 = c[0]
+    rate = dt * gamma * c0
     for i in range(old_dofs.shape[0]):
         for m in range(4):
-            d = old_dofs[i, m]
-            if d >= 0:
-                field_a[d] -= c[0] * old_q[i, m]
-                field_v[d] -= rate * old_q[i, m]
-                if damped:
-                    damp_a[d] -= c[0] * old_r[i, m]
-                    damp_v[d] -= rate * old_r[i, m]
-            d = new_dofs[i, m]
-            if d >= 0:
-                field_a[d] += c[0] * new_q[i, m]
-                field_v[d] += rate * new_q[i, m]
-                if damped:
-                    damp_a[d] += c[0] * new_r[i, m]
-                    damp_v[d] += rate * new_r[i, m]
-    # the rates' terms again where an entry changed them, then the entries' own terms
+            for dofs, q, r, sign in ((old_dofs, old_q, old_r, -1.0),
+                                     (new_dofs, new_q, new_r, 1.0)):
+                d = dofs[i, m]
+                if d >= 0:
+                    field_a[d] += sign * (c0 * q[i, m])
+                    field_v[d] += sign * (rate * q[i, m])
+                    if damped:
+                        damp_a[d] += sign * (c0 * r[i, m])
+                        damp_v[d] += sign * (rate * r[i, m])
     for i in range(old_dofs.shape[0]):
         for m in range(4):
-            d = old_dofs[i, m]
-            if d >= 0:
-                load[d] = field_load_at(c, one_a, alpha, damped, field_v, field_a, damp_v,
-                                        damp_a, d)
-            d = new_dofs[i, m]
-            if d >= 0:
-                load[d] = field_load_at(c, one_a, alpha, damped, field_v, field_a, damp_v,
-                                        damp_a, d)
+            for d in (old_dofs[i, m], new_dofs[i, m]):
+                if d >= 0:
+                    load[d] = field_rate_load(field_v[d], field_a[d], damp_v[d], damp_a[d], c1,
+                                              c2, c4, c5, one_a, alpha, damped)
     field_entry_loads(c, one_a, new_dofs, new_q, new_r, load)
     while lo < hi and field_v[lo] == 0.0 and field_a[lo] == 0.0 and (
             not damped or (damp_v[lo] == 0.0 and damp_a[lo] == 0.0)):
@@ -1189,9 +1175,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
     field_dofs = work.field_dofs
     field_q = work.field_q
     field_r = work.field_r
-    damped = False
-    for e in range(track.foundation_damping.size):
-        damped = damped or track.foundation_damping[e] > 0.0
+    damped = track.foundation_damping.size > 0 and track.foundation_damping.max() > 0.0
     # the moving field's inertia: with the integrator's rates (HHT) or central differences
     consistent = alpha != 0.0
     field_coupling_at(track, wheels, ctrl, 0.0, 0, coupling, coupling_dofs, series, series_terms)
