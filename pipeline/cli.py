@@ -1,7 +1,7 @@
 """The ``railsweep`` command line.
 
     railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh [--force]] [--batch-size N]
-        [--dry-run] [-q]     (railsweep.pipeline.plan: the plan, store path, Ctrl-C line)
+        [--dry-run] [-q]     (railsweep.pipeline.plan: the plan; .interrupt: the Ctrl-C line)
     railsweep status STORE [--verify]
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \
         [--contact hertz] [--irregularity-psd german_low --seed 1] --out run.nc
@@ -284,7 +284,7 @@ def _study_file(text: str) -> str:
 
 
 def cmd_run(args) -> int:
-    from . import plan
+    from . import interrupt, labels, plan
     from .run import run_study
     study, warnings = plan.load(_study_file(args.study))
     for line in warnings:
@@ -295,7 +295,7 @@ def cmd_run(args) -> int:
         return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size,
                             fresh=args.fresh)
     out = io.StringIO() if args.quiet else sys.stdout
-    for line in plan.header_lines(study):
+    for line in labels.header_lines(study):
         print(line, file=out, flush=True)
     fresh = _fresh_line(study.store, args.force) if args.fresh else None
     if fresh:
@@ -303,19 +303,19 @@ def cmd_run(args) -> int:
     if not args.quiet:
         _compile_first(study, sys.stderr)
     previous = previous_int = None
-    plan.INTERRUPTED.clear()
+    interrupt.INTERRUPTED.clear()
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
-        previous_int = signal.signal(signal.SIGINT, plan.interrupt_quietly)
+        previous_int = signal.signal(signal.SIGINT, interrupt.interrupt_quietly)
     try:
-        with plan.quiet_worker_config():
+        with interrupt.quiet_worker_config():
             summary = run_study(study, scheduler=args.scheduler, workers=args.workers,
                                 fresh=args.fresh, batch_size=args.batch_size,
                                 progress=not (args.no_progress or args.quiet), out=out,
                                 force=args.force, study_file=args.study,
                                 study_warnings=warnings)
     except KeyboardInterrupt:
-        print(plan.interrupted_line(study), file=sys.stderr)
+        print(interrupt.interrupted_line(study), file=sys.stderr)
         return 130
     finally:
         if previous is not None:

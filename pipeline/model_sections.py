@@ -11,8 +11,12 @@ import math
 from railsweep.kernels.names import (CONTACT_LAWS, DEFAULT_CONTACT, DEFAULT_INTEGRATOR, FLAT_KINDS,
                                      INTEGRATORS)
 
-from .validation import (SECTION_DEFAULTS, StudyError, boolean, check_known, kind_of, number,
-                         number_list, one_line, section_number, show, string, table_of)
+from .model import (CUSTOM_TRACK_REQUIRED, IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS,
+                    IRREGULARITY_OPEN_LOW, IRREGULARITY_REQUIRED, RAILS, SUPPORT_DEFECTS,
+                    VEHICLE_TYPES, WINKLER_DEFECT_LAYERS, build_track, build_vehicle,
+                    builder_parameters)
+from .validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known, kind_of,
+                         number, number_list, one_line, section_number, show, string, table_of)
 
 # model settings that may be swept or made uncertain by the dotted name "model.<key>"
 MODEL_FIELDS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant")
@@ -110,7 +114,6 @@ def track_fields() -> tuple:
 
 
 def check_track(where: str, spec: dict, changes: dict | None = None):
-    from .model import build_track
     try:
         return build_track(spec, changes)
     except (ValueError, TypeError) as error:
@@ -118,7 +121,6 @@ def check_track(where: str, spec: dict, changes: dict | None = None):
 
 
 def check_vehicle(where: str, spec: dict, changes: dict | None = None):
-    from .model import build_vehicle
     try:
         return build_vehicle(spec, changes)
     except (ValueError, TypeError) as error:
@@ -171,7 +173,6 @@ def _parse_preset_table(where: str, raw, names, fields=None) -> dict:
 
 def _parse_custom_track(where: str, raw) -> dict:
     """A track given in full (no preset): its foundation and the fields it needs."""
-    from .model import CUSTOM_TRACK_REQUIRED
     raw = dict(raw)
     fields = track_fields()
     for key in raw:
@@ -194,7 +195,6 @@ def _parse_custom_track(where: str, raw) -> dict:
 def _parse_custom_vehicle(where: str, raw) -> dict:
     """A vehicle given in full (no preset): a kernel builder ``type`` and its parameters, or
     ``type = "matrices"`` and the Vehicle fields."""
-    from .model import VEHICLE_TYPES, builder_parameters
     raw = dict(raw)
     if "type" not in raw:
         raise StudyError(f"{where}.preset: missing; give a preset "
@@ -281,8 +281,6 @@ def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
     from railsweep.kernels.irregularity import SUPPORT_SPRING_LAYERS
     from railsweep.kernels.track import WINKLER_LAYERS
 
-    from .model import (IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED,
-                        SUPPORT_DEFECTS, WINKLER_DEFECT_LAYERS)
     raw = table_of(where, raw)
     check_known(where, raw, tuple(IRREGULARITY_FIELDS))
     if not raw:
@@ -347,7 +345,6 @@ def _check_slope(where: str, slope: float, refused: str, rule: str, steep: str) 
     ``{slope}`` and ``{limit}``)."""
     import warnings
 
-    from .validation import StudyWarning
     if slope > MAX_DEFECT_SLOPE:
         raise StudyError(f"{where}: {refused} {slope:.3g}; accepted: at most "
                          f"{MAX_DEFECT_SLOPE:g} {rule}")
@@ -369,7 +366,6 @@ def check_defect_geometry(sections: dict, wheel_radius: float) -> None:
       them: refused."""
     import warnings
 
-    from .validation import StudyWarning
     where = "model.irregularity"
     if "sinusoid" in sections:
         s = sections["sinusoid"]
@@ -422,7 +418,6 @@ def check_flat_geometry(flat: dict | None, wheel_radius: float) -> None:
 def _defect_rail(where: str, value, track, winkler: bool = False) -> str:
     """``rail`` of a defect: "left" or "right", on a two-rail track only (not for the support
     defects of a Winkler foundation, which lies under both rails)."""
-    from .model import RAILS
     rail = string(where, value, RAILS)
     if track.rails != 2:
         raise StudyError(f"{where}: {rail!r} needs a two-rail track; model.track has rails = "
@@ -438,7 +433,6 @@ def irregularity_value(where: str, section: str, key: str, value, model: dict):
 
     Positions must lie where the wheels roll in the window or its run-in:
     [-run_in, evaluation_length] m from the window start."""
-    from .model import IRREGULARITY_FIELDS, IRREGULARITY_OPEN_LOW
     low, high, unit, kind = IRREGULARITY_FIELDS[section][key]
     if kind in ("layers", "rail"):
         raise StudyError(f"{where}: the {'layer list' if kind == 'layers' else 'rail'} cannot "
@@ -446,7 +440,6 @@ def irregularity_value(where: str, section: str, key: str, value, model: dict):
     if key in ("position_m", "start_m"):
         low, high = -model["run_in"], model["evaluation_length"]
     if (section, key) == ("hanging_sleepers", "length_m"):   # at least one rail element
-        from .model import build_track
         low = max(low, build_track(model["track"]).element_length)
     value = number(where, value, low, high, unit, low_open=(section, key) in
                     IRREGULARITY_OPEN_LOW, integer=kind == "integer")
@@ -464,7 +457,6 @@ def _flat_wheel(where: str, raw: dict, vehicle) -> int:
     """The flat's wheel index: ``wheel`` (from the front; on two rails the wheels are numbered
     left, right per wheelset), or on a two-rail vehicle ``wheelset`` (from the front) and
     ``rail`` ("left" | "right"), stored as the wheel index they name."""
-    from .model import RAILS
     n_wheels = vehicle.n_wheels
     if "rail" not in raw and "wheelset" not in raw:
         if "wheel" not in raw:
@@ -562,7 +554,6 @@ def parse_model(raw) -> dict:
         model["irregularity"] = _parse_irregularity("model.irregularity", raw["irregularity"],
                                                     model, built_track)
         check_defect_geometry(model["irregularity"], built.wheel_radius)
-        from .model import SUPPORT_DEFECTS
         varying = [d for d in SUPPORT_DEFECTS if d in model["irregularity"]]
         if "moving_window" in model and varying:
             raise StudyError(f"model.moving_window: needs a uniform track; "
@@ -588,7 +579,6 @@ def check_model_ranges(model: dict, track, vehicle) -> None:
     SLEEPER_SPACING_VALIDATED (warnings)."""
     import warnings
 
-    from .validation import StudyWarning
     if vehicle.length > MAX_VEHICLE_LENGTH:
         raise StudyError(f"model.vehicle: {vehicle.length:g} m from the first to the last wheel; "
                          f"accepted: at most {MAX_VEHICLE_LENGTH:g} m (wheel_offsets in m?)")
@@ -632,7 +622,6 @@ def field_target(where: str, name: str, model: dict, numeric: bool):
             raise StudyError(f"{where}: unknown {'numeric ' if numeric else ''}wheel_flat field "
                              f"{key!r}; known: {', '.join(allowed)}")
     elif root == "irregularity":
-        from .model import IRREGULARITY_FIELDS
         section, _, field = key.partition(".")
         given = model.get("irregularity", {})
         if section not in given:

@@ -10,8 +10,11 @@ from __future__ import annotations
 import itertools
 import math
 
-from .model_sections import check_field_value
+from .model import build_vehicle, cross_level_spectrum, run_geometry
+from .model_sections import check_defect_geometry, check_field_value, check_flat_geometry
 from .sections import NO_PSD
+from .space import sobol_samples
+from .spec import RunPoint, build
 from .validation import StudyError, StudyWarning, one_line, show
 
 MAX_HISTORY_SAMPLES = 1_000_000   # history samples per run and channel (one run's time grid)
@@ -46,7 +49,6 @@ def check_cross_level_sampling(monte_carlo: dict) -> None:
     if "cross_level_psd" not in monte_carlo:
         return
     from railsweep.kernels import irregularity
-    from .model import cross_level_spectrum
     where = "monte_carlo.cross_level_psd"
     try:
         spectrum = cross_level_spectrum(monte_carlo["cross_level_psd"])
@@ -64,7 +66,6 @@ def check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
     if all(name == NO_PSD for name in psd_names):
         return
     from railsweep.kernels import irregularity
-    from .model import build_vehicle, run_geometry
     vehicle = build_vehicle(model["vehicle"])
     length = run_geometry(model).track_length(vehicle.length)
     dx, longest = monte_carlo["dx_m"], monte_carlo["band_m"][1]
@@ -86,9 +87,7 @@ def check_profile_size(psd_names, monte_carlo: dict, model: dict) -> None:
 def sampled_ranges(sensitivity: dict, model: dict) -> dict:
     """{parameter: (min, max)} of the Sobol samples the study will run, each checked like an
     axis value (the samples are deterministic in the seed, so these are the values run)."""
-    from .space import sobol_samples
-    from .study import Study
-    samples = sobol_samples(Study({"sensitivity": sensitivity}))
+    samples = sobol_samples(sensitivity)
     ranges = {}
     for j, p in enumerate(sensitivity["parameters"]):
         where = f'sensitivity.parameters."{p["name"]}"'
@@ -154,7 +153,6 @@ def _probe_point(fields: dict, speed: float):
     smooth rail at ``speed`` [m/s]."""
     from types import MappingProxyType
 
-    from .spec import RunPoint
     fields = dict(fields)
     ratio = fields.pop("stiffness_ratio", None)
     return RunPoint(speed_kmh=speed * 3.6, psd=NO_PSD, stiffness_ratio=ratio,
@@ -167,7 +165,6 @@ def _build_probe(spec, fields: dict, speed: float):
     (``_check_defects``), not here."""
     from railsweep.kernels import simulation
     from railsweep.kernels.geometry import RunGeometry
-    from .spec import build
     geometry = RunGeometry(min(spec.model.geometry.evaluation_length, 1.0), 0.0,
                            spec.model.geometry.boundary)
     inputs = build(spec, _probe_point(fields, speed), geometry=geometry, defects=False,
@@ -184,7 +181,6 @@ def _build_probe(spec, fields: dict, speed: float):
 
 def _check_defects(spec, fields: dict) -> None:
     """Build the support defects and the rail profile of one run on its real geometry."""
-    from .spec import build
     build(spec, _probe_point(fields, 1.0), irregularity=False)
 
 
@@ -238,8 +234,6 @@ def check_varied_geometry(model: dict, axes: list, sampled: dict) -> None:
     import copy
     import warnings
 
-    from .model_sections import check_defect_geometry, check_flat_geometry
-    from .model import build_vehicle
     varied = {}
     for axis in axes:
         if axis["kind"] == "field" and (axis["name"].partition(".")[0] in GEOMETRY_ROOTS
@@ -294,7 +288,6 @@ def check_histories(model: dict, axes: list, outputs: dict) -> None:
     """The history time grid (0 .. the slowest run) must stay within MAX_HISTORY_SAMPLES."""
     if not outputs["histories"]:
         return
-    from .model import build_vehicle, run_geometry
     vehicle = build_vehicle(model["vehicle"])
     slowest = min(v for a in axes if a["kind"] == "speed" for v in a["values"]) / 3.6
     duration = run_geometry(model).duration(vehicle.length, slowest)

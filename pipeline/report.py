@@ -35,12 +35,19 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from . import package_version
 from . import report_data as rd
 from . import report_figures as rf
 from . import report_html as rh
 from . import report_stats as rs
+from . import store as _store
+from .model import cross_level_spectrum, run_geometry
 from .report_data import design, outputs  # noqa: F401  (public helpers)
 from .report_stats import CONFIDENCE, quantile_interval, sobol_indices  # noqa: F401
+from .run import build_run
+from .space import RunSpace
+from .store import WARNING_FLAGS
+from .study import NO_PSD
 from .variables import HISTORY_WORDS
 
 TARGET_HALF_WIDTH = 0.02      # relative half-width of a quantile's interval to aim for
@@ -88,7 +95,6 @@ def _header(ctx: Context) -> None:
     section.text(description)
     done = ds["batch_done"].values.astype(bool) if "batch_done" in ds else np.ones(1, bool)
     version = ds.attrs.get("railsweep_version", "?")
-    from .store import package_version
     here = package_version()
     section.kv([
         ("study", study.name),
@@ -131,7 +137,6 @@ def _header(ctx: Context) -> None:
 
 def _warnings_text(ds: xr.Dataset) -> str:
     """One sentence on the ok runs flagged as physically implausible (``run_warnings`` bits)."""
-    from .store import WARNING_FLAGS
     flags = np.asarray(ds["run_warnings"].values)
     ok = np.asarray(ds["status"].values) == 0
     flagged = int(((flags != 0) & ok).sum())
@@ -463,7 +468,6 @@ def _pick_runs(ctx: Context) -> list:
 
 def _histories(ctx: Context) -> None:
     import pandas as pd
-    from .model import run_geometry
     section = ctx.section("histories")
     runs = _pick_runs(ctx)
     if not runs:
@@ -539,8 +543,6 @@ def _resimulate(ctx: Context, study, index):
     """Contact force and rail / wheel displacement of one run, simulated again."""
     from railsweep.kernels import simulate
 
-    from .run import build_run
-    from .space import RunSpace
     space = RunSpace(study, tuple(ctx.ds.attrs["batch_chunks"]))
     track, vehicle, kwargs = build_run(study, space.point(index))
     kwargs["record_every"] = 1
@@ -562,10 +564,7 @@ def _resimulate(ctx: Context, study, index):
 def _irregularity(ctx: Context) -> None:
     import pandas as pd
     from railsweep.kernels import irregularity
-    from .model import run_geometry
 
-    from . import store as _store
-    from .study import NO_PSD
     plt = rf.pyplot()
     section = ctx.section("irregularity")
     study = rd.study_of(ctx.ds)
@@ -656,7 +655,6 @@ def _cross_level_check(ctx: Context, section, study, vertical: str, length: floa
     (``irregularity.welch_check_two_rails``)."""
     import pandas as pd
     from railsweep.kernels import irregularity
-    from .model import cross_level_spectrum
     plt = rf.pyplot()
     mc = study.monte_carlo
     cross = cross_level_spectrum(mc["cross_level_psd"])

@@ -20,6 +20,9 @@ import numpy as np
 import xarray as xr
 
 from . import report_stats as rs
+from .model import build_track
+from .store import nominal_vehicle  # noqa: F401  (the report's vehicle is the store's)
+from .study import NO_PSD, Study
 from .variables import TITLES
 
 REPLICATION_DIMS = ("sample", "realisation")
@@ -145,12 +148,10 @@ class Design:
 
 
 def study_of(ds: xr.Dataset):
-    from .study import Study
     return Study.from_json(ds.attrs["study"])
 
 
 def design(ds: xr.Dataset) -> Design:
-    from .study import NO_PSD
     dims = list(ds["status"].dims)
     sweep = [d for d in dims if d not in REPLICATION_DIMS]
     study = study_of(ds)
@@ -553,14 +554,7 @@ def today() -> str:
 def nominal_track(study):
     """The study's track without swept or sampled changes (preset or custom)."""
     spec = study.model["track"]
-    from .model import build_track
     return build_track(spec)
-
-
-def nominal_vehicle(study):
-    """The study's vehicle without swept or sampled changes (preset or custom)."""
-    from .store import nominal_vehicle as vehicle
-    return vehicle(study)
 
 
 def _support_words(track) -> str:
@@ -668,7 +662,6 @@ def model_rows(ds: xr.Dataset) -> list:
                  else integrator))
     rows.append(("time step", f"{model['dt'] * 1e3:g} ms" if model.get("dt") is not None
                  else _time_step_words(study, ds)))
-    from .study import NO_PSD
     psds = [str(v) for v in ds["psd"].values] if "psd" in ds.dims else [mc["psd"]]
     if any(p != NO_PSD for p in psds):
         band = mc["band_m"]

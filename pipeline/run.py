@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime
-from concurrent.futures import CancelledError
 import functools
 import importlib.util
 import math
@@ -48,10 +47,12 @@ import sys
 import threading
 import time
 import traceback
+from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 # the runs' summaries low-pass filter the contact force with scipy.signal (imported on first use
 # by railsweep.kernels.simulation, about 0.8 s): imported with this module, it loads in a Dask
 # worker's preload (railsweep.pipeline.workerinit imports this module) instead of in its first
@@ -60,11 +61,12 @@ import scipy.signal  # noqa: F401
 
 from . import store as _store
 from .errors import ClusterError
-from .validation import one_line
-from . import plan as _plan
-from .plan import failure_line
+from .interrupt import INTERRUPTED, WORKER_PRELOAD
+from .labels import failure_line
 from .space import KMH, RunSpace
+from .spec import build
 from .study import Study, identity
+from .validation import one_line
 from .variables import STORED_FROM
 
 WORKER_ENV = {
@@ -94,7 +96,6 @@ INLINE_MAX_BATCHES = 1   # a local run with at most this many batches to compute
 def build_run(study: Study, point, profiles: dict | None = None) -> tuple:
     """(track, vehicle, simulate keyword arguments) of one grid point: the study's
     :func:`railsweep.pipeline.spec.build` (see there for the order of construction)."""
-    from .spec import build
     return tuple(build(study.spec, point, profiles))
 
 
@@ -537,12 +538,11 @@ def prepare_store(study: Study, path: Path, fresh: bool) -> tuple[RunSpace, np.n
 
 def local_cluster(workers: int, dashboard_address: str | None):
     """The default cluster: ``workers`` single-threaded worker processes on 127.0.0.1 with
-    WORKER_ENV, each with the preload ``plan.WORKER_PRELOAD`` (quiet on Ctrl-C; imports what a
+    WORKER_ENV, each with the preload ``interrupt.WORKER_PRELOAD`` (quiet on Ctrl-C; imports what a
     batch needs while the cluster starts) after any configured preloads."""
     import dask
     from distributed import LocalCluster
 
-    from .plan import WORKER_PRELOAD
     preload = list(dask.config.get("distributed.worker.preload", []) or [])
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                         host="127.0.0.1", env=dict(WORKER_ENV),
@@ -675,7 +675,7 @@ class _Background:
     def result(self, timeout: float | None = None):
         deadline = None if timeout is None else time.monotonic() + timeout
         while self._thread.is_alive():
-            if _plan.INTERRUPTED.is_set():   # a Ctrl-C whose KeyboardInterrupt was lost
+            if INTERRUPTED.is_set():   # a Ctrl-C whose KeyboardInterrupt was lost
                 raise KeyboardInterrupt
             if deadline is not None and time.monotonic() > deadline:
                 raise TimeoutError(f"{self._thread.name} still running after {timeout:g} s")
@@ -891,7 +891,7 @@ def _run_batches(client, study, space, path, pending, runs_done_before, progress
     watchdog = _WorkerWatchdog(client, futures)
     with bar, watchdog:
         for future in as_completed(futures):
-            if _plan.INTERRUPTED.is_set():   # a Ctrl-C whose KeyboardInterrupt was lost
+            if INTERRUPTED.is_set():   # a Ctrl-C whose KeyboardInterrupt was lost
                 raise KeyboardInterrupt
             try:
                 report = future.result()
@@ -911,7 +911,7 @@ class _WorkerWatchdog:
     """While the batches run: a thread that asks the scheduler for its workers every
     WATCHDOG_POLL_S and, when it has had none for WORKERLESS_TIMEOUT_S (every worker killed
     and none restarted), cancels the batches left, so the run ends with a message instead of
-    waiting for ever (``message``). After a Ctrl-C (``plan.INTERRUPTED``) whose
+    waiting for ever (``message``). After a Ctrl-C (``interrupt.INTERRUPTED``) whose
     KeyboardInterrupt the main thread lost, it cancels them too, so the batch loop wakes."""
 
     def __init__(self, client, futures):
@@ -924,7 +924,7 @@ class _WorkerWatchdog:
     def _watch(self) -> None:
         since = None
         while not self._stop.wait(WATCHDOG_POLL_S):
-            if _plan.INTERRUPTED.is_set():
+            if INTERRUPTED.is_set():
                 # Ctrl-C, and the main thread still waits (its KeyboardInterrupt was lost in a
                 # gc callback): cancel what is left, so the batch loop wakes and ends the run
                 with contextlib.suppress(Exception):

@@ -18,11 +18,18 @@ from __future__ import annotations
 import json
 import re
 
+from . import package_version
+from .model import (IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED, RAILS,
+                    VEHICLE_MATRIX_FIELDS, VEHICLE_TYPES, builder_parameters)
+from .model_sections import FIELD_LIMITS, track_fields
+from .study import (BOOLEAN_FIELDS, DEFAULT_LAYERS, DISTRIBUTIONS, INTEGER_FIELDS, NO_PSD,
+                    SECTION_DEFAULTS, SECTION_NUMBERS, SENSITIVITY_METHODS, STIFFNESS_MODES)
+from .variables import HISTORY_CHANNELS
+
 SCHEMA_ID = "https://railsweep.invalid/schemas/study.schema.json"
 
 
 def _number(field: str, description: str = "") -> dict:
-    from .study import SECTION_DEFAULTS, SECTION_NUMBERS
     low, high, unit, low_open, high_open, integer = SECTION_NUMBERS[field]
     out = {"type": "integer" if integer else "number"}
     if low is not None:
@@ -69,7 +76,6 @@ def _values(item: dict) -> dict:
 
 
 def _field_properties(names) -> dict:
-    from .study import BOOLEAN_FIELDS, FIELD_LIMITS, INTEGER_FIELDS
     props = {}
     for name in names:
         if name in FIELD_LIMITS:
@@ -82,7 +88,6 @@ def _field_properties(names) -> dict:
 
 def _track() -> dict:
     from railsweep.kernels import names
-    from .model_sections import track_fields
     props = {"preset": _enum(names.TRACK_PRESETS, "a named track (railsweep.kernels.presets); "
                                                   "omit for a custom track")}
     props.update(_field_properties(track_fields()))
@@ -101,7 +106,6 @@ def vehicle_fields() -> tuple:
     """Every vehicle parameter a study may set: those of the vehicle presets
     (``presets.vehicle_parameters``) and of the custom vehicle types' builders."""
     from railsweep.kernels import names, presets
-    from .model import VEHICLE_TYPES, builder_parameters
     fields = []
     for name in names.VEHICLE_PRESETS + names.TWO_RAIL_VEHICLE_PRESETS:
         fields += presets.vehicle_parameters(name)
@@ -112,7 +116,6 @@ def vehicle_fields() -> tuple:
 
 def _vehicle() -> dict:
     from railsweep.kernels import names
-    from .model import VEHICLE_MATRIX_FIELDS, VEHICLE_TYPES
     props = {
         "preset": _enum(names.VEHICLE_PRESETS + names.TWO_RAIL_VEHICLE_PRESETS,
                         "a named vehicle (railsweep.kernels.presets); "
@@ -138,7 +141,6 @@ def _layer_names() -> tuple:
 
 
 def _irregularity() -> dict:
-    from .model import IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED
     sections = {}
     for section, fields in IRREGULARITY_FIELDS.items():
         props = {}
@@ -147,7 +149,6 @@ def _irregularity() -> dict:
                 props[key] = {"type": "array", "minItems": 1,
                               "items": _enum(_layer_names())}
             elif kind == "rail":
-                from .model import RAILS
                 props[key] = _enum(RAILS, "two-rail tracks: the rail the defect lies under "
                                           "(omit: both)")
             else:
@@ -165,7 +166,6 @@ def _irregularity() -> dict:
 
 def _model() -> dict:
     from railsweep.kernels import names
-    from .study import SECTION_DEFAULTS
     flat = {"type": "object", "additionalProperties": False,
             "required": ["length_m", "kind"],
             "properties": {
@@ -206,7 +206,6 @@ def _model() -> dict:
 
 def _axes() -> dict:
     from railsweep.kernels import names
-    from .study import DEFAULT_LAYERS, NO_PSD, STIFFNESS_MODES
     ratio = {"type": "number", "exclusiveMinimum": 0, "maximum": 100}
     stiffness = {"oneOf": [
         {"type": "array", "items": ratio, "minItems": 1},
@@ -238,7 +237,6 @@ def _axes() -> dict:
 
 def _monte_carlo() -> dict:
     from railsweep.kernels import names
-    from .study import NO_PSD, SECTION_DEFAULTS
     band = _number("monte_carlo.band_m")
     return {"type": "object", "additionalProperties": False, "properties": {
         "realisations": _number("monte_carlo.realisations", "realisation index 0 .. n-1"),
@@ -275,7 +273,6 @@ def _monte_carlo() -> dict:
 
 
 def _sensitivity() -> dict:
-    from .study import DISTRIBUTIONS, SECTION_DEFAULTS, SENSITIVITY_METHODS
     parameter = {"oneOf": [
         {"type": "object", "additionalProperties": False,
          "required": ["distribution", *needed],
@@ -297,7 +294,6 @@ def _sensitivity() -> dict:
 
 
 def _outputs() -> dict:
-    from .variables import HISTORY_CHANNELS
     return {"type": "object", "additionalProperties": False, "required": ["store"],
             "properties": {
                 "store": {"type": "string", "minLength": 1,
@@ -317,7 +313,6 @@ def _execution() -> dict:
 
 def study_schema() -> dict:
     """The JSON Schema of a study file (as a dict)."""
-    from . import package_version
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": SCHEMA_ID,
@@ -516,7 +511,6 @@ def _table_sections(name: str, table: dict, out: list) -> None:
 def _preset_tables() -> str:
     """The presets' values of every track and vehicle field they set."""
     from railsweep.kernels import names, presets
-    from .model_sections import FIELD_LIMITS, track_fields
     lines = ["## Preset values", "",
              "The value of every track and vehicle field in each preset (SI; a study's "
              "`[model.track]` / `[model.vehicle]` key replaces it). A two-rail track "

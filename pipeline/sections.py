@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import math
 
-from .model_sections import (check_field_value, check_flat_kinds, field_target)
-from .validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known,
-                         kind_of, number, number_list, section_number, show, string, table_of)
+from .model import SUPPORT_DEFECTS, build_track
+from .model_sections import check_field_value, check_flat_kinds, field_target
+from .validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known, kind_of,
+                         number, number_list, section_number, show, string, table_of)
 from .variables import HISTORY_CHANNELS
 
 STIFFNESS_MODES = ("uniform", "transition")
@@ -108,7 +109,6 @@ def _parse_stiffness_axis(raw, model) -> dict:
                          _ratio)
     from railsweep.kernels.track import SUPPORT_LAYERS, WINKLER_LAYERS
 
-    from .model import build_track
     winkler = build_track(model["track"]).foundation == "winkler"
     layers = raw.get("layers", ["winkler_stiffness"] if winkler else list(DEFAULT_LAYERS))
     if not isinstance(layers, list) or not layers:
@@ -166,7 +166,6 @@ def _check_foundation_axis(model: dict, axes: list) -> None:
     """Support defects and the stiffness-ratio axis scale the layers of one foundation
     (support layers or the Winkler foundation's), so a "track.foundation" axis reaching another
     foundation is refused with them."""
-    from .model import SUPPORT_DEFECTS, build_track
     foundations = next((a["values"] for a in axes if a["name"] == "track.foundation"), None)
     if foundations is None:
         return
@@ -221,7 +220,6 @@ def parse_cross_level(raw: dict, model: dict, psd_values) -> dict:
     then rolls over r_left = r_v - c/2, r_right = r_v + c/2 (``irregularity.sample_two_rails``).
     Without a cross-level PSD both rails of a two-rail track carry the same profile."""
     from railsweep.kernels.names import CROSS_LEVEL_PSD_NAMES
-    from .model import build_track
     raw = table_of("monte_carlo", raw)
     if "cross_level_psd" not in raw:
         if "cross_level_std_mm" in raw:

@@ -20,7 +20,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:   # annotations only: study imports space (sobol_samples), not the reverse
+from .model import IRREGULARITY_FIELDS
+from .model_sections import FIELD_LIMITS, MODEL_FIELD_UNITS
+
+if TYPE_CHECKING:   # annotations only: study (through probes) imports space, not the reverse
     from .study import Study
 
 KMH = 1.0 / 3.6   # [m/s] per km/h
@@ -61,8 +64,6 @@ def dim_name(field: str) -> str:
 def field_units(name: str) -> str:
     """Units of a dotted model field (``track.pad_stiffness`` -> "N/m",
     ``irregularity.sinusoid.wavelength_m`` -> "m"); "1" for a pure number."""
-    from .model import IRREGULARITY_FIELDS
-    from .study import FIELD_LIMITS, MODEL_FIELD_UNITS
     root, _, key = name.partition(".")
     if root == "irregularity":
         section, _, field_name = key.partition(".")
@@ -88,9 +89,9 @@ def batch_shape(shape: tuple, batch_size: int) -> tuple:
     return tuple(chunks)
 
 
-def sobol_problem(study: Study) -> dict | None:
-    """SALib problem dict of the study's uncertain parameters (None without any)."""
-    sens = study.sensitivity
+def sobol_problem(sens: dict | None) -> dict | None:
+    """SALib problem dict of the uncertain parameters of a study's ``sensitivity`` section
+    (None without one)."""
     if sens is None:
         return None
     names, bounds, dists = [], [], []
@@ -102,14 +103,13 @@ def sobol_problem(study: Study) -> dict | None:
     return {"num_vars": len(names), "names": names, "bounds": bounds, "dists": dists}
 
 
-def sobol_samples(study: Study) -> np.ndarray | None:
-    """Saltelli samples (n_samples, n_parameters) of the uncertain parameters, deterministic
-    in ``sensitivity.seed`` (scrambled Sobol sequence)."""
-    problem = sobol_problem(study)
+def sobol_samples(sens: dict | None) -> np.ndarray | None:
+    """Saltelli samples (n_samples, n_parameters) of the uncertain parameters of a
+    ``sensitivity`` section, deterministic in its ``seed`` (scrambled Sobol sequence)."""
+    problem = sobol_problem(sens)
     if problem is None:
         return None
     from SALib.sample import sobol
-    sens = study.sensitivity
     return sobol.sample(problem, sens["n"], calc_second_order=sens["second_order"],
                         scramble=True, seed=sens["seed"])
 
@@ -161,7 +161,7 @@ class RunSpace:
                                 {"units": field_units(axis["name"]) if numeric else "1",
                                  "long_name": f"model field {axis['name']}",
                                  "field": axis["name"]}))
-        samples = self._samples = sobol_samples(study)
+        samples = self._samples = sobol_samples(study.sensitivity)
         if samples is not None:
             extra = {}
             for j, p in enumerate(study.sensitivity["parameters"]):

@@ -32,6 +32,8 @@ from typing import Any, Mapping
 
 from railsweep.kernels.geometry import RunGeometry
 
+from .model import build_model, cross_level_spectrum, rail_profile
+
 KMH = 1.0 / 3.6   # [m/s] per km/h
 NO_PSD = "none"   # a smooth rail
 
@@ -454,7 +456,6 @@ def build(spec: StudySpec, point: RunPoint, profiles: dict | None = None,
     random profile out; histories: record every step (default: when the study keeps any)."""
     from railsweep.kernels import irregularity as _irregularity
 
-    from .model import build_model, rail_profile
 
     model = spec.model
     geometry = model.geometry if geometry is None else geometry
@@ -473,7 +474,6 @@ def build(spec: StudySpec, point: RunPoint, profiles: dict | None = None,
         if profiles is not None and key in profiles:
             profile = profiles[key]
         elif two_rails:   # (left, right) from the vertical profile and the cross-level
-            from .model import cross_level_spectrum
             profile = _irregularity.sample_two_rails(
                 _irregularity.psd(point.psd), cross_level_spectrum(mc.cross_level_psd), length,
                 mc.seed, point.realisation, band=tuple(mc.band_m), dx=mc.dx_m, x0=0.0,

@@ -110,10 +110,12 @@ import numpy as np
 
 from . import package_version  # noqa: F401  (used by the template and callers)
 from .errors import StoreError
+from .model import build_track, build_vehicle, run_geometry
+from .space import RunSpace, sobol_problem
+from .study import (Study, canonical_json, describe_differences, growth, identity,
+                    identity_differences, identity_hash)
 from .variables import (FOOT_STRESS_SUMMARIES, HISTORY_ATTRS, RAIL_COORDINATES,  # noqa: F401
                         RAIL_NAMES, RAIL_SUMMARIES, SCALAR_SUMMARIES, WHEEL_SUMMARIES)
-from .space import RunSpace, sobol_problem
-from .study import Study, canonical_json, identity_hash
 
 if TYPE_CHECKING:   # annotations only: xarray is imported where a dataset is opened
     import xarray as xr
@@ -165,13 +167,11 @@ def status_reasons() -> dict:
 
 
 def nominal_vehicle(study: Study):
-    from .model import build_vehicle
     return build_vehicle(study.model["vehicle"])
 
 
 def nominal_rails(study: Study) -> int:
     """1, or 2 for a two-rail track (the store then has a ``rail`` dim)."""
-    from .model import build_track
     return int(build_track(study.model["track"]).rails)
 
 
@@ -180,7 +180,6 @@ def history_time(study: Study) -> np.ndarray | None:
     outputs = study.outputs
     if not outputs["histories"]:
         return None
-    from .model import run_geometry
     vehicle = nominal_vehicle(study)
     speeds = [v for a in study.axes if a["kind"] == "speed" for v in a["values"]]
     duration = run_geometry(study.model).duration(vehicle.length, min(speeds) / 3.6)
@@ -192,8 +191,8 @@ def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
     """The store's dataset with dask-backed, chunk-aligned, not yet computed variables.
 
     ident: the study's identity (``study.identity``), computed here when not given."""
-    import xarray as xr
     import dask.array as da
+    import xarray as xr
 
     study = space.study
     vehicle = nominal_vehicle(study)
@@ -263,7 +262,6 @@ def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
     data["batch_done"] = (("batch",), da.zeros(space.n_batches, dtype="int8", chunks=1),
                           {"units": "1", "long_name": "1 once the batch's runs are written"})
     if ident is None:
-        from .study import identity
         ident = identity(study)
     attrs = {
         "Conventions": "CF-1.10",
@@ -283,7 +281,7 @@ def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
         "realisation_role": "replication (every sample point runs every realisation with the "
                             "same profiles); not a Sobol input",
     }
-    problem = sobol_problem(study)
+    problem = sobol_problem(study.sensitivity)
     if problem is not None:
         attrs["sobol_problem"] = canonical_json(problem)
         attrs["sobol_second_order"] = int(study.sensitivity["second_order"])
@@ -628,7 +626,6 @@ def check_compatible(path, study: Study, ident: dict | None = None) -> xr.Datase
 def growth_of(path, ds: xr.Dataset, study: Study, ident: dict | None = None) -> list:
     """[(field, old, new)] by which the study grows the store ([] when it is the same study);
     StoreError when the store is another study's."""
-    from .study import describe_differences, growth, identity, identity_differences
     if ds.attrs.get("study_hash") is None:
         raise StoreError(f"{path}: a Zarr store that railsweep did not write; choose another "
                          f"outputs.store (or add --force to --fresh to delete it)")
@@ -1747,7 +1744,6 @@ def _suspect_batches(space, status, done, codes, finite, sizes, summaries, histo
 def _has_foot_section(study: Study) -> bool:
     """Whether the nominal track's rail has a foot section modulus (else the rail-foot stress
     is NaN in every run)."""
-    from .model import build_track
     try:
         return bool(build_track(study.model["track"]).rail.foot_section_modulus)
     except (ValueError, TypeError, AttributeError):

@@ -156,25 +156,28 @@ import functools
 import hashlib
 import json
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import package_version
+from .model import build_track, build_vehicle, cross_level_spectrum
+
 # the parser's pieces (validation, model_sections, sections, probes); their names stay
 # importable from here, as before the split
 from .model_sections import (BOOLEAN_FIELDS, FIELD_LIMITS, INTEGER_FIELDS,  # noqa: F401
-                             MODEL_FIELD_UNITS, MODEL_FIELDS, NUMERIC_MODEL_FIELDS,
-                             STRING_FIELDS, WHEEL_FLAT_FIELDS, WHEEL_FLAT_NUMBERS,
-                             irregularity_value, parse_model)
+                             MODEL_FIELD_UNITS, MODEL_FIELDS, NUMERIC_MODEL_FIELDS, STRING_FIELDS,
+                             WHEEL_FLAT_FIELDS, WHEEL_FLAT_NUMBERS, irregularity_value, parse_model)
 from .probes import (MAX_DT_FACTOR, MAX_HISTORY_SAMPLES, MAX_PROFILE_SAMPLES,  # noqa: F401
-                     MIN_DT_FACTOR, check_cross_level_sampling, check_histories,
-                     check_profile_size, check_runs, check_sampling, check_varied_geometry,
-                     sampled_ranges)
+                     MIN_DT_FACTOR, check_cross_level_sampling, check_histories, check_profile_size,
+                     check_runs, check_sampling, check_varied_geometry, sampled_ranges)
 from .sections import (DEFAULT_LAYERS, DISTRIBUTIONS, MS_LOOKALIKE_KMH, NO_PSD,  # noqa: F401
                        SENSITIVITY_METHODS, STIFFNESS_MODES, parse_axes, parse_cross_level,
                        parse_execution, parse_monte_carlo, parse_outputs, parse_sensitivity,
                        warn_speeds)
+from .spec import StudySpec
 from .validation import (SECTION_DEFAULTS, SECTION_NUMBERS, SPEED_LIMIT_KMH,  # noqa: F401
                          StudyError, StudyWarning, check_known, one_line, string, table_of)
 from .validation import section_number as _section_number  # noqa: F401  (tests/test_cli.py)
@@ -200,7 +203,6 @@ class Study:
     @functools.cached_property
     def spec(self):
         """The typed :class:`~railsweep.pipeline.spec.StudySpec` of ``data``."""
-        from .spec import StudySpec
         return StudySpec.from_data(self.data)
 
     @property
@@ -319,9 +321,7 @@ def resolved_model(study: Study) -> dict:
     the study samples (its density at PSD_PROBE_POINTS log-spaced wavenumbers of its valid band
     and its source). Axis and sampled values are in the definition itself."""
     import numpy as np
-
     from railsweep.kernels import irregularity
-    from .model import build_track, build_vehicle
     model = study.model
     out = {
         "track": _plain(build_track(model["track"])),        # preset or custom
@@ -340,7 +340,6 @@ def resolved_model(study: Study) -> dict:
                       "density_at_probe_points": _plain(np.asarray(spectrum(omega), float))}
     out["psd"] = psds
     if "cross_level_psd" in study.monte_carlo:   # two rails (absent otherwise: hashes kept)
-        from .model import cross_level_spectrum
         spectrum = cross_level_spectrum(study.monte_carlo["cross_level_psd"])
         low, high = spectrum.valid_band
         omega = np.geomspace(low, high, PSD_PROBE_POINTS)
@@ -353,7 +352,6 @@ def resolved_model(study: Study) -> dict:
 def identity(study: Study) -> dict:
     """What a store's results depend on: the definition, the resolved model, the railsweep
     version and the kernel version (see :func:`identity_differences`)."""
-    from . import package_version
     return json.loads(canonical_json({
         "definition": study.definition(),
         "resolved": resolved_model(study),
@@ -526,6 +524,21 @@ def _check_store_text(text: str) -> None:
                          f"a path such as results/NAME.zarr")
 
 
+def resolve_store(study: Study, study_file) -> Study:
+    """The study with a relative ``outputs.store`` joined to the study file's directory (and
+    normalised). A path that names no store of its own ('.', '..', a root, a NUL byte) is left
+    as given for ``store.check_store_path`` to refuse by name."""
+    text = study.outputs["store"]
+    if "\0" in text or Path(text).name in ("", ".", ".."):
+        return study
+    store = Path(text).expanduser()
+    if not store.is_absolute():
+        store = Path(study_file).resolve().parent / store
+    data = study.to_dict()
+    data["outputs"]["store"] = os.path.abspath(store)
+    return Study(data)
+
+
 def load_study(path) -> Study:
     """Read and validate a study file (TOML, UTF-8).
 
@@ -561,7 +574,6 @@ def load_study(path) -> Study:
     if _nested_too_deep(raw):
         raise StudyError(f"{path}: tables nested deeper than {MAX_NESTING} levels; a study "
                          f"file needs at most 4")
-    from .plan import resolve_store
     study = parse_study(raw)
     _check_store_text(study.outputs["store"])
     return resolve_store(study, path)   # a relative store: from the file's directory

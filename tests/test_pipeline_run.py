@@ -412,7 +412,7 @@ def test_ctrl_c_lost_in_a_gc_callback__still_ends_the_run(module_write_study, tm
     the run still ends with exit 130 within seconds, its lock released, nothing written."""
     import threading
 
-    from railsweep.pipeline import plan
+    from railsweep.pipeline import interrupt
     path = module_write_study(f"lost_sigint_{batch_size}", batch_size=batch_size)
     store_path = Path(load_study(path).store)
     hold = tmp_path / "hold"
@@ -425,7 +425,7 @@ def test_ctrl_c_lost_in_a_gc_callback__still_ends_the_run(module_write_study, tm
         while not list(hold.glob("tiny.*.waiting")) and time.monotonic() < deadline:
             time.sleep(0.02)
         timer["at"] = time.monotonic()
-        plan.INTERRUPTED.set()
+        interrupt.INTERRUPTED.set()
 
     timer = {}
     thread = threading.Thread(target=lose_an_interrupt, daemon=True)
@@ -435,7 +435,7 @@ def test_ctrl_c_lost_in_a_gc_callback__still_ends_the_run(module_write_study, tm
         assert time.monotonic() - timer["at"] < 10.0
     finally:
         (hold / "tiny").unlink()
-        plan.INTERRUPTED.clear()
+        interrupt.INTERRUPTED.clear()
         thread.join(5)
     assert "interrupted: 0 of 32 runs kept" in capsys.readouterr().err
     assert not store.lock_path(store_path).exists()

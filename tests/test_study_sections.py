@@ -14,7 +14,7 @@ from railsweep.kernels import irregularity, presets, simulate
 from railsweep.kernels.contact import WheelFlat
 from railsweep.kernels.simulation import evaluation_window, run_length
 from railsweep.kernels.vehicle import Vehicle, full_car
-from railsweep.pipeline import plan
+from railsweep.pipeline import labels, plan
 from railsweep.pipeline import run as pipeline_run
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import KMH, RunSpace
@@ -739,11 +739,11 @@ def test_freight_speeds_in_km_per_h__do_not_warn(tmp_path):
 def test_failure_line__names_the_run_by_its_coordinates_and_the_reason_once(tmp_path):
     path = write(tmp_path, study_text(axes='speed_kmh = [120]\n"track.pad_stiffness" = [1e8]\n'))
     space = RunSpace(load_study(path))
-    line = plan.failure_line(space, (0, 0, 0), "contact Newton did not converge",
+    line = labels.failure_line(space, (0, 0, 0), "contact Newton did not converge",
                              "contact Newton did not converge")
     assert line == ("run speed_kmh=120, track.pad_stiffness=1e+08 N/m, realisation=0 failed: "
                     "contact Newton did not converge")
-    line = plan.failure_line(space, (0, 0, 0), "exception inside the run", "RuntimeError: boom")
+    line = labels.failure_line(space, (0, 0, 0), "exception inside the run", "RuntimeError: boom")
     assert line.endswith("failed: exception inside the run: RuntimeError: boom")
 
 

@@ -1,0 +1,98 @@
+"""How runs and the run grid are named in the lines ``railsweep run`` prints.
+
+- :func:`grid_lines`: every dim of the run grid with its values and units.
+- :func:`header_lines`: the store path and the grid, the first lines of a run.
+- :func:`run_label`: a run named by its coordinate values (``speed_kmh=120,
+  track.pad_stiffness=1e+08 N/m, realisation=0``), for failure lines (:func:`failure_line`).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .space import RunSpace
+
+if TYPE_CHECKING:
+    from .study import Study
+
+VALUES_SHOWN = 12             # values of one dim printed before eliding
+UNIT_SUFFIXES = {"_kmh": "km/h", "_m": "m", "_mm": "mm", "_mrad": "mrad"}   # said by the name
+
+
+def _format(value) -> str:
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):g}"
+    return str(value)
+
+
+def _values_text(values) -> str:
+    values = list(values)
+    if len(values) > VALUES_SHOWN:
+        head = ", ".join(_format(v) for v in values[:VALUES_SHOWN // 2])
+        tail = ", ".join(_format(v) for v in values[-2:])
+        return f"{head}, ..., {tail}"
+    return ", ".join(_format(v) for v in values)
+
+
+def grid_lines(space: RunSpace) -> list:
+    """One line per dim: name [units] (count): values."""
+    study = space.study
+    lines = []
+    for dim in space.dims:
+        units = dim.attrs.get("units", "1")
+        unit = "" if units == "1" else f" [{units}]"
+        if dim.name == "sample":
+            params = ", ".join(f"{p['name']} ({p['distribution']})"
+                               for p in study.sensitivity["parameters"])
+            lines.append(f"  sample ({dim.size}): Sobol/Saltelli samples of {params}")
+        elif dim.name == "realisation":
+            mc = study.monte_carlo
+            psd = next((a["values"] for a in study.axes if a["kind"] == "psd"), [mc["psd"]])
+            lines.append(f"  realisation ({dim.size}): 0 .. {dim.size - 1}, seed {mc['seed']}, "
+                         f"psd {', '.join(psd)}")
+        else:
+            field = dim.attrs.get("field")   # a model field: the study's name, then the dim's
+            name = dim.name if field is None else f"{field}{unit} (dim {dim.name})"
+            lines.append(f"  {name if field else dim.name + unit} ({dim.size}): "
+                         f"{_values_text(dim.values)}")
+    return lines
+
+
+def header_lines(study: Study) -> list:
+    """The first lines of ``railsweep run``: the store path and the grid."""
+    space = RunSpace(study)
+    return [f"store: {study.store}", f"grid of study {study.name} ({space.size} runs):",
+            *grid_lines(space)]
+
+
+def run_label(space: RunSpace, index) -> str:
+    """A run by its coordinate values, e.g. ``speed_kmh=120, track.pad_stiffness=1e+08 N/m,
+    realisation=0``."""
+    parts = []
+    for dim, i in zip(space.dims, index):
+        units = dim.attrs.get("units", "1")
+        said = any(dim.name.endswith(suffix) and units == unit
+                   for suffix, unit in UNIT_SUFFIXES.items())
+        unit = "" if units == "1" or said else f" {units}"
+        parts.append(f"{dim.attrs.get('field', dim.name)}={_format(dim.values[int(i)])}"
+                     + ("" if dim.name in ("sample", "realisation") else unit))
+        if dim.name == "sample":
+            for name, (values, attrs) in dim.extra.items():
+                u = attrs.get("units", "1")
+                parts.append(f"{name}={float(values[int(i)]):.6g}" + ("" if u == "1" else
+                                                                       f" {u}"))
+    return ", ".join(parts)
+
+
+def failure_line(space: RunSpace, index, reason: str, message: str) -> str:
+    """``run <coordinates> failed: <reason>[: <detail>]`` with the reason said once."""
+    message = " ".join(str(message).split())
+    if not message or message == reason:
+        detail = reason
+    elif message.startswith(reason):
+        detail = message
+    else:
+        detail = f"{reason}: {message}"
+    return f"run {run_label(space, index)} failed: {detail}"

@@ -1,0 +1,204 @@
+"""The import graphs of kernels/ and pipeline/: every module imports alone, no module imports one
+that imports it back, and pipeline modules import each other at module level (docs/design.md,
+section 1: layering)."""
+
+import ast
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+KERNELS = ROOT / "kernels"
+PIPELINE = ROOT / "pipeline"
+
+
+def modules_of(package: Path) -> list:
+    return sorted(p.stem for p in package.glob("*.py") if p.stem != "__init__")
+
+
+MODULES = modules_of(KERNELS)
+PIPELINE_MODULES = modules_of(PIPELINE)
+
+
+def _type_checking_nodes(tree) -> set:
+    """ids of the nodes inside ``if TYPE_CHECKING:`` blocks (annotations only, never run)."""
+    inside = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            inside |= {id(sub) for sub in ast.walk(node)}
+    return inside
+
+
+def sibling_imports(path: Path, modules=None, local_only: bool = False) -> set:
+    """Modules of its own package (kernels/ or pipeline/) a file imports anywhere (module level
+    or inside functions; not under ``if TYPE_CHECKING:``), or only inside functions."""
+    package = path.parent.name
+    modules = modules_of(path.parent) if modules is None else modules
+    tree = ast.parse(path.read_text())
+    skip = _type_checking_nodes(tree)
+    if local_only:
+        skip |= {id(node) for node in tree.body}
+    names = set()
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
+        if isinstance(node, ast.ImportFrom):
+            if node.level == 1:
+                names |= ({node.module.split(".")[0]} if node.module
+                          else {alias.name for alias in node.names})
+            elif node.level == 0 and (node.module or "").startswith(f"railsweep.{package}"):
+                parts = node.module.split(".")
+                names |= {parts[2]} if len(parts) > 2 else {a.name for a in node.names}
+        elif isinstance(node, ast.Import):
+            names |= {a.name.split(".")[2] for a in node.names
+                      if a.name.startswith(f"railsweep.{package}.")}
+    return {name for name in names if name in modules and name != path.stem}
+
+
+def kernel_imports(path: Path) -> set:
+    """Kernel modules a kernels/ file imports anywhere (module level or inside functions)."""
+    return sibling_imports(path, MODULES)
+
+
+def import_cycles(package: Path | None = None, modules=None) -> list:
+    """Sets of modules of one package that reach each other through imports (strongly
+    connected components of more than one module, Tarjan's algorithm)."""
+    package = KERNELS if package is None else package
+    modules = (MODULES if package == KERNELS else modules_of(package)) if modules is None \
+        else modules
+    graph = {m: sibling_imports(package / f"{m}.py", modules) for m in modules}
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(node):
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for other in graph[node]:
+            if other not in index:
+                visit(other)
+                low[node] = min(low[node], low[other])
+            elif other in on_stack:
+                low[node] = min(low[node], index[other])
+        if low[node] == index[node]:
+            component = set()
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.add(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                found.append(component)
+
+    for module in modules:
+        if module not in index:
+            visit(module)
+    return found
+
+
+def test_import_cycles__finds_a_cycle_written_into_the_graph(tmp_path, monkeypatch):
+    """The check itself: two files that import each other (one inside a function) are a cycle."""
+    (tmp_path / "first.py").write_text("from .second import thing\n")
+    (tmp_path / "second.py").write_text("def f():\n    from .first import thing\n")
+    (tmp_path / "third.py").write_text("from typing import TYPE_CHECKING\n"
+                                       "if TYPE_CHECKING:\n    from .first import thing\n")
+    (tmp_path / "fourth.py").write_text("from .third import thing\n")
+    assert import_cycles(tmp_path) == [{"first", "second"}]   # TYPE_CHECKING: not an import
+    assert sibling_imports(tmp_path / "second.py", local_only=True) == {"first"}
+    assert sibling_imports(tmp_path / "first.py", local_only=True) == set()
+
+
+def test_kernel_modules__have_no_import_cycle():
+    assert import_cycles() == []
+
+
+def test_pipeline_modules__have_no_import_cycle():
+    assert import_cycles(PIPELINE) == []
+
+
+@pytest.mark.parametrize("module", [m for m in PIPELINE_MODULES if m != "cli"])
+def test_pipeline_module__imports_its_siblings_at_module_level(module):
+    """Only the CLI's dispatch imports pipeline modules inside functions (so that
+    ``railsweep --help`` stays quick); every other module says what it needs at its top."""
+    assert sibling_imports(PIPELINE / f"{module}.py", local_only=True) == set()
+
+
+def test_simulation_and_reference__do_not_import_each_other():
+    assert "reference" not in kernel_imports(KERNELS / "simulation.py")
+    assert "solve" not in kernel_imports(KERNELS / "simulation.py")
+    assert "solve" not in kernel_imports(KERNELS / "reference.py")
+
+
+# Each module imported with no railsweep module loaded before it (third-party libraries stay
+# loaded between modules: what is checked is that a module names every railsweep module it uses).
+IMPORT_EACH_ALONE = """
+import importlib, sys
+failed = []
+for name in sys.argv[1:]:
+    for loaded in [m for m in sys.modules if m == "railsweep" or m.startswith("railsweep.")]:
+        del sys.modules[loaded]
+    try:
+        importlib.import_module(name)
+    except Exception as error:
+        failed.append(f"{name}: {type(error).__name__}: {error}")
+print("\\n".join(failed))
+"""
+
+
+@pytest.mark.parametrize("package", ["kernels", "pipeline"])
+def test_every_module__imports_alone(package):
+    names = [f"railsweep.{package}.{m}" for m in modules_of(ROOT / package)]
+    done = subprocess.run([sys.executable, "-c", IMPORT_EACH_ALONE, *names],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr.strip().splitlines()[-1:]
+    assert done.stdout.strip() == ""
+
+
+def test_import_each_alone__reports_a_module_that_cannot_import(tmp_path):
+    """The check itself: a module importing a name its sibling does not have is reported."""
+    (tmp_path / "broken.py").write_text("from railsweep.kernels.names import no_such_name\n")
+    done = subprocess.run([sys.executable, "-c", IMPORT_EACH_ALONE, "broken",
+                           "railsweep.kernels.names"], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(tmp_path)})
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("broken: ImportError:") and "no_such_name" in lines[0]
+
+
+def private_uses(paths) -> list:
+    """(file, name) for every underscore name a module takes from another railsweep module:
+    ``from .x import _name`` or ``alias._name`` on an imported module."""
+    found = []
+    for path in paths:
+        tree = ast.parse(path.read_text())
+        modules = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.level >= 1 or
+                                                     (node.module or "").startswith("railsweep")):
+                for alias in node.names:
+                    modules.add(alias.asname or alias.name)
+                    if alias.name.startswith("_") and not alias.name.startswith("__"):
+                        found.append((path.name, alias.name))
+            elif isinstance(node, ast.Import):
+                for alias in node.names:
+                    if alias.name.startswith("railsweep"):
+                        modules.add(alias.asname or alias.name.split(".")[0])
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                    and node.value.id in modules and node.attr.startswith("_") \
+                    and not node.attr.startswith("__"):
+                found.append((path.name, f"{node.value.id}.{node.attr}"))
+    return found
+
+
+def test_private_uses__finds_an_underscore_import_and_attribute(tmp_path):
+    (tmp_path / "user.py").write_text("from .other import _hidden\nfrom . import other as o\n"
+                                      "x = o._secret\n")
+    assert private_uses([tmp_path / "user.py"]) == [("user.py", "_hidden"), ("user.py", "o._secret")]
+
+
+def test_no_module_uses_another_modules_underscore_names():
+    paths = sorted(KERNELS.glob("*.py")) + sorted(PIPELINE.glob("*.py"))
+    assert private_uses(paths) == []
