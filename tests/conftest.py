@@ -80,46 +80,63 @@ def tiny_study_text():
 # --- one LocalCluster for the session ---------------------------------------------------------
 #
 # Starting a LocalCluster (two worker processes importing railsweep and loading the Numba cache)
-# costs seconds per run_study. The tests of these modules that only need *a* cluster share one
-# for the session (RAILSWEEP_TEST_OWN_CLUSTERS=1 turns this off); tests named for what a
-# cluster of their own shows (worker counts, start-up, interruption, killed processes, an
-# external scheduler) keep starting their own.
-SHARED_CLUSTER_MODULES = ("test_pipeline_run.py", "test_study_sections.py", "test_report.py",
-                          "test_store.py", "test_cli.py", "test_study.py", "test_study_spec.py")
-OWN_CLUSTER_WORDS = ("worker", "interrupt", "kill", "ctrl_c", "scheduler", "signal", "dashboard")
+# costs seconds per run_study. Every in-process run_study without a scheduler address runs on
+# one cluster for the whole session instead, started by the first run that needs it (a session
+# that runs no study starts none). Tests about a cluster of their own (worker counts, start-up,
+# interruption, killed processes, an external scheduler) are marked ``own_cluster`` and start
+# theirs as `railsweep run` does; RAILSWEEP_TEST_OWN_CLUSTERS=1 gives every run its own.
+# `railsweep run` in a subprocess always starts its own.
 
 
-@pytest.fixture(scope="session")
-def session_cluster():
-    """A LocalCluster like `railsweep run` starts (2 single-threaded worker processes)."""
-    from railsweep.pipeline import run as pipeline_run
-    cluster = pipeline_run.local_cluster(2, ":0")
-    yield cluster
-    cluster.close()
+class SessionCluster:
+    """``run.connect`` for the session: a scheduler address connects as usual; without one the
+    session's LocalCluster (2 single-threaded workers, like `railsweep run`) is used and left
+    running."""
 
+    def __init__(self, own_connect):
+        self.own_connect = own_connect
+        self.cluster = None
 
-@pytest.fixture
-def shared_cluster(monkeypatch, session_cluster):
-    """run_study without a scheduler address runs on the session's cluster (and leaves it
-    running) instead of starting a LocalCluster of its own."""
-    from distributed import Client
+    def __call__(self, scheduler, workers, dashboard_address):
+        from distributed import Client
 
-    from railsweep.pipeline import run as pipeline_run
-    own = pipeline_run.connect
-
-    def connect(scheduler, workers, dashboard_address):
+        from railsweep.pipeline import run as pipeline_run
         if scheduler:
-            return own(scheduler, workers, dashboard_address)
-        return Client(session_cluster), None
+            return self.own_connect(scheduler, workers, dashboard_address)
+        if self.cluster is None:
+            self.cluster = pipeline_run.local_cluster(2, ":0")
+        return Client(self.cluster), None
 
-    monkeypatch.setattr(pipeline_run, "connect", connect)
+    def close(self):
+        if self.cluster is not None:
+            self.cluster.close()
 
 
-def pytest_collection_modifyitems(config, items):
+@pytest.fixture(scope="session", autouse=True)
+def session_cluster():
+    """The session's :class:`SessionCluster`, patched in as ``run.connect`` (None with
+    RAILSWEEP_TEST_OWN_CLUSTERS=1)."""
     import os
-    if os.environ.get("RAILSWEEP_TEST_OWN_CLUSTERS"):   # every run starts its own cluster
+    if os.environ.get("RAILSWEEP_TEST_OWN_CLUSTERS"):
+        yield None
         return
-    for item in items:
-        if (item.path.name in SHARED_CLUSTER_MODULES
-                and not any(word in item.name for word in OWN_CLUSTER_WORDS)):
-            item.fixturenames.insert(0, "shared_cluster")
+    from railsweep.pipeline import run as pipeline_run
+    shared = SessionCluster(pipeline_run.connect)
+    patch = pytest.MonkeyPatch()
+    patch.setattr(pipeline_run, "connect", shared)
+    yield shared
+    patch.undo()
+    shared.close()
+
+
+@pytest.fixture(autouse=True)
+def own_cluster(request, session_cluster):
+    """Tests marked ``own_cluster`` connect (start their LocalCluster) as `railsweep run` does."""
+    if session_cluster is None or request.node.get_closest_marker("own_cluster") is None:
+        yield
+        return
+    from railsweep.pipeline import run as pipeline_run
+    patch = pytest.MonkeyPatch()
+    patch.setattr(pipeline_run, "connect", session_cluster.own_connect)
+    yield
+    patch.undo()

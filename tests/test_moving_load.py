@@ -60,7 +60,7 @@ def _steady_state_peak(ei, mu, k, c, speed):
     return w.max()
 
 
-@pytest.mark.parametrize("speed_ratio", [0.5, 0.7])
+@pytest.mark.parametrize("speed_ratio", [0.5, pytest.param(0.7, marks=pytest.mark.slow)])
 def test_steady_moving_force_on_damped_winkler_beam__matches_fourier_solution(speed_ratio):
     ei, mu = RAIL.bending_stiffness, RAIL.mass_per_length
     k = 10e6                                   # soft foundation: critical speed ~ 515 m/s

@@ -73,6 +73,8 @@ def test_small_study_on_local_cluster__store_has_dims_coords_units_and_no_missin
     assert np.isfinite(history.values[:10]).all() and np.isnan(history.values[-1])
 
 
+@pytest.mark.slow
+@pytest.mark.own_cluster
 def test_one_worker_two_workers_and_other_batch_sizes__give_identical_stores(
         module_write_study, reference):
     one_worker = load_study(module_write_study("one_worker", batch_size=8))
@@ -204,6 +206,8 @@ def test_sobol_point__sets_track_vehicle_and_contact_fields():
     assert kwargs["speed"] == pytest.approx(280 / 3.6)
 
 
+@pytest.mark.slow
+@pytest.mark.own_cluster
 def test_interrupted_study__resumes_to_the_same_store_as_an_uninterrupted_run(
         module_write_study, reference):
     path = module_write_study("interrupted", batch_size=1)
@@ -248,6 +252,7 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_existing_dask_scheduler_and_workers__give_identical_results(module_write_study, reference,
                                                                     tmp_path):
     from distributed import Client
@@ -366,6 +371,7 @@ def test_resume_with_one_batch_left__runs_it_in_the_command(module_write_study, 
     assert_same_results(reference, summary.store)
 
 
+@pytest.mark.slow
 def test_sigint_while_a_batch_runs_in_the_command__exits_130_and_the_batch_writes_nothing(
         module_write_study, tmp_path):
     """Ctrl-C while the one batch of a study runs in the command (held before its write):
@@ -403,6 +409,8 @@ def test_sigint_while_a_batch_runs_in_the_command__exits_130_and_the_batch_write
     assert (zarr.open_array(store_path / "status", mode="r")[...] == store.NOT_RUN).all()
 
 
+@pytest.mark.slow
+@pytest.mark.own_cluster
 @pytest.mark.parametrize("batch_size", [32, 8])   # one batch (run inline), 4 (on a cluster)
 def test_ctrl_c_lost_in_a_gc_callback__still_ends_the_run(module_write_study, tmp_path,
                                                           monkeypatch, capsys, batch_size):

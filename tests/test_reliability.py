@@ -385,6 +385,7 @@ def _garbage_server():
     return server, None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind, expected", [
     ("silent", "no Dask handshake within 2 s"),
     ("garbage", "it does not speak the Dask protocol (first frame announces "
@@ -615,6 +616,7 @@ batch_size = 3
 """
 
 
+@pytest.mark.slow
 def test_runs_that_fail_numerically__recorded_with_reason_and_nan_and_counted(tmp_path,
                                                                               capsys):
     # Genuine kernel failures from accepted inputs: with the adaptive contact, a 10 mm
@@ -656,6 +658,7 @@ def test_runs_that_fail_numerically__recorded_with_reason_and_nan_and_counted(tm
     assert "6 x static equilibrium not found" in page
 
 
+@pytest.mark.slow
 # --- process faults ---------------------------------------------------------------------------
 
 def test_sigkill_of_run__rerun_takes_the_stale_lock_and_resumes_to_the_identical_store(
@@ -689,6 +692,8 @@ def test_sigkill_of_run__rerun_takes_the_stale_lock_and_resumes_to_the_identical
     assert not store.lock_path(store_path).exists()
 
 
+@pytest.mark.slow
+@pytest.mark.own_cluster
 def test_killed_dask_worker__study_completes_with_identical_results(root, reference):
     from distributed import Client
 
@@ -734,6 +739,7 @@ def test_killed_dask_worker__study_completes_with_identical_results(root, refere
     assert_identical_stores(reference, store_path)
 
 
+@pytest.mark.slow
 def test_second_run_on_a_store_being_written__is_refused_and_the_first_completes(
         root, reference, capsys):
     path = write(root, "locked")
@@ -784,6 +790,7 @@ def tiny_disk(tmp_path):
             subprocess.run(["umount", "-l", str(mount)])
 
 
+@pytest.mark.slow
 def test_full_disk__failing_batches_not_marked_done_and_rerun_completes(tiny_disk, tmp_path,
                                                                        reference, capsys):
     store_path = tiny_disk / "full.zarr"

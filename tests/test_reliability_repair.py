@@ -35,18 +35,6 @@ def write(directory: Path, name: str, store_path=None) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def cluster_connect(session_cluster):
-    """run_study in this module runs on the session's cluster (start-up paid once)."""
-    from distributed import Client
-    patch = pytest.MonkeyPatch()
-    own = pipeline_run.connect
-    patch.setattr(pipeline_run, "connect", lambda scheduler, workers, dashboard: (
-        own(scheduler, workers, dashboard) if scheduler else (Client(session_cluster), None)))
-    yield
-    patch.undo()
-
-
 def run(path, **kwargs):
     out = io.StringIO()
     summary = pipeline_run.run_study(load_study(path), progress=False, dashboard_address=":0",
@@ -60,7 +48,7 @@ def root(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def finished(root, cluster_connect):
+def finished(root):
     """The study run once, uninterrupted: the undamaged store every damage is compared with."""
     summary, _ = run(write(root, "finished"))
     assert summary.runs_done == 20 and not summary.batches_failed
@@ -127,8 +115,9 @@ def _one_line_or_nothing(capsys) -> str:
     return "\n".join(_messages(err)) + ("\n" if _messages(err) else "")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("damage", sorted(DAMAGES))
+@pytest.mark.parametrize("damage", [   # one kind in the quick tier, every kind in the full one
+    pytest.param(name, marks=[] if name == "flipped_coordinate_value" else pytest.mark.slow)
+    for name in sorted(DAMAGES)])
 def test_damaged_store__verify_finds_it_and_run_repairs_it_to_the_undamaged_store(
         damage, root, finished, capsys):
     store_path = root / f"{damage}.zarr"

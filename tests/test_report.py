@@ -402,6 +402,7 @@ def test_contact_loss__figure_when_some_run_lost_contact(tmp_path):
     assert (table["probability"] <= table["upper"]).all()
 
 
+@pytest.mark.slow
 def test_incomplete_store__says_what_is_missing_without_warnings(tmp_path):
     path, space = _write_synthetic(tmp_path / "partial.zarr", "partial",
                                    "speed_kmh = [100, 200, 300]", 4, batch_size=4,
@@ -433,6 +434,7 @@ def test_header__opens_with_the_key_results_the_store_holds(random_report):
     assert "40 of 40 runs ok" in text
 
 
+@pytest.mark.slow
 def test_outputs__run_warnings_is_not_summarised_as_an_output(tmp_path):
     path, _ = _write_synthetic(tmp_path / "flags.zarr", "flags", "speed_kmh = [100]", 20,
                                flags=lambda block: np.zeros(block, dtype="uint8"))
@@ -471,6 +473,7 @@ def test_model_description__names_every_support_layer_the_time_step_and_the_flat
     assert text == "on wheel 0 (left rail)"
 
 
+@pytest.mark.slow
 def test_report_main__shows_progress_and_warns_on_an_incomplete_store(tmp_path, capsys):
     path, _ = _write_synthetic(tmp_path / "partial.zarr", "partial",
                                "speed_kmh = [100, 200, 300]", 4, batch_size=4,
@@ -524,6 +527,7 @@ def tiny_store(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_report_of_tiny_study__resimulated_histories_and_header(tiny_store, tmp_path):
     out = tmp_path / "report"
     page = _report(tiny_store, out)
@@ -541,6 +545,7 @@ def test_report_of_tiny_study__resimulated_histories_and_header(tiny_store, tmp_
     assert daf["estimate"].max() == pytest.approx(float(ds["dynamic_amplification"].max()))
 
 
+@pytest.mark.slow
 def test_analysis_notebook__executes_against_tiny_store(tiny_store, monkeypatch):
     import nbclient
     import nbformat
@@ -555,6 +560,7 @@ def test_analysis_notebook__executes_against_tiny_store(tiny_store, monkeypatch)
     assert "report" not in re.findall(r"from railsweep\.pipeline import (\w+)", source)
 
 
+@pytest.mark.slow
 def test_header__counts_runs_flagged_implausible(tmp_path):
     def flags(block):
         out = np.zeros(block, dtype="int8")
@@ -595,6 +601,7 @@ workers = 1
 """)
 
 
+@pytest.mark.slow
 def test_two_rail_report__rails_section_flat_wheel_other_wheel_and_seat_forces(tmp_path):
     """The report of a two-rail study with a flat on the left wheel has the `rails` section:
     the peak force of the flat wheel and of the other wheel vs speed (the stored DAF x static
@@ -636,6 +643,7 @@ def test_two_rail_report__rails_section_flat_wheel_other_wheel_and_seat_forces(t
     assert "rails" not in _sections(one_rail)
 
 
+@pytest.mark.slow
 def test_two_rail_random_report__irregularity_section_checks_the_cross_level(tmp_path):
     """A two-rail study with a cross-level PSD: the irregularity section regenerates the left /
     right pairs from the stored definition and shows the Welch estimate of r_right - r_left

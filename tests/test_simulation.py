@@ -250,8 +250,9 @@ def _every_step_run(solver="smw", moving_window=None, record_every=1):
                     record_every=record_every)
 
 
-@pytest.mark.parametrize("solver,moving_window", [("smw", None), ("smw", 1e-3),
-                                                  ("reference", None)])
+@pytest.mark.parametrize("solver,moving_window", [
+    ("smw", None), ("smw", 1e-3),
+    pytest.param("reference", None, marks=pytest.mark.slow)])   # two full-car reference runs
 def test_summaries__are_reduced_from_every_step_whatever_record_every(solver, moving_window):
     """A run recording its histories every 1000 steps (as a study without histories does)
     has the same summaries as one recording every step, on the whole track, the moving

@@ -133,7 +133,8 @@ def test_window_600m_track__matches_full_track():
     assert windowed.window_plan.length < 0.2 * full.setup.track.total_length
 
 
-@pytest.mark.parametrize("case", ["two_rails", "winkler", "winkler_hht", "hht_probes"])
+@pytest.mark.parametrize("case", [pytest.param("two_rails", marks=pytest.mark.slow),
+                                  "winkler", "winkler_hht", "hht_probes"])
 def test_window_other_tracks__match_full_track(case):
     vehicle, track, options = CAR, TRACK, {}
     if case == "two_rails":
