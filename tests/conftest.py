@@ -93,6 +93,8 @@ class SessionCluster:
     session's LocalCluster (2 single-threaded workers, like `railsweep run`) is used and left
     running."""
 
+    __name__ = "connect"   # run._Background names its thread after the function
+
     def __init__(self, own_connect):
         self.own_connect = own_connect
         self.cluster = None
