@@ -1,0 +1,97 @@
+"""Compile the kernels into Numba's on-disk cache before the first run.
+
+    python -m railsweep.kernels.warmup [--jobs N]
+
+A cold cache (after an install or a change of the kernels' sources) costs minutes of
+compilation in the first run that calls each kernel. This module pays it up front, in groups
+that run in their own processes so that a machine with two cores compiles two groups at once:
+
+- ``single``: the single-run integrator (:func:`railsweep.kernels.integrate.run_smw` and its
+  helpers), through a short :func:`railsweep.kernels.simulate` on discrete supports;
+- ``batched``: the batched kernel (:func:`railsweep.kernels.batched.run_smw_batch`), through a
+  short batch of two realisations;
+- ``reference``: the helpers of the reference solver and of the moving window (element
+  couplings, banded products), through a short reference run and a windowed run.
+
+Each group is a few runs of a quarter bogie over a metre of track; a group compiles what it
+calls, whatever the contact law or integrator of a later run (they are run-time codes, not
+types). `make venv` runs this after installing, so that the first `railsweep run` loads the
+kernels instead of compiling them, and `make test` runs it before the tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+
+GROUPS = ("single", "batched", "reference")
+SHORT = dict(evaluation_length=0.6, run_in=0.0, boundary=1.0)   # [m] a run of a few ms
+
+
+def _model():
+    from . import presets
+    return presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie")
+
+
+def warm(group: str) -> None:
+    """Compile (or load) the kernels of one group in this process."""
+    from .batched import simulate_batch
+    from .solve import simulate
+    track, vehicle = _model()
+    if group == "single":
+        simulate(track, vehicle, 50.0, **SHORT)
+    elif group == "batched":
+        simulate_batch(track, vehicle, 50.0, irregularities=[None, None], **SHORT)
+    elif group == "reference":
+        simulate(track, vehicle, 50.0, solver="reference", **SHORT)
+        simulate(track, vehicle, 50.0, moving_window="auto", **SHORT)
+    else:
+        raise ValueError(f"warm-up group {group!r}: accepted: {', '.join(GROUPS)}")
+
+
+def warm_all(jobs: int = 2, out=None) -> float:
+    """Every group, ``jobs`` processes at a time (1: in this process, one after the other);
+    returns the wall time [s]."""
+    out = sys.stderr if out is None else out
+    start = time.perf_counter()
+    if jobs <= 1:
+        for group in GROUPS:
+            warm(group)
+    else:
+        pending = list(GROUPS)
+        running = []
+        while pending or running:
+            while pending and len(running) < jobs:
+                group = pending.pop(0)
+                running.append((group, subprocess.Popen(
+                    [sys.executable, "-m", "railsweep.kernels.warmup", "--group", group])))
+            group, process = running.pop(0)
+            if process.wait() != 0:
+                raise RuntimeError(f"warm-up group {group} failed (exit {process.returncode})")
+    from . import cache
+    seconds = time.perf_counter() - start
+    print(f"kernels compiled: {cache.cached_functions()} of {cache.cacheable_functions()} "
+          f"cached functions in {seconds:.0f} s", file=out)
+    return seconds
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m railsweep.kernels.warmup",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--jobs", type=int, default=2,
+                        help="groups compiled at once, each in its own process (default 2)")
+    parser.add_argument("--group", choices=GROUPS, help="compile one group in this process")
+    args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"argument --jobs: expected an integer >= 1, got {args.jobs}")
+    if args.group:
+        warm(args.group)
+        return 0
+    warm_all(args.jobs)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
