@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# processes compiling the kernels at once, and the pytest-xdist workers of the tests
+JOBS ?= 2
 
 .PHONY: test test-all test-slow study venv clean
 
@@ -10,20 +12,28 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
 	touch $(STAMP)
 
 venv: $(STAMP)
 
-# the quick tier (under 10 min on 2 cores with a cold Numba cache); the full tier adds the long
-# validation runs and process-level fault tests marked `slow` (run it before a release)
+# `make test`: the quick tier (under 10 min with the install on 2 cores and a cold Numba cache);
+# `make test-all` adds the long validation runs and process-level fault tests marked `slow`
+# (run it before a release). The kernels are compiled first (a no-op when the cache is warm),
+# then the tests run in JOBS processes, one test file per process at a time.
+PYTEST := $(BIN)/python -m pytest -q -n $(JOBS) --dist loadfile
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" $(PYTEST_ARGS)
+	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
+	$(PYTEST) -m "not slow" $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
+	$(PYTEST) $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -q -m slow $(PYTEST_ARGS)
+	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
+	$(PYTEST) -m slow $(PYTEST_ARGS)
 
 study: $(STAMP)
 	$(BIN)/railsweep run studies/quick.toml
