@@ -40,7 +40,8 @@ from numba.typed import List
 from . import integrate as _integrate
 from .banded import row_gather
 from .names import DEFAULT_INTEGRATOR
-from .integrate import (CACHE_FULL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK, acquire_column,
+from .integrate import (CACHE_FULL, COLUMNS_PER_WHEEL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK,
+                        acquire_column,
                         add_element_flexibility, condensed_matrix_packed, contact_approach,
                         element_curvature_weights, element_field_response,
                         element_shape_weights, element_winkler_table, field_coupling_at,
@@ -705,10 +706,10 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     if alpha != 0.0:
         wheel_elements(track, wheels[0], ctrl, 0.0, shape_old, dofs_old, wheel_el, wheel_xi)
     column_count = np.zeros(n_w, np.int64)
-    column_slot = -np.ones((n_w, 12), np.int64)
-    column_weight = np.zeros((n_w, 12))
-    force_dofs = -np.ones((n_w, 12), np.int64)
-    force_weight = np.zeros((n_w, 12))
+    column_slot = -np.ones((n_w, COLUMNS_PER_WHEEL), np.int64)
+    column_weight = np.zeros((n_w, COLUMNS_PER_WHEEL))
+    force_dofs = -np.ones((n_w, COLUMNS_PER_WHEEL), np.int64)
+    force_weight = np.zeros((n_w, COLUMNS_PER_WHEEL))
     coupling = np.zeros((2, 3, n_w, 4))
     coupling_dofs = -np.ones((3, n_w, 4), np.int64)
     series, series_terms = field_series_workspace(track)
@@ -892,7 +893,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         full = False
         for i in range(n_w):
             count = 0
-            for m in range(12):
+            for m in range(COLUMNS_PER_WHEEL):
                 d = force_dofs[i, m]
                 if d >= 0 and (m < 4 or force_weight[i, m] != 0.0):
                     s = acquire_column(d, n, track, pool, slot_dof, dof_slot, slot_used,

@@ -102,6 +102,10 @@ STATUS_REASONS = {
 # names.LAW_CODES, as literals (a compiled global; tests/test_names.py ties them)
 LINEAR, HERTZ, RIGID, FORCE, ADAPTIVE = 0, 1, 2, 3, 4
 
+# Influence columns one step may load per wheel: the 4 DOFs (w, theta at both nodes) of the
+# element under it at t1, t2 and t0 (contact_force_weights); a compiled constant
+COLUMNS_PER_WHEEL = 12
+
 TrackArrays = namedtuple(
     "TrackArrays",
     "factor mass mass_diagonals stiffness damping_rows damping_cols damping_values gravity "
@@ -189,8 +193,8 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
 
     ``pool`` is the influence-column cache: an array (slots, n_track) the workspace then uses
     as it is (the moving window keeps one across its segments), or a slot count to allocate
-    one; a step may load 12 columns per wheel (the elements under it at t0, t1 and t2), so it
-    needs at least 12 n_wheels + 1 slots to run without CACHE_FULL."""
+    one; a step may load COLUMNS_PER_WHEEL columns per wheel, so it needs at least
+    COLUMNS_PER_WHEEL n_wheels + 1 slots to run without CACHE_FULL."""
     n_t = int(track.factor.shape[0])
     n_v = int(n_vehicle)
     n_w = int(n_wheels)
@@ -219,9 +223,10 @@ def smw_workspace(track, n_vehicle: int, n_wheels: int, pool) -> SmwWorkspace:
         shape=np.zeros((n_w, 4)), dofs=np.empty((n_w, 4), np.int64),
         shape_old=np.zeros((n_w, 4)), dofs_old=np.empty((n_w, 4), np.int64),
         wheel_el=np.zeros(n_w, np.int64), wheel_xi=np.zeros(n_w),
-        column_count=np.zeros(n_w, np.int64), column_slot=np.empty((n_w, 12), np.int64),
-        column_weight=np.empty((n_w, 12)), force_dofs=np.empty((n_w, 12), np.int64),
-        force_weight=np.zeros((n_w, 12)), coupling=np.zeros((2, 3, n_w, 4)),
+        column_count=np.zeros(n_w, np.int64), column_slot=np.empty((n_w, COLUMNS_PER_WHEEL), np.int64),
+        column_weight=np.empty((n_w, COLUMNS_PER_WHEEL)),
+        force_dofs=np.empty((n_w, COLUMNS_PER_WHEEL), np.int64),
+        force_weight=np.zeros((n_w, COLUMNS_PER_WHEEL)), coupling=np.zeros((2, 3, n_w, 4)),
         coupling_dofs=np.empty((3, n_w, 4), np.int64), series=series,
         series_terms=series_terms, field_load=np.zeros(n_t),
         field_dofs=np.empty((2, n_w, 4), np.int64), field_q=np.zeros((2, n_w, 4)),
@@ -915,7 +920,7 @@ def contact_force_weights(shape, dofs, one_a, c, dt, consistent, coupling, coupl
                 force_dofs[i, m] = dofs[i, m]
                 force_weight[i, m] = (one_a * shape[i, m] - c0 * coupling[0, now, i, m]
                                       - c3 * coupling[1, now, i, m])
-            for q in range(4, 12):
+            for q in range(4, COLUMNS_PER_WHEEL):
                 force_dofs[i, q] = -1
                 force_weight[i, q] = 0.0
         return
@@ -931,7 +936,7 @@ def contact_force_weights(shape, dofs, one_a, c, dt, consistent, coupling, coupl
             force_dofs[i, 8 + m] = coupling_dofs[before, i, m]
             force_weight[i, 8 + m] = (-inv_dt2 * coupling[0, before, i, m]
                                       + half_inv_dt * coupling[1, before, i, m])
-        for q in range(4, 12):
+        for q in range(4, COLUMNS_PER_WHEEL):
             d = force_dofs[i, q]
             if d < 0:
                 continue
@@ -1407,7 +1412,7 @@ def run_smw(track, vehicle, wheels, supports, ctrl, state, work, record, time_ou
         # --- influence columns of the DOFs the wheels load ----------------------------------
         for i in range(n_w):
             count = 0
-            for m in range(12):
+            for m in range(COLUMNS_PER_WHEEL):
                 d = force_dofs[i, m]
                 if d >= 0 and (m < 4 or force_weight[i, m] != 0.0):
                     s = dof_slot[d]

@@ -1100,12 +1100,12 @@ def _lower_entries(matrix) -> dict:
 
 def pool_slots(setup: RunSetup) -> int:
     """Columns kept: the rail DOFs spanned by the vehicle plus margin, within the memory budget;
-    at least the 12 per wheel one step may load (the elements under it at t0, t1 and t2, see
-    ``integrate.contact_force_weights``) plus one."""
+    at least the ``integrate.COLUMNS_PER_WHEEL`` per wheel one step may load, plus one."""
+    columns = _integrate.COLUMNS_PER_WHEEL * setup.vehicle.n_wheels
     if setup.cache_columns is not None:
-        return max(int(setup.cache_columns), 12 * setup.vehicle.n_wheels + 1)
+        return max(int(setup.cache_columns), columns + 1)
     h = setup.model.element_length
     # (w, theta) of every node spanned by the vehicle, on each rail
     needed = 2 * setup.n_rails * (int(setup.vehicle.length / h) + 8) + 8 * setup.vehicle.n_wheels
     budget = int(CACHE_BUDGET_BYTES / (8 * setup.model.n_dof))
-    return int(max(12 * setup.vehicle.n_wheels + 8, min(needed, budget)))
+    return int(max(columns + 8, min(needed, budget)))

@@ -5,6 +5,7 @@ import pytest
 
 from railsweep.kernels import irregularity, presets, simulate
 from railsweep.kernels.contact import WheelFlat
+from railsweep.kernels.integrate import COLUMNS_PER_WHEEL
 
 TRACK = presets.track("ballasted_uic60", elements_per_bay=2)
 SHORT = dict(evaluation_length=2.0, run_in=1.0, boundary=3.0, travel=1.0, dt=1e-4)
@@ -78,10 +79,11 @@ def test_fast_kernel__matches_reference_through_loss_of_contact(integrator):
 
 
 def test_fast_kernel__matches_reference_for_a_train_with_small_cache():
-    # two cars, cache of just over the 12 columns per wheel one step may load (the elements
+    # two cars, cache of just over the columns per wheel one step may load (the elements
     # under the wheel at t0, t1, t2): columns are evicted and recomputed all the time
     train = presets.vehicle("train_hs", cars=2, spacing=3.0)
-    fast, slow = _both(train, "hertz", "newmark", 2e-4, cache_columns=12 * train.n_wheels + 1)
+    fast, slow = _both(train, "hertz", "newmark", 2e-4,
+                       cache_columns=COLUMNS_PER_WHEEL * train.n_wheels + 1)
     assert _relative(fast.contact_force, slow.contact_force) <= 1e-9
 
 
