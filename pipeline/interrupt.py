@@ -53,7 +53,7 @@ def quiet_worker_config():
 # Set by the SIGINT handler. The interpreter drops an exception raised inside a gc callback
 # (it prints "Exception ignored in: gc callback"), and Dask runs gc callbacks in the main
 # thread: a KeyboardInterrupt raised there is lost. The run's waits look at this flag too
-# (run._Background.result, the batch loop, the worker watchdog), so one Ctrl-C always ends it.
+# (run.wait_for, the batch loop, the worker watchdog), so one Ctrl-C always ends it.
 INTERRUPTED = threading.Event()
 
 

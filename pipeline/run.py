@@ -47,7 +47,8 @@ import sys
 import threading
 import time
 import traceback
-from concurrent.futures import CancelledError
+from concurrent.futures import CancelledError, Future
+from concurrent.futures import wait as futures_wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -627,7 +628,7 @@ def _create_store(path: Path, space: RunSpace, fresh: bool, ident: dict | None =
                                 f"({_store.describe_error(error)})") from None
 
 
-def _wait_for_worker_processes(starter: "_Background", workers: int,
+def _wait_for_worker_processes(starter: Future, workers: int,
                                timeout: float = SPAWN_WAIT_S) -> None:
     """Wait (at most ``timeout`` s) until the LocalCluster being started by ``starter`` has
     started its worker processes (children of this process), so that they import while this
@@ -651,38 +652,36 @@ def _template_aside(path: Path, space: RunSpace, ident: dict) -> Path:
                                 f"({_store.describe_error(error)})") from None
 
 
-class _Background:
-    """``function(*args)`` in a daemon thread: :meth:`result` waits for it (in short slices,
-    so Ctrl-C still reaches the main thread) and returns its value or raises its exception.
-    ``railsweep run`` starts its cluster this way while it warms the kernels and writes the
-    store's template."""
+def in_background(function, *args) -> Future:
+    """``function(*args)`` run in a daemon thread, as a :class:`concurrent.futures.Future`.
+    A daemon thread, not a ThreadPoolExecutor's: a connect that hangs must not keep the
+    interpreter from exiting. ``railsweep run`` starts its cluster this way while it warms the
+    kernels and writes the store's template; :func:`wait_for` waits for it."""
+    future = Future()
 
-    def __init__(self, function, *args):
-        self._value = self._error = None
-        self._thread = threading.Thread(target=self._run, args=(function, args), daemon=True,
-                                        name=f"railsweep-{function.__name__}")
-        self._thread.start()
-
-    def _run(self, function, args):
+    def run():
+        future.set_running_or_notify_cancel()
         try:
-            self._value = function(*args)
-        except BaseException as error:   # noqa: BLE001 - handed to result()
-            self._error = error
+            future.set_result(function(*args))
+        except BaseException as error:   # noqa: BLE001 - the future holds it
+            future.set_exception(error)
 
-    def done(self) -> bool:
-        return not self._thread.is_alive()
+    threading.Thread(target=run, daemon=True, name=f"railsweep-{function.__name__}").start()
+    return future
 
-    def result(self, timeout: float | None = None):
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while self._thread.is_alive():
-            if INTERRUPTED.is_set():   # a Ctrl-C whose KeyboardInterrupt was lost
-                raise KeyboardInterrupt
-            if deadline is not None and time.monotonic() > deadline:
-                raise TimeoutError(f"{self._thread.name} still running after {timeout:g} s")
-            self._thread.join(0.05)
-        if self._error is not None:
-            raise self._error
-        return self._value
+
+def wait_for(future: Future, timeout: float | None = None, what: str = "the task"):
+    """``future.result()``, waited for in short slices so that Ctrl-C still reaches the main
+    thread and a Ctrl-C whose KeyboardInterrupt was lost (``interrupt.INTERRUPTED``) ends the
+    wait; TimeoutError naming ``what`` after ``timeout`` s."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while not future.done():
+        if INTERRUPTED.is_set():
+            raise KeyboardInterrupt
+        if deadline is not None and time.monotonic() > deadline:
+            raise TimeoutError(f"{what} still running after {timeout:g} s")
+        futures_wait([future], timeout=0.05)
+    return future.result()
 
 
 def _damage(path: Path, space: RunSpace, done: np.ndarray, out) -> tuple[np.ndarray, dict,
@@ -789,14 +788,14 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
                 # the cluster starts (worker processes import the kernels) while this process
                 # loads or compiles the kernels and writes the store's template aside; no
                 # worker runs a kernel before the warm-up is over (tasks come after it)
-                starter = _Background(connect, scheduler, study.execution["workers"],
-                                      dashboard_address)
+                starter = in_background(connect, scheduler, study.execution["workers"],
+                                        dashboard_address)
                 if not scheduler:
                     _wait_for_worker_processes(starter, study.execution["workers"])
                 warm_numba_cache(study)
                 if plan.new:
                     partial = _template_aside(path, space, ident)
-                client, cluster = starter.result()
+                client, cluster = wait_for(starter, what="the cluster's start")
             if plan.new:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 _create_store(path, space, fresh, ident, force, partial)
@@ -836,7 +835,8 @@ def run_study(study: Study, scheduler: str | None = None, workers: int | None = 
         finally:
             if starter is not None and client is None:   # interrupted while it started
                 with contextlib.suppress(BaseException):
-                    client, cluster = starter.result(timeout=CONNECT_TIMEOUT_S + 30.0)
+                    client, cluster = wait_for(starter, CONNECT_TIMEOUT_S + 30.0,
+                                               "the cluster's start")
             if partial is not None:
                 shutil.rmtree(partial, ignore_errors=True)
             if futures and client is not None:
@@ -1007,10 +1007,10 @@ def _run_inline(study, space, path, pending, runs_done_before, progress, out, tq
     with bar:
         for batch in pending:
             for attempt in range(BATCH_RETRIES + 1):
-                task = _Background(run_batch, study_json, batch, str(path), chunks, study.hash,
-                                   token)
+                task = in_background(run_batch, study_json, batch, str(path), chunks,
+                                     study.hash, token)
                 try:
-                    report = task.result()
+                    report = wait_for(task, what=f"batch {batch}")
                 except Exception as error:   # noqa: BLE001 - retried, then reported
                     if attempt < BATCH_RETRIES:
                         continue

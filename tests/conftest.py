@@ -93,7 +93,7 @@ class SessionCluster:
     session's LocalCluster (2 single-threaded workers, like `railsweep run`) is used and left
     running."""
 
-    __name__ = "connect"   # run._Background names its thread after the function
+    __name__ = "connect"   # run.in_background names its thread after the function
 
     def __init__(self, own_connect):
         self.own_connect = own_connect
