@@ -555,7 +555,13 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
     """Check, within ``timeout`` seconds in all, that a tcp:// address answers like a Dask
     scheduler: it accepts the connection and sends a handshake frame of plausible size (the
     first 8 bytes of a Dask TCP message are its length). ClusterError otherwise; other
-    protocols are left to distributed."""
+    protocols are left to distributed.
+
+    distributed's own timeouts do not bound this (distributed 2026.11.0, checked with the two
+    servers of tests/test_reliability.py): against a server that accepts and never answers,
+    ``Client(address, timeout=2)`` with ``distributed.comm.timeouts.connect = 2s`` was still
+    waiting after 120 s; against one that answers with an HTTP reply it raised MemoryError
+    allocating the 3 EiB frame the reply's first 8 bytes announce."""
     protocol, _, rest = address.partition("://")
     if protocol != "tcp":
         return
