@@ -60,6 +60,7 @@ import numpy as np
 # batch; `railsweep run` warms the kernels with a run that needs it anyway
 import scipy.signal  # noqa: F401
 
+from . import faults
 from . import store as _store
 from .errors import ClusterError
 from .interrupt import INTERRUPTED, WORKER_PRELOAD
@@ -373,20 +374,6 @@ def plausibility(study: Study, space: RunSpace, batch: int, arrays: dict) -> np.
     return flags
 
 
-def _test_hold(study: Study, batch: int, stage: str) -> None:
-    """Test hook (``RAILSWEEP_TEST_HOLD_DIR``): before writing, a batch of study NAME waits
-    while the file DIR/NAME exists (at most 120 s); it leaves DIR/NAME.BATCH.STAGE files so a
-    test can see where it is."""
-    directory = os.environ.get("RAILSWEEP_TEST_HOLD_DIR")
-    if not directory:
-        return
-    hold = Path(directory) / study.name
-    (Path(directory) / f"{study.name}.{batch}.{stage}").touch()
-    deadline = time.monotonic() + 120.0
-    while stage == "waiting" and hold.exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-
-
 def run_batch(study_json: str, batch: int, store_path: str, batch_chunks,
               study_hash: str | None = None, token: str | None = None) -> dict:
     """The Dask task: compute one batch and write its region, then its ``batch_done`` flag.
@@ -399,12 +386,12 @@ def run_batch(study_json: str, batch: int, store_path: str, batch_chunks,
     arrays, report = compute_batch(study, space, batch)
     arrays["run_warnings"] = plausibility(study, space, batch, arrays)
     report["warnings"] = int((arrays["run_warnings"] != 0).sum())
-    _test_hold(study, batch, "waiting")
+    faults.hold_batch(study.name, batch, "waiting")
     try:
         _store.write_batch(store_path, space, batch, arrays, study_hash=study_hash, token=token)
     except _store.StaleBatch as error:
         report["discarded"] = str(error)
-    _test_hold(study, batch, "ended")
+    faults.hold_batch(study.name, batch, "ended")
     return report
 
 

@@ -109,6 +109,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import package_version  # noqa: F401  (used by the template and callers)
+from . import faults
 from .errors import StoreError
 from .model import build_track, build_vehicle, run_geometry
 from .space import RunSpace, sobol_problem
@@ -461,15 +462,6 @@ def _sibling(path: Path, kind: str, token: str) -> Path:
     return path.with_name(f".{path.name}.{kind}-{token}")
 
 
-def _fault(point: str) -> None:
-    """Fault injection for the tests: ``RAILSWEEP_FAULT=kill-at:POINT`` SIGKILLs this process
-    when it reaches POINT (a step of store creation or growth)."""
-    spec = os.environ.get("RAILSWEEP_FAULT", "")
-    if spec == f"kill-at:{point}":
-        import signal
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
 def leftovers(path) -> list:
     """Working directories of earlier runs next to the store (half-made templates, stores
     being replaced or deleted): ``.NAME.KIND-TOKEN`` with the 12 hex digits of a token, so a
@@ -535,12 +527,12 @@ def install(partial: Path, path) -> None:
     """Rename a template written by :func:`create_aside` into place at ``path`` (which must not
     exist); on failure the template is removed."""
     try:
-        _fault("template-written")
+        faults.kill_at("template-written")
         os.rename(partial, Path(path))
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
-    _fault("store-renamed")
+    faults.kill_at("store-renamed")
 
 
 def is_railsweep_store(path) -> bool:
@@ -574,7 +566,7 @@ def remove(path, foreign: bool = False) -> None:
                          f"(choose another outputs.store, or add --force to --fresh to delete it)")
     doomed = _sibling(path, "deleting", uuid.uuid4().hex[:12])
     os.rename(path, doomed)
-    _fault("old-store-renamed-for-deletion")
+    faults.kill_at("old-store-renamed-for-deletion")
     shutil.rmtree(doomed, ignore_errors=True)
 
 
@@ -749,10 +741,10 @@ def grow(path, study: Study, ident: dict, grows: list) -> tuple[RunSpace, np.nda
         new_group["batch_done"][:] = kept.astype("int8")
         attrs = root_attrs(path)
         update_attrs(partial, {k: attrs[k] for k in LOG_ATTRS if k in attrs})
-        _fault("grown-template-written")
+        faults.kill_at("grown-template-written")
         replaced = _sibling(path, "replaced", token)
         os.rename(path, replaced)
-        _fault("old-store-moved")
+        faults.kill_at("old-store-moved")
         os.rename(partial, path)
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)

@@ -188,3 +188,20 @@ def test_one_rail_store__no_rail_dim(write_study):
     ds = store.template(RunSpace(load_study(write_study("tiny"))))
     assert "rail" not in ds.dims and "wheel_rail" not in ds.coords
     assert not set(store.RAIL_SUMMARIES) & set(ds.data_vars)
+
+
+def test_fault_points__are_those_the_store_reaches_and_others_are_refused(monkeypatch):
+    """faults.KILL_POINTS is the list of the store's kill_at calls (the SIGKILL tests of
+    tests/test_reliability_store.py pick from it); without RAILSWEEP_FAULT nothing happens."""
+    import re
+    from pathlib import Path
+
+    from railsweep.pipeline import faults
+    source = Path(store.__file__).read_text()
+    assert set(re.findall(r'faults\.kill_at\("([^"]+)"\)', source)) == set(faults.KILL_POINTS)
+    with pytest.raises(ValueError, match="accepted: template-written"):
+        faults.kill_at("no-such-point")
+    monkeypatch.delenv(faults.FAULT_ENV, raising=False)
+    monkeypatch.delenv(faults.HOLD_ENV, raising=False)
+    faults.kill_at("store-renamed")                 # not asked for: returns
+    faults.hold_batch("tiny", 0, "waiting")         # no hold directory: returns at once
