@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test]"
-	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
+	$(BIN)/railsweep compile --jobs $(JOBS)
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -24,15 +24,15 @@ venv: $(STAMP)
 PYTEST := $(BIN)/python -m pytest -q -n $(JOBS) --dist loadfile
 
 test: $(STAMP)
-	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
+	$(BIN)/railsweep compile --jobs $(JOBS)
 	$(PYTEST) -m "not slow" $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
+	$(BIN)/railsweep compile --jobs $(JOBS)
 	$(PYTEST) $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
-	$(BIN)/python -m railsweep.kernels.warmup --jobs $(JOBS)
+	$(BIN)/railsweep compile --jobs $(JOBS)
 	$(PYTEST) -m slow $(PYTEST_ARGS)
 
 study: $(STAMP)

@@ -72,8 +72,9 @@ def warm_all(jobs: int = 2, out=None) -> float:
                 raise RuntimeError(f"warm-up group {group} failed (exit {process.returncode})")
     from . import cache
     seconds = time.perf_counter() - start
-    print(f"kernels compiled: {cache.cached_functions()} of {cache.cacheable_functions()} "
-          f"cached functions in {seconds:.0f} s", file=out)
+    print(f"kernels compiled in {seconds:.0f} s: {cache.cached_functions()} of the "
+          f"{cache.cacheable_functions()} cacheable kernel functions are in the cache (the "
+          f"others compile on first use)", file=out)
     return seconds
 
 

@@ -6,6 +6,7 @@
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \
         [--contact hertz] [--irregularity-psd german_low --seed 1] --out run.nc
     railsweep report STORE [-o DIR]  (default DIR: NAME_report next to the store NAME.zarr)
+    railsweep compile [--jobs N]     (the kernels into Numba's cache, railsweep.kernels.warmup)
     railsweep --version
     railsweep irregularity ...        (PSD check, railsweep.pipeline.psdcheck)
     railsweep schema [--markdown] [-o FILE]   (JSON Schema of study files / every field as
@@ -612,6 +613,14 @@ def cmd_report(args) -> int:
     return int(result or 0)
 
 
+# --- compile --------------------------------------------------------------------------------------
+
+def cmd_compile(args) -> int:
+    from railsweep.kernels import warmup
+    warmup.warm_all(args.jobs, out=sys.stdout)
+    return 0
+
+
 # --- schema ---------------------------------------------------------------------------------------
 
 def cmd_schema(args) -> int:
@@ -633,7 +642,8 @@ def cmd_schema(args) -> int:
 
 # --- parser ---------------------------------------------------------------------------------------
 
-_COMMANDS = ("run", "status", "simulate", "report", "irregularity", "track", "schema")
+_COMMANDS = ("run", "status", "simulate", "report", "irregularity", "track", "schema",
+             "compile")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -751,6 +761,17 @@ def build_parser() -> argparse.ArgumentParser:
     schema.add_argument("-o", "--out", default=None, metavar="FILE",
                         help="write the schema to FILE instead of stdout")
     schema.set_defaults(func=cmd_schema)
+
+    compile_ = sub.add_parser(
+        "compile", help="compile the kernels into Numba's cache now (make venv does it)",
+        description="Compile the Numba kernels into their on-disk cache, so that the first "
+                    "`railsweep run` loads them instead of compiling them (minutes on 2 "
+                    "cores). `make venv` runs it after installing; run it after installing "
+                    "railsweep another way (railsweep.kernels.warmup).")
+    compile_.add_argument("--jobs", type=_positive_int, default=2,
+                          help="kernel groups compiled at once, each in its own process "
+                               "(default 2; 1: in this process)")
+    compile_.set_defaults(func=cmd_compile)
 
     try:
         from railsweep.pipeline import psdcheck

@@ -4,6 +4,8 @@ the file defining each function, so a cached batched kernel would keep an old in
 import shutil
 from pathlib import Path
 
+import pytest
+
 import railsweep.kernels as kernels
 from railsweep.kernels import cache
 from railsweep.kernels.numerics import NUMERICS_VERSION
@@ -65,3 +67,19 @@ def test_store_kernel_version__is_the_deliberate_numerics_version_not_the_source
     Numba's cache, does not refuse a store's resume."""
     assert kernel_version() == NUMERICS_VERSION
     assert kernel_version() != cache.source_hash()
+
+
+def test_compile_command__fills_the_cache_and_says_so(capsys):
+    """`railsweep compile --jobs 1` (what `make venv` runs, in this process) leaves the
+    integrator and the batched kernel in the cache and says how many functions are there."""
+    from railsweep.pipeline.cli import main
+    assert main(["compile", "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "kernels compiled in" in out and "cacheable kernel functions are in the cache" in out
+    assert not cache.is_cold(kernels=cache.MAIN_KERNELS + cache.BATCHED_KERNELS)
+
+
+def test_warm_up__refuses_an_unknown_group():
+    from railsweep.kernels import warmup
+    with pytest.raises(ValueError, match="accepted: single, batched, reference"):
+        warmup.warm("everything")
