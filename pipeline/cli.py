@@ -290,11 +290,10 @@ def cmd_run(args) -> int:
     study, warnings = plan.load(_study_file(args.study))
     for line in warnings:
         print(line, file=sys.stderr)
-    if args.dry_run:
-        if not args.quiet:
-            _compile_first(study, sys.stderr)   # the probes then time runs, not a compile
+    if args.dry_run:   # on a cold cache the kernels compile first: the probes time runs
         return plan.dry_run(study, workers=args.workers, batch_size=args.batch_size,
-                            fresh=args.fresh)
+                            fresh=args.fresh, before_probes=None if args.quiet else (
+                                lambda: _compile_first(study, sys.stderr)))
     out = io.StringIO() if args.quiet else sys.stdout
     for line in labels.header_lines(study):
         print(line, file=out, flush=True)

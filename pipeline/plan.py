@@ -122,23 +122,40 @@ def store_state(study: Study, path: Path, fresh: bool = False) -> tuple[str, int
 
 
 def dry_run(study: Study, workers: int | None = None, batch_size: int | None = None,
-            out=None, fresh: bool = False) -> int:
-    """Print the plan of a study (see module docstring); writes nothing. Returns 0."""
+            out=None, fresh: bool = False, before_probes=None) -> int:
+    """Print the plan of a study (see module docstring); writes nothing. Returns 0.
+
+    When ``railsweep run`` would refuse the store, raises its StoreError (the command's
+    one-line error, exit 2) without timing anything; when nothing is left to run, says so
+    without probe runs. ``before_probes()`` is called right before the probes (the command
+    compiles the kernels there on a cold cache, so the probes time runs, not a compile)."""
     out = sys.stdout if out is None else out
     study = study.with_execution(batch_size=batch_size, workers=workers)
     path = Path(study.store)
     for line in header_lines(study):
         print(line, file=out)
     state, pending = store_state(study, path, fresh)
-    print(f"store state: {state}", file=out)
+    print(f"store state: {state}", file=out, flush=True)
+    if pending is None:
+        raise _store.StoreError(state.removeprefix("refused: ") + " (dry run: nothing written)")
+    space = RunSpace(study)
+    runs = (f"runs: {space.size} in {space.n_batches} batches of up to "
+            f"{math.prod(space.chunks)}" + ("" if pending == space.size else
+                                            f"; {pending} still to run"))
+    if pending == 0:
+        print(runs, file=out)
+        print(f"disk: at most {_size_text(store_bytes(study, space))} (uncompressed)", file=out)
+        print("time: nothing to run (no probe runs)", file=out)
+        print("dry run: nothing written", file=out)
+        return 0
+    if before_probes is not None:
+        before_probes()
     print("timing probe runs on this machine ...", file=out, flush=True)
     plan = estimate(study)
     probes = ", ".join(f"{s:.2f}" for s in plan["probe_seconds"])
-    print(f"runs: {plan['runs']} in {plan['batches']} batches of up to {plan['batch_runs']}"
-          + ("" if pending in (None, plan["runs"]) else f"; {pending} still to run"), file=out)
+    print(runs, file=out)
     print(f"disk: at most {_size_text(plan['bytes'])} (uncompressed)", file=out)
-    wall = plan["wall_seconds"] if pending is None else (
-        FIXED_COST_S + (plan["wall_seconds"] - FIXED_COST_S) * pending / max(plan["runs"], 1))
+    wall = FIXED_COST_S + (plan["wall_seconds"] - FIXED_COST_S) * pending / max(plan["runs"], 1)
     print(f"time: about {_time_text(wall)} on {plan['workers']} worker(s) "
           f"({plan['seconds_per_run']:.2f} s per run from {len(plan['probe_seconds'])} probe "
           f"runs here: {probes} s; plus ~{FIXED_COST_S:g} s start-up)", file=out)

@@ -361,7 +361,8 @@ def test_run__announces_the_compile_on_a_cold_cache(write_study, monkeypatch, ca
     from railsweep.pipeline import plan
     from railsweep.pipeline import run as pipeline_run
     compiled = []
-    monkeypatch.setattr(plan, "dry_run", lambda study, **options: 0)   # no probe runs
+    monkeypatch.setattr(plan, "dry_run", lambda study, before_probes=None, **options: (
+        before_probes() if before_probes else None) or 0)   # no probe runs
     monkeypatch.setattr(cache, "is_cold", lambda package_dir=None, kernels=(): True)
     monkeypatch.setattr(pipeline_run, "warm_numba_cache", lambda study: compiled.append(1))
     path = write_study("cold", batch_size=32)

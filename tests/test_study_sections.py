@@ -681,6 +681,24 @@ def test_dry_run__prints_store_grid_runs_disk_and_time_and_writes_nothing(tmp_pa
     assert out.rstrip().endswith("dry run: nothing written")
 
 
+def test_dry_run__of_a_store_the_run_would_refuse__exits_2_in_one_line_without_probes(
+        tmp_path, capsys):
+    path = write(tmp_path, study_text())
+    assert main(["run", str(path), "-q"]) == 0
+    path.write_text(path.read_text().replace("speed_kmh = [120]", "speed_kmh = [140]"))
+    capsys.readouterr()
+    listing = sorted((p.relative_to(tmp_path), p.stat().st_mtime_ns) for p in tmp_path.rglob("*"))
+    assert main(["run", str(path), "--dry-run"]) == 2
+    captured = capsys.readouterr()
+    assert "store state: refused: " in captured.out and "timing probe" not in captured.out
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("railsweep run: error: ") and err[0].endswith(
+        "(dry run: nothing written)"), err
+    assert "--fresh" in err[0]
+    assert sorted((p.relative_to(tmp_path), p.stat().st_mtime_ns)
+                  for p in tmp_path.rglob("*")) == listing
+
+
 def test_relative_store__is_taken_from_the_study_files_directory(tmp_path, monkeypatch):
     (tmp_path / "studies").mkdir()
     (tmp_path / "elsewhere").mkdir()
@@ -770,6 +788,7 @@ def test_quiet_run__prints_only_the_summary_line(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "store state: exists: 1 of 1 runs done (`railsweep run` resumes it)" in out
     assert "runs: 1 in 1 batches of up to 1; 0 still to run" in out
+    assert "time: nothing to run (no probe runs)" in out and "timing probe" not in out
     assert sorted((p.relative_to(tmp_path), p.stat().st_mtime_ns)
                   for p in tmp_path.rglob("*")) == listing
     assert store.exists()
