@@ -130,7 +130,6 @@ def _header(ctx: Context) -> None:
                                           "failed_runs.csv"),
                       caption=f"Failed runs ({n_bad}; the first {len(table)} shown).")
 
-
     if "run_warnings" in ds:
         section.text(_warnings_text(ds))
 
@@ -463,7 +462,6 @@ def _pick_runs(ctx: Context) -> list:
              tuple(int(i) for i in worst)),
             (f"median run ({output.plain} {values[nearest]:.4g} {output.shown})",
              tuple(int(i) for i in nearest))]
-
 
 
 def _histories(ctx: Context) -> None:

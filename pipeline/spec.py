@@ -456,7 +456,6 @@ def build(spec: StudySpec, point: RunPoint, profiles: dict | None = None,
     random profile out; histories: record every step (default: when the study keeps any)."""
     from railsweep.kernels import irregularity as _irregularity
 
-
     model = spec.model
     geometry = model.geometry if geometry is None else geometry
     stiffness = spec.stiffness_axis
