@@ -22,7 +22,6 @@ problems.
 from __future__ import annotations
 
 import argparse
-import importlib
 import io
 import math
 import signal
@@ -585,13 +584,7 @@ def _report_check(path) -> None:
 
 
 def cmd_report(args) -> int:
-    try:
-        report = importlib.import_module("railsweep.pipeline.report")
-    except ModuleNotFoundError as error:
-        if error.name != "railsweep.pipeline.report":
-            raise
-        print("report not built yet", file=sys.stderr)
-        return EXIT_ERROR
+    from . import report
     from . import store as _store
     from .plan import default_report_dir
     store = str(_resolve_store(args.store, "report"))
