@@ -1,7 +1,6 @@
 """The railsweep command line: errors, simulate, status, report, help."""
 
 import importlib.util
-import sys
 import types
 
 import numpy as np
@@ -190,18 +189,11 @@ def test_status_missing_store__one_line_error(tmp_path, capsys):
     assert "no such store" in capsys.readouterr().err
 
 
-def test_report__without_the_report_module_says_not_built_yet_and_exits_2(tmp_path, capsys,
-                                                                        monkeypatch):
-    monkeypatch.setitem(sys.modules, "railsweep.pipeline.report", None)
-    assert main(["report", str(tmp_path / "x.zarr"), "-o", str(tmp_path / "out")]) == 2
-    assert "report not built yet" in capsys.readouterr().err
-
-
 def test_report__delegates_to_report_main(tmp_path, monkeypatch):
+    from railsweep.pipeline import report
     calls = []
-    fake = types.ModuleType("railsweep.pipeline.report")
-    fake.main = lambda store_path, outdir: calls.append((store_path, outdir))
-    monkeypatch.setitem(sys.modules, "railsweep.pipeline.report", fake)
+    monkeypatch.setattr(report, "main", lambda store_path, outdir: calls.append((store_path,
+                                                                                outdir)))
     assert main(["report", "s.zarr", "-o", "out"]) == 0
     assert calls == [("s.zarr", "out")]
 
