@@ -59,6 +59,7 @@ import numpy as np
 # worker's preload (railsweep.pipeline.workerinit imports this module) instead of in its first
 # batch; `railsweep run` warms the kernels with a run that needs it anyway
 import scipy.signal  # noqa: F401
+from railsweep.kernels import warmup  # standard library only at import
 
 from . import faults
 from . import store as _store
@@ -397,7 +398,7 @@ def run_batch(study_json: str, batch: int, store_path: str, batch_chunks,
 
 # --- the study --------------------------------------------------------------------------------
 
-WARM_UP_GEOMETRY = dict(evaluation_length=0.6, run_in=0.0, boundary=1.0, record_every=1)
+WARM_UP_GEOMETRY = dict(warmup.SHORT, record_every=1)   # a run of a few ms
 
 
 def warm_numba_cache(study: Study) -> None:
@@ -407,7 +408,7 @@ def warm_numba_cache(study: Study) -> None:
     batched kernel), the batched kernel too, with two short realisations of its first cell. So
     after a change of the kernels' sources the workers load what this process compiled
     instead of each compiling it at once (measured: 11.6 s for the batched kernel alone)."""
-    from railsweep.kernels import presets, simulate
+    from railsweep.kernels import simulate
     space = RunSpace(study)
     point = space.point((0,) * len(space.shape))
     try:
@@ -415,8 +416,7 @@ def warm_numba_cache(study: Study) -> None:
         kwargs.update(WARM_UP_GEOMETRY, irregularity=None)
         simulate(track, vehicle, **kwargs)
     except Exception:   # noqa: BLE001 - the warm-up only needs the kernels compiled
-        simulate(presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie"),
-                 speed=50.0, evaluation_length=0.6, run_in=0.0, boundary=1.0)
+        warmup.warm("single")   # the generic quarter-bogie run of `railsweep compile`
         return
     if "realisation" in space.names and space.chunks[space.names.index("realisation")] > 1:
         _warm_batched(study, space)

@@ -162,9 +162,11 @@ def test_import_each_alone__reports_a_module_that_cannot_import(tmp_path):
     (tmp_path / "broken.py").write_text("from railsweep.kernels.names import no_such_name\n")
     done = subprocess.run([sys.executable, "-c", IMPORT_EACH_ALONE, "broken",
                            "railsweep.kernels.names"], capture_output=True, text=True,
-                          timeout=300, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(tmp_path)})
+                          timeout=300, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": str(tmp_path)})
     lines = done.stdout.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("broken: ImportError:") and "no_such_name" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("broken: ImportError:")
+    assert "no_such_name" in lines[0]
 
 
 def private_uses(paths) -> list:
