@@ -8,6 +8,16 @@ contact force (compressive positive). Laws:
 * ``hertz``   p = C_H max(delta, 0)^(3/2): nonlinear Hertz with loss of contact.
 * ``rigid``   no penetration: gap -delta >= 0, p >= 0, p * gap = 0 (complementarity).
 * ``force``   a prescribed force (the moving-force vehicle).
+* ``adaptive`` the radial-spring patch of a wheel with a flat (below).
+* ``spring``  p = k_c max(delta, 0): a unilateral spring of given stiffness k_c [N/m]
+  (``contact_stiffness``), e.g. a contact stiffness taken from measurements or from another
+  code; like ``hertz`` it loses contact.
+
+The laws' names, kernel codes, solvers, words and parameters are rows of
+``railsweep.kernels.names.CONTACT_LAW_TABLE``; this module holds what each law computes: its
+force and tangent (:func:`point_contact_law`, :func:`contact_law`, compiled into the
+integrators) and its per-wheel constant (:func:`law_constants`). A new law is a row there and
+a branch in each of those here.
 
 The Hertz constant C_H [N/m^1.5] comes from Hertz's theory of elliptical contact between the
 wheel (rolling radius R_w, transverse radius R_wt, infinite for a conical tread) and the rail head
@@ -29,9 +39,13 @@ from numba import njit
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
-from .names import CONTACT_LAWS, FLAT_KIND_CODES, LAW_CODES  # noqa: E402,F401  (one source)
+from .names import CONTACT_LAWS, FLAT_KIND_CODES, LAW_CODES, LAWS_BY_NAME  # noqa: F401
 
 LAWS = LAW_CODES
+# the codes as module globals: Numba freezes them into the compiled laws (railsweep.kernels.cache
+# discards the cache when any kernel source changes)
+LINEAR, HERTZ, RIGID, FORCE, ADAPTIVE, SPRING = (
+    LAW_CODES[name] for name in ("linear", "hertz", "rigid", "force", "adaptive", "spring"))
 
 
 def hertz_constant(wheel_radius: float, rail_head_radius: float, youngs_modulus: float = 210e9,
@@ -82,6 +96,72 @@ def law_code(contact: str) -> int:
     if contact not in LAWS:
         raise ValueError(f"contact must be one of {sorted(LAWS)}, got {contact!r}")
     return LAWS[contact]
+
+
+def law_constants(contact: str, hertz_const: float, wheel_load, parameters=None) -> np.ndarray:
+    """The law constant of each wheel (the kernels' ``param[:, 0]``): k_H [N/m] of ``linear``,
+    C_H [N/m^1.5] of ``hertz``, ``rigid`` and ``adaptive``, the load [N] of ``force``, k_c
+    [N/m] of ``spring``. ``parameters``: {name: value} of the law's own parameter
+    (names.CONTACT_LAW_TABLE); a law that has one needs it (> 0), the others ignore it."""
+    loads = np.asarray(wheel_load, float)
+    law = LAWS_BY_NAME[contact]
+    value = None
+    if law.parameter is not None:
+        value = (parameters or {}).get(law.parameter.name)
+        if value is None or not (np.isfinite(value) and value > 0):
+            raise ValueError(f"contact {contact!r} needs law_parameters[{law.parameter.name!r}] "
+                             f"> 0 {law.parameter.unit} ({law.parameter.words}), got {value!r}")
+    if contact == "linear":
+        return linearised_stiffness(hertz_const, loads)
+    if contact == "force":
+        return loads.copy()
+    if contact == "spring":
+        return np.full(loads.shape, float(value))
+    return np.full(loads.shape, float(hertz_const))
+
+
+def static_stiffness(contact: str, constants: np.ndarray, hertz_const: float, wheel_load):
+    """Each wheel's contact stiffness dp/ddelta [N/m] at its static load: the tangent of Hertz
+    for the laws built on it, the spring's own stiffness for ``spring`` (the time-step rule's
+    contact frequency)."""
+    if contact == "spring":
+        return np.asarray(constants, float)
+    return linearised_stiffness(hertz_const, wheel_load)
+
+
+@njit(cache=True)
+def contact_law(law, delta, param, rolled, wheels, i):
+    """Contact force p [N] and tangent dp/ddelta [N/m] of wheel i at compression delta [m]
+    (``wheels``: the integrator's WheelArrays, ``rolled`` [m] the distance rolled)."""
+    if law == ADAPTIVE:
+        radius = wheels.radius[i]
+        return adaptive_force(delta, wheels.flat_centre[i] - rolled / radius, radius,
+                              wheels.radial_stiffness[i], wheels.flat_kind[i],
+                              wheels.flat_length[i], wheels.flat_depth[i])
+    return point_contact_law(law, delta, param[0])
+
+
+@njit(cache=True)
+def point_contact_law(law, delta, constant):
+    """:func:`contact_law` of the laws that need only the wheel's law constant (linear k_H
+    [N/m], Hertz C_H [N/m^1.5], spring k_c [N/m], the moving force's load [N]; not the adaptive
+    contact).
+
+    The kernels call it in their per-wheel loops instead of :func:`contact_law`: handing a
+    function the whole WheelArrays tuple costs a reference count per array (about 0.2 us a
+    call), ten times the law itself."""
+    if law == LINEAR:
+        return constant * delta, constant
+    if law == HERTZ:
+        if delta <= 0.0:
+            return 0.0, 0.0
+        root = np.sqrt(delta)
+        return constant * delta * root, 1.5 * constant * root
+    if law == SPRING:
+        if delta <= 0.0:
+            return 0.0, 0.0
+        return constant * delta, constant
+    return constant, 0.0
 
 
 # --- wheel flats and the adaptive radial-spring contact model ----------------------------------

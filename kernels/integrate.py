@@ -73,7 +73,8 @@ from numba import njit
 from .banded import (band_back_substitute, band_forward_gather, band_solve, band_symv_add,
                      coo_symv_add, diagonal_pattern, diagonal_rows_symv_add, empty_diagonals,
                      influence_column, pattern_symv_add, row_gather)
-from .contact import adaptive_force
+# the contact laws' codes and evaluation (the table: railsweep.kernels.names.CONTACT_LAW_TABLE)
+from .contact import ADAPTIVE, FORCE, LINEAR, RIGID, contact_law, point_contact_law
 from .elements import (FIELD_SERIES_NODES, clamped_element_response, curvature_shape_into,
                        element_damping_coupling, element_inertia_coupling,
                        element_point_flexibility, field_coupling_from_series,
@@ -98,9 +99,6 @@ STATUS_REASONS = {
     STATIC_FAILED: "static equilibrium not found",
     ENERGY_GROWTH: "kinetic energy beyond weight x 1 m (diverged)",
 }
-
-# names.LAW_CODES, as literals (a compiled global; tests/test_names.py ties them)
-LINEAR, HERTZ, RIGID, FORCE, ADAPTIVE = 0, 1, 2, 3, 4
 
 # Influence columns one step may load per wheel: the 4 DOFs (w, theta at both nodes) of the
 # element under it at t1, t2 and t0 (contact_force_weights); a compiled constant
@@ -362,35 +360,6 @@ def interp_periodic(values, circumference, s):
         f = 1.0
     j = i + 1 if i + 1 < n else 0
     return values[i] * (1.0 - f) + values[j] * f
-
-
-@njit(cache=True)
-def contact_law(law, delta, param, rolled, wheels, i):
-    """Contact force p [N] and tangent dp/ddelta [N/m] of one wheel."""
-    if law == ADAPTIVE:
-        radius = wheels.radius[i]
-        return adaptive_force(delta, wheels.flat_centre[i] - rolled / radius, radius,
-                              wheels.radial_stiffness[i], wheels.flat_kind[i],
-                              wheels.flat_length[i], wheels.flat_depth[i])
-    return point_contact_law(law, delta, param[0])
-
-
-@njit(cache=True)
-def point_contact_law(law, delta, constant):
-    """:func:`contact_law` of the laws that need only the wheel's law constant (linear k_H
-    [N/m], Hertz C_H [N/m^1.5], the moving force's load [N]; not the adaptive contact).
-
-    The kernels call it in their per-wheel loops instead of :func:`contact_law`: handing a
-    function the whole WheelArrays tuple costs a reference count per array (about 0.2 us a
-    call), ten times the law itself."""
-    if law == LINEAR:
-        return constant * delta, constant
-    if law == HERTZ:
-        if delta <= 0.0:
-            return 0.0, 0.0
-        root = np.sqrt(delta)
-        return constant * delta * root, 1.5 * constant * root
-    return constant, 0.0
 
 
 @njit(cache=True)

@@ -9,10 +9,35 @@ The tests check that the preset and spectrum libraries hold exactly the names li
 
 from __future__ import annotations
 
-# Contact laws of the kernel and their codes in the Numba integrator (railsweep.kernels.contact).
-# "force" is the moving-force vehicle's prescribed force, chosen by the vehicle, not by a user.
-LAW_CODES = {"linear": 0, "hertz": 1, "rigid": 2, "force": 3, "adaptive": 4}
-CONTACT_LAWS = ("linear", "hertz", "rigid", "adaptive")   # the laws a study or `simulate` picks
+from collections import namedtuple
+
+# The contact laws, one row each (railsweep.kernels.contact evaluates them): the name a study
+# or `simulate` gives, the kernel's integer code, how a step solves the contacts ("linear": a
+# direct solve; "newton": Newton with a line search on a scalar law p(delta); "complementarity":
+# the rigid LCP; "prescribed": the moving-force vehicle's load, chosen by the vehicle, not by a
+# user), the words of the report, and the law's own parameter (None: the law takes only the
+# Hertz constant C_H and the wheel loads). The kernel, the reference solver, the study schema,
+# the store's units and the report read this table; a new law adds a row here and its
+# evaluation and constant in railsweep.kernels.contact.
+LawParameter = namedtuple("LawParameter", "name unit low high words")
+ContactLaw = namedtuple("ContactLaw", "name code solver words parameter")
+CONTACT_LAW_TABLE = (
+    ContactLaw("linear", 0, "linear", "linearised Hertz spring at the static wheel load "
+               "(it may pull)", None),
+    ContactLaw("hertz", 1, "newton", "nonlinear Hertz (loss of contact allowed)", None),
+    ContactLaw("rigid", 2, "complementarity", "rigid unilateral contact", None),
+    ContactLaw("force", 3, "prescribed", "prescribed moving force", None),
+    ContactLaw("adaptive", 4, "newton", "adaptive radial-spring contact", None),
+    ContactLaw("spring", 5, "newton", "unilateral contact spring of constant stiffness (loss "
+               "of contact allowed)",
+               LawParameter("contact_stiffness", "N/m", 1e7, 1e11, "contact spring stiffness")),
+)
+LAWS_BY_NAME = {law.name: law for law in CONTACT_LAW_TABLE}
+LAW_CODES = {law.name: law.code for law in CONTACT_LAW_TABLE}
+CONTACT_LAWS = tuple(law.name for law in CONTACT_LAW_TABLE if law.solver != "prescribed")
+# the laws' own parameters by name: model settings of a study ("model.contact_stiffness")
+LAW_PARAMETERS = {law.parameter.name: law.parameter for law in CONTACT_LAW_TABLE
+                  if law.parameter is not None}
 DEFAULT_CONTACT = "hertz"
 
 # Time integrators (railsweep.kernels.simulation): Newmark average acceleration, HHT-alpha.

@@ -30,6 +30,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import integrate as _integrate
+from .names import LAWS_BY_NAME
 from .simulation import (SimulationResult, StaticEquilibriumError, contact_flexibility,
                          contact_vectors, failed_result, field_couplings, field_inertia_vectors,
                          full_matrices,
@@ -82,6 +83,7 @@ def run_reference(setup) -> SimulationResult:
     _integrate.wheel_elements(track_view, wheels, ctrl, 0.0, *scratch, wheel_el, wheel_xi)
     _integrate.contact_approach(track_view, wheel_el, wheel_xi, delta, irr, p, approach, flex)
     status = _integrate.OK
+    solver = LAWS_BY_NAME[setup.contact].solver   # how a step solves the contacts
     for n in range(setup.n_steps):
         t1 = (n + 1) * dt
         rhs = (gravity + mass @ (c[0] * u + c[1] * v + c[2] * a)
@@ -99,17 +101,17 @@ def run_reference(setup) -> SimulationResult:
             u_force = (one_a * u_mat + field_inertia_vectors(setup, n + 1)).tocsr()
         flexibility = contact_flexibility(setup, t1)
         r = setup.irregularity_at(t1)
-        if setup.contact == "force":
+        if solver == "prescribed":
             p = wheels.param[:, 0].copy()
             p[[not on_track(setup.model, x) for x in setup.x_start + setup.speed * t1]] = 0.0
             u_new = spla.splu(k0).solve(rhs - u_force @ p)
-        elif setup.contact == "linear":
+        elif solver == "linear":
             # p = k_H (U^T u - G p - r)  ->  p = k_s (U^T u - r), k_s = (k_H^-1 + G)^-1
             k_s = np.linalg.inv(np.diag(1.0 / wheels.param[:, 0]) + flexibility)
             matrix = (k0 + u_force @ sp.csr_matrix(k_s) @ u_mat.T).tocsc()
             u_new = spla.splu(matrix).solve(rhs + u_force @ (k_s @ r))
             p = k_s @ (u_mat.T @ u_new - r)
-        elif setup.contact == "rigid":
+        elif solver == "complementarity":
             u_new, p, active, status = _rigid_step(k0, u_force, u_mat, flexibility, rhs, r,
                                                    active, setup)
         else:

@@ -15,7 +15,8 @@ instants when that wheel is inside the window; support summaries use the support
 
 Default time step (``dt=None``): dt = min(1 / (20 f_max), h / (4 v)) with
 f_max = max(f_contact, f_track), f_contact = sqrt(k_H (1/m_u + 1/(m_r a))) / 2 pi
-(linearised Hertz stiffness k_H at the static load, unsprung mass m_u per wheel, rail mass per
+(contact stiffness k_H at the static load: linearised Hertz, or the ``spring`` law's own; unsprung
+mass m_u per wheel, rail mass per
 length m_r over one sleeper bay a), f_track = sqrt(k_pad / (m_r a)) / 2 pi (rail on pads) or
 sqrt(k_w / m_r) / 2 pi (Winkler); 20 steps per period of the stiffest contact mode keep the
 period error at 1.0 % with HHT alpha = -0.1 (algorithmic damping ratio 3e-4 there; 0.8 % with
@@ -51,7 +52,7 @@ from .variables import (ANY_WHEEL_IN_WINDOW, DERIVATIONS, RAIL_NAMES, RAIL_SUMMA
                         WHEEL_IN_WINDOW, WINDOW_SEATS_PER_RAIL, WINDOW_SUPPORTS, Reduction)
 from .vehicle import Vehicle
 
-from .names import DEFAULT_HHT_ALPHA, DEFAULT_INTEGRATOR, INTEGRATORS  # noqa: E402
+from .names import DEFAULT_HHT_ALPHA, DEFAULT_INTEGRATOR, INTEGRATORS, LAWS_BY_NAME  # noqa: E402
 CACHE_BUDGET_BYTES = 256e6
 
 
@@ -269,7 +270,7 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
             irregularity: RailProfile | None = None,
             integrator: str = DEFAULT_INTEGRATOR, dt: float | None = None,
             alpha: float = DEFAULT_HHT_ALPHA, wheel_defects=(), wheel_flats=(),
-            hertz_constant: float | None = None,
+            hertz_constant: float | None = None, law_parameters=None,
             evaluation_length: float = DEFAULT_GEOMETRY.evaluation_length,
             run_in: float = DEFAULT_GEOMETRY.run_in, boundary: float = DEFAULT_GEOMETRY.boundary,
             start: float | None = None,
@@ -354,16 +355,10 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
     hertz_constant = _check_positive("hertz_constant", hertz_constant, "N/m^1.5")
     loads = vehicle.wheel_loads
     param = np.zeros((vehicle.n_wheels, 2))
+    param[:, 0] = _contact.law_constants(contact, hertz_constant, loads, law_parameters)
     extras = {}
-    if contact == "linear":
-        param[:, 0] = _contact.linearised_stiffness(hertz_constant, loads)
-    elif contact in ("hertz", "rigid"):
-        param[:, 0] = hertz_constant
-    elif contact == "force":
-        param[:, 0] = loads
-    elif contact == "adaptive":
+    if contact == "adaptive":
         extras = _contact.adaptive_wheel_arrays(vehicle, hertz_constant, wheel_flats)
-        param[:, 0] = hertz_constant
     flats = list(wheel_flats)
     for flat in flats:
         if not isinstance(flat, _contact.WheelFlat):
@@ -396,7 +391,9 @@ def prepare(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz"
 
     # --- time step -----------------------------------------------------------------------------
     if dt is None:
-        dt = default_time_step(model, vehicle, speed, hertz_constant)
+        dt = default_time_step(model, vehicle, speed, hertz_constant,
+                               _contact.static_stiffness(contact, param[:, 0], hertz_constant,
+                                                         loads))
     dt = _check_positive("dt", dt, "s")
     n_steps = max(1, int(np.ceil(t_end / dt - 1e-9)))
     probes = np.asarray(probes, float).reshape(-1)
@@ -472,8 +469,11 @@ def run_length(vehicle: Vehicle, evaluation_length: float = DEFAULT_GEOMETRY.eva
     return RunGeometry(evaluation_length, run_in, boundary).track_length(vehicle.length)
 
 
-def default_time_step(model: TrackModel, vehicle: Vehicle, speed: float, hertz_constant: float) -> float:
-    """The rule of the module docstring [s]."""
+def default_time_step(model: TrackModel, vehicle: Vehicle, speed: float, hertz_constant: float,
+                      contact_stiffness=None) -> float:
+    """The rule of the module docstring [s]; ``contact_stiffness`` [N/m]: each wheel's contact
+    stiffness at its static load (default: the tangent of Hertz,
+    :func:`railsweep.kernels.contact.static_stiffness`)."""
     track = model.track
     rail_mass = track.rail.mass_per_length * track.sleeper_spacing
     if track.foundation == "discrete":
@@ -483,7 +483,9 @@ def default_time_step(model: TrackModel, vehicle: Vehicle, speed: float, hertz_c
                           / track.rail.mass_per_length) / (2 * np.pi)
     f_max = f_track
     if not vehicle.is_moving_force:
-        k_h = _contact.linearised_stiffness(hertz_constant, vehicle.wheel_loads).max()
+        if contact_stiffness is None:
+            contact_stiffness = _contact.linearised_stiffness(hertz_constant, vehicle.wheel_loads)
+        k_h = np.max(contact_stiffness)
         m_u = max(vehicle.unsprung_mass.min(), 1.0)
         f_max = max(f_max, np.sqrt(k_h * (1 / m_u + 1 / rail_mass)) / (2 * np.pi))
     dt = 1.0 / (20.0 * f_max)
@@ -595,7 +597,7 @@ def law_force(setup: RunSetup, wheels, delta: np.ndarray, rolled: float = 0.0):
     p = np.empty(delta.size)
     dp = np.empty(delta.size)
     for i, d in enumerate(delta):
-        p[i], dp[i] = _integrate.contact_law(setup.law, float(d), wheels.param[i], rolled, wheels, i)
+        p[i], dp[i] = _contact.contact_law(setup.law, float(d), wheels.param[i], rolled, wheels, i)
     return p, dp
 
 
@@ -631,11 +633,12 @@ def static_equilibrium(setup: RunSetup, tolerance: float = 1e-13, max_iter: int 
     n_t = setup.model.n_dof
     n = stiffness.shape[0]
     wheels = setup.wheel_arrays()
-    if setup.contact == "force":
+    solver = LAWS_BY_NAME[setup.contact].solver
+    if solver == "prescribed":
         u = np.zeros(n)
         u[:n_t] = spla.spsolve(setup.model.stiffness.tocsc(), gravity[:n_t] - u_mat[:n_t] @ loads)
         return u, loads.copy()
-    if setup.contact == "rigid":
+    if solver == "complementarity":
         kkt = sp.bmat([[stiffness, u_mat], [u_mat.T, sp.csr_matrix(-flexibility)]], format="csc")
         sol = spla.spsolve(kkt, np.concatenate([gravity, r]))
         return sol[:n], sol[n:]
@@ -700,7 +703,7 @@ def static_equilibrium(setup: RunSetup, tolerance: float = 1e-13, max_iter: int 
 
 
 def law_force_one(setup, wheels, i, delta):
-    return _integrate.contact_law(setup.law, float(delta), wheels.param[i], 0.0, wheels, i)[0]
+    return _contact.contact_law(setup.law, float(delta), wheels.param[i], 0.0, wheels, i)[0]
 
 
 # --- results -------------------------------------------------------------------------------------

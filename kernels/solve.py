@@ -40,7 +40,9 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     """Run one vehicle over one track from static equilibrium.
 
     track, vehicle: presets or custom; speed [m/s] (>= 0; 0 needs ``duration`` [s]);
-    contact: "hertz" (default), "linear", "rigid" or "adaptive" (a moving force uses "force");
+    contact: "hertz" (default), "linear", "rigid", "adaptive" or "spring" (a moving force uses
+    "force"; the laws: :mod:`railsweep.kernels.contact`); law_parameters: the law's own
+    parameter, e.g. ``{"contact_stiffness": 1.2e9}`` [N/m] for "spring";
     irregularity: a :class:`RailProfile` r(x) [m, downward] or None; integrator: "hht"
     (the default: HHT-alpha, ``alpha`` in [-1/3, 0], default -0.1, which damps the highest mode,
     see :mod:`railsweep.kernels.names`) or "newmark" (average acceleration); dt [s] or None for the

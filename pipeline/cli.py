@@ -92,6 +92,12 @@ def _index(text: str) -> int:
     return value
 
 
+def _law_parameters(args) -> dict:
+    """The contact laws' own parameters given on the command line (``--contact-stiffness``)."""
+    from railsweep.kernels.names import LAW_PARAMETERS
+    return {key: getattr(args, key) for key in LAW_PARAMETERS if getattr(args, key) is not None}
+
+
 def _simulate_size(track, vehicle, args) -> None:
     """Refuse a `simulate` run whose profile or recorded histories would not fit in memory,
     with the estimate, before anything is allocated: the profile's FFT length
@@ -109,6 +115,7 @@ def _simulate_size(track, vehicle, args) -> None:
                                f"{MAX_RESULT_BYTES / 1e9:g} GB (a coarser --dx)")
     setup = prepare(track, vehicle, speed=args.speed_kmh / 3.6, contact=args.contact,
                     integrator=args.integrator, dt=args.dt, alpha=args.hht_alpha,
+                    law_parameters=_law_parameters(args),
                     evaluation_length=args.evaluation_length, run_in=args.run_in,
                     boundary=args.boundary)
     size = setup.record_bytes()
@@ -517,6 +524,14 @@ def cmd_simulate(args) -> int:
     if not -1 / 3 <= args.hht_alpha <= 0:
         raise CommandError(f"--hht-alpha: {args.hht_alpha:g} is outside [-1/3, 0]")
     from railsweep.kernels import names
+    parameter = names.LAWS_BY_NAME[args.contact].parameter
+    if parameter is not None:
+        option, value = "--" + parameter.name.replace("_", "-"), getattr(args, parameter.name)
+        if value is None or not parameter.low <= value <= parameter.high:
+            given = "missing" if value is None else f"{value:g} {parameter.unit}"
+            raise CommandError(f"{option}: {given}; --contact {args.contact} needs the "
+                               f"{parameter.words}, accepted [{parameter.low:g}, "
+                               f"{parameter.high:g}] {parameter.unit}")
     rails = args.rails if args.rails is not None else (
         2 if args.vehicle in names.TWO_RAIL_VEHICLE_PRESETS else 1)
     flats = ()
@@ -543,6 +558,7 @@ def cmd_simulate(args) -> int:
             result = simulate(track, vehicle, speed=args.speed_kmh / 3.6, contact=args.contact,
                               irregularity=profile, integrator=args.integrator, dt=args.dt,
                               alpha=args.hht_alpha, wheel_flats=flats,
+                              law_parameters=_law_parameters(args),
                               evaluation_length=args.evaluation_length,
                               run_in=args.run_in, boundary=args.boundary)
     except (ValueError, RuntimeError) as error:
@@ -711,6 +727,10 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--speed-kmh", type=_finite_float, required=True, help="speed [km/h]")
     simulate.add_argument("--contact", default=names.DEFAULT_CONTACT, choices=names.CONTACT_LAWS,
                           help="contact law (default hertz)")
+    for key, law in names.LAW_PARAMETERS.items():   # the laws' own parameters
+        simulate.add_argument("--" + key.replace("_", "-"), type=_finite_float, default=None,
+                              help=f"{law.words} [{law.unit}] in [{law.low:g}, {law.high:g}] "
+                                   f"(the laws that take it)")
     simulate.add_argument("--irregularity-psd", default=None, metavar="PSD",
                           help="sample a random rail profile from this PSD (default: smooth)")
     simulate.add_argument("--seed", type=_index, default=1, help="irregularity seed (default 1)")

@@ -48,6 +48,8 @@ import math
 
 import numpy as np
 
+from railsweep.kernels.names import LAW_PARAMETERS
+
 IRREGULARITY_FIELDS = {
     # section: {field: (low, high, unit, kind)}; kind: number | integer | layers; bounds closed
     "sinusoid": {
@@ -349,8 +351,14 @@ def rail_profile(random_profile, sections: dict, window_start: float, rail_lengt
 
 # --- one run's model -----------------------------------------------------------------------
 
-MODEL_SETTINGS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant")
+MODEL_SETTINGS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant") + tuple(LAW_PARAMETERS)
 FIELD_ROOTS = ("track", "vehicle", "model", "wheel_flat", "irregularity")
+
+
+def law_parameters(settings: dict) -> dict:
+    """The contact law's own parameters among a run's model settings, as the kernel takes them
+    (``law_parameters``; {} when none is given)."""
+    return {key: settings[key] for key in LAW_PARAMETERS if settings.get(key) is not None}
 
 
 def split_fields(fields: dict) -> dict:
@@ -387,7 +395,7 @@ def build_model(model: dict, fields: dict, stiffness_axis: dict | None = None,
 
     groups = split_fields(fields)
     vehicle = build_vehicle(model["vehicle"], groups["vehicle"])
-    settings = {key: model[key] for key in MODEL_SETTINGS}
+    settings = {key: model.get(key) for key in MODEL_SETTINGS}   # a law parameter: when given
     settings.update(groups["model"])
     evaluation_length = model["evaluation_length"] if evaluation_length is None \
         else evaluation_length

@@ -9,20 +9,26 @@ from __future__ import annotations
 import math
 
 from railsweep.kernels.names import (CONTACT_LAWS, DEFAULT_CONTACT, DEFAULT_INTEGRATOR, FLAT_KINDS,
-                                     INTEGRATORS)
+                                     INTEGRATORS, LAW_PARAMETERS, LAWS_BY_NAME)
 
 from .model import (CUSTOM_TRACK_REQUIRED, IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS,
                     IRREGULARITY_OPEN_LOW, IRREGULARITY_REQUIRED, RAILS, SUPPORT_DEFECTS,
                     VEHICLE_TYPES, WINKLER_DEFECT_LAYERS, build_track, build_vehicle,
                     builder_parameters)
-from .validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known, kind_of,
-                         number, number_list, one_line, section_number, show, string, table_of)
+from .validation import (SECTION_DEFAULTS, SECTION_NUMBERS, StudyError, StudyWarning, boolean,
+                         check_known, kind_of, number, number_list, one_line, section_number, show,
+                         string, table_of)
 
+# the contact laws' own parameters ("model.contact_stiffness" ...), from the law table: omitted
+# unless given (older studies keep their hash)
+LAW_FIELDS = tuple(LAW_PARAMETERS)
 # model settings that may be swept or made uncertain by the dotted name "model.<key>"
-MODEL_FIELDS = ("contact", "integrator", "hht_alpha", "dt", "hertz_constant")
+NUMERIC_MODEL_FIELDS = ("hht_alpha", "dt", "hertz_constant") + LAW_FIELDS
+MODEL_FIELDS = ("contact", "integrator") + NUMERIC_MODEL_FIELDS
+POSITIVE_MODEL_FIELDS = ("dt", "hertz_constant") + LAW_FIELDS   # a sampled value must stay > 0
 # units of the [model] numbers that are not track / vehicle fields (those: FIELD_LIMITS)
-MODEL_FIELD_UNITS = {"hht_alpha": "1", "dt": "s", "hertz_constant": "N/m^1.5"}
-NUMERIC_MODEL_FIELDS = ("hht_alpha", "dt", "hertz_constant")
+MODEL_FIELD_UNITS = {"hht_alpha": "1", **{key: SECTION_NUMBERS[f"model.{key}"][2]
+                                          for key in NUMERIC_MODEL_FIELDS if key != "hht_alpha"}}
 WHEEL_FLAT_FIELDS = ("length_m", "depth_m", "position_m", "kind")
 WHEEL_FLAT_NUMBERS = ("length_m", "depth_m", "position_m")
 
@@ -518,8 +524,8 @@ def _parse_moving_window(value, track):
 def parse_model(raw) -> dict:
     raw = table_of("model", raw)
     check_known("model", raw, ("track", "vehicle", "contact", "integrator", "hht_alpha", "dt",
-                          "hertz_constant", "evaluation_length", "run_in", "boundary",
-                          "wheel_flat", "irregularity", "moving_window"))
+                          "hertz_constant", *LAW_FIELDS, "evaluation_length", "run_in",
+                          "boundary", "wheel_flat", "irregularity", "moving_window"))
     for key in ("track", "vehicle"):
         if key not in raw:
             raise StudyError(f"model.{key}: missing; give a [model.{key}] table with a preset "
@@ -544,6 +550,7 @@ def parse_model(raw) -> dict:
         **{key: section_number(f"model.{key}", raw.get(key, SECTION_DEFAULTS[f"model.{key}"]))
            for key in ("evaluation_length", "run_in", "boundary")},
         "wheel_flat": None,
+        **{key: section_number(f"model.{key}", raw[key]) for key in LAW_FIELDS if key in raw},
     }
     if "wheel_flat" in raw:
         model["wheel_flat"] = _parse_wheel_flat("model.wheel_flat", raw["wheel_flat"], built)
@@ -663,12 +670,9 @@ def check_field_value(where: str, root: str, key: str, value, model: dict):
             string(where, value, CONTACT_LAWS)
         elif key == "integrator":
             string(where, value, INTEGRATORS)
-        elif key == "hht_alpha":
-            number(where, value, -1.0 / 3.0, 0.0, low_open=False)
-        elif key == "dt":
-            number(where, value, 0.0, 0.01, "s")
-        elif key == "hertz_constant":
-            number(where, value, 0.0, 1e14, "N/m^1.5")
+        else:
+            low, high, unit, low_open, high_open, _ = SECTION_NUMBERS[f"model.{key}"]
+            number(where, value, low, high, unit, low_open=low_open, high_open=high_open)
     elif root == "wheel_flat":
         if key == "length_m":
             number(where, value, 0.0, 0.5, "m")
@@ -682,6 +686,22 @@ def check_field_value(where: str, root: str, key: str, value, model: dict):
         section, _, field = key.partition(".")
         value = irregularity_value(where, section, field, value, model)
     return value
+
+
+def check_law_parameters(model: dict, axes: list, sensitivity: dict | None) -> None:
+    """Every contact law the study runs (model.contact or its axis) that has a parameter of its
+    own (``spring``: contact_stiffness [N/m]) gets it from the [model] table, an axis or a
+    sensitivity parameter."""
+    varied = {a["name"]: a["values"] for a in axes}
+    given = set(varied) | {p["name"] for p in (sensitivity or {}).get("parameters", [])}
+    for name in varied.get("model.contact", [model["contact"]]):
+        parameter = LAWS_BY_NAME[name].parameter
+        if parameter is None or model.get(parameter.name) is not None \
+                or f"model.{parameter.name}" in given:
+            continue
+        low, high, unit = SECTION_NUMBERS[f"model.{parameter.name}"][:3]
+        raise StudyError(f"model.{parameter.name}: missing; contact {name!r} needs the "
+                         f"{parameter.words} [{unit}], accepted [{low:g}, {high:g}] {unit}")
 
 
 def check_flat_kinds(model: dict, axes: list) -> None:

@@ -10,8 +10,9 @@ from __future__ import annotations
 import itertools
 import math
 
-from .model import build_vehicle, cross_level_spectrum, run_geometry
-from .model_sections import check_defect_geometry, check_field_value, check_flat_geometry
+from .model import build_vehicle, cross_level_spectrum, law_parameters, run_geometry
+from .model_sections import (LAW_FIELDS, check_defect_geometry, check_field_value,
+                             check_flat_geometry)
 from .sections import NO_PSD
 from .space import sobol_samples
 from .spec import RunPoint, build
@@ -106,7 +107,9 @@ def sampled_ranges(sensitivity: dict, model: dict) -> dict:
 def _probe_runs(model: dict, axes: list, sampled: dict) -> list:
     """(where, fields) of the runs to build at parse time: every combination of the contact
     law and integrator axes, then each other swept or sampled field at its smallest and largest
-    value (one at a time, the rest nominal)."""
+    value (one at a time, the rest nominal). A contact law's own parameter that only an axis or
+    a sensitivity parameter gives (model.contact_stiffness) takes its first value in the
+    runs that do not vary it."""
     choices = {}
     numeric = []
     for axis in axes:
@@ -138,7 +141,14 @@ def _probe_runs(model: dict, axes: list, sampled: dict) -> list:
         if model["wheel_flat"] is not None:
             where += " and model.wheel_flat"
         probes.append((where, fields))
-    return probes + numeric
+    given = {}
+    for key in LAW_FIELDS:
+        name = f"model.{key}"
+        if model.get(key) is None:
+            axis = next((a["values"] for a in axes if a["name"] == name), None)
+            if axis is not None or name in sampled:
+                given[name] = axis[0] if axis is not None else sampled[name][0]
+    return [(where, {**given, **fields}) for where, fields in probes + numeric]
 
 
 def _vehicle_label(model: dict) -> str:
@@ -175,7 +185,7 @@ def _build_probe(spec, fields: dict, speed: float):
         inputs.track, inputs.vehicle, speed=speed, contact=settings["contact"],
         integrator=settings["integrator"], alpha=settings["hht_alpha"], dt=None,
         wheel_flats=flats, hertz_constant=settings["hertz_constant"],
-        evaluation_length=geometry.evaluation_length, run_in=geometry.run_in,
+        law_parameters=law_parameters(settings), evaluation_length=geometry.evaluation_length, run_in=geometry.run_in,
         boundary=geometry.boundary)
 
 

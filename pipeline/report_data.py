@@ -20,7 +20,9 @@ import numpy as np
 import xarray as xr
 
 from . import report_stats as rs
-from .model import build_track
+from railsweep.kernels.names import LAW_PARAMETERS, LAWS_BY_NAME
+
+from .model import build_track, law_parameters
 from .store import nominal_vehicle  # noqa: F401  (the report's vehicle is the store's)
 from .study import NO_PSD, Study
 from .variables import TITLES
@@ -38,9 +40,11 @@ SHOWN_UNITS = {
 AXIS_WORDS = {"speed_kmh": "speed", "psd": "irregularity spectrum",
               "contact": "contact law", "integrator": "integrator", "dt": "time step",
               "hertz_constant": "Hertz constant", "hht_alpha": "HHT alpha",
-              "realisation": "realisation", "sample": "sample"}
+              "realisation": "realisation", "sample": "sample",
+              **{key: law.words for key, law in LAW_PARAMETERS.items()}}
 AXIS_WORDS.update({f"model.{k}": v for k, v in list(AXIS_WORDS.items())
-                   if k in ("contact", "integrator", "dt", "hertz_constant", "hht_alpha")})
+                   if k in ("contact", "integrator", "dt", "hertz_constant", "hht_alpha",
+                            *LAW_PARAMETERS)})
 # (stores written before the model-field dims lost their "model." prefix)
 # short titles: the derived peak contact force's and every store variable's (the run registry's
 # Stored forms); an output not listed here is titled by its long_name up to the first ':'
@@ -601,7 +605,8 @@ def _time_step_words(study, ds) -> str:
         for speed in sorted({float(speeds.min()), float(speeds.max())}):
             setup = prepare(nominal_track(study), nominal_vehicle(study), speed=speed / 3.6,
                             contact=model["contact"], hertz_constant=model.get(
-                                "hertz_constant"), evaluation_length=model[
+                                "hertz_constant"), law_parameters=law_parameters(model),
+                            evaluation_length=model[
                                 "evaluation_length"], run_in=model["run_in"],
                             boundary=model["boundary"], travel=None)
             steps[speed] = setup.dt
@@ -649,12 +654,12 @@ def model_rows(ds: xr.Dataset) -> list:
                                    else "")))
     except Exception:
         rows.append(("vehicle", f"{vehicle_name}{_overrides(vehicle_spec)}"))
-    contact = {"linear": "linearised Hertz spring", "hertz": "nonlinear Hertz (loss of "
-               "contact allowed)", "rigid": "rigid unilateral contact",
-               "adaptive": "adaptive radial-spring contact"}
-    text = contact.get(model["contact"], model["contact"])
+    law = LAWS_BY_NAME.get(model["contact"])
+    text = model["contact"] if law is None else law.words
     if model.get("hertz_constant"):
         text += f", C_H = {model['hertz_constant']:.3g} N/m^1.5"
+    for key, value in law_parameters(model).items():
+        text += f", {LAW_PARAMETERS[key].words} {value:.3g} {LAW_PARAMETERS[key].unit}"
     rows.append(("contact law", text))
     integrator = model["integrator"]
     rows.append(("integrator", "Newmark average acceleration" if integrator == "newmark"

@@ -192,6 +192,8 @@ def _model() -> dict:
                 "hht_alpha": _number("model.hht_alpha", "HHT alpha (integrator hht)"),
                 "dt": _number("model.dt", "time step; omit for the kernel's rule"),
                 "hertz_constant": _number("model.hertz_constant", "omit for Hertz theory"),
+                **{key: _number(f"model.{key}", f"{law.words} (contact laws that take it)")
+                   for key, law in names.LAW_PARAMETERS.items()},
                 "evaluation_length": _number("model.evaluation_length", "statistics window"),
                 "run_in": _number("model.run_in", "travel before the window"),
                 "boundary": _number("model.boundary", "free rail beyond the vehicle"),

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from .model import SUPPORT_DEFECTS, build_track
-from .model_sections import check_field_value, check_flat_kinds, field_target
+from .model_sections import POSITIVE_MODEL_FIELDS, check_field_value, check_flat_kinds, field_target
 from .validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known, kind_of,
                          number, number_list, section_number, show, string, table_of)
 from .variables import HISTORY_CHANNELS
@@ -331,7 +331,7 @@ def parse_sensitivity(raw, model, axes) -> dict:
             for probe in _support(dist):
                 if math.isfinite(probe):
                     check_field_value(where, root, key, probe, model)
-        elif root in ("track", "vehicle", "wheel_flat") or key in ("dt", "hertz_constant"):
+        elif root in ("track", "vehicle", "wheel_flat") or key in POSITIVE_MODEL_FIELDS:
             low, high = _support(dist)
             if low < 0 or (low == 0 and dist["distribution"] != "lognormal"):
                 raise StudyError(f"{where}: the {dist['distribution']} distribution reaches "

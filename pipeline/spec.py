@@ -31,8 +31,9 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 from railsweep.kernels.geometry import RunGeometry
+from railsweep.kernels.names import LAW_PARAMETERS
 
-from .model import build_model, cross_level_spectrum, rail_profile
+from .model import build_model, cross_level_spectrum, law_parameters, rail_profile
 
 KMH = 1.0 / 3.6   # [m/s] per km/h
 NO_PSD = "none"   # a smooth rail
@@ -211,6 +212,9 @@ class ModelSpec:
     wheel_flat: WheelFlatSpec | None = None
     irregularity: Mapping | None = None
     moving_window: float | str | None = None      # "auto" or a tolerance; None: off
+    # the contact laws' own parameters given in [model] (names.LAW_PARAMETERS), e.g.
+    # contact_stiffness [N/m]
+    law_parameters: Mapping = field(default_factory=lambda: MappingProxyType({}))
 
     @classmethod
     def from_data(cls, data: Mapping) -> "ModelSpec":
@@ -222,7 +226,8 @@ class ModelSpec:
             geometry=RunGeometry(data["evaluation_length"], data["run_in"], data["boundary"]),
             wheel_flat=None if flat is None else WheelFlatSpec(**flat),
             irregularity=None if "irregularity" not in data else _frozen(data["irregularity"]),
-            moving_window=data.get("moving_window"))
+            moving_window=data.get("moving_window"),
+            law_parameters=_frozen({key: data[key] for key in LAW_PARAMETERS if key in data}))
 
     def to_data(self) -> dict:
         data = {
@@ -237,6 +242,7 @@ class ModelSpec:
             data["irregularity"] = _plain(self.irregularity)
         if self.moving_window is not None:
             data["moving_window"] = self.moving_window
+        data.update(self.law_parameters)
         return data
 
 
@@ -492,7 +498,7 @@ def build(spec: StudySpec, point: RunPoint, profiles: dict | None = None,
         integrator=settings["integrator"], dt=settings["dt"],
         evaluation_length=geometry.evaluation_length, run_in=geometry.run_in,
         boundary=geometry.boundary, hertz_constant=settings["hertz_constant"],
-        record_every=1 if histories else 1000,
+        law_parameters=law_parameters(settings), record_every=1 if histories else 1000,
     )
     if settings["integrator"] == "hht":
         kwargs["alpha"] = settings["hht_alpha"]

@@ -8,7 +8,10 @@ parameters for a Sobol analysis, the outputs kept and the execution settings::
     description = "..."                 # optional
 
     [model]
-    contact = "hertz"                   # linear | hertz | rigid | adaptive (passed to simulate)
+    contact = "hertz"                   # linear | hertz | rigid | adaptive | spring (passed to
+                                        #   simulate; the laws: railsweep.kernels.contact)
+    contact_stiffness = 1.2e9           # [N/m] the spring's stiffness, [1e7, 1e11] (contact
+                                        #   "spring" only; an axis or sensitivity parameter too)
     integrator = "hht"                  # hht (default) | newmark (average acceleration)
     hht_alpha = -0.1                    # [-1/3, 0], only used by hht (default -0.1)
     dt = 1e-4                           # [s]; omit for the kernel's default time-step rule
@@ -169,7 +172,8 @@ from .model import build_track, build_vehicle, cross_level_spectrum
 # importable from here, as before the split
 from .model_sections import (BOOLEAN_FIELDS, FIELD_LIMITS, INTEGER_FIELDS,  # noqa: F401
                              MODEL_FIELD_UNITS, MODEL_FIELDS, NUMERIC_MODEL_FIELDS, STRING_FIELDS,
-                             WHEEL_FLAT_FIELDS, WHEEL_FLAT_NUMBERS, irregularity_value, parse_model)
+                             WHEEL_FLAT_FIELDS, WHEEL_FLAT_NUMBERS, check_law_parameters,
+                             irregularity_value, parse_model)
 from .probes import (MAX_DT_FACTOR, MAX_HISTORY_SAMPLES, MAX_PROFILE_SAMPLES,  # noqa: F401
                      MIN_DT_FACTOR, check_cross_level_sampling, check_histories, check_profile_size,
                      check_runs, check_sampling, check_varied_geometry, sampled_ranges)
@@ -455,6 +459,7 @@ def parse_study(raw: dict) -> Study:
     sensitivity = None
     if "sensitivity" in raw:
         sensitivity = parse_sensitivity(raw["sensitivity"], model, axes)
+    check_law_parameters(model, axes, sensitivity)
     data = {
         "study": {"name": name, "description": description},
         "model": model,

@@ -11,7 +11,8 @@ import math
 import re
 
 from railsweep.kernels.geometry import DEFAULT_GEOMETRY
-from railsweep.kernels.names import DEFAULT_CONTACT, DEFAULT_HHT_ALPHA, DEFAULT_INTEGRATOR
+from railsweep.kernels.names import (DEFAULT_CONTACT, DEFAULT_HHT_ALPHA, DEFAULT_INTEGRATOR,
+                                     LAW_PARAMETERS)
 
 SPEED_LIMIT_KMH = 600.0
 _NUMPY_SCALAR = re.compile(r"\bnp\.(?:float|int|uint)\d*\(([^()]*)\)")
@@ -93,6 +94,9 @@ SECTION_NUMBERS = {
     "model.run_in": (0.0, 10_000.0, "m", False, False, False),
     "model.boundary": (0.0, 1_000.0, "m", False, False, False),
     "model.moving_window": (1e-12, 0.1, "", False, False, False),
+    # the contact laws' own parameters (railsweep.kernels.names.CONTACT_LAW_TABLE)
+    **{f"model.{name}": (law.low, law.high, law.unit, False, False, False)
+       for name, law in LAW_PARAMETERS.items()},
     "model.wheel_flat.length_m": (0.0, 0.5, "m", True, False, False),
     "model.wheel_flat.depth_m": (0.0, 0.05, "m", True, False, False),
     "model.wheel_flat.position_m": (0.0, 1000.0, "m", False, False, False),

@@ -37,16 +37,21 @@ def _assert_same_run(single, batched):
         np.testing.assert_allclose(batched_summary[name], value, rtol=RTOL, err_msg=name)
 
 
+LAW_OPTIONS = {"hertz": {}, "linear": {},
+               "spring": {"law_parameters": {"contact_stiffness": 1.5e9}}}
+
+
 @pytest.mark.parametrize("integrator", ["newmark", "hht"])
-@pytest.mark.parametrize("contact", ["hertz", "linear"])
+@pytest.mark.parametrize("contact", ["hertz", "linear", "spring"])
 def test_every_run_of_a_batch__equals_its_single_run(contact, integrator):
     profiles = _profiles(3)
+    options = dict(SHORT, **LAW_OPTIONS[contact])
     batch = simulate_batch(TRACK, VEHICLE, SPEED, contact=contact, irregularities=profiles,
-                           integrator=integrator, **SHORT)
+                           integrator=integrator, **options)
     assert len(batch) == len(profiles)
     for profile, batched in zip(profiles, batch):
         single = simulate(TRACK, VEHICLE, SPEED, contact=contact, irregularity=profile,
-                          integrator=integrator, **SHORT)
+                          integrator=integrator, **options)
         assert single.ok
         _assert_same_run(single, batched)
         np.testing.assert_allclose(batched.to_xarray().pad_force.values,

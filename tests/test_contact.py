@@ -205,3 +205,61 @@ def test_flat_impact_peak__converges_in_dt_at_order_three_halves():
     limit = peaks[-1] + changes[-1] / (2**1.5 - 1)
     # the shipped flat studies' dt = 2e-5 s: the impact peak within 0.2 % of the limit
     assert abs(peaks[0] / limit - 1) < 2e-3, (peaks, limit)
+
+
+# --- the unilateral contact spring of given stiffness ("spring") --------------------------------
+
+SPRING_RUN = dict(evaluation_length=1.0, run_in=0.5, boundary=5.0)
+
+
+def test_spring__static_compression_is_the_load_over_its_stiffness():
+    # closed form: p = k_c delta at rest, so the wheel sits P0 / k_c below the rail under it
+    stiffness = 5e8
+    run = simulate(presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie"), 30.0,
+                   contact="spring", law_parameters={"contact_stiffness": stiffness},
+                   **SPRING_RUN)
+    assert run.ok
+    load = presets.vehicle("quarter_bogie").wheel_loads
+    record = run.record
+    np.testing.assert_allclose(record.contact_force[0], load, rtol=1e-12)
+    np.testing.assert_allclose(record.wheel_displacement[0] - record.rail_displacement[0],
+                               load / stiffness, rtol=1e-9)
+
+
+def test_spring__is_the_linear_law_while_in_contact():
+    """With the linearised Hertz stiffness k_H as its k_c and no loss of contact, the spring
+    (solved by Newton) and the linear law (solved directly) are one model: the same histories
+    to the contact solve's tolerance (1e-12 of the compression)."""
+    track, vehicle = presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie")
+    k_h = contact.linearised_stiffness(contact.hertz_constant(
+        vehicle.wheel_radius, track.rail.head_radius, track.rail.youngs_modulus,
+        track.rail.poisson_ratio), vehicle.wheel_loads)
+    linear = simulate(track, vehicle, 30.0, contact="linear", **SPRING_RUN)
+    spring = simulate(track, vehicle, 30.0, contact="spring",
+                      law_parameters={"contact_stiffness": float(k_h[0])}, **SPRING_RUN)
+    assert linear.ok and spring.ok and linear.setup.dt == spring.setup.dt
+    assert linear.record.contact_force.min() > 0.0
+    for name in ("contact_force", "wheel_displacement", "rail_displacement", "pad_force"):
+        a, b = getattr(spring.record, name), getattr(linear.record, name)
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max(), name
+
+
+def test_spring__time_step_rule_takes_its_stiffness():
+    # the rule's contact frequency sqrt(k (1/m_u + 1/m_r a)) / 2 pi with the spring's k
+    from railsweep.kernels.simulation import default_time_step, prepare
+    track, vehicle = presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie")
+    stiff = prepare(track, vehicle, 1.0, contact="spring",
+                    law_parameters={"contact_stiffness": 4e10}, **SPRING_RUN)
+    assert stiff.dt == default_time_step(stiff.model, vehicle, 1.0, stiff.hertz_constant,
+                                         np.full(vehicle.n_wheels, 4e10))
+    rail_mass = track.rail.mass_per_length * track.sleeper_spacing
+    frequency = np.sqrt(4e10 * (1 / vehicle.unsprung_mass.min() + 1 / rail_mass)) / (2 * np.pi)
+    assert stiff.dt == pytest.approx(1 / (20 * frequency), rel=1e-12)
+
+
+@pytest.mark.parametrize("value", [None, 0.0, -1e9, float("nan")])
+def test_spring__without_a_positive_stiffness_is_refused_naming_it(value):
+    parameters = None if value is None else {"contact_stiffness": value}
+    with pytest.raises(ValueError, match="contact_stiffness"):
+        simulate(presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie"), 30.0,
+                 contact="spring", law_parameters=parameters, **SPRING_RUN)

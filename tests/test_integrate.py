@@ -279,19 +279,19 @@ def test_add_loaded_columns__equals_one_pass_per_column_bit_for_bit(count):
     np.testing.assert_array_equal(y, expected)
 
 
-def test_point_contact_law__is_contact_law_for_linear_hertz_and_force():
+def test_point_contact_law__is_contact_law_for_linear_hertz_spring_and_force():
     """The per-wheel law without the WheelArrays tuple gives contact_law's force and tangent
-    (closed forms: k delta, C delta^1.5 and 1.5 C delta^0.5 in contact, 0 out of it, the moving
-    force's constant load)."""
+    (closed forms: k delta, C delta^1.5 and 1.5 C delta^0.5 in contact, 0 out of it, the
+    unilateral spring's k max(delta, 0), the moving force's constant load)."""
     from railsweep.kernels import prepare
-    from railsweep.kernels.integrate import (FORCE, HERTZ, LINEAR, contact_law,
-                                             point_contact_law)
+    from railsweep.kernels.contact import (FORCE, HERTZ, LINEAR, SPRING, contact_law,
+                                           point_contact_law)
     setup = prepare(presets.track("ballasted_uic60"), presets.vehicle("full_car_hs"), 20.0,
                     duration=1e-3)
     wheels = setup.wheel_arrays()
     constant = 8.7e10
     param = np.array([constant, 0.0])
-    for law in (LINEAR, HERTZ, FORCE):
+    for law in (LINEAR, HERTZ, FORCE, SPRING):
         for delta in (-1e-4, 0.0, 3e-5):
             assert point_contact_law(law, delta, constant) == contact_law(law, delta, param, 0.0,
                                                                           wheels, 0)
@@ -300,6 +300,10 @@ def test_point_contact_law__is_contact_law_for_linear_hertz_and_force():
     assert point_contact_law(HERTZ, -1e-6, constant) == (0.0, 0.0)
     np.testing.assert_allclose(point_contact_law(LINEAR, 2e-6, constant),
                                (constant * 2e-6, constant), rtol=1e-15)
+    assert point_contact_law(LINEAR, -2e-6, constant) == (-constant * 2e-6, constant)
+    np.testing.assert_allclose(point_contact_law(SPRING, 2e-6, constant),
+                               (constant * 2e-6, constant), rtol=1e-15)
+    assert point_contact_law(SPRING, -2e-6, constant) == (0.0, 0.0)
     assert point_contact_law(FORCE, 5e-5, constant) == (constant, 0.0)
 
 

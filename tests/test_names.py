@@ -39,6 +39,21 @@ def test_psd_library__holds_only_the_listed_spectra():
     assert set(irregularity._LIBRARY) == set(names.PSD_NAMES)
 
 
+def test_contact_law_table__one_row_per_law_with_a_solver_words_and_units():
+    """Every law has its own code, a solver the kernels know, words for the report and, when
+    it has its own parameter, a unit and a sanity range the study checks it against."""
+    table = names.CONTACT_LAW_TABLE
+    assert len({law.code for law in table}) == len({law.name for law in table}) == len(table)
+    assert {law.solver for law in table} <= {"linear", "newton", "complementarity", "prescribed"}
+    assert all(law.words for law in table)
+    assert names.CONTACT_LAWS == tuple(law.name for law in table if law.name != "force")
+    for law in table:
+        if law.parameter is not None:
+            parameter = law.parameter
+            assert names.LAW_PARAMETERS[parameter.name] is parameter
+            assert parameter.unit and 0 < parameter.low < parameter.high and parameter.words
+
+
 def test_kernel_tables__are_the_names_tables():
     assert contact.LAWS is names.LAW_CODES
     assert set(names.CONTACT_LAWS) | {"force"} == set(contact.LAWS)
@@ -52,10 +67,12 @@ def test_kernel_tables__are_the_names_tables():
 
 
 def test_kernel_law_constants__are_the_law_codes():
-    """The Numba integrator compares contact-law codes with its own module constants (a
-    global is frozen into the compiled code, and its cache follows integrate.py only, so the
-    codes are written there as literals): they must be the codes the names table gives."""
+    """The Numba laws compare contact-law codes with module constants of contact.py (a global
+    is frozen into the compiled code): they must be the codes the names table gives, and the
+    integrator must use the same ones."""
     from railsweep.kernels import integrate
-    assert {law: getattr(integrate, law.upper()) for law in names.LAW_CODES} == names.LAW_CODES
+    assert {law: getattr(contact, law.upper()) for law in names.LAW_CODES} == names.LAW_CODES
+    for law in ("linear", "rigid", "force", "adaptive"):
+        assert getattr(integrate, law.upper()) == names.LAW_CODES[law]
     assert {kind: getattr(contact, kind.upper()) for kind in names.FLAT_KIND_CODES} == (
         names.FLAT_KIND_CODES)

@@ -2,6 +2,7 @@
 cluster; failed runs recorded, not fatal."""
 
 import io
+import itertools
 import os
 import signal
 import socket
@@ -192,6 +193,57 @@ def test_stiffness_transition__scales_layers_from_position_m_into_the_window(
     ramp = (x > change) & (x < change + 1.2)
     np.testing.assert_allclose(factor[ramp], 1.0 + (x[ramp] - change) / 1.2)
     np.testing.assert_allclose(track.layer("subgrade_stiffness"), preset.subgrade_stiffness)
+
+
+SPRING_STUDY = """\
+[study]
+name = "spring"
+[model]
+contact = "spring"
+evaluation_length = 2.0
+run_in = 1.0
+boundary = 3.0
+[model.track]
+preset = "ballasted_uic60"
+[model.vehicle]
+preset = "quarter_bogie"
+[axes]
+speed_kmh = [160]
+"model.contact_stiffness" = [5e8, 2e9]
+[monte_carlo]
+realisations = 2
+seed = 3
+psd = "german_low"
+[outputs]
+store = "{store}"
+[execution]
+batch_size = {batch_size}
+"""
+
+
+def test_contact_spring_study__sweeps_its_stiffness_into_the_store_as_the_kernel_runs_it(
+        write_study):
+    """The law table's parameter is a study axis: stored with its unit, and each run is the
+    kernel's run of the point's inputs (its stiffness reaches ``simulate``)."""
+    from railsweep.kernels import simulate
+    study = load_study(write_study("spring", text=SPRING_STUDY, batch_size=2))
+    summary = pipeline_run.run_study(study, progress=False, dashboard_address=":0",
+                                     out=io.StringIO())
+    assert summary.runs_done == summary.runs_total == 4
+    ds = xr.open_zarr(summary.store)
+    axis = ds["contact_stiffness"]
+    assert axis.attrs["units"] == "N/m" and axis.attrs["long_name"]
+    np.testing.assert_array_equal(axis.values, [5e8, 2e9])
+    space = RunSpace(study)
+    for index in itertools.product(*(range(n) for n in space.shape)):
+        point = space.point(index)
+        track, vehicle, kwargs = pipeline_run.build_run(study, point)
+        stiffness = point["fields"]["model.contact_stiffness"]
+        assert kwargs["law_parameters"] == {"contact_stiffness": stiffness}
+        expected = simulate(track, vehicle, **kwargs).summaries()["dynamic_amplification"]
+        stored = ds["dynamic_amplification"].sel(contact_stiffness=stiffness, speed_kmh=160,
+                                                 realisation=point["realisation"]).values
+        np.testing.assert_array_equal(stored, expected)
 
 
 def test_sobol_point__sets_track_vehicle_and_contact_fields():

@@ -78,6 +78,18 @@ def test_fast_kernel__matches_reference_through_loss_of_contact(integrator):
     assert _relative(fast.rail_displacement, slow.rail_displacement) <= 1e-9
 
 
+@pytest.mark.parametrize("integrator", ["newmark", "hht"])
+def test_fast_kernel__matches_reference_for_the_contact_spring_through_loss_of_contact(integrator):
+    # the unilateral spring p = k_c max(delta, 0) loses contact as Hertz does; its kink at 0
+    # is met by the kernel's Newton as by the reference's
+    fast, slow = _both(presets.vehicle("full_car_hs"), "spring", integrator, 2e-3,
+                       law_parameters={"contact_stiffness": 1.5e9})
+    assert (slow.contact_force == 0.0).sum() > 10          # contact really is lost
+    assert fast.contact_force.min() == 0.0                 # a spring that never pulls
+    assert _relative(fast.contact_force, slow.contact_force) <= 1e-9
+    assert _relative(fast.rail_displacement, slow.rail_displacement) <= 1e-9
+
+
 def test_fast_kernel__matches_reference_for_a_train_with_small_cache():
     # two cars, cache of just over the columns per wheel one step may load (the elements
     # under the wheel at t0, t1, t2): columns are evicted and recomputed all the time

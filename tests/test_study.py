@@ -229,3 +229,55 @@ def test_load_study__reports_toml_syntax_errors_in_one_line(tmp_path):
     with pytest.raises(StudyError, match="not valid TOML") as info:
         load_study(path)
     assert "\n" not in str(info.value)
+
+
+# --- a contact law with a parameter of its own (the law table's "spring") -----------------------
+
+def test_contact_spring__its_stiffness_is_a_model_setting_with_unit_and_range():
+    from railsweep.kernels.names import LAW_PARAMETERS
+    from railsweep.pipeline.model_sections import MODEL_FIELD_UNITS
+    raw = minimal()
+    raw["model"].update(contact="spring", contact_stiffness=1.2e9)
+    study = parse_study(raw)
+    assert study.model["contact_stiffness"] == 1.2e9
+    assert study.spec.model.law_parameters == {"contact_stiffness": 1.2e9}
+    assert study.spec.model.to_data()["contact_stiffness"] == 1.2e9
+    assert MODEL_FIELD_UNITS["contact_stiffness"] == LAW_PARAMETERS["contact_stiffness"].unit
+    low, high = LAW_PARAMETERS["contact_stiffness"].low, LAW_PARAMETERS["contact_stiffness"].high
+    raw["model"]["contact_stiffness"] = high * 10
+    assert (f"model.contact_stiffness: {high * 10:g} is outside [{low:g}, {high:g}] N/m"
+            in error_of(raw))
+
+
+def test_contact_spring__without_its_stiffness_is_refused_naming_the_field():
+    raw = minimal()
+    raw["model"]["contact"] = "spring"
+    assert error_of(raw).startswith("model.contact_stiffness: missing; contact 'spring' needs")
+    # a contact axis that reaches the spring needs it too; an axis of the stiffness gives it
+    raw = minimal()
+    raw["axes"]["model.contact"] = ["hertz", "spring"]
+    assert error_of(raw).startswith("model.contact_stiffness: missing")
+    raw["axes"]["model.contact_stiffness"] = [5e8, 2e9]
+    study = parse_study(raw)
+    assert [a["name"] for a in study.axes][-1] == "model.contact_stiffness"
+
+
+def test_contact_spring__older_studies_keep_their_hash():
+    # a law parameter is stored only when given: a study without one hashes as before
+    raw = minimal()
+    study = parse_study(copy.deepcopy(raw))
+    assert "contact_stiffness" not in study.model
+    assert "contact_stiffness" not in study.spec.model.to_data()
+    raw["model"]["contact_stiffness"] = 1e9      # given (hertz ignores it): part of the model
+    assert parse_study(raw).hash != study.hash
+
+
+def test_contact_spring__its_stiffness_may_be_a_sensitivity_parameter_kept_positive():
+    raw = sobol(**{"model.contact_stiffness": {"distribution": "uniform", "lower": 5e8,
+                                               "upper": 2e9}})
+    raw["model"]["contact"] = "spring"
+    params = parse_study(raw).sensitivity["parameters"]
+    assert [p["name"] for p in params] == ["model.contact_stiffness"]
+    raw["sensitivity"]["parameters"]["model.contact_stiffness"] = {
+        "distribution": "normal", "mean": 1e9, "std": 1e9}
+    assert "model.contact_stiffness must stay > 0" in error_of(raw)
