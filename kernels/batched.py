@@ -50,11 +50,9 @@ from .integrate import (CACHE_FULL, COLUMNS_PER_WHEEL, DIVERGED, ENERGY_GROWTH, 
                         kinetic_energy,
                         rail_response, solve_contact, step_constants, step_force_weights,
                         step_peak_force, wheel_elements)
-from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, StaticEquilibriumError,
-                         pool_slots, contact_flexibility, contact_vectors, failed_result,
-                         initial_state, kernel_arrays, prepare)
-from .window import (SegmentRecorder, WindowModel, WindowPlan, plan_window, segment_inputs,
-                     window_setup)
+from .simulation import (RIGID_CONTACT_NOTE, SimulationResult, failed_result, kernel_arrays,
+                         pool_slots, prepare, start_run)
+from .window import SegmentRecorder, WindowModel, WindowPlan, plan_window, segment_inputs
 
 __all__ = ["batch_rows", "run_batch_fast", "run_smw_batch", "run_window_batch",
            "simulate_batch"]
@@ -1215,12 +1213,6 @@ def batch_recorder(setup, support_histories: bool = True):
                            sleeper_acceleration=np.zeros((0, n_s)))
 
 
-def start_delta(setup, u_t, u_v, p) -> np.ndarray:
-    """The compression consistent with the static forces (the Newton start of the first step)."""
-    return (contact_vectors(setup, 0.0).T @ np.concatenate([u_t, u_v])
-            - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0))
-
-
 def run_batch_fast(setups, force_general: bool = False,
                    support_histories: bool = True) -> list[SimulationResult]:
     """The batched kernel on prepared runs that share their step matrix (see
@@ -1240,10 +1232,11 @@ def run_batch_fast(setups, force_general: bool = False,
     results = [None] * len(setups)
     starts = []
     for r, setup in enumerate(setups):
-        try:
-            starts.append((r, *initial_state(setup)))
-        except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+        start = start_run(setup)
+        if start is None:
             results[r] = failed_result(setup, _integrate.STATIC_FAILED, "smw")
+        else:
+            starts.append((r, start))
     if not starts:
         return results
     first = setups[starts[0][0]]
@@ -1257,16 +1250,14 @@ def run_batch_fast(setups, force_general: bool = False,
     p = np.empty((n_r, n_w))
     delta = np.empty((n_r, n_w))
     wheels, records = [], []
-    for column, (r, u_t_r, u_v_r, p_r) in enumerate(starts):
+    for column, (r, start) in enumerate(starts):
         setup = setups[r]
-        u_t[:, column] = u_t_r
-        u_v[:, column] = u_v_r
-        p[column] = p_r
-        delta[column] = start_delta(setup, u_t_r, u_v_r, p_r)
+        u_t[:, column] = start.u_t
+        u_v[:, column] = start.u_v
+        p[column] = start.p
+        delta[column] = start.delta
         wheels.append(setup.wheel_arrays())
         records.append(batch_recorder(setup, support_histories))
-    static_rail = [setups[r].model.rail_displacement(u_t[:, column].copy())
-                   for column, (r, *_) in enumerate(starts)]
     times = np.zeros((n_r, first.n_records))
     status = np.zeros(n_r, np.int64)
     pool = np.zeros((pool_slots(first), n_t))
@@ -1275,9 +1266,9 @@ def run_batch_fast(setups, force_general: bool = False,
                   np.zeros_like(u_t), np.zeros_like(u_t), u_v, np.zeros_like(u_v),
                   np.zeros_like(u_v), p, delta, *(np.zeros((n_r, n_t)) for _ in range(4)), pool,
                   typed_list(records), times, status)
-    for column, (r, *_) in enumerate(starts):
+    for column, (r, start) in enumerate(starts):
         results[r] = SimulationResult(setups[r], int(status[column]), times[column].copy(),
-                                      records[column], static_rail[column], "smw")
+                                      records[column], start.static_rail, "smw")
     return results
 
 
@@ -1313,37 +1304,30 @@ def run_window_batch(setups, plan: WindowPlan | None = None, force_general: bool
             result.window_plan = plan
         return results
     window = WindowModel(first, plan)
-    speed, dt, bay = first.speed, first.dt, plan.bay
+    speed, dt = first.speed, first.dt
     n_steps = first.n_steps
     offset_bays = window.offset_bays(float(first.x_start.min()))
     results = [None] * len(setups)
     runs, states, recorders, records, times, wheels0 = [], [], [], {}, {}, {}
     for r, setup in enumerate(setups):
-        start = window_setup(setup, window, offset_bays * bay)
-        try:
-            u_t, u_v, p = initial_state(start)
-        except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+        start = start_run(setup, window, offset_bays)
+        if start is None:
             results[r] = failed_result(setup, _integrate.STATIC_FAILED, "smw")
             continue
-        static_full = window.gravity_full.copy()
-        to_full = window.to_full(offset_bays)
-        ok = to_full >= 0
-        static_full[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
         records[r] = batch_recorder(setup, support_histories)
         times[r] = np.zeros(setup.n_records)
         recorders.append(SegmentRecorder(setup, window, records[r], times[r]))
         wheels0[r] = setup.wheel_arrays()
-        states.append((u_t, u_v, p, start_delta(start, u_t, u_v, p),
-                       setup.model.rail_displacement(static_full)))
+        states.append(start)
         runs.append(r)
     if not runs:
         return results
-    static_rail = {r: state[4] for r, state in zip(runs, states)}
+    static_rail = {r: start.static_rail for r, start in zip(runs, states)}
     recorder_of = dict(zip(runs, recorders))
-    u_t = np.ascontiguousarray(np.stack([s[0] for s in states], axis=1))
-    u_v = np.ascontiguousarray(np.stack([s[1] for s in states], axis=1))
-    p = np.ascontiguousarray(np.stack([s[2] for s in states]))
-    delta = np.ascontiguousarray(np.stack([s[3] for s in states]))
+    u_t = np.ascontiguousarray(np.stack([s.u_t for s in states], axis=1))
+    u_v = np.ascontiguousarray(np.stack([s.u_v for s in states], axis=1))
+    p = np.ascontiguousarray(np.stack([s.p for s in states]))
+    delta = np.ascontiguousarray(np.stack([s.delta for s in states]))
     v_t, a_t = np.zeros_like(u_t), np.zeros_like(u_t)
     v_v, a_v = np.zeros_like(u_v), np.zeros_like(u_v)
     # the moving field's rates (field_v, field_a, damp_v, damp_a; (R, n_track)), shifted with

@@ -31,18 +31,17 @@ import scipy.sparse.linalg as spla
 
 from . import integrate as _integrate
 from .names import LAWS_BY_NAME
-from .simulation import (SimulationResult, StaticEquilibriumError, contact_flexibility,
-                         contact_vectors, failed_result, field_couplings, field_inertia_vectors,
-                         full_matrices,
-                         initial_state, law_force, on_track)
+from .simulation import (SimulationResult, contact_flexibility, contact_vectors, failed_result,
+                         field_couplings, field_inertia_vectors, full_matrices, law_force,
+                         on_track, start_run)
 
 
 def run_reference(setup) -> SimulationResult:
-    try:
-        u_t, u_v, p = initial_state(setup)
-    except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+    start = start_run(setup)
+    if start is None:
         return failed_result(setup, _integrate.STATIC_FAILED, "reference")
-    static_rail = setup.model.rail_displacement(u_t)
+    u_t, u_v, p = start.u_t, start.u_v, start.p
+    static_rail = start.static_rail
     stiffness, mass, damping, gravity = full_matrices(setup)
     n_t = setup.model.n_dof
     dt, alpha = setup.dt, setup.alpha
@@ -74,7 +73,7 @@ def run_reference(setup) -> SimulationResult:
     _integrate.irregularity_under_wheels(wheels, ctrl, 0.0, irr)
     _integrate.record_step(0, 0, 0.0, track_view, wheels, supports, ctrl, u[:n_t], v[:n_t],
                            a[:n_t], u[n_t:], v[n_t:], a[n_t:], p, irr, record, time, True, tmp4)
-    delta = u_mat_old.T @ u - contact_flexibility(setup, 0.0) @ p - setup.irregularity_at(0.0)
+    delta = start.delta.copy()
     # the wheels' approach to the rail, for the force's peak inside each step (as the kernel)
     wheel_el = np.empty(p.size, np.int64)
     wheel_xi = np.empty(p.size)

@@ -985,6 +985,45 @@ def initial_state(setup: RunSetup):
     return u[:n_t].copy(), u[n_t:].copy(), p
 
 
+@dataclass(frozen=True)
+class RunStart:
+    """The static state a run marches from: track and vehicle displacements u_t, u_v [m, rad],
+    contact forces p [N], the compression delta [m] consistent with them (the Newton start of
+    the first step) and the static rail displacement of the full track [m] at the nodes."""
+
+    u_t: np.ndarray
+    u_v: np.ndarray
+    p: np.ndarray
+    delta: np.ndarray
+    static_rail: np.ndarray
+
+
+def start_run(setup: RunSetup, window=None, offset_bays: int = 0) -> RunStart | None:
+    """The :class:`RunStart` of a prepared run, the one start-up of every driver (the kernel's
+    one run and batch, on the full track or the moving window, and the reference solver);
+    None when the static equilibrium is not found (the driver then returns
+    ``failed_result(setup, STATIC_FAILED, solver)``).
+
+    window: the run's :class:`railsweep.kernels.window.WindowModel`, placed ``offset_bays``
+    bays along the track: the state is the window's, and the static rail is the full track's
+    own-weight state plus the train's part from the window."""
+    start = setup if window is None else window.setup_at(offset_bays * window.plan.bay)
+    try:
+        u_t, u_v, p = initial_state(start)
+    except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+        return None
+    delta = (contact_vectors(start, 0.0).T @ np.concatenate([u_t, u_v])
+             - contact_flexibility(start, 0.0) @ p - start.irregularity_at(0.0))
+    if window is None:
+        static = u_t
+    else:
+        static = window.gravity_full.copy()
+        to_full = window.to_full(offset_bays)
+        ok = to_full >= 0
+        static[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
+    return RunStart(u_t, u_v, p, delta, setup.model.rail_displacement(static))
+
+
 def failed_result(setup: RunSetup, status: int, solver: str) -> SimulationResult:
     """A result with no history (one zero row) for a run that could not start."""
     record = dataclasses.replace(setup, n_steps=0).new_recorder()
@@ -1069,27 +1108,20 @@ def run_fast(setup: RunSetup) -> SimulationResult:
     if setup.moving_window is not None:
         raise ValueError("run_fast marches the whole track: a run with moving_window goes "
                          "through railsweep.kernels.solve.run_prepared (or simulate)")
-    try:
-        u_t, u_v, p = initial_state(setup)
-    except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+    start = start_run(setup)
+    if start is None:
         return failed_result(setup, _integrate.STATIC_FAILED, "smw")
-    static_rail = setup.model.rail_displacement(u_t)
     vehicle = setup.vehicle
-    n_v = vehicle.n_dof
     track_arrays, vehicle_arrays = kernel_arrays(setup)
-    workspace = _integrate.smw_workspace(track_arrays, n_v, vehicle.n_wheels, pool_slots(setup))
+    workspace = _integrate.smw_workspace(track_arrays, vehicle.n_dof, vehicle.n_wheels,
+                                         pool_slots(setup))
     record = setup.new_recorder()
     time = np.zeros(setup.n_records)
-    delta = np.zeros(vehicle.n_wheels)
-    wheels = setup.wheel_arrays()
-    # compression consistent with the static forces (the Newton start of the first step)
-    u_full = np.concatenate([u_t, u_v])
-    delta[:] = (contact_vectors(setup, 0.0).T @ u_full - contact_flexibility(setup, 0.0) @ p
-                - setup.irregularity_at(0.0))
-    state = _integrate.kernel_state(u_t, u_v, p.copy(), delta)
-    status = _integrate.run_smw(track_arrays, vehicle_arrays, wheels, setup.support_arrays(),
-                                setup.controls(), state, workspace, record, time)
-    return SimulationResult(setup, int(status), time, record, static_rail, "smw")
+    state = _integrate.kernel_state(start.u_t, start.u_v, start.p.copy(), start.delta)
+    status = _integrate.run_smw(track_arrays, vehicle_arrays, setup.wheel_arrays(),
+                                setup.support_arrays(), setup.controls(), state, workspace,
+                                record, time)
+    return SimulationResult(setup, int(status), time, record, start.static_rail, "smw")
 
 
 def _lower_entries(matrix) -> dict:

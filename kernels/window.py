@@ -350,8 +350,7 @@ def run_window(setup, plan: WindowPlan | None = None):
     run. ``plan``: a :class:`WindowPlan` instead of :func:`plan_window`'s (checks: a window as
     long as the track is then marched in segments too, instead of handed to the full-track
     kernel)."""
-    from .simulation import (SimulationResult, StaticEquilibriumError, contact_flexibility,
-                             contact_vectors, failed_result, initial_state, run_fast)
+    from .simulation import SimulationResult, failed_result, run_fast, start_run
     given = plan is not None
     plan = plan if given else plan_window(setup, setup.moving_window)
     if setup.model.n_elements // setup.track.elements_per_bay <= plan.bays and not given:
@@ -361,33 +360,22 @@ def run_window(setup, plan: WindowPlan | None = None):
         return result
     window = WindowModel(setup, plan)
     speed, dt = setup.speed, setup.dt
-    full = setup.model
-    bay = plan.bay
     offset_bays = window.offset_bays(float(setup.x_start.min()))
-    start = window.setup_at(offset_bays * bay)
-    try:
-        u_t, u_v, p = initial_state(start)
-    except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):
+    start = start_run(setup, window, offset_bays)
+    if start is None:
         return failed_result(setup, _integrate.STATIC_FAILED, "smw")
-    delta = (contact_vectors(start, 0.0).T @ np.concatenate([u_t, u_v])
-             - contact_flexibility(start, 0.0) @ p - start.irregularity_at(0.0))
-    # the static rail of the full track: its own-weight state plus the train's part
-    static_full = window.gravity_full.copy()
-    to_full = window.to_full(offset_bays)
-    ok = to_full >= 0
-    static_full[to_full[ok]] += u_t[ok] - window.gravity_window[ok]
-    static_rail = full.rail_displacement(static_full)
+    u_t, u_v = start.u_t, start.u_v
 
     track_arrays, vehicle_arrays = window.arrays
     wheels0 = setup.wheel_arrays()
     ctrl0 = setup.controls()
     record = setup.new_recorder()
     time = np.zeros(setup.n_records)
-    p = p.copy()
+    p = start.p.copy()
     recorder = SegmentRecorder(setup, window, record, time)
     # one state and one workspace for all segments (window.shift moves the state in place;
     # run_smw resets the workspace's tables at each call)
-    state = _integrate.kernel_state(u_t, u_v, p, delta)
+    state = _integrate.kernel_state(u_t, u_v, p, start.delta)
     work = _integrate.smw_workspace(track_arrays, u_v.size, p.size, window.pool)
     done = 0
     status = _integrate.OK
@@ -408,7 +396,7 @@ def run_window(setup, plan: WindowPlan | None = None):
             break
         done += steps
     recorder.close()
-    result = SimulationResult(setup, int(status), time, record, static_rail, "smw")
+    result = SimulationResult(setup, int(status), time, record, start.static_rail, "smw")
     result.window_plan = plan
     return result
 

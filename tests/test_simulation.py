@@ -327,3 +327,32 @@ def test_record_bytes__are_the_bytes_new_recorder_allocates(rails):
     assert recorder.contact_force.shape == (setup.n_steps + 1, vehicle.n_wheels)
     assert recorder.pad_force.shape[0] == setup.n_steps // 7 + 1
     assert recorder.probe_moment.shape[1] == 2 * rails
+
+
+def test_static_equilibrium_not_found__every_driver_returns_the_same_failed_run():
+    """One start-up (simulation.start_run) serves every driver: with C_H = 1e3 N/m^1.5 no
+    compression within 5 cm carries the wheel (P0 = 62 kN needs (P0 / C_H)^(2/3) = 15.6 m), so
+    the static state is not found, and the one run and the batch, on the full track and the
+    moving window, and the reference solver all return STATIC_FAILED with NaN summaries."""
+    from railsweep.kernels import integrate, irregularity
+    from railsweep.kernels.batched import simulate_batch
+    track, vehicle = presets.track("ballasted_uic60"), presets.vehicle("quarter_bogie")
+    load = float(vehicle.wheel_loads[0])
+    assert (load / 1e3) ** (2.0 / 3.0) > 0.05
+    options = dict(hertz_constant=1e3, evaluation_length=80.0, run_in=1.0, boundary=5.0)
+    profiles = [irregularity.sinusoid(1e-4, 2.0, 100.0, dx=0.05)] * 2
+    # the window is shorter than the track, so the window drivers start on it
+    from railsweep.kernels.window import plan_window
+    setup = prepare(track, vehicle, 30.0, moving_window="auto", **options)
+    assert plan_window(setup, setup.moving_window).bays < (
+        setup.model.n_elements // setup.track.elements_per_bay)
+    runs = [simulate(track, vehicle, 30.0, **options),
+            simulate(track, vehicle, 30.0, solver="reference", **options),
+            simulate(track, vehicle, 30.0, moving_window="auto", **options),
+            *simulate_batch(track, vehicle, 30.0, irregularities=profiles, **options),
+            *simulate_batch(track, vehicle, 30.0, irregularities=profiles, moving_window="auto",
+                            **options)]
+    for run in runs:
+        assert run.status == integrate.STATIC_FAILED
+        assert run.reason == integrate.STATUS_REASONS[integrate.STATIC_FAILED]
+        assert np.isnan(run.summaries()["dynamic_amplification"]).all()
