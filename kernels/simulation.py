@@ -1007,7 +1007,7 @@ def start_run(setup: RunSetup, window=None, offset_bays: int = 0) -> RunStart | 
     window: the run's :class:`railsweep.kernels.window.WindowModel`, placed ``offset_bays``
     bays along the track: the state is the window's, and the static rail is the full track's
     own-weight state plus the train's part from the window."""
-    start = setup if window is None else window.setup_at(offset_bays * window.plan.bay)
+    start = setup if window is None else window.run_setup(setup, offset_bays * window.plan.bay)
     try:
         u_t, u_v, p = initial_state(start)
     except (StaticEquilibriumError, ValueError, np.linalg.LinAlgError):

@@ -270,6 +270,11 @@ def plan_window(setup, tolerance: float) -> WindowPlan:
 class WindowModel:
     """The window's model, kernel arrays and maps (built once per run)."""
 
+    def run_setup(self, setup, offset: float):
+        """The RunSetup of run ``setup`` (this window's run or another realisation of its batch)
+        on the window placed ``offset`` [m] along the full track (:func:`window_setup`)."""
+        return window_setup(setup, self, offset)
+
     def __init__(self, setup, plan: WindowPlan):
         from .simulation import kernel_arrays, pool_slots
         full = setup.model
@@ -278,9 +283,8 @@ class WindowModel:
         self.track = _sized_like(setup.track, plan.bays, float(full.element_length))
         self.model = assemble(self.track)
         self.full_bays = full.n_elements // self.epb
-        self.setup_at = lambda offset: window_setup(setup, self, offset)
-        self.arrays = kernel_arrays(self.setup_at(0.0))
-        self.pool = np.zeros((pool_slots(self.setup_at(0.0)), self.model.n_dof))
+        self.arrays = kernel_arrays(self.run_setup(setup, 0.0))
+        self.pool = np.zeros((pool_slots(self.run_setup(setup, 0.0)), self.model.n_dof))
         self.keys = _dof_keys(self.model)
         self.full_keys = _dof_keys(full)
         self.shift_maps = {}
