@@ -492,6 +492,34 @@ def _write_result(ds, out: Path, significant_digits: int | None = None) -> None:
         raise
 
 
+def cmd_export(args) -> int:
+    from . import export
+    from . import store as _store
+    kind, given = ("csv", args.csv) if args.csv is not None else ("netcdf", args.netcdf)
+    option, suffix = f"--{kind}", ".csv" if kind == "csv" else ".nc"
+    out = Path(given)
+    if out.suffix != suffix:
+        raise CommandError(f"{option}: {given!r} must end in {suffix}")
+    if out.exists():
+        raise CommandError(f"{option}: {out} exists; remove it or choose another name")
+    if not out.parent.exists():
+        raise CommandError(f"{option}: directory {out.parent} does not exist")
+    path = _resolve_store(args.store, "export")
+    if not path.exists():
+        raise CommandError(f"{path}: no such store")
+    ds = _store.open_store(path)
+    if "study_hash" not in ds.attrs:
+        raise CommandError(f"{path}: not a railsweep study store")
+    try:
+        count = export.write(ds, out, kind)
+    except OSError as error:
+        raise CommandError(f"{option}: cannot write {out} ({' '.join(str(error).split())})") \
+            from None
+    done = int((ds["status"].values >= 0).sum())
+    print(f"wrote {out}: {count} runs ({done} done)")
+    return 0
+
+
 def cmd_simulate(args) -> int:
     from railsweep.kernels import irregularity, presets, simulate
     from railsweep.kernels.simulation import run_length
@@ -753,6 +781,20 @@ def build_parser() -> argparse.ArgumentParser:
                           metavar="N", help="with .nc: keep N significant digits of the floats "
                                             "(lossy, smaller file; default: lossless deflate)")
     simulate.set_defaults(func=cmd_simulate)
+
+    export = sub.add_parser(
+        "export", help="a study store's results as CSV (one row per run) or NetCDF",
+        description="Write a study store's results for readers who do not use xarray: a CSV "
+                    "table with one row per run (grid coordinates, status, every per-run "
+                    "summary, one column per wheel or rail, units in the column names) or one "
+                    "NetCDF file (the results with their histories, without the batch "
+                    "bookkeeping).")
+    export.add_argument("store", metavar="STORE", help="study Zarr store (or its study file)")
+    formats = export.add_mutually_exclusive_group(required=True)
+    formats.add_argument("--csv", metavar="FILE.csv", default=None, help="write the run table")
+    formats.add_argument("--netcdf", metavar="FILE.nc", default=None,
+                         help="write the results as NetCDF")
+    export.set_defaults(func=cmd_export)
 
     report = sub.add_parser("report", help="envelope / sensitivity report of a study store",
                             description="Write the report of a study store to a directory.")
