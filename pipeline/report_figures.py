@@ -9,6 +9,7 @@ Titles and labels are words with units; every text drawn is recorded for the HTM
 
 from __future__ import annotations
 
+import functools
 import json
 import textwrap
 from pathlib import Path
@@ -27,6 +28,35 @@ def pyplot():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+@functools.cache
+def _grid_class():
+    """seaborn's FacetGrid laid out once, by :func:`facet_grid`'s caller, instead of after its
+    construction, after each map and around its legend: a tight layout measures every tick
+    label (about 0.5 s a figure), and only the last one counts."""
+    import seaborn as sns
+
+    class Grid(sns.FacetGrid):
+        deferred = True
+
+        def tight_layout(self, *args, **kwargs):
+            if not self.deferred:
+                super().tight_layout(*args, **kwargs)
+            return self
+
+        def laid_out(self):
+            """The figure after its one tight layout (within the legend's rect)."""
+            self.deferred = False
+            self.tight_layout()
+            return self.figure
+
+    return Grid
+
+
+def facet_grid(data, **kwargs):
+    """A seaborn FacetGrid (its arguments) whose layout waits for ``grid.laid_out()``."""
+    return _grid_class()(data, **kwargs)
 
 
 def hue_dim(design: rd.Design) -> str | None:
@@ -125,7 +155,6 @@ class Figures:
 
     # -- figures ------------------------------------------------------------------------------
     def envelope(self, table, output: rd.Output, confidence: float, filename: str) -> dict:
-        import seaborn as sns
         plt = pyplot()
         frame = self.with_labels(table)
         # a statistic the realisations cannot estimate anywhere gets no empty panel (the
@@ -133,7 +162,7 @@ class Figures:
         order = [s for s in dict.fromkeys(frame["statistic"])
                  if np.isfinite(frame.loc[frame["statistic"] == s, "estimate"]).any()]
         frame = frame[frame["statistic"].isin(order)]
-        grid = sns.FacetGrid(frame, row="facet" if frame["facet"].nunique() > 1 else None,
+        grid = facet_grid(frame, row="facet" if frame["facet"].nunique() > 1 else None,
                              col="statistic", col_order=order, hue="hue",
                              palette=self._palette(frame), height=2.9, aspect=1.25,
                              sharey=False, margin_titles=True)
@@ -163,13 +192,13 @@ class Figures:
         title = (f"{output.title} [{output.shown}] vs speed: quantiles over the realisations "
                  f"with {confidence:.0%} distribution-free intervals (shaded; dotted: lower "
                  f"bound only)")
-        return self.save(grid.figure, filename, title)
+        return self.save(grid.laid_out(), filename, title)
 
     def values(self, table, output: rd.Output, filename: str) -> dict:
         import seaborn as sns
         frame = self.with_labels(table)
         xs = SPEED in frame and frame[SPEED].nunique() > 1
-        grid = sns.FacetGrid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
+        grid = facet_grid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
                              col_wrap=3 if frame["facet"].nunique() > 3 else None, hue="hue",
                              palette=self._palette(frame), height=3.2, aspect=1.35,
                              sharey=False)
@@ -181,16 +210,15 @@ class Figures:
         self._legend(grid)
         grid.set_titles(col_template="{col_name}")
         grid.set_axis_labels("speed [km/h]", wrap(output.label, 38))
-        return self.save(grid.figure, filename, f"{output.title} [{output.shown}] vs speed")
+        return self.save(grid.laid_out(), filename, f"{output.title} [{output.shown}] vs speed")
 
     def convergence(self, table, outputs: list, target: float, confidence: float,
                     filename: str) -> dict:
-        import seaborn as sns
         frame = self.with_labels(table)
         frame["curve"] = frame.apply(lambda r: " ".join(
             rd.level_text(r[d]) for d in self.design.sweep if d in r), axis=1)
         columns = [c for c in rd.QUANTILE_COLUMNS if c in set(frame["column"])]
-        grid = sns.FacetGrid(frame, row="quantity", col="column", col_order=columns, hue="hue",
+        grid = facet_grid(frame, row="quantity", col="column", col_order=columns, hue="hue",
                              palette=self._palette(frame), height=2.4, aspect=1.6,
                              sharey=False, row_order=[o.title for o in outputs],
                              margin_titles=True)
@@ -217,7 +245,7 @@ class Figures:
                  f"grid cell (every speed); solid: distribution-free interval, dashed: "
                  f"large-sample estimate where n cannot bound it yet; grey: the "
                  f"+-{100 * target:g} % target")
-        return self.save(grid.figure, filename, title)
+        return self.save(grid.laid_out(), filename, title)
 
     def anova(self, frame, filename: str) -> dict:
         import seaborn as sns
@@ -248,7 +276,7 @@ class Figures:
         long["conf"] = frame.melt(id_vars=["quantity"], value_vars=["S1_conf", "ST_conf"])[
             "value"].values
         long["index"] = long["index"].map({"S1": "first order S1", "ST": "total ST"})
-        grid = sns.FacetGrid(long, row="quantity", col="cell" if cols else None, height=2.4,
+        grid = facet_grid(long, row="quantity", col="cell" if cols else None, height=2.4,
                              aspect=1.6, sharey=False)
         colours = dict(zip(["first order S1", "total ST"], sns.color_palette("dark", 2)))
 
@@ -267,14 +295,13 @@ class Figures:
         grid.add_legend(title="Sobol index")
         grid.set_titles(template="{row_name}: {col_name}" if cols else "{row_name}", size=9)
         grid.set_axis_labels("uncertain parameter", "index [-]")
-        return self.save(grid.figure, filename, "Sobol indices with 95 % bootstrap intervals "
+        return self.save(grid.laid_out(), filename, "Sobol indices with 95 % bootstrap intervals "
                                                 "(error bars), per output and speed")
 
     def contact_loss(self, table, confidence: float, filename: str) -> dict:
-        import seaborn as sns
         plt = pyplot()
         frame = self.with_labels(table)
-        grid = sns.FacetGrid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
+        grid = facet_grid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
                              hue="hue", palette=self._palette(frame), height=3.0, aspect=1.4)
 
         levels = list(self._palette(frame))
@@ -294,7 +321,7 @@ class Figures:
         self._legend(grid)
         grid.set_titles(col_template="{col_name}")
         grid.set_axis_labels("speed [km/h]", "runs with loss of contact [%]")
-        return self.save(grid.figure, filename, f"Probability of loss of wheel-rail contact "
+        return self.save(grid.laid_out(), filename, f"Probability of loss of wheel-rail contact "
                                                 f"per run with {confidence:.0%} Clopper-Pearson"
                                                 f" intervals")
 
