@@ -150,8 +150,15 @@ class Figures:
         return {k: v for k, v in self.colours.items() if k in set(frame["hue"])}
 
     def _legend(self, grid):
+        """The hue levels' legend right of the panels, where it covers no curve; the saved
+        figure's tight bounding box takes it in (seaborn's add_legend draws the whole figure
+        twice to make room for it: a quarter of the report's time)."""
         if self.hue:
-            grid.add_legend(title=wrap(self.hue_label, 28))
+            from matplotlib.lines import Line2D
+            handles = [Line2D([], [], color=self.colours[name], marker="o", ms=3.5, label=name)
+                       for name in grid.hue_names if name in self.colours]
+            grid.figure.legend(handles=handles, title=wrap(self.hue_label, 28),
+                               loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False)
 
     # -- figures ------------------------------------------------------------------------------
     def envelope(self, table, output: rd.Output, confidence: float, filename: str) -> dict:
