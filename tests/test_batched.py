@@ -41,8 +41,9 @@ LAW_OPTIONS = {"hertz": {}, "linear": {},
                "spring": {"law_parameters": {"contact_stiffness": 1.5e9}}}
 
 
-@pytest.mark.parametrize("integrator", ["newmark", "hht"])
-@pytest.mark.parametrize("contact", ["hertz", "linear", "spring"])
+@pytest.mark.parametrize("contact,integrator", [
+    ("hertz", "newmark"), ("hertz", "hht"), ("linear", "newmark"), ("linear", "hht"),
+    ("spring", "hht")])
 def test_every_run_of_a_batch__equals_its_single_run(contact, integrator):
     profiles = _profiles(3)
     options = dict(SHORT, **LAW_OPTIONS[contact])

@@ -226,9 +226,9 @@ def test_contact_spring_study__sweeps_its_stiffness_into_the_store_as_the_kernel
     """The law table's parameter is a study axis: stored with its unit, and each run is the
     kernel's run of the point's inputs (its stiffness reaches ``simulate``)."""
     from railsweep.kernels import simulate
-    study = load_study(write_study("spring", text=SPRING_STUDY, batch_size=2))
+    study = load_study(write_study("spring", text=SPRING_STUDY, batch_size=4))
     summary = pipeline_run.run_study(study, progress=False, dashboard_address=":0",
-                                     out=io.StringIO())
+                                     out=io.StringIO())     # one batch: in the command
     assert summary.runs_done == summary.runs_total == 4
     ds = xr.open_zarr(summary.store)
     axis = ds["contact_stiffness"]
