@@ -15,6 +15,7 @@ to NetCDF only.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 from pathlib import Path
@@ -51,15 +52,13 @@ def run_table(ds: xr.Dataset) -> pd.DataFrame:
     dims = grid_dims(ds)
     shape = tuple(int(ds.sizes[d]) for d in dims)
     columns = {}
-    index = np.indices(shape).reshape(len(dims), -1) if dims else np.zeros((0, 1), int)
-    for axis, dim in enumerate(dims):
-        columns[_header(dim, ds[dim])] = np.asarray(ds[dim].values)[index[axis]]
-    for name, coord in ds.coords.items():
-        if name not in dims and coord.dims and set(coord.dims) <= set(dims):
+    for name in [*dims, *(n for n in ds.coords if n not in dims)]:   # the grid's first
+        coord = ds[name]
+        if coord.dims and set(coord.dims) <= set(dims):
             values = coord.transpose(*[d for d in dims if d in coord.dims]).values
             columns[_header(name, coord)] = _broadcast(values, coord.dims, dims, shape)
     reasons = json.loads(ds.attrs.get("failure_reasons", "{}"))
-    status = ds["status"].values.reshape(-1) if "status" in ds else np.zeros(index.shape[1])
+    status = ds["status"].values.reshape(-1) if "status" in ds else np.zeros(math.prod(shape))
     undone = status < 0          # a run not done yet: empty cells, not the store's fill values
     for name in sorted(ds.data_vars, key=lambda n: (n not in ("status", "run_warnings"), n)):
         variable = ds[name]
