@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,9 +39,7 @@ def until_of(study: StudySpec) -> UntilSpec | None:
 
 
 def with_realisations(study: StudySpec, realisations: int) -> StudySpec:
-    data = study.to_data()
-    data["monte_carlo"]["realisations"] = int(realisations)
-    return StudySpec.from_data(data)
+    return replace(study, monte_carlo=replace(study.monte_carlo, realisations=int(realisations)))
 
 
 def grown_study(study: StudySpec) -> StudySpec:

@@ -6,7 +6,11 @@ becomes a StudyError naming the field) and held to the sanity ranges of ``FIELD_
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import replace
+
+from railsweep.kernels.geometry import RunGeometry
 
 from railsweep.kernels.fields import LATERAL_FIELDS as KERNEL_LATERAL_FIELDS
 from railsweep.kernels.names import (CONTACT_LAWS, DEFAULT_CONTACT, DEFAULT_INTEGRATOR, FLAT_KINDS,
@@ -16,7 +20,8 @@ from .model import (CUSTOM_TRACK_REQUIRED, IRREGULARITY_DEFAULTS, IRREGULARITY_F
                     IRREGULARITY_OPEN_LOW, IRREGULARITY_REQUIRED, LATERAL_DEFECTS,
                     LATERAL_VEHICLE_KEYS, RAILS, SUPPORT_DEFECTS, VEHICLE_TYPES, WINKLER_DEFECT_LAYERS, build_track,
                     build_vehicle, builder_parameters, lateral_vehicle_for)
-from .spec import FIELD_LIMITS, MODEL_FIELD_UNITS  # noqa: F401  (the parser's names)
+from .spec import (FIELD_LIMITS, MODEL_FIELD_UNITS,  # noqa: F401  (the parser's names)
+                   LateralSpec, ModelSpec, WheelFlatSpec, frozen)
 from .validation import (SECTION_DEFAULTS, SECTION_NUMBERS, StudyError, StudyWarning, boolean,
                          check_known, kind_of, known_table, number, number_list, one_line,
                          section_number, show, string, table_of)
@@ -219,8 +224,9 @@ def _parse_vehicle_table(where: str, raw) -> dict:
     return _parse_custom_vehicle(where, raw)
 
 
-def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
-    """[model.irregularity]: the deterministic defects (see railsweep.pipeline.model)."""
+def _parse_irregularity(where: str, raw, model: ModelSpec, track) -> dict:
+    """[model.irregularity]: the deterministic defects (see railsweep.pipeline.model) of the
+    ``model`` parsed so far (its geometry, track and lateral table)."""
     from railsweep.kernels.irregularity import SUPPORT_SPRING_LAYERS
     from railsweep.kernels.track import WINKLER_LAYERS
 
@@ -234,7 +240,7 @@ def _parse_irregularity(where: str, raw, model: dict, track) -> dict:
         at = f"{where}.{section}"
         table = table_of(at, table)
         check_known(at, table, tuple(IRREGULARITY_FIELDS[section]))
-        if section in LATERAL_DEFECTS and "lateral" not in model:
+        if section in LATERAL_DEFECTS and model.lateral is None:
             raise StudyError(f"{at}: a lateral defect needs the lateral run; add a "
                              f"[model.lateral] table (vehicle, conicity)")
         for key in IRREGULARITY_REQUIRED[section]:
@@ -376,7 +382,7 @@ def _defect_rail(where: str, value, track, winkler: bool = False) -> str:
     return rail
 
 
-def irregularity_value(where: str, section: str, key: str, value, model: dict):
+def irregularity_value(where: str, section: str, key: str, value, model: ModelSpec):
     """Type and range of one deterministic-defect field (file value, axis value or sample).
 
     Positions must lie where the wheels roll in the window or its run-in:
@@ -386,9 +392,9 @@ def irregularity_value(where: str, section: str, key: str, value, model: dict):
         raise StudyError(f"{where}: the {'layer list' if kind == 'layers' else 'rail'} cannot "
                          f"vary; sweep the numeric fields")
     if key in ("position_m", "start_m"):
-        low, high = -model["run_in"], model["evaluation_length"]
+        low, high = -model.geometry.run_in, model.geometry.evaluation_length
     if (section, key) == ("hanging_sleepers", "length_m"):   # at least one rail element
-        low = max(low, build_track(model["track"]).element_length)
+        low = max(low, build_track(model.track).element_length)
     value = number(where, value, low, high, unit, low_open=(section, key) in
                     IRREGULARITY_OPEN_LOW, integer=kind == "integer")
     if section == "joint_step" and key == "height_mm" and value == 0:
@@ -427,7 +433,7 @@ def _flat_wheel(where: str, raw: dict, vehicle) -> int:
     return int(on_rail[wheelset])
 
 
-def _parse_wheel_flat(where: str, raw, vehicle) -> dict:
+def _parse_wheel_flat(where: str, raw, vehicle) -> WheelFlatSpec:
     raw = table_of(where, raw)
     check_known(where, raw, ("wheel", "wheelset", "rail", "length_m", "kind", "depth_m",
                         "position_m"))
@@ -442,8 +448,8 @@ def _parse_wheel_flat(where: str, raw, vehicle) -> dict:
         depth = section_number("model.wheel_flat.depth_m", raw["depth_m"], f"{where}.depth_m")
     position = section_number("model.wheel_flat.position_m", raw.get(
         "position_m", SECTION_DEFAULTS["model.wheel_flat.position_m"]), f"{where}.position_m")
-    return {"wheel": wheel, "length_m": length, "kind": kind, "depth_m": depth,
-            "position_m": position}
+    return WheelFlatSpec(wheel=wheel, length_m=length, kind=kind, depth_m=depth,
+                         position_m=position)
 
 
 def _parse_moving_window(value, track):
@@ -481,7 +487,7 @@ def lateral_field(where: str, key: str, value):
     return number(where, value, f.low, f.high, f.unit, low_open=False)
 
 
-def _parse_lateral(where: str, raw, vehicle, track) -> dict:
+def _parse_lateral(where: str, raw, vehicle, track) -> LateralSpec:
     """``[model.lateral]``: vehicle, conicity and optional friction coefficient
     (``spec.LateralSpec``); the lateral vehicle's wheelsets must sit at the vertical vehicle's
     wheelset offsets, and the lateral track is built under a discrete-support track."""
@@ -505,13 +511,14 @@ def _parse_lateral(where: str, raw, vehicle, track) -> dict:
                             **{k: v for k, v in fields.items() if k in LATERAL_VEHICLE_KEYS})
     except ValueError as error:
         raise StudyError(one_line(error)) from None
-    out = {"vehicle": name, "conicity": conicity, "friction_coefficient": friction, **fields}
-    if "stability" in raw:   # only present when given: older studies keep their hash
-        out["stability"] = string(f"{where}.stability", raw["stability"], STABILITY_TRACKS)
-    return out
+    stability = None   # omitted: older studies keep their hash (LateralSpec.to_data)
+    if "stability" in raw:
+        stability = string(f"{where}.stability", raw["stability"], STABILITY_TRACKS)
+    return LateralSpec(vehicle=name, conicity=conicity, friction_coefficient=friction,
+                       fields=frozen(fields), stability=stability)
 
 
-def parse_model(raw) -> dict:
+def parse_model(raw) -> ModelSpec:
     raw = table_of("model", raw)
     check_known("model", raw, ("track", "vehicle", "contact", "integrator", "hht_alpha", "dt",
                           "hertz_constant", *LAW_FIELDS, "evaluation_length", "run_in",
@@ -528,34 +535,39 @@ def parse_model(raw) -> dict:
     built = check_vehicle("model.vehicle", vehicle)
     if vehicle.get("type") != "matrices":   # matrices: shapes checked by the parser
         _override_ranges("model.vehicle", vehicle)
-    model = {
-        "track": track,
-        "vehicle": vehicle,
-        "contact": string("model.contact", raw.get("contact", DEFAULT_CONTACT), CONTACT_LAWS),
-        "integrator": string("model.integrator", raw.get("integrator", DEFAULT_INTEGRATOR), INTEGRATORS),
-        "hht_alpha": section_number("model.hht_alpha", raw.get(
-            "hht_alpha", SECTION_DEFAULTS["model.hht_alpha"])),
-        "dt": None if "dt" not in raw else section_number("model.dt", raw["dt"]),
-        "hertz_constant": None if "hertz_constant" not in raw else section_number(
-            "model.hertz_constant", raw["hertz_constant"]),
-        **{key: section_number(f"model.{key}", raw.get(key, SECTION_DEFAULTS[f"model.{key}"]))
-           for key in ("evaluation_length", "run_in", "boundary")},
-        "wheel_flat": None,
-        **{key: section_number(f"model.{key}", raw[key]) for key in LAW_FIELDS if key in raw},
-    }
+    contact = string("model.contact", raw.get("contact", DEFAULT_CONTACT), CONTACT_LAWS)
+    integrator = string("model.integrator", raw.get("integrator", DEFAULT_INTEGRATOR),
+                        INTEGRATORS)
+    hht_alpha = section_number("model.hht_alpha", raw.get(
+        "hht_alpha", SECTION_DEFAULTS["model.hht_alpha"]))
+    optional = {key: section_number(f"model.{key}", raw[key])
+                for key in ("dt", "hertz_constant") if key in raw}
+    geometry = RunGeometry(**{key: section_number(f"model.{key}", raw.get(
+        key, SECTION_DEFAULTS[f"model.{key}"])) for key in ("evaluation_length", "run_in",
+                                                             "boundary")})
+    model = ModelSpec(
+        track=frozen(track), vehicle=frozen(vehicle), contact=contact, integrator=integrator,
+        hht_alpha=hht_alpha, dt=optional.get("dt"),
+        hertz_constant=optional.get("hertz_constant"), geometry=geometry,
+        law_parameters=frozen({key: section_number(f"model.{key}", raw[key])
+                               for key in LAW_FIELDS if key in raw}))
     if "wheel_flat" in raw:
-        model["wheel_flat"] = _parse_wheel_flat("model.wheel_flat", raw["wheel_flat"], built)
-        check_flat_geometry(model["wheel_flat"], built.wheel_radius)
+        model = replace(model, wheel_flat=_parse_wheel_flat("model.wheel_flat",
+                                                            raw["wheel_flat"], built))
+        check_flat_geometry(dataclasses.asdict(model.wheel_flat), built.wheel_radius)
     if "moving_window" in raw:   # only present when given: older studies keep their hash
-        model["moving_window"] = _parse_moving_window(raw["moving_window"], built_track)
+        model = replace(model, moving_window=_parse_moving_window(raw["moving_window"],
+                                                                  built_track))
     if "lateral" in raw:   # only present when given: older studies keep their hash
-        model["lateral"] = _parse_lateral("model.lateral", raw["lateral"], built, built_track)
+        model = replace(model, lateral=_parse_lateral("model.lateral", raw["lateral"], built,
+                                                      built_track))
     if "irregularity" in raw:   # only present when given: older studies keep their hash
-        model["irregularity"] = _parse_irregularity("model.irregularity", raw["irregularity"],
-                                                    model, built_track)
-        check_defect_geometry(model["irregularity"], built.wheel_radius)
-        varying = [d for d in SUPPORT_DEFECTS if d in model["irregularity"]]
-        if model.get("moving_window", "off") != "off" and varying:
+        sections = _parse_irregularity("model.irregularity", raw["irregularity"], model,
+                                       built_track)
+        check_defect_geometry(sections, built.wheel_radius)
+        model = replace(model, irregularity=frozen(sections))
+        varying = [d for d in SUPPORT_DEFECTS if d in sections]
+        if model.moving_window not in (None, "off") and varying:
             raise StudyError(f"model.moving_window: needs a uniform track; "
                              f"model.irregularity.{varying[0]} makes it vary along the track "
                              f"(run without the window)")
@@ -570,7 +582,7 @@ HERTZ_VALIDATED = (1e10, 1e12)   # [N/m^1.5] steel wheels on steel rails: ~0.9e1
 SLEEPER_SPACING_VALIDATED = 1.0  # [m] sleeper bays in service: 0.5-0.75 m; above: a warning
 
 
-def check_model_ranges(model: dict, track, vehicle) -> None:
+def check_model_ranges(model: ModelSpec, track, vehicle) -> None:
     """Refuse what cannot be right and warn (StudyWarning, one line) on what is legal but
     outside the range the model is meant for: a vehicle longer than MAX_VEHICLE_LENGTH
     (refused: its track would need tens of GB); no run-in and no boundary zone (refused: the
@@ -582,11 +594,11 @@ def check_model_ranges(model: dict, track, vehicle) -> None:
     if vehicle.length > MAX_VEHICLE_LENGTH:
         raise StudyError(f"model.vehicle: {vehicle.length:g} m from the first to the last wheel; "
                          f"accepted: at most {MAX_VEHICLE_LENGTH:g} m (wheel_offsets in m?)")
-    if model["run_in"] == 0 and model["boundary"] == 0:
+    if model.geometry.run_in == 0 and model.geometry.boundary == 0:
         raise StudyError("model.boundary: 0 m with model.run_in = 0 m puts the wheels on the "
                          "track's free end at the start of the evaluation window; accepted: "
                          "boundary > 0 or run_in > 0 m")
-    hertz = model.get("hertz_constant")
+    hertz = model.hertz_constant
     if hertz is not None and not HERTZ_VALIDATED[0] <= hertz <= HERTZ_VALIDATED[1]:
         warnings.warn(f"model.hertz_constant: {hertz:g} N/m^1.5 is outside "
                       f"[{HERTZ_VALIDATED[0]:g}, {HERTZ_VALIDATED[1]:g}], the range of steel "
@@ -599,7 +611,7 @@ def check_model_ranges(model: dict, track, vehicle) -> None:
                       f"(0.5-0.75 m)", StudyWarning, stacklevel=4)
 
 
-def field_target(where: str, name: str, model: dict, numeric: bool):
+def field_target(where: str, name: str, model: ModelSpec, numeric: bool):
     """Check a dotted model field name; return (root, key)."""
     root, _, key = name.partition(".")
     if root == "track":
@@ -615,7 +627,7 @@ def field_target(where: str, name: str, model: dict, numeric: bool):
             raise StudyError(f"{where}: {name!r} cannot vary; model fields: "
                              f"{', '.join('model.' + f for f in allowed)}")
     elif root == "wheel_flat":
-        if model["wheel_flat"] is None:
+        if model.wheel_flat is None:
             raise StudyError(f"{where}: needs a [model.wheel_flat] table")
         allowed = WHEEL_FLAT_NUMBERS if numeric else WHEEL_FLAT_FIELDS
         if key not in allowed:
@@ -623,7 +635,7 @@ def field_target(where: str, name: str, model: dict, numeric: bool):
                              f"{key!r}; known: {', '.join(allowed)}")
     elif root == "irregularity":
         section, _, field = key.partition(".")
-        given = model.get("irregularity", {})
+        given = model.irregularity or {}
         if section not in given:
             known = ", ".join(IRREGULARITY_FIELDS)
             raise StudyError(f"{where}: needs a [model.irregularity.{section}] table"
@@ -642,7 +654,7 @@ def field_target(where: str, name: str, model: dict, numeric: bool):
                              f"{' as a continuous parameter' if numeric else ''}; accepted: "
                              f"{', '.join(f'irregularity.{section}.' + f for f in allowed)}")
     elif root == "lateral":
-        if model.get("lateral") is None:
+        if model.lateral is None:
             raise StudyError(f"{where}: needs a [model.lateral] table")
         if key not in LATERAL_FIELDS:
             raise StudyError(f"{where}: unknown lateral field {key!r}; known: "
@@ -654,15 +666,15 @@ def field_target(where: str, name: str, model: dict, numeric: bool):
     return root, key
 
 
-def check_field_value(where: str, root: str, key: str, value, model: dict):
+def check_field_value(where: str, root: str, key: str, value, model: ModelSpec):
     """Check type and range of one value, then build the model with it to validate it."""
     if root == "track":
         _field_type(where, key, value)
-        check_track(where, model["track"], {key: value})
+        check_track(where, model.track, {key: value})
         _field_range(where, key, value)
     elif root == "vehicle":
         _field_type(where, key, value)
-        check_vehicle(where, model["vehicle"], {key: value})
+        check_vehicle(where, model.vehicle, {key: value})
         _field_range(where, key, value)
     elif root == "model":
         if key == "contact":
@@ -691,15 +703,16 @@ def check_field_value(where: str, root: str, key: str, value, model: dict):
     return value
 
 
-def check_law_parameters(model: dict, axes: list, sensitivity: dict | None) -> None:
+def check_law_parameters(model: ModelSpec, axes: tuple, sensitivity) -> None:
     """Every contact law the study runs (model.contact or its axis) that has a parameter of its
     own (``spring``: contact_stiffness [N/m]) gets it from the [model] table, an axis or a
-    sensitivity parameter."""
-    varied = {a["name"]: a["values"] for a in axes}
-    given = set(varied) | {p["name"] for p in (sensitivity or {}).get("parameters", [])}
-    for name in varied.get("model.contact", [model["contact"]]):
+    sensitivity parameter (``sensitivity``: the SensitivitySpec or None)."""
+    varied = {a.name: a.values for a in axes}
+    given = set(varied) | {p.name for p in (() if sensitivity is None
+                                             else sensitivity.parameters)}
+    for name in varied.get("model.contact", [model.contact]):
         parameter = LAWS_BY_NAME[name].parameter
-        if parameter is None or model.get(parameter.name) is not None \
+        if parameter is None or model.law_parameters.get(parameter.name) is not None \
                 or f"model.{parameter.name}" in given:
             continue
         low, high, unit = SECTION_NUMBERS[f"model.{parameter.name}"][:3]
@@ -707,18 +720,18 @@ def check_law_parameters(model: dict, axes: list, sensitivity: dict | None) -> N
                          f"{parameter.words} [{unit}], accepted [{low:g}, {high:g}] {unit}")
 
 
-def check_flat_kinds(model: dict, axes: list) -> None:
+def check_flat_kinds(model: ModelSpec, axes: tuple) -> None:
     """A haversine run needs a depth (table or axis); chord-only studies take none."""
-    flat = model["wheel_flat"]
+    flat = model.wheel_flat
     if flat is None:
         return
-    names = {a["name"]: a["values"] for a in axes}
-    kinds = names.get("wheel_flat.kind", [flat["kind"]])
+    names = {a.name: a.values for a in axes}
+    kinds = names.get("wheel_flat.kind", [flat.kind])
     where = "model.wheel_flat"
     if "haversine" in kinds:
-        if flat["depth_m"] is None and "wheel_flat.depth_m" not in names:
+        if flat.depth_m is None and "wheel_flat.depth_m" not in names:
             raise StudyError(f"{where}.depth_m: missing; a haversine flat needs its depth [m]")
-    elif flat["depth_m"] is not None or "wheel_flat.depth_m" in names:
-        at = f"{where}.depth_m" if flat["depth_m"] is not None else 'axes."wheel_flat.depth_m"'
+    elif flat.depth_m is not None or "wheel_flat.depth_m" in names:
+        at = f"{where}.depth_m" if flat.depth_m is not None else 'axes."wheel_flat.depth_m"'
         raise StudyError(f"{at}: a chord flat's depth follows from its length; "
                          f"give depth_m only with kind = \"haversine\"")

@@ -1,7 +1,7 @@
 """Study files: the sections after ``[model]`` -- ``[axes]`` (speed, stiffness ratio, PSD and
-dotted model fields), ``[monte_carlo]`` (with the two-rail cross-level spectrum),
-``[sensitivity]``, ``[outputs]`` and ``[execution]`` -- each parsed into its canonical dict
-with one-line errors."""
+dotted model fields), ``[monte_carlo]`` (with the two-rail cross-level spectrum and the
+lateral spectra), ``[sensitivity]``, ``[outputs]`` and ``[execution]`` -- each parsed into its
+section of the study (``spec``'s dataclasses) with one-line errors."""
 
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ from .model_sections import POSITIVE_MODEL_FIELDS, check_field_value, check_flat
 from .validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known, kind_of,
                          known_table, number, number_list, section_number, show, string,
                          table_of)
-from .spec import ExecutionSpec, UntilSpec
+from .spec import (ExecutionSpec, FieldAxis, ModelSpec, MonteCarloSpec, OutputsSpec, PsdAxis,
+                   SensitivitySpec, SpeedAxis, StiffnessAxis, UncertainParameter, UntilSpec,
+                   frozen)
 from .variables import HISTORY_CHANNELS, SCALAR_SUMMARIES
 
 STIFFNESS_MODES = ("uniform", "transition")
@@ -37,10 +39,10 @@ MAX_AXIS_VALUES = 10_000   # values of one axis (0 to 600 km/h in steps of 0.06 
 HIGH_SPEED_VEHICLES = ("full_car_hs", "full_car_hs_3d", "train_hs", "quarter_bogie")
 
 
-def warn_speeds(axes: list, model: dict) -> None:
+def warn_speeds(axes: tuple, model: ModelSpec) -> None:
     import warnings
-    speeds = [v for a in axes if a["kind"] == "speed" for v in a["values"]]
-    vehicle = model["vehicle"].get("preset")
+    speeds = [v for a in axes if a.kind == "speed" for v in a.values]
+    vehicle = model.vehicle.get("preset")
     if speeds and max(speeds) < MS_LOOKALIKE_KMH and vehicle in HIGH_SPEED_VEHICLES:
         shown = ", ".join(f"{v:g}" for v in speeds[:8]) + (", ..." if len(speeds) > 8 else "")
         warnings.warn(f"axes.speed_kmh: every value is below {MS_LOOKALIKE_KMH:g} km/h "
@@ -98,7 +100,7 @@ def _psd(where, value):
     return string(where, value, tuple(irregularity.PSD_NAMES) + (NO_PSD,))
 
 
-def _parse_stiffness_axis(raw, model) -> dict:
+def _parse_stiffness_axis(raw, model: ModelSpec) -> StiffnessAxis:
     where = "axes.stiffness_ratio"
     if isinstance(raw, list):
         raw = {"values": raw}
@@ -114,7 +116,7 @@ def _parse_stiffness_axis(raw, model) -> dict:
                          _ratio)
     from railsweep.kernels.track import SUPPORT_LAYERS, WINKLER_LAYERS
 
-    winkler = build_track(model["track"]).foundation == "winkler"
+    winkler = build_track(model.track).foundation == "winkler"
     layers = raw.get("layers", ["winkler_stiffness"] if winkler else list(DEFAULT_LAYERS))
     if not isinstance(layers, list) or not layers:
         raise StudyError(f"{where}.layers: expected a non-empty list of layer names, "
@@ -122,23 +124,22 @@ def _parse_stiffness_axis(raw, model) -> dict:
     names = WINKLER_LAYERS if winkler else SUPPORT_LAYERS
     layers = [string(f"{where}.layers[{i}]", v, names) for i, v in enumerate(layers)]
     mode = string(f"{where}.mode", raw.get("mode", "uniform"), STIFFNESS_MODES)
-    axis = {"name": "stiffness_ratio", "kind": "stiffness_ratio", "values": values,
-            "layers": layers, "mode": mode, "position_m": None, "ramp_length_m": 0.0}
+    position, ramp = None, 0.0
     if mode == "transition":
         if "position_m" not in raw:
             raise StudyError(f"{where}.position_m: missing; a transition needs the position of "
                              f"the change from the start of the evaluation window [m]")
-        length = model["evaluation_length"]
-        axis["position_m"] = number(f"{where}.position_m", raw["position_m"], 0.0, length, "m",
-                                     low_open=False)
-        axis["ramp_length_m"] = section_number(f"{where}.ramp_length_m",
-                                                raw.get("ramp_length_m", 0.0))
+        length = model.geometry.evaluation_length
+        position = number(f"{where}.position_m", raw["position_m"], 0.0, length, "m",
+                          low_open=False)
+        ramp = section_number(f"{where}.ramp_length_m", raw.get("ramp_length_m", 0.0))
     elif "position_m" in raw or "ramp_length_m" in raw:
         raise StudyError(f"{where}: position_m and ramp_length_m need mode = \"transition\"")
-    return axis
+    return StiffnessAxis(name="stiffness_ratio", values=frozen(values), layers=frozen(layers),
+                         mode=mode, position_m=position, ramp_length_m=ramp)
 
 
-def parse_axes(raw, model) -> list:
+def parse_axes(raw, model: ModelSpec) -> tuple:
     raw = table_of("axes", raw)
     if "speed_kmh" not in raw:
         raise StudyError("axes.speed_kmh: missing; every study needs a speed axis "
@@ -147,37 +148,38 @@ def parse_axes(raw, model) -> list:
     for name, value in raw.items():
         where = f"axes.{name}" if "." not in name else f'axes."{name}"'
         if name == "speed_kmh":
-            axes.append({"name": name, "kind": "speed", "values": _values(where, value, _speed)})
+            axes.append(SpeedAxis(name=name, values=frozen(_values(where, value, _speed))))
         elif name == "stiffness_ratio":
             axes.append(_parse_stiffness_axis(value, model))
         elif name == "psd":
-            axes.append({"name": name, "kind": "psd", "values": _values(where, value, _psd)})
+            axes.append(PsdAxis(name=name, values=frozen(_values(where, value, _psd))))
         else:
             root, key = field_target(where, name, model, numeric=False)
             values = _values(where, value, lambda w, v: check_field_value(
                 w, root, key, v, model))
-            axes.append({"name": name, "kind": "field", "values": values})
+            axes.append(FieldAxis(name=name, values=frozen(values)))
+    axes = tuple(axes)
     check_flat_kinds(model, axes)
     _check_foundation_axis(model, axes)
-    if model.get("moving_window", "off") != "off":
-        transitions = [a["name"] for a in axes if a.get("mode") == "transition"]
+    if model.moving_window not in (None, "off"):
+        transitions = [a.name for a in axes if getattr(a, "mode", None) == "transition"]
         if transitions:
             raise StudyError(f"model.moving_window: needs a uniform track; axes.{transitions[0]} "
                              f"makes a stiffness transition (run without the window)")
     return axes
 
 
-def _check_foundation_axis(model: dict, axes: list) -> None:
+def _check_foundation_axis(model: ModelSpec, axes: tuple) -> None:
     """Support defects and the stiffness-ratio axis scale the layers of one foundation
     (support layers or the Winkler foundation's), so a "track.foundation" axis reaching another
     foundation is refused with them."""
-    foundations = next((a["values"] for a in axes if a["name"] == "track.foundation"), None)
+    foundations = next((a.values for a in axes if a.name == "track.foundation"), None)
     if foundations is None:
         return
     users = [f"model.irregularity.{s}" for s in SUPPORT_DEFECTS
-             if s in model.get("irregularity", {})]
-    users += ["axes.stiffness_ratio"] * any(a["kind"] == "stiffness_ratio" for a in axes)
-    nominal = build_track(model["track"]).foundation
+             if s in (model.irregularity or {})]
+    users += ["axes.stiffness_ratio"] * any(a.kind == "stiffness_ratio" for a in axes)
+    nominal = build_track(model.track).foundation
     other = [f for f in foundations if f != nominal]
     if users and other:
         raise StudyError(f'axes."track.foundation": {other[0]!r} differs from model.track\'s '
@@ -187,7 +189,9 @@ def _check_foundation_axis(model: dict, axes: list) -> None:
 
 # --- Monte Carlo, sensitivity, outputs, execution ---------------------------------------------
 
-def parse_monte_carlo(raw) -> dict:
+def parse_monte_carlo(raw, model: ModelSpec, axes: tuple) -> MonteCarloSpec:
+    """``[monte_carlo]`` with its two-rail cross-level spectrum (:func:`parse_cross_level`) and
+    its lateral spectra (:func:`parse_lateral_irregularity`)."""
     raw = table_of("monte_carlo", raw)
     check_known("monte_carlo", raw, ("realisations", "seed", "psd", "band_m", "dx_m", "target_std_mm",
                                 "cross_level_psd", "cross_level_std_mm", *LATERAL_IRREGULARITY_KEYS,
@@ -204,7 +208,7 @@ def parse_monte_carlo(raw) -> dict:
         **{key: section_number(f"monte_carlo.{key}", raw.get(
             key, SECTION_DEFAULTS[f"monte_carlo.{key}"])) for key in ("realisations", "seed")},
         "psd": _psd("monte_carlo.psd", raw.get("psd", SECTION_DEFAULTS["monte_carlo.psd"])),
-        "band_m": [shortest, longest],
+        "band_m": (shortest, longest),
         "dx_m": section_number("monte_carlo.dx_m", raw.get(
             "dx_m", SECTION_DEFAULTS["monte_carlo.dx_m"])),
         "target_std_mm": None if target is None else section_number(
@@ -212,13 +216,20 @@ def parse_monte_carlo(raw) -> dict:
     }
     if "until" in raw:   # only when given: studies without it keep their definition hash
         parsed["until"] = parse_until(raw["until"], parsed["realisations"])
-    return parsed
+    psd_values = next((a.values for a in axes if a.kind == "psd"), [parsed["psd"]])
+    parsed.update(parse_cross_level(raw, model, psd_values))
+    parsed.update(parse_lateral_irregularity(raw, model))
+    if parsed["realisations"] > 1 and all(v == NO_PSD for v in psd_values) \
+            and "alignment_psd" not in parsed:
+        raise StudyError(f"monte_carlo.realisations: {parsed['realisations']} identical "
+                         f"runs on a smooth rail (psd \"none\"); use 1 or name a PSD")
+    return MonteCarloSpec(**parsed)
 
 
 UNTIL_KEYS = tuple(f.name for f in dataclasses.fields(UntilSpec))
 
 
-def parse_until(raw, realisations: int) -> dict:
+def parse_until(raw, realisations: int) -> UntilSpec:
     """``monte_carlo.until`` (``spec.UntilSpec``: its fields, ranges and defaults declared
     there); ``max_realisations`` at least the study's realisations."""
     where = "monte_carlo.until"
@@ -226,21 +237,20 @@ def parse_until(raw, realisations: int) -> dict:
                       "e.g. until = { quantile = 0.95, half_width = 0.02 }")
     output = string(f"{where}.output", raw.get("output", SECTION_DEFAULTS[f"{where}.output"]),
                     tuple(SCALAR_SUMMARIES))
-    return {
-        "quantile": section_number(f"{where}.quantile", raw["quantile"]),
-        "half_width": section_number(f"{where}.half_width", raw["half_width"]),
-        "output": output,
-        "max_realisations": section_number(f"{where}.max_realisations", raw.get(
+    return UntilSpec(
+        quantile=section_number(f"{where}.quantile", raw["quantile"]),
+        half_width=section_number(f"{where}.half_width", raw["half_width"]),
+        output=output,
+        max_realisations=section_number(f"{where}.max_realisations", raw.get(
             "max_realisations", max(SECTION_DEFAULTS[f"{where}.max_realisations"],
-                                    realisations)), low=realisations),
-    }
+                                    realisations)), low=realisations))
 
 
 CROSS_LEVEL_TABLE_KEYS = ("wavelength_m", "density")
 MAX_PSD_TABLE_ROWS = 10_000
 
 
-def parse_cross_level(raw: dict, model: dict, psd_values) -> dict:
+def parse_cross_level(raw: dict, model: ModelSpec, psd_values) -> dict:
     """``monte_carlo.cross_level_psd`` (a cross-level family name, or a user table
     ``{wavelength_m = [...], density = [...]}`` of S [m^2/(rad/m)] against wavelength [m]) and
     ``monte_carlo.cross_level_std_mm``: the keys to add to the parsed ``monte_carlo`` (none when
@@ -288,14 +298,14 @@ def parse_cross_level(raw: dict, model: dict, psd_values) -> dict:
                              f"or a table {{wavelength_m = [...], density = [...]}}, got "
                              f"{kind_of(value)} {show(value)}")
         string(where, value, names)
-    rails = build_track(model["track"]).rails
+    rails = build_track(model.track).rails
     if rails != 2:
         raise StudyError(f"{where}: needs a two-rail track; model.track has rails = {rails} "
                          f"(accepted: rails = 2)")
     if all(name == NO_PSD for name in psd_values):
         raise StudyError(f"{where}: needs a random vertical profile; monte_carlo.psd (or "
                          f"axes.psd) is \"none\" (accepted: a PSD name)")
-    out = {"cross_level_psd": value}
+    out = {"cross_level_psd": frozen(value)}
     if "cross_level_std_mm" in raw:
         out["cross_level_std_mm"] = section_number("monte_carlo.cross_level_std_mm",
                                                     raw["cross_level_std_mm"])
@@ -305,7 +315,7 @@ def parse_cross_level(raw: dict, model: dict, psd_values) -> dict:
 LATERAL_IRREGULARITY_KEYS = ("alignment_psd", "alignment_std_mm", "gauge_psd")
 
 
-def parse_lateral_irregularity(raw: dict, model: dict) -> dict:
+def parse_lateral_irregularity(raw: dict, model: ModelSpec) -> dict:
     """``monte_carlo.alignment_psd`` (``lateral_irregularity.ALIGNMENT_NAMES``), its optional
     ``alignment_std_mm`` and ``gauge_psd`` (``GAUGE_NAMES``): the keys to add to the parsed
     ``monte_carlo`` (none when the file gives none, so other studies keep their hash). They need
@@ -316,7 +326,7 @@ def parse_lateral_irregularity(raw: dict, model: dict) -> dict:
     given = [key for key in LATERAL_IRREGULARITY_KEYS if key in raw]
     if not given:
         return {}
-    if model.get("lateral") is None:
+    if model.lateral is None:
         raise StudyError(f"monte_carlo.{given[0]}: needs a [model.lateral] table (the lateral "
                          f"run it excites)")
     if "alignment_psd" not in raw:
@@ -367,7 +377,7 @@ def _support(dist: dict) -> tuple:
     return -math.inf, math.inf
 
 
-def parse_sensitivity(raw, model, axes) -> dict:
+def parse_sensitivity(raw, model: ModelSpec, axes: tuple) -> SensitivitySpec:
     raw = table_of("sensitivity", raw)
     check_known("sensitivity", raw, ("method", "n", "second_order", "seed", "parameters"))
     method = string("sensitivity.method", raw.get(
@@ -384,7 +394,7 @@ def parse_sensitivity(raw, model, axes) -> dict:
     params = table_of("sensitivity.parameters", raw.get("parameters", {}))
     if not params:
         raise StudyError("sensitivity.parameters: empty; give at least one uncertain parameter")
-    axis_names = {a["name"] for a in axes}
+    axis_names = {a.name for a in axes}
     parsed = []
     for name, spec in params.items():
         where = f'sensitivity.parameters."{name}"'
@@ -409,19 +419,18 @@ def parse_sensitivity(raw, model, axes) -> dict:
             for probe in (low, high):
                 if math.isfinite(probe) and probe > 0:
                     check_field_value(where, root, key, probe, model)
-        parsed.append({"name": name, **dist})
-    return {
-        "method": method,
-        "n": n,
-        "second_order": boolean("sensitivity.second_order", raw.get(
+        kind = dist.pop("distribution")
+        parsed.append(UncertainParameter(name, kind, frozen(dist)))
+    return SensitivitySpec(
+        method=method, n=n,
+        second_order=boolean("sensitivity.second_order", raw.get(
             "second_order", SECTION_DEFAULTS["sensitivity.second_order"])),
-        "seed": section_number("sensitivity.seed", raw.get(
+        seed=section_number("sensitivity.seed", raw.get(
             "seed", SECTION_DEFAULTS["sensitivity.seed"])),
-        "parameters": parsed,
-    }
+        parameters=tuple(parsed))
 
 
-def parse_outputs(raw) -> dict:
+def parse_outputs(raw) -> OutputsSpec:
     raw = table_of("outputs", raw)
     check_known("outputs", raw, ("store", "histories", "history_dt"))
     if "store" not in raw:
@@ -445,19 +454,20 @@ def parse_outputs(raw) -> dict:
         history_dt = section_number("outputs.history_dt", raw["history_dt"])
     elif "history_dt" in raw:
         raise StudyError("outputs.history_dt: given but outputs.histories is empty")
-    return {"store": store, "histories": histories, "history_dt": history_dt}
+    return OutputsSpec(store=store, histories=tuple(histories), history_dt=history_dt)
 
 
-def parse_execution(raw) -> dict:
+def parse_execution(raw) -> ExecutionSpec:
     """``[execution]``; an omitted (or None) ``batch_size`` stays None: the run sizes the
     batches from the measured cost of a run (``railsweep.pipeline.space.batch_runs``)."""
     raw = table_of("execution", raw)
     check_known("execution", raw, ("batch_size", "workers"))
     batch_size = raw.get("batch_size")
-    return {"batch_size": None if batch_size is None else section_number(
-                "execution.batch_size", batch_size),
-            "workers": section_number("execution.workers", raw.get(
-                "workers", SECTION_DEFAULTS["execution.workers"]))}
+    return ExecutionSpec(
+        batch_size=None if batch_size is None else section_number("execution.batch_size",
+                                                                  batch_size),
+        workers=section_number("execution.workers", raw.get(
+            "workers", SECTION_DEFAULTS["execution.workers"])))
 
 
 def with_execution(study, batch_size: int | None = None, workers: int | None = None):
@@ -468,4 +478,4 @@ def with_execution(study, batch_size: int | None = None, workers: int | None = N
         execution["batch_size"] = batch_size
     if workers is not None:
         execution["workers"] = workers
-    return dataclasses.replace(study, execution=ExecutionSpec(**parse_execution(execution)))
+    return dataclasses.replace(study, execution=parse_execution(execution))

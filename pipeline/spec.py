@@ -84,17 +84,17 @@ def canonical_json(data) -> str:
                       allow_nan=False)
 
 
-def _frozen(value):
+def frozen(value):
     """A read-only deep copy of a JSON value: mappings as MappingProxyType, lists as tuples."""
     if isinstance(value, Mapping):
-        return MappingProxyType({k: _frozen(v) for k, v in value.items()})
+        return MappingProxyType({k: frozen(v) for k, v in value.items()})
     if isinstance(value, (list, tuple)):
-        return tuple(_frozen(v) for v in value)
+        return tuple(frozen(v) for v in value)
     return value
 
 
 def thawed(value):
-    """The JSON value of a :func:`_frozen` one (tuples back to lists, mappings to dicts)."""
+    """The JSON value of a :func:`frozen` one (tuples back to lists, mappings to dicts)."""
     if isinstance(value, Mapping):
         return {k: thawed(v) for k, v in value.items()}
     if isinstance(value, tuple):
@@ -222,9 +222,9 @@ AXIS_TYPES = {cls.kind: cls for cls in (SpeedAxis, StiffnessAxis, PsdAxis, Field
 
 def axis_from_data(data: Mapping) -> Axis:
     cls = AXIS_TYPES[data["kind"]]
-    extra = {f.name: _frozen(data[f.name]) for f in dataclasses.fields(cls)
+    extra = {f.name: frozen(data[f.name]) for f in dataclasses.fields(cls)
              if f.name not in ("name", "values")}
-    return cls(name=data["name"], values=_frozen(data["values"]), **extra)
+    return cls(name=data["name"], values=frozen(data["values"]), **extra)
 
 
 # --- sections -----------------------------------------------------------------------------------
@@ -271,7 +271,7 @@ class LateralSpec:
     def from_data(cls, data: Mapping) -> "LateralSpec":
         own = ("vehicle", "conicity", "friction_coefficient", "stability")
         return cls(**{key: data.get(key) for key in own},
-                   fields=_frozen({k: v for k, v in data.items() if k not in own}))
+                   fields=frozen({k: v for k, v in data.items() if k not in own}))
 
     def to_data(self) -> dict:
         """The table as the canonical JSON keeps it (the fields flat, as in the study file;
@@ -324,14 +324,14 @@ class ModelSpec:
     def from_data(cls, data: Mapping) -> "ModelSpec":
         flat = data.get("wheel_flat")
         return cls(
-            track=_frozen(data["track"]), vehicle=_frozen(data["vehicle"]),
+            track=frozen(data["track"]), vehicle=frozen(data["vehicle"]),
             contact=data["contact"], integrator=data["integrator"],
             hht_alpha=data["hht_alpha"], dt=data["dt"], hertz_constant=data["hertz_constant"],
             geometry=RunGeometry(data["evaluation_length"], data["run_in"], data["boundary"]),
             wheel_flat=None if flat is None else WheelFlatSpec(**flat),
-            irregularity=None if "irregularity" not in data else _frozen(data["irregularity"]),
+            irregularity=None if "irregularity" not in data else frozen(data["irregularity"]),
             moving_window=data.get("moving_window"),
-            law_parameters=_frozen({key: data[key] for key in LAW_PARAMETERS if key in data}),
+            law_parameters=frozen({key: data[key] for key in LAW_PARAMETERS if key in data}),
             lateral=None if data.get("lateral") is None else LateralSpec.from_data(data["lateral"]))
 
     def to_data(self) -> dict:
@@ -429,7 +429,7 @@ class MonteCarloSpec:
         mc = dict(data)
         mc["band_m"] = tuple(mc["band_m"])
         if "cross_level_psd" in mc:
-            mc["cross_level_psd"] = _frozen(mc["cross_level_psd"])
+            mc["cross_level_psd"] = frozen(mc["cross_level_psd"])
         if "until" in mc:
             mc["until"] = UntilSpec(**mc["until"])
         return cls(**mc)
@@ -519,7 +519,7 @@ class StudySpec:
 
     @classmethod
     def from_data(cls, data: Mapping) -> "StudySpec":
-        """The study of its canonical dict (:meth:`to_data`; the parser's validated tables)."""
+        """The study of its canonical dict (:meth:`to_data`; what a store keeps as JSON)."""
         out = dict(data["outputs"])
         out["histories"] = tuple(out["histories"])
         sens = data["sensitivity"]

@@ -175,9 +175,8 @@ from .probes import (MAX_DT_FACTOR, MAX_HISTORY_SAMPLES, MAX_PROFILE_SAMPLES,  #
                      check_lateral_sampling, check_profile_size,
                      check_runs, check_sampling, check_varied_geometry, sampled_ranges)
 from .sections import (DEFAULT_LAYERS, DISTRIBUTIONS, MS_LOOKALIKE_KMH, NO_PSD,  # noqa: F401
-                       SENSITIVITY_METHODS, STIFFNESS_MODES, parse_axes, parse_cross_level,
-                       parse_execution, parse_lateral_irregularity, parse_monte_carlo,
-                       parse_outputs, parse_sensitivity, warn_speeds)
+                       SENSITIVITY_METHODS, STIFFNESS_MODES, parse_axes, parse_execution,
+                       parse_monte_carlo, parse_outputs, parse_sensitivity, warn_speeds)
 from .spec import StudySpec
 from .validation import (SECTION_DEFAULTS, SECTION_NUMBERS, SPEED_LIMIT_KMH,  # noqa: F401
                          StudyError, StudyWarning, check_known, one_line, string, table_of)
@@ -206,14 +205,8 @@ def parse_study(raw: dict) -> StudySpec:
     description = string("study.description", header.get("description", ""))
     model = parse_model(raw["model"])
     axes = parse_axes(raw["axes"], model)
-    monte_carlo = parse_monte_carlo(raw.get("monte_carlo", {}))
-    psd_values = next((a["values"] for a in axes if a["kind"] == "psd"), [monte_carlo["psd"]])
-    monte_carlo.update(parse_cross_level(raw.get("monte_carlo", {}), model, psd_values))
-    monte_carlo.update(parse_lateral_irregularity(raw.get("monte_carlo", {}), model))
-    if monte_carlo["realisations"] > 1 and all(v == NO_PSD for v in psd_values) \
-            and "alignment_psd" not in monte_carlo:
-        raise StudyError(f"monte_carlo.realisations: {monte_carlo['realisations']} identical "
-                         f"runs on a smooth rail (psd \"none\"); use 1 or name a PSD")
+    monte_carlo = parse_monte_carlo(raw.get("monte_carlo", {}), model, axes)
+    psd_values = next((a.values for a in axes if a.kind == "psd"), (monte_carlo.psd,))
     check_profile_size(psd_values, monte_carlo, model)   # before anything is sampled
     check_sampling(psd_values, monte_carlo)
     check_cross_level_sampling(monte_carlo)
@@ -222,23 +215,17 @@ def parse_study(raw: dict) -> StudySpec:
     if "sensitivity" in raw:
         sensitivity = parse_sensitivity(raw["sensitivity"], model, axes)
     check_law_parameters(model, axes, sensitivity)
-    data = {
-        "study": {"name": name, "description": description},
-        "model": model,
-        "axes": axes,
-        "monte_carlo": monte_carlo,
-        "sensitivity": sensitivity,
-        "outputs": parse_outputs(raw["outputs"]),
-        "execution": parse_execution(raw.get("execution", {})),
-    }
-    study = StudySpec.from_data(data)
+    study = StudySpec(name=name, description=description, model=model, axes=axes,
+                      monte_carlo=monte_carlo, sensitivity=sensitivity,
+                      outputs=parse_outputs(raw["outputs"]),
+                      execution=parse_execution(raw.get("execution", {})))
     n_runs = study.n_runs()
     if n_runs > MAX_RUNS:
         raise StudyError(f"study: {n_runs} runs is outside [1, {MAX_RUNS}]")
-    sampled = {} if sensitivity is None else sampled_ranges(study.sensitivity, model)
+    sampled = {} if sensitivity is None else sampled_ranges(sensitivity, model)
     check_varied_geometry(model, axes, sampled)
-    check_runs(model, axes, sampled, study)
-    check_histories(model, axes, data["outputs"])
+    check_runs(study, sampled)
+    check_histories(model, axes, study.outputs)
     warn_speeds(axes, model)
     return study
 

@@ -9,8 +9,10 @@ import pytest
 from railsweep.kernels.geometry import DEFAULT_GEOMETRY, RunGeometry
 from railsweep.pipeline.space import RunSpace
 from railsweep.pipeline.build import build
-from railsweep.pipeline.spec import (FieldAxis, PsdAxis, RunPoint, SpeedAxis, StiffnessAxis,
-                                     StudySpec, canonical_json)
+from railsweep.pipeline import spec as spec_module
+from railsweep.pipeline.spec import (Axis, FieldAxis, LateralSpec, ModelSpec, MonteCarloSpec,
+                                     PsdAxis, RunPoint, SensitivitySpec, SpeedAxis,
+                                     StiffnessAxis, StudySpec, canonical_json)
 from railsweep.pipeline.study import load_study
 
 STUDIES = sorted((Path(__file__).resolve().parents[1] / "studies").glob("*.toml"))
@@ -21,6 +23,25 @@ def test_spec_of_a_shipped_study__gives_back_its_canonical_data(path):
     study = load_study(path)
     assert StudySpec.from_json(study.to_json()) == study
     assert canonical_json(StudySpec.from_data(study.to_data()).to_data()) == study.to_json()
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.name)
+def test_parser__builds_the_typed_study_without_a_dict_form(path, monkeypatch):
+    """The file is parsed into the spec's dataclasses section by section: no step goes through
+    the canonical dict (``from_data`` reads a store's JSON only), and each section of the
+    parsed study is already its frozen type."""
+    def refused(cls, data):
+        raise AssertionError(f"the parser went through {cls.__name__}.from_data")
+
+    for cls in (StudySpec, ModelSpec, MonteCarloSpec, SensitivitySpec, LateralSpec):
+        monkeypatch.setattr(cls, "from_data", classmethod(refused))
+    monkeypatch.setattr(spec_module, "axis_from_data", lambda data: refused(Axis, data))
+    study = load_study(path)
+    assert isinstance(study.model, ModelSpec) and isinstance(study.monte_carlo, MonteCarloSpec)
+    assert all(isinstance(axis, Axis) for axis in study.axes)
+    assert study.sensitivity is None or isinstance(study.sensitivity, SensitivitySpec)
+    monkeypatch.undo()
+    assert StudySpec.from_json(study.to_json()) == study
 
 
 def test_spec__is_frozen_all_the_way_down():
