@@ -49,7 +49,8 @@ def convergence_seconds(store: Path, repeats: int = 3) -> tuple[float, float]:
     import xarray as xr
     from scipy import stats
 
-    from railsweep.pipeline import report_data, report_stats
+    from railsweep.pipeline.report import data as report_data
+    from railsweep.pipeline import statistics as report_stats
     ds = xr.open_zarr(store).load()
     outputs = report_data.outputs(ds)
     own = report_stats.kernel_density

@@ -1,7 +1,7 @@
 """The track and vehicle fields a study may set, sweep or sample: unit, sanity range and words,
 each declared once (:data:`FIELD_TABLE`).
 
-The study parser's ranges (``railsweep.pipeline.model_sections.FIELD_LIMITS``), the units in the
+The study parser's ranges (``railsweep.pipeline.study.model_sections.FIELD_LIMITS``), the units in the
 track's own messages (:mod:`railsweep.kernels.track`), ``railsweep schema`` and
 docs/study-fields.md, and the long names of the store's coordinates (a swept or sampled field)
 are read from these rows. Importable without NumPy.

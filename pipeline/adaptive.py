@@ -3,11 +3,11 @@ Monte-Carlo intervals are narrow enough.
 
 :func:`run_until` runs the study (:func:`run.run_study`), then reads the store: in every grid
 cell (every dim but ``realisation``) the distribution-free interval of the ``quantile`` of
-``output`` over the ok runs (``report_stats.quantile_interval``, the report's), its half-width
+``output`` over the ok runs (``statistics.quantile_interval``, the report's), its half-width
 relative to the estimate. While the widest cell is wider than ``half_width`` and the
 realisations are below ``max_realisations``, the study is grown (``store.grow``: the runs kept
 bit for bit) to the realisations the widest cell needs, the half-width taken to shrink like
-1 / sqrt(n): n (w / half_width)^2, at least ``report_stats.realisations_to_bound(quantile)``
+1 / sqrt(n): n (w / half_width)^2, at least ``statistics.realisations_to_bound(quantile)``
 (fewer cannot bound the quantile at all) and at least 25 % more than now, rounded up to whole
 batches along ``realisation``, at most ``max_realisations``; and run again.
 
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import report_stats as rs
+from . import statistics as rs
 from . import store as _store
 from .identity import identity, identity_differences
 from .run import run_study

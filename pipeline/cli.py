@@ -12,11 +12,11 @@
                                       the definitions differ)
     railsweep compile [--jobs N]     (the kernels into Numba's cache, railsweep.kernels.warmup)
     railsweep --version
-    railsweep irregularity ...        (PSD check, railsweep.pipeline.psdcheck)
+    railsweep irregularity ...        (PSD check, railsweep.pipeline.checks.irregularity)
     railsweep stability --vehicle bogie --conicity 0.2 [--track flexible]   (linear critical
-                                      speed and hunting frequency, railsweep.pipeline.stability)
+                                      speed and hunting frequency, railsweep.pipeline.checks.stability)
     railsweep schema [--markdown] [-o FILE]   (JSON Schema of study files / every field as
-                                      tables, railsweep.pipeline.schema)
+                                      tables, railsweep.pipeline.study.schema)
 
 Errors (a bad argument, study file, store, lock or cluster) print one line on stderr and exit
 with status 2 without creating or changing any store. ``run`` exits 1 when batches could not be
@@ -298,7 +298,8 @@ def _study_file(text: str) -> str:
 
 
 def cmd_run(args) -> int:
-    from . import interrupt, labels, overrides, plan
+    from . import interrupt, labels, plan
+    from .study import overrides
     from .run import run_study
     try:
         study, lines = plan.load(_study_file(args.study), args.settings or ())
@@ -510,7 +511,7 @@ def _write_result(ds, out: Path, significant_digits: int | None = None) -> None:
 
 
 def cmd_export(args) -> int:
-    from . import export
+    from .report import export
     from . import store as _store
     kind, given = ("csv", args.csv) if args.csv is not None else ("netcdf", args.netcdf)
     option, suffix = f"--{kind}", ".csv" if kind == "csv" else ".nc"
@@ -645,7 +646,7 @@ def _report_check(path) -> None:
 
 
 def cmd_report(args) -> int:
-    from . import report
+    from .report import write as report
     from . import store as _store
     from .plan import default_report_dir
     store = str(_resolve_store(args.store, "report"))
@@ -669,7 +670,7 @@ def cmd_report(args) -> int:
 # --- diff -----------------------------------------------------------------------------------------
 
 def cmd_diff(args) -> int:
-    from . import diff
+    from .report import diff
     from . import store as _store
     opened = []
     for text in (args.store_a, args.store_b):
@@ -703,7 +704,7 @@ def cmd_compile(args) -> int:
 # --- schema ---------------------------------------------------------------------------------------
 
 def cmd_schema(args) -> int:
-    from .schema import schema_json, schema_markdown
+    from .study.schema import schema_json, schema_markdown
     text = schema_markdown() if args.markdown else schema_json()
     if args.out is None:
         sys.stdout.write(text)
@@ -887,14 +888,14 @@ def build_parser() -> argparse.ArgumentParser:
     compile_.set_defaults(func=cmd_compile)
 
     try:
-        from railsweep.pipeline import psdcheck
+        from railsweep.pipeline.checks import irregularity as psdcheck
     except ImportError:
         psdcheck = None
     if psdcheck is not None:
         psdcheck.add_parser(sub)
-    from railsweep.pipeline import trackcheck
+    from railsweep.pipeline.checks import track as trackcheck
     trackcheck.add_parser(sub)
-    from railsweep.pipeline import stability
+    from railsweep.pipeline.checks import stability
     stability.add_parser(sub)
     return parser
 

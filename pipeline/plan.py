@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import overrides, package_version
+from . import package_version
+from .study import overrides
 from . import store as _store
 from .labels import header_lines
 from .run import (
@@ -34,9 +35,9 @@ from .run import (
     plan_store,
     warm_numba_cache,
 )
-from .report_stats import quantile_label
+from .statistics import quantile_label
 from .space import BATCH_SECONDS, RunSpace
-from .sections import with_execution
+from .study.sections import with_execution
 from .spec import StudySpec
 from .study import StudyWarning, load_study
 from .variables import lateral_scalar_summaries

@@ -75,7 +75,7 @@ from .errors import ClusterError
 from .interrupt import INTERRUPTED, WORKER_PRELOAD, quiet_close
 from .labels import failure_line
 from .space import BATCH_SECONDS, KMH, RunSpace, batch_runs, batch_shape, probe_indices
-from .sections import with_execution
+from .study.sections import with_execution
 from .spec import StudySpec
 from .identity import identity
 from .validation import one_line

@@ -5,7 +5,8 @@ import math
 import pytest
 import xarray as xr
 
-from railsweep.pipeline import adaptive, report_stats
+from railsweep.pipeline import adaptive
+from railsweep.pipeline import statistics as report_stats
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.spec import UntilSpec
 from railsweep.pipeline.study import StudyError, load_study

@@ -190,7 +190,7 @@ def test_status_missing_store__one_line_error(tmp_path, capsys):
 
 
 def test_report__delegates_to_report_main(tmp_path, monkeypatch):
-    from railsweep.pipeline import report
+    from railsweep.pipeline.report import write as report
     calls = []
     monkeypatch.setattr(report, "main", lambda store_path, outdir: calls.append((store_path,
                                                                                 outdir)))
@@ -206,7 +206,7 @@ def test_help__every_subcommand_has_one(command, capsys):
     assert "usage: railsweep" in capsys.readouterr().out
 
 
-@pytest.mark.skipif(importlib.util.find_spec("railsweep.pipeline.psdcheck") is None,
+@pytest.mark.skipif(importlib.util.find_spec("railsweep.pipeline.checks.irregularity") is None,
                     reason="the PSD check module is not there")
 def test_irregularity_subcommand__is_registered(capsys):
     with pytest.raises(SystemExit) as info:
@@ -269,7 +269,7 @@ def test_schema__section_bounds_are_the_parsers(tmp_path, capsys):
     """Every number of SECTION_NUMBERS just outside its range: the schema and the parser's
     check (study._section_number) both refuse it; at the bound both take it."""
     from railsweep.pipeline import study as study_module
-    from railsweep.pipeline.schema import _number
+    from railsweep.pipeline.study.schema import _number
     import jsonschema
     for field, (low, high, _, low_open, high_open, integer) in (
             study_module.SECTION_NUMBERS.items()):
@@ -429,7 +429,7 @@ def test_run_fresh__says_it_deletes_the_store(write_study, monkeypatch, capsys):
 # --- run --set KEY=VALUE ------------------------------------------------------------------------
 
 def test_set__reads_dotted_keys_and_toml_values_and_bare_words_as_strings():
-    from railsweep.pipeline import overrides
+    from railsweep.pipeline.study import overrides
     assert overrides.split("monte_carlo.realisations=40") == (("monte_carlo", "realisations"), 40)
     assert overrides.split("model.dt = 5e-5") == (("model", "dt"), 5e-5)
     assert overrides.split('axes."track.pad_stiffness"=[6e7, 1.2e8]') == (

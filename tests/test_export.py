@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from railsweep.pipeline import export
+from railsweep.pipeline.report import export
 from railsweep.pipeline.cli import main
 from test_report import _write_synthetic
 

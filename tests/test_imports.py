@@ -148,17 +148,18 @@ def test_pipeline_modules__have_no_import_cycle():
 # The pipeline's layers along its data flow (docs/design.md, section 1): a module imports only
 # modules of its own layer or of the layers before it.
 PIPELINE_LAYERS = (
-    ("leaves", ("errors", "faults", "variables", "report_html", "report_psd", "report_stats")),
+    ("leaves", ("errors", "faults", "variables", "statistics")),
     ("spec", ("spec", "validation")),                         # the study's types, one-value checks
     ("build", ("model", "build", "identity")),                # tables -> kernel inputs, identity
     ("space", ("space",)),                                    # the run grid and its batches
-    ("parse", ("overrides", "model_sections", "sections", "probes", "study", "schema")),  # -> spec
+    ("parse", ("study",)),                                    # a study file -> StudySpec
     ("store", ("store",)),                                    # Zarr layout, lock, writes, verify
     ("execute", ("labels", "interrupt", "workerinit", "run", "plan", "adaptive")),  # runs
-    ("report", ("report_data", "report_figures", "report", "export", "diff", "psdcheck",
-                "trackcheck", "stability")),
+    ("report", ("report",)),                                  # a store -> report, export, diff
+    ("checks", ("checks",)),                                  # irregularity, track, stability
     ("cli", ("cli",)),
 )
+SUBPACKAGES = sorted(p.parent.name for p in PIPELINE.glob("*/__init__.py"))
 LAYER_OF = {module: k for k, (_, modules) in enumerate(PIPELINE_LAYERS) for module in modules}
 
 
@@ -180,9 +181,18 @@ def test_store__never_imports_the_study_parser():
     assert module_imports(PIPELINE, "store") & parser == set()
 
 
-def test_store_package__has_no_import_cycle_among_its_modules():
-    assert len(modules_of(PIPELINE / "store")) > 1
-    assert import_cycles(PIPELINE / "store") == []
+@pytest.mark.parametrize("package", SUBPACKAGES)
+def test_pipeline_package__has_no_import_cycle_among_its_modules(package):
+    assert len(modules_of(PIPELINE / package)) > 1
+    assert import_cycles(PIPELINE / package) == []
+
+
+@pytest.mark.parametrize("package", SUBPACKAGES)
+def test_pipeline_package__imports_its_own_modules_at_module_level(package):
+    root = PIPELINE / package
+    local = {path.name: sibling_imports(path, local_only=True)
+             for path in sorted(root.glob("*.py"))}
+    assert {name: found for name, found in local.items() if found} == {}
 
 
 @pytest.mark.parametrize("module", [m for m in PIPELINE_MODULES if m != "cli"])

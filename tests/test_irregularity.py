@@ -405,7 +405,7 @@ def test_stiffness_transition__scales_layers_beyond_position_with_linear_ramp():
 # -- psdcheck CLI ------------------------------------------------------------------------------
 
 def cli_parser():
-    from railsweep.pipeline import psdcheck
+    from railsweep.pipeline.checks import irregularity as psdcheck
     parser = argparse.ArgumentParser(prog="railsweep")
     psdcheck.add_parser(parser.add_subparsers(dest="command"))
     return parser, psdcheck

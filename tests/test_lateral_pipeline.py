@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from railsweep.kernels import lateral_irregularity as li
-from railsweep.pipeline.schema import schema_markdown, study_schema
+from railsweep.pipeline.study.schema import schema_markdown, study_schema
 from railsweep.pipeline.spec import LateralSpec
 from railsweep.pipeline.study import StudyError, parse_study
 
@@ -474,7 +474,7 @@ def test_report__lateral_section_for_lateral_studies_only(lateral_store, tmp_pat
     import xarray as xr
 
     from railsweep.kernels.running_safety import prudhomme_limit
-    from railsweep.pipeline import report
+    from railsweep.pipeline.report import write as report
     from test_report import _write_synthetic
     path, _ = lateral_store
     index = report.write_report(path, tmp_path / "lateral")
@@ -510,7 +510,8 @@ def test_report__draws_the_lateral_estimates_against_conicity_when_it_is_an_axis
     import pandas as pd
     import xarray as xr
 
-    from railsweep.pipeline import report, store
+    from railsweep.pipeline import store
+    from railsweep.pipeline.report import write as report
     from railsweep.pipeline.space import RunSpace
     raw = small(speeds=(160.0, 200.0), store=(tmp_path / "synthetic.zarr").as_posix())
     raw["axes"]["lateral.conicity"] = [0.1, 0.2, 0.3]
@@ -725,7 +726,7 @@ def test_shipped_stability_study__stores_each_cells_critical_speed(tmp_path):
     # the report draws them against the conicity and tables them in km/h
     import pandas as pd
 
-    from railsweep.pipeline import report
+    from railsweep.pipeline.report import write as report
     index = report.write_report(tmp_path / "stability.zarr", tmp_path / "report")
     assert (index.parent / "critical_speed.png").exists()
     table = pd.read_csv(index.parent / "critical_speed.csv")

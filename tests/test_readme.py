@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from railsweep.pipeline.schema import schema_markdown
+from railsweep.pipeline.study.schema import schema_markdown
 from railsweep.pipeline.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]

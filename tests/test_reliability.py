@@ -651,7 +651,7 @@ def test_runs_that_fail_numerically__recorded_with_reason_and_nan_and_counted(tm
     assert f"     {n_newton}  contact Newton iteration did not converge" in out
     assert "verify: consistent" in out
 
-    from railsweep.pipeline import report
+    from railsweep.pipeline.report import write as report
     assert report.main(str(tmp_path / "faults.zarr"), str(tmp_path / "report")) == 0
     page = (tmp_path / "report" / "index.html").read_text()
     assert f"{n_ok} ok, {n_failed} failed" in page

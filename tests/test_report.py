@@ -1,4 +1,4 @@
-"""Tests of railsweep.pipeline.report: statistics against closed forms, the sections each kind
+"""Tests of railsweep.pipeline.report.write: statistics against closed forms, the sections each kind
 of study gets (synthetic stores written by the store module), every output shown in words,
 the quantile-shown rule, links, an incomplete store, a tiny real study and the notebook."""
 
@@ -15,7 +15,11 @@ import pytest
 import xarray as xr
 from scipy import stats
 
-from railsweep.pipeline import report, report_data, report_psd, report_stats, store
+from railsweep.pipeline import store
+from railsweep.pipeline.report import write as report
+from railsweep.pipeline.report import data as report_data
+from railsweep.pipeline.report import psd as report_psd
+from railsweep.pipeline import statistics as report_stats
 from railsweep.pipeline.space import RunSpace
 from railsweep.pipeline.study import parse_study
 from two_rail_studies import two_rail_study
@@ -700,7 +704,7 @@ def test_model_description__names_every_support_layer_the_time_step_and_the_flat
     scales), the time step as numbers (the kernel's rule, with no dt in the study) and the
     flat's wheel with its rail and position."""
     from railsweep.kernels import presets
-    from railsweep.pipeline import report_data
+    from railsweep.pipeline.report import data as report_data
     path, _ = _write_synthetic(tmp_path / "m.zarr", "m", "speed_kmh = [100, 200]\n" + RATIO_AXIS,
                                2)
     rows = dict(report_data.model_rows(xr.open_zarr(path)))
@@ -710,7 +714,7 @@ def test_model_description__names_every_support_layer_the_time_step_and_the_flat
     assert re.search(r"\d ms at 100 km/h, [\d.e-]+ ms at 200 km/h", rows["time step"]), \
         rows["time step"]
     from railsweep.pipeline.study import load_study
-    from railsweep.pipeline import report_data as rd
+    from railsweep.pipeline.report import data as rd
     study = load_study(REPO / "studies" / "first_wheel_flat.toml")
     flat = study.model.wheel_flat
     text = (f"on {rd._wheel_words(study, flat.wheel)}")
@@ -990,7 +994,7 @@ def test_report_printed__holds_every_envelope_row(random_report, tmp_path):
 
 
 def rh_page_rows() -> int:
-    from railsweep.pipeline.report_html import PAGE_ROWS
+    from railsweep.pipeline.report.page import PAGE_ROWS
     return PAGE_ROWS
 
 
@@ -1044,7 +1048,7 @@ def _overlap(a, b, margin=0.5) -> bool:
 
 def _history(runs, static=60.0, window=(0.0, 20.0)):
     """The history figure of ``runs`` drawn by Figures.history; its geometry as saved."""
-    from railsweep.pipeline import report_figures as rf
+    from railsweep.pipeline.report import figures as rf
     geometry = {}
     figures = rf.Figures.__new__(rf.Figures)
     figures.outdir, figures.records = Path("/nonexistent"), []
@@ -1084,7 +1088,7 @@ def test_history_figure__every_two_wheel_colours_are_distinct_in_cielab(n_wheels
     drawn before, puts wheels 1 and 3 17 units apart: brown and dark red)."""
     from itertools import combinations
 
-    from railsweep.pipeline import report_figures as rf
+    from railsweep.pipeline.report import figures as rf
     x = np.linspace(0.0, 20.0, 50)
     position = np.stack([x - 2.5 * w for w in range(n_wheels)], axis=1)
     drawn = []
@@ -1281,7 +1285,7 @@ def test_psdcheck_cli__wavelength_axis_and_the_expected_range(tmp_path, capsys):
     import argparse
 
     from railsweep.kernels import irregularity
-    from railsweep.pipeline import psdcheck
+    from railsweep.pipeline.checks import irregularity as psdcheck
     parser = argparse.ArgumentParser(prog="railsweep")
     psdcheck.add_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["irregularity", "--psd", "german_low", "--band", "3", "25",
@@ -1312,7 +1316,7 @@ def test_rails_figures__wheels_apart_in_colour_and_no_legend_over_a_line(tmp_pat
     every wheel of a level shared one colour), and no legend box holds a plotted point."""
     from itertools import combinations
 
-    from railsweep.pipeline import report_figures as rf
+    from railsweep.pipeline.report import figures as rf
     path = tmp_path / "two.zarr"
     space = RunSpace(parse_study(tomllib.loads(TWO_RAIL_TOML.format(store=path.as_posix()))))
     store.create(path, space)

@@ -452,7 +452,7 @@ def test_track_subcommand_bad_argument__one_line_exit_2(case, tmp_path, capsys):
 
 
 def test_track_summary_line__takes_a_foundation_that_varies_along_the_track():
-    from railsweep.pipeline.trackcheck import _describe
+    from railsweep.pipeline.checks.track import _describe
     stiffness = np.linspace(40e6, 60e6, 200)
     track = Track(rail=presets.UIC60, foundation="winkler", winkler_stiffness=stiffness,
                   winkler_damping=30e3)

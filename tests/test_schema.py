@@ -1,4 +1,4 @@
-"""The study-field reference (railsweep.pipeline.schema.schema_markdown, shipped as
+"""The study-field reference (railsweep.pipeline.study.schema.schema_markdown, shipped as
 docs/study-fields.md): it is current, and it names every key the parser accepts and no other.
 
 The parser is the oracle: a key it does not know is refused with the list of the keys it
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from railsweep.pipeline.schema import schema_markdown
+from railsweep.pipeline.study.schema import schema_markdown
 from railsweep.pipeline.study import StudyError, parse_study
 
 from conftest import TINY_STUDY
@@ -122,7 +122,7 @@ def test_fields_page__lists_the_sensitivity_keys_and_distributions_the_parser_ac
         "n": 4, "parameters": {"track.pad_stiffness": {"distribution": "uniform",
                                                        "lower": 6e7, "upper": 2e8}}}))
     assert sorted(page_sections()["sensitivity"]) == sorted(accepted)
-    from railsweep.pipeline.sections import DISTRIBUTIONS
+    from railsweep.pipeline.study.sections import DISTRIBUTIONS
     shown = dict(page_sections()['sensitivity.parameters."FIELD"'])
     assert sorted(shown) == sorted(DISTRIBUTIONS)
     values = {"lower": 6e7, "upper": 2e8, "mean": 1e8, "std": 1e7, "log_mean": 18.4,
@@ -161,7 +161,7 @@ def test_fields_page__lists_every_vehicle_field_the_parser_accepts():
 def test_fields_page__gives_a_unit_to_every_dimensioned_track_and_vehicle_field():
     """Every number of [model.track] / [model.vehicle] has a unit or is marked (-) / a count
     in the parser's FIELD_LIMITS, and the page shows it."""
-    from railsweep.pipeline.model_sections import FIELD_LIMITS
+    from railsweep.pipeline.study.model_sections import FIELD_LIMITS
     rows = {}
     for line in schema_markdown().splitlines():
         cells = [c.strip() for c in line.strip("|").split("|")]
@@ -239,6 +239,6 @@ def test_fields_page__describes_every_number_of_track_and_vehicle_in_words():
 def test_track_units__are_the_field_table_units():
     from railsweep.kernels import track
     from railsweep.kernels.fields import FIELDS
-    from railsweep.pipeline.model_sections import FIELD_LIMITS
+    from railsweep.pipeline.study.model_sections import FIELD_LIMITS
     assert track._UNITS == {name: FIELDS[name].unit for name in track._UNITS}
     assert FIELD_LIMITS == {name: (f.low, f.high, f.unit) for name, f in FIELDS.items()}

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from railsweep.pipeline.spec import ExecutionSpec, StudySpec, WheelFlatSpec
-from railsweep.pipeline.sections import with_execution
+from railsweep.pipeline.study.sections import with_execution
 from railsweep.pipeline.study import StudyError, load_study, parse_study
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -272,7 +272,7 @@ def test_load_study__reports_toml_syntax_errors_in_one_line(tmp_path):
 
 def test_contact_spring__its_stiffness_is_a_model_setting_with_unit_and_range():
     from railsweep.kernels.names import LAW_PARAMETERS
-    from railsweep.pipeline.model_sections import MODEL_FIELD_UNITS
+    from railsweep.pipeline.study.model_sections import MODEL_FIELD_UNITS
     raw = minimal()
     raw["model"].update(contact="spring", contact_stiffness=1.2e9)
     study = parse_study(raw)

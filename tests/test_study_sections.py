@@ -771,7 +771,7 @@ def test_version_and_report_default_directory(tmp_path, capsys, monkeypatch):
         main(["--version"])
     assert info.value.code == 0
     assert capsys.readouterr().out.startswith("railsweep ")
-    import railsweep.pipeline.report as report
+    import railsweep.pipeline.report.write as report
     seen = {}
     monkeypatch.setattr(report, "main", lambda store, outdir: seen.update(outdir=outdir))
     assert main(["report", str(tmp_path / "results" / "quick.zarr")]) == 0

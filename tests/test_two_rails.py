@@ -691,7 +691,7 @@ def test_study_schema__cross_level_rail_and_wheelset_keys():
     import tomllib
 
     import jsonschema
-    from railsweep.pipeline.schema import study_schema
+    from railsweep.pipeline.study.schema import study_schema
     validator = jsonschema.Draft202012Validator(study_schema())
     text = SMALL_TWO_RAIL_STUDY + ('[model.irregularity.dipped_joint]\ntotal_angle_mrad = 10.0\n'
                                    'length_m = 1.0\nposition_m = 1.0\nrail = "right"\n'
@@ -902,7 +902,7 @@ def test_track_check_two_rails__static_per_rail_equals_one_rail_track():
     """Springs act per rail seat, so a static load on the left rail deflects it as the one-rail
     track (response.static_deflection, same margins) and leaves the right rail at rest."""
     from railsweep.kernels import static_deflection
-    from railsweep.pipeline.trackcheck import two_rail_static
+    from railsweep.pipeline.checks.track import two_rail_static
     two = presets.track("freight_685", rails=2)
     one = presets.track("freight_685")
     for x in (0.0, one.sleeper_spacing / 2):
@@ -923,7 +923,7 @@ def test_track_check_two_rails__receptance_is_heave_plus_roll_of_one_rail_tracks
     seat sleeper mass 2 J / d^2): direct = (a_heave + a_roll) / 2, cross = (a_heave - a_roll)
     / 2, each a one-rail response.receptance computed here."""
     from railsweep.kernels import receptance
-    from railsweep.pipeline.trackcheck import two_rail_receptance
+    from railsweep.pipeline.checks.track import two_rail_receptance
     two = presets.track("freight_685", rails=2)
     one = presets.track("freight_685")
     heave = one.replace(sleeper_mass=two.sleeper_mass / 2)

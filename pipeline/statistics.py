@@ -1,5 +1,6 @@
-"""Statistics of the report: quantile intervals, realisations needed, binomial bounds, a
-main-effects ANOVA of a factorial grid and Sobol indices. Pure functions, arrays in, arrays out.
+"""Statistics of the stored results (the report's sections, the adaptive stop, the dry-run plan):
+quantile intervals, realisations needed, binomial bounds, a main-effects ANOVA of a factorial
+grid and Sobol indices. Pure functions, arrays in, arrays out.
 
 * Quantile q of n realisations: ``numpy.quantile`` (linear interpolation). Its confidence
   interval is the distribution-free order-statistic interval of ``scipy.stats.quantile_test``
@@ -18,7 +19,7 @@ main-effects ANOVA of a factorial grid and Sobol indices. Pure functions, arrays
   least squares), Type II sums of squares, F tests (``scipy.stats.f``); what the main effects
   leave is "interactions and scatter" [2, ch. 5].
 * Sobol: S1 / ST with bootstrap confidence half-widths from ``SALib.analyze.sobol`` [3].
-* The PSD check's band-mean Welch ratio: :mod:`railsweep.pipeline.report_psd`.
+* The PSD check's band-mean Welch ratio: :mod:`railsweep.pipeline.report.psd`.
 
 References: [1] Hahn, Meeker, Escobar, Statistical Intervals, 2nd ed., Wiley 2017.
 [2] Montgomery, Design and Analysis of Experiments, 9th ed., Wiley 2017.

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 from railsweep.kernels.names import BAND_D1, CROSS_LEVEL_PSD_NAMES, PSD_NAMES
 
-from . import report_psd
+from ..report import psd as report_psd
 
 if TYPE_CHECKING:   # annotations only: the command imports the kernels when it runs
     from railsweep.kernels import irregularity

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import report_data as rd
+from . import data as rd
 
 DPI = 80
 SPEED = "speed_kmh"

@@ -8,15 +8,15 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .model import SUPPORT_DEFECTS, build_track
+from ..model import SUPPORT_DEFECTS, build_track
 from .model_sections import POSITIVE_MODEL_FIELDS, check_field_value, check_flat_kinds, field_target
-from .validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known, kind_of,
+from ..validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, check_known, kind_of,
                          known_table, number, number_list, section_number, show, string,
                          table_of)
-from .spec import (ExecutionSpec, FieldAxis, ModelSpec, MonteCarloSpec, OutputsSpec, PsdAxis,
+from ..spec import (ExecutionSpec, FieldAxis, ModelSpec, MonteCarloSpec, OutputsSpec, PsdAxis,
                    SensitivitySpec, SpeedAxis, StiffnessAxis, UncertainParameter, UntilSpec,
                    frozen)
-from .variables import HISTORY_CHANNELS, SCALAR_SUMMARIES
+from ..variables import HISTORY_CHANNELS, SCALAR_SUMMARIES
 
 STIFFNESS_MODES = ("uniform", "transition")
 SENSITIVITY_METHODS = ("sobol", "morris", "latin")

@@ -20,14 +20,14 @@ from typing import Mapping
 import numpy as np
 import xarray as xr
 
-from . import report_stats as rs
+from .. import statistics as rs
 from railsweep.kernels.names import LAW_PARAMETERS, LAWS_BY_NAME
 
-from .model import build_track, law_parameters
-from .store import nominal_vehicle  # noqa: F401  (the report's vehicle is the store's)
-from .space import MODEL_WORDS, MORRIS_LEVELS
-from .spec import KMH, NO_PSD, StudySpec
-from .variables import TITLES
+from ..model import build_track, law_parameters
+from ..store import nominal_vehicle  # noqa: F401  (the report's vehicle is the store's)
+from ..space import MODEL_WORDS, MORRIS_LEVELS
+from ..spec import KMH, NO_PSD, StudySpec
+from ..variables import TITLES
 
 REPLICATION_DIMS = ("sample", "realisation")
 NOT_OUTPUTS = ("status", "static_wheel_load", "run_warnings")   # not physical outputs
@@ -349,7 +349,7 @@ def realisations_needed(ds: xr.Dataset, output: Output, target: float = 0.02,
     """Per quantile of an output: realisations needed for its interval to lie within
     +-target of the estimate in the worst grid cell. The half-width at the present n is the
     distribution-free interval's where it is bounded, else the large-sample estimate
-    (:func:`report_stats.asymptotic_half_width`); it shrinks like 1/sqrt(n)."""
+    (:func:`railsweep.pipeline.statistics.asymptotic_half_width`); it shrinks like 1/sqrt(n)."""
     import pandas as pd
     array = values(ds, output)
     reps = [d for d in REPLICATION_DIMS if d in array.dims]

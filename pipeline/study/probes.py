@@ -11,14 +11,14 @@ import dataclasses
 import itertools
 import math
 
-from .model import build_vehicle, cross_level_spectrum, law_parameters
+from ..model import build_vehicle, cross_level_spectrum, law_parameters
 from .model_sections import (LAW_FIELDS, check_defect_geometry, check_field_value,
                              check_flat_geometry)
 from .sections import NO_PSD
-from .space import sobol_samples
-from .build import build
-from .spec import ModelSpec, MonteCarloSpec, OutputsSpec, RunPoint, StudySpec, thawed
-from .validation import StudyError, StudyWarning, one_line, show
+from ..space import sobol_samples
+from ..build import build
+from ..spec import ModelSpec, MonteCarloSpec, OutputsSpec, RunPoint, StudySpec, thawed
+from ..validation import StudyError, StudyWarning, one_line, show
 
 MAX_HISTORY_SAMPLES = 1_000_000   # history samples per run and channel (one run's time grid)
 # The time step: at most MAX_DT_FACTOR times the kernel's rule

@@ -22,7 +22,7 @@ import math
 import numpy as np
 import xarray as xr
 
-from .identity import flat_identity
+from ..identity import flat_identity
 
 NOT_COMPARED = ("status", "run_warnings")
 _ABSENT = object()

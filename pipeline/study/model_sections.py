@@ -16,13 +16,13 @@ from railsweep.kernels.fields import LATERAL_FIELDS as KERNEL_LATERAL_FIELDS
 from railsweep.kernels.names import (CONTACT_LAWS, DEFAULT_CONTACT, DEFAULT_INTEGRATOR, FLAT_KINDS,
                                      INTEGRATORS, LAW_PARAMETERS, LAWS_BY_NAME, STABILITY_TRACKS)
 
-from .model import (CUSTOM_TRACK_REQUIRED, IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS,
+from ..model import (CUSTOM_TRACK_REQUIRED, IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS,
                     IRREGULARITY_OPEN_LOW, IRREGULARITY_REQUIRED, LATERAL_DEFECTS,
                     LATERAL_VEHICLE_KEYS, RAILS, SUPPORT_DEFECTS, VEHICLE_TYPES, WINKLER_DEFECT_LAYERS, build_track,
                     build_vehicle, builder_parameters, lateral_vehicle_for)
-from .spec import (FIELD_LIMITS, MODEL_FIELD_UNITS,  # noqa: F401  (the parser's names)
+from ..spec import (FIELD_LIMITS, MODEL_FIELD_UNITS,  # noqa: F401  (the parser's names)
                    LateralSpec, ModelSpec, WheelFlatSpec, frozen)
-from .validation import (SECTION_DEFAULTS, SECTION_NUMBERS, StudyError, StudyWarning, boolean,
+from ..validation import (SECTION_DEFAULTS, SECTION_NUMBERS, StudyError, StudyWarning, boolean,
                          check_known, kind_of, known_table, number, number_list, one_line,
                          section_number, show, string, table_of)
 

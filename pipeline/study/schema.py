@@ -19,16 +19,16 @@ from __future__ import annotations
 import json
 import re
 
-from . import package_version
-from .model import (IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED, RAILS,
+from .. import package_version
+from ..model import (IRREGULARITY_DEFAULTS, IRREGULARITY_FIELDS, IRREGULARITY_REQUIRED, RAILS,
                     VEHICLE_MATRIX_FIELDS, VEHICLE_TYPES, builder_parameters)
 from railsweep.kernels.fields import FIELDS, LATERAL_FIELDS
 
 from .model_sections import FIELD_LIMITS, track_fields
-from .spec import SECTION_DEFAULTS, SECTION_NUMBERS, SECTION_WORDS
-from .study import (BOOLEAN_FIELDS, DEFAULT_LAYERS, DISTRIBUTIONS, INTEGER_FIELDS, NO_PSD,
+from ..spec import SECTION_DEFAULTS, SECTION_NUMBERS, SECTION_WORDS
+from . import (BOOLEAN_FIELDS, DEFAULT_LAYERS, DISTRIBUTIONS, INTEGER_FIELDS, NO_PSD,
                     SENSITIVITY_METHODS, STIFFNESS_MODES)
-from .variables import HISTORY_CHANNELS, SCALAR_SUMMARIES
+from ..variables import HISTORY_CHANNELS, SCALAR_SUMMARIES
 
 SCHEMA_ID = "https://railsweep.invalid/schemas/study.schema.json"
 

@@ -1,8 +1,8 @@
 """The PSD check's pieces shared by the report's irregularity section and ``railsweep
-irregularity`` (:mod:`railsweep.pipeline.psdcheck`): the Welch segment, the range a correct
+irregularity`` (:mod:`railsweep.pipeline.checks.irregularity`): the Welch segment, the range a correct
 sampler's band-mean Welch / target ratio lies in, and the wavelength axis. Light to import
 (NumPy, SciPy and matplotlib are imported when called): the CLI registers its parser from
-:mod:`psdcheck`, which imports this module.
+:mod:`railsweep.pipeline.checks.irregularity`, which imports this module.
 
 The band mean of a Welch estimate over its target, R = sum_k S^_k / sum_k S_k, scatters like
 chi2(nu) / nu, nu its equivalent degrees of freedom [1, 2]: K independent periodogram values of

@@ -8,7 +8,7 @@ Writes to DIR PNG figures, tidy CSV tables (one value per row, with a ``units`` 
 ``figures.json`` index of the figures' texts and one ``index.html`` (jinja2 template) that refers
 only to files written next to it.
 
-The sections follow the kind of study (:meth:`report_data.Design.sections`):
+The sections follow the kind of study (:meth:`.data.Design.sections`):
 
 * always: header (study, model in words, axes, runs, version, hash, wall time), outputs
   (every stored summary, its name in words and units; DAF defined once), contact loss (a
@@ -27,8 +27,8 @@ The sections follow the kind of study (:meth:`report_data.Design.sections`):
   their 99.85 % values and maxima, vs speed, and vs conicity when it is an axis, with Nadal's
   and Prud'homme's limits).
 
-Statistics: :mod:`railsweep.pipeline.report_stats`; tables: :mod:`.report_data`; figures:
-:mod:`.report_figures`; page: :mod:`.report_html`.
+Statistics: :mod:`railsweep.pipeline.statistics`; tables: :mod:`.data`; figures:
+:mod:`.figures`; page: :mod:`.page`.
 """
 
 from __future__ import annotations
@@ -40,21 +40,21 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from . import package_version
-from . import report_data as rd
-from . import report_figures as rf
-from . import report_html as rh
-from . import report_psd as rp
-from . import report_stats as rs
-from . import store as _store
-from .build import build
-from .model import cross_level_spectrum
-from .report_data import design, outputs  # noqa: F401  (public helpers)
-from .report_stats import CONFIDENCE, quantile_interval, sobol_indices  # noqa: F401
-from .space import RunSpace
-from .spec import NO_PSD
-from .store import WARNING_FLAGS
-from .variables import HISTORY_WORDS, STORED_FROM
+from .. import package_version
+from . import data as rd
+from . import figures as rf
+from . import page as rh
+from . import psd as rp
+from .. import statistics as rs
+from .. import store as _store
+from ..build import build
+from ..model import cross_level_spectrum
+from .data import design, outputs  # noqa: F401  (public helpers)
+from ..statistics import CONFIDENCE, quantile_interval, sobol_indices  # noqa: F401
+from ..space import RunSpace
+from ..spec import NO_PSD
+from ..store import WARNING_FLAGS
+from ..variables import HISTORY_WORDS, STORED_FROM
 
 TARGET_HALF_WIDTH = 0.02      # relative half-width of a quantile's interval to aim for
 PSD_REALISATIONS = 3          # profiles regenerated for the irregularity check
@@ -697,7 +697,7 @@ def welch_ratio_words(estimate, target, nperseg: int, n_samples: int, records: i
                       what: str) -> str:
     """'band-mean Welch / target = R, where ... are expected between L and H ...': the ratio
     with the central 95 % interval of chi2(nu) / nu, nu its equivalent degrees of freedom
-    (:func:`report_psd.welch_ratio_dof`), and whether R lies inside."""
+    (:func:`.psd.welch_ratio_dof`), and whether R lies inside."""
     ratio = float(np.mean(estimate) / np.mean(target))
     dof = rp.welch_ratio_dof(target, nperseg, n_samples, records)
     low, high = rp.welch_ratio_interval(dof, CONFIDENCE)

@@ -148,12 +148,14 @@ only form a study has once parsed); its hash is the sha256 of the canonical JSON
 that determines the results, that is all but ``[execution]``, ``outputs.store`` and the
 description.
 
-This module holds the entry points :func:`parse_study` / :func:`load_study` (a store's
-identity is ``identity``'s, which never imports the parser); the parser's pieces live in ``validation`` (one-value validators, ``SECTION_NUMBERS`` /
-``SECTION_DEFAULTS``), ``model_sections`` (``[model]`` and the dotted model fields),
-``sections`` (``[axes]``, ``[monte_carlo]``, ``[sensitivity]``, ``[outputs]``,
-``[execution]``) and ``probes`` (the kernel probes and limits of the whole study). Their public
-names stay importable from here.
+The package's entry points are :func:`parse_study` / :func:`load_study` (a store's identity is
+``railsweep.pipeline.identity``'s, which never imports the parser). Its modules:
+:mod:`.model_sections` (``[model]`` -> ModelSpec and the dotted model fields),
+:mod:`.sections` (``[axes]``, ``[monte_carlo]``, ``[sensitivity]``, ``[outputs]``,
+``[execution]`` -> their specs), :mod:`.probes` (the kernel probes and limits of the whole
+study), :mod:`.overrides` (``--set KEY=VALUE``) and :mod:`.schema` (``railsweep schema``); the
+one-value validators are ``railsweep.pipeline.validation``'s. Their public names stay importable
+from here.
 """
 
 from __future__ import annotations
@@ -177,10 +179,10 @@ from .probes import (MAX_DT_FACTOR, MAX_HISTORY_SAMPLES, MAX_PROFILE_SAMPLES,  #
 from .sections import (DEFAULT_LAYERS, DISTRIBUTIONS, MS_LOOKALIKE_KMH, NO_PSD,  # noqa: F401
                        SENSITIVITY_METHODS, STIFFNESS_MODES, parse_axes, parse_execution,
                        parse_monte_carlo, parse_outputs, parse_sensitivity, warn_speeds)
-from .spec import StudySpec
-from .validation import (SECTION_DEFAULTS, SECTION_NUMBERS, SPEED_LIMIT_KMH,  # noqa: F401
+from ..spec import StudySpec
+from ..validation import (SECTION_DEFAULTS, SECTION_NUMBERS, SPEED_LIMIT_KMH,  # noqa: F401
                          StudyError, StudyWarning, check_known, one_line, string, table_of)
-from .validation import section_number as _section_number  # noqa: F401  (tests/test_cli.py)
+from ..validation import section_number as _section_number  # noqa: F401  (tests/test_cli.py)
 
 MAX_RUNS = 10_000_000
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
@@ -294,7 +296,7 @@ def load_study(path, overrides=None) -> StudySpec:
     Every failure to read it (missing, unreadable, too large, not UTF-8, not TOML, nested
     beyond MAX_NESTING) is a one-line :class:`StudyError`. ``overrides``: a callable given the
     file's raw table to change in place before it is validated (``railsweep run --set``,
-    :mod:`railsweep.pipeline.overrides`)."""
+    :mod:`railsweep.pipeline.study.overrides`)."""
     path = Path(path)
     try:
         size = path.stat().st_size
