@@ -71,7 +71,7 @@ def railsweep_command() -> list[str]:
 def make_store(directory: Path) -> Path:
     """The template of studies/quick.toml at directory/quick.zarr (no runs computed)."""
     from railsweep.pipeline import store
-    from railsweep.pipeline.plan import load
+    from railsweep.pipeline.execute.plan import load
     from railsweep.pipeline.space import RunSpace
 
     study, _ = load(ROOT / "studies" / "quick.toml")
@@ -95,7 +95,7 @@ def heavy_modules(args: list[str]) -> list[str]:
     return line[len("HEAVY "):]
 
 
-# sitecustomize of the measured `railsweep run` processes: when railsweep.pipeline.run is
+# sitecustomize of the measured `railsweep run` processes: when railsweep.pipeline.execute.run is
 # imported, its start-up phases are wrapped to log "pid phase start end" (epoch seconds) to
 # $RAILSWEEP_STARTUP_LOG, and each process logs when its interpreter started ("python") and
 # when it began to exit ("exit"). Nothing else is imported or changed.
@@ -128,7 +128,7 @@ def _wrap(owner, name, tag):
 
 class _Finder:
     def find_spec(self, name, path, target=None):
-        if name != "railsweep.pipeline.run":
+        if name != "railsweep.pipeline.execute.run":
             return None
         import importlib.machinery
         sys.meta_path.remove(self)

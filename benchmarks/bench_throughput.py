@@ -13,7 +13,7 @@ realisations in batches of 10 is written to a temp directory and run four ways (
 light smoke version, 4 speeds x 8 realisations of dt = 1e-4 s over a 10 m window, whose
 ~0.2 s runs make the command's fixed start-up cost dominate the speed-up):
 
-1. serially in this process: ``railsweep.pipeline.run.run_batch`` for every batch (the exact
+1. serially in this process: ``railsweep.pipeline.execute.run.run_batch`` for every batch (the exact
    Dask task body: ``simulate`` per run, summaries, store writes), timing the kernel
    (``integrate.run_smw`` and ``batched.run_smw_batch``), ``simulate`` and each batch;
 2. ``railsweep run STUDY.toml --workers 1 --fresh --no-progress`` in a subprocess;
@@ -45,7 +45,7 @@ Derived (targets in brackets):
   the end, slope in MB per 100 runs) [bounded: growth < max(20 MB, 5 % of peak) everywhere].
 
 Results go to benchmarks/results.json under "throughput". Needs the pipeline
-(railsweep.pipeline.run / study / space / store and the ``railsweep`` command).
+(railsweep.pipeline.execute.run / study / space / store and the ``railsweep`` command).
 """
 
 from __future__ import annotations
@@ -165,7 +165,7 @@ class PipelineMissing(RuntimeError):
 def find_pipeline() -> Path:
     """The ``railsweep`` executable next to this interpreter, after checking the modules."""
     missing = []
-    for module in ("railsweep.pipeline.run", "railsweep.pipeline.study",
+    for module in ("railsweep.pipeline.execute.run", "railsweep.pipeline.study",
                    "railsweep.pipeline.space", "railsweep.pipeline.store",
                    "railsweep.pipeline.cli"):
         try:
@@ -206,7 +206,7 @@ def write_study(directory: Path, name: str, case: dict, **changes) -> Path:
 def run_serial(toml: Path, store: Path) -> dict:
     from railsweep import kernels
     from railsweep.pipeline import store as store_mod
-    from railsweep.pipeline.run import run_batch, warm_numba_cache
+    from railsweep.pipeline.execute.run import run_batch, warm_numba_cache
     from railsweep.pipeline.space import RunSpace
     from railsweep.pipeline.study import load_study
 

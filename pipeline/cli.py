@@ -2,7 +2,7 @@
 
     railsweep run STUDY.toml [--scheduler ADDR] [--workers N] [--fresh [--force]] [--batch-size N]
         [--set KEY=VALUE ...] [--dry-run] [-q]
-                         (railsweep.pipeline.plan: the plan; .interrupt: the Ctrl-C line;
+                         (railsweep.pipeline.execute.plan: the plan; .interrupt: the Ctrl-C line;
                           .overrides: --set)
     railsweep status STORE [--verify]
     railsweep simulate --track ballasted_uic60 --vehicle full_car_hs --speed-kmh 300 \
@@ -245,7 +245,7 @@ def _compile_first(study, stream) -> None:
         "realisation")] > 1
     with CompileNotice(stream, batched=batched) as notice:
         if notice.cold:
-            from .run import warm_numba_cache
+            from .execute.run import warm_numba_cache
             warm_numba_cache(study)
 
 
@@ -262,7 +262,7 @@ def _resolve_store(text: str, command: str) -> Path:
             raise CommandError(f"{path}: not a study store; railsweep {command} expects a "
                                f"study's Zarr store (a directory such as results/NAME.zarr) "
                                f"or its study file (.toml)")
-        from . import plan
+        from .execute import plan
         study, _ = plan.load(path)
         store = Path(study.store)
         print(f"note: {path} is a study file; using its store {store}", file=sys.stderr)
@@ -298,9 +298,9 @@ def _study_file(text: str) -> str:
 
 
 def cmd_run(args) -> int:
-    from . import interrupt, labels, plan
+    from .execute import interrupt, labels, plan
     from .study import overrides
-    from .run import run_study
+    from .execute.run import run_study
     try:
         study, lines = plan.load(_study_file(args.study), args.settings or ())
     except overrides.OverrideError as error:
@@ -311,7 +311,7 @@ def cmd_run(args) -> int:
     study_file = " ".join([args.study, *(f"--set {s}" for s in args.settings or ())])
     adaptive = None
     if study.monte_carlo.until is not None:   # a store grown by an earlier run
-        from . import adaptive
+        from .execute import adaptive
         if not args.fresh:
             study = adaptive.grown_study(study)
     if args.dry_run:   # on a cold cache the kernels compile first: the probes time runs
@@ -648,7 +648,7 @@ def _report_check(path) -> None:
 def cmd_report(args) -> int:
     from .report import write as report
     from . import store as _store
-    from .plan import default_report_dir
+    from .execute.plan import default_report_dir
     store = str(_resolve_store(args.store, "report"))
     outdir = args.outdir if args.outdir is not None else str(default_report_dir(store))
     if Path(store).exists():

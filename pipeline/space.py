@@ -9,7 +9,7 @@ dims). So batches are disjoint, chunk-aligned, and their runs are contiguous in 
 
 A study file without ``execution.batch_size`` gets batches sized by :func:`batch_runs`: about
 BATCH_SECONDS of work each at the cost of a run measured on this machine
-(``railsweep.pipeline.run.measure_run_seconds``), and never fewer batches than workers when
+(``railsweep.pipeline.execute.run.measure_run_seconds``), and never fewer batches than workers when
 the study has at least as many runs, so every worker has work and a batch already written is
 never more than a few seconds of work (what Ctrl-C can lose, what the progress bar waits for).
 

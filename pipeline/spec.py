@@ -361,7 +361,7 @@ class UntilSpec:
     """``monte_carlo.until``: the run grows the study (more realisations) until the
     distribution-free interval of the ``quantile`` of ``output`` is within +- ``half_width``
     (relative) of the estimate in every grid cell, or ``max_realisations`` is reached
-    (railsweep.pipeline.adaptive)."""
+    (railsweep.pipeline.execute.adaptive)."""
 
     quantile: float = declared("the quantile, e.g. 0.95",
                                Number(0.0, 1.0, low_open=True, high_open=True))
@@ -404,7 +404,7 @@ class MonteCarloSpec:
     gauge_psd: str | None = declared("with alignment_psd: gauge-deviation spectrum (its own "
                                      "random stream); omit: the rails move together",
                                      default=None)
-    until: UntilSpec | None = None   # the adaptive stop (railsweep.pipeline.adaptive)
+    until: UntilSpec | None = None   # the adaptive stop (railsweep.pipeline.execute.adaptive)
 
     OPTIONAL = ("cross_level_psd", "cross_level_std_mm", "alignment_psd", "alignment_std_mm",
                 "gauge_psd", "until")   # left out of the data when None (older studies keep their hash)

@@ -10,7 +10,7 @@ Per run (on the grid dims): :data:`SCALAR_SUMMARIES`; per run and wheel:
 :data:`LATERAL_WHEEL_SUMMARIES` and per wheelset :data:`LATERAL_WHEELSET_SUMMARIES`;
 histories (grid dims, ``time``, ``wheel``): the channels of :data:`HISTORY_CHANNELS`, whose
 units, long names and words come from the registry too. :data:`STORED_FROM`: store name ->
-(run variable, ``over``), what ``railsweep.pipeline.run.summarise`` iterates;
+(run variable, ``over``), what ``railsweep.pipeline.execute.run.summarise`` iterates;
 :data:`TITLES`: the report's short titles. Importable without NumPy.
 """
 

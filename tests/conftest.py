@@ -102,7 +102,7 @@ class SessionCluster:
     def __call__(self, scheduler, workers, dashboard_address):
         from distributed import Client
 
-        from railsweep.pipeline import run as pipeline_run
+        from railsweep.pipeline.execute import run as pipeline_run
         if scheduler:
             return self.own_connect(scheduler, workers, dashboard_address)
         if self.cluster is None:
@@ -122,7 +122,7 @@ def session_cluster():
     if os.environ.get("RAILSWEEP_TEST_OWN_CLUSTERS"):
         yield None
         return
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     shared = SessionCluster(pipeline_run.connect)
     patch = pytest.MonkeyPatch()
     patch.setattr(pipeline_run, "connect", shared)
@@ -137,7 +137,7 @@ def own_cluster(request, session_cluster):
     if session_cluster is None or request.node.get_closest_marker("own_cluster") is None:
         yield
         return
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     patch = pytest.MonkeyPatch()
     patch.setattr(pipeline_run, "connect", session_cluster.own_connect)
     yield

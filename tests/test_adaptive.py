@@ -5,7 +5,7 @@ import math
 import pytest
 import xarray as xr
 
-from railsweep.pipeline import adaptive
+from railsweep.pipeline.execute import adaptive
 from railsweep.pipeline import statistics as report_stats
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.spec import UntilSpec

@@ -350,8 +350,8 @@ def test_run__announces_the_compile_on_a_cold_cache(write_study, monkeypatch, ca
     """`railsweep run` on a cold kernel cache says it compiles before it runs (the compile
     itself is replaced by a stub here: a real cold compile takes minutes)."""
     from railsweep.kernels import cache
-    from railsweep.pipeline import plan
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import plan
+    from railsweep.pipeline.execute import run as pipeline_run
     compiled = []
     monkeypatch.setattr(plan, "dry_run", lambda study, before_probes=None, **options: (
         before_probes() if before_probes else None) or 0)   # no probe runs
@@ -407,7 +407,7 @@ def test_run__given_a_store_names_its_study(write_study, tiny_study_text, capsys
 
 
 def test_run_fresh__says_it_deletes_the_store(write_study, monkeypatch, capsys):
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     from railsweep.pipeline import store as _store
     study = load_study(write_study("fresh"))
     _store.create(study.store, RunSpace(study))

@@ -154,7 +154,7 @@ PIPELINE_LAYERS = (
     ("space", ("space",)),                                    # the run grid and its batches
     ("parse", ("study",)),                                    # a study file -> StudySpec
     ("store", ("store",)),                                    # Zarr layout, lock, writes, verify
-    ("execute", ("labels", "interrupt", "workerinit", "run", "plan", "adaptive")),  # runs
+    ("execute", ("execute",)),                                # runs, plan, adaptive stop
     ("report", ("report",)),                                  # a store -> report, export, diff
     ("checks", ("checks",)),                                  # irregularity, track, stability
     ("cli", ("cli",)),

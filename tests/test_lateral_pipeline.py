@@ -243,7 +243,7 @@ def _vertical_force_in_the_test(lateral, window):
 
 
 def test_zero_alignment__zero_lateral_summaries_and_the_vertical_ones_bit_for_bit():
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     from railsweep.pipeline.variables import LATERAL_STORED_FROM
     with_table, without = parse_study(small()), parse_study(small(lateral=False))
     points = [with_table.point((0, r)) for r in (0, 1)]
@@ -399,7 +399,7 @@ def test_stored_max_derailment_quotient__is_the_one_of_simulates_own_lateral_res
 
 def test_failed_lateral_run__has_the_status_the_store_knows(monkeypatch):
     from railsweep.kernels import lateral_run
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     from railsweep.pipeline import store
     original = lateral_run.run_from_vertical
 
@@ -748,7 +748,7 @@ def test_stability_values__nan_when_the_search_fails_or_finds_none(monkeypatch):
     from types import SimpleNamespace
 
     from railsweep.kernels import lateral_stability, lateral_vehicles, presets
-    from railsweep.pipeline import run
+    from railsweep.pipeline.execute import run
     car = presets.vehicle("benchmark_car_3d")
     options = SimpleNamespace(vehicle=lateral_vehicles.benchmark_car(0.37), track=None)
 

@@ -19,7 +19,7 @@ import xarray as xr
 import zarr
 
 from railsweep.kernels import presets
-from railsweep.pipeline import run as pipeline_run
+from railsweep.pipeline.execute import run as pipeline_run
 from railsweep.pipeline import store
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import RunSpace
@@ -511,7 +511,7 @@ def test_ctrl_c_lost_in_a_gc_callback__still_ends_the_run(module_write_study, tm
     the run still ends with exit 130 within seconds, its lock released, nothing written."""
     import threading
 
-    from railsweep.pipeline import interrupt
+    from railsweep.pipeline.execute import interrupt
     path = module_write_study(f"lost_sigint_{batch_size}", batch_size=batch_size)
     store_path = Path(load_study(path).store)
     hold = tmp_path / "hold"
@@ -866,7 +866,7 @@ def test_close_cluster__leaves_the_workers_of_an_existing_scheduler_alone():
 
 
 def test_worker_silence__turns_off_the_heartbeat_error_log_of_a_worker():
-    from railsweep.pipeline import workerinit
+    from railsweep.pipeline.execute import workerinit
     heartbeat = logging.getLogger("distributed.worker")
     levels = {name: logging.getLogger(name).level for name in workerinit.QUIET_LOGGERS}
     try:

@@ -8,8 +8,8 @@ from pathlib import Path
 import xarray as xr
 import zarr
 
-from railsweep.pipeline import plan
-from railsweep.pipeline import run as pipeline_run
+from railsweep.pipeline.execute import plan
+from railsweep.pipeline.execute import run as pipeline_run
 from railsweep.pipeline import store
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import RunSpace, batch_runs, batch_shape

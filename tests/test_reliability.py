@@ -19,7 +19,7 @@ import xarray as xr
 import zarr
 
 from railsweep.kernels.integrate import NEWTON_FAILED, STATIC_FAILED
-from railsweep.pipeline import run as pipeline_run
+from railsweep.pipeline.execute import run as pipeline_run
 from railsweep.pipeline import store
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import RunSpace

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from railsweep.kernels.simulation import prepare
-from railsweep.pipeline import plan
+from railsweep.pipeline.execute import plan
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import RunSpace
 from railsweep.pipeline.build import build

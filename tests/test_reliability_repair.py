@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import zarr
 
-from railsweep.pipeline import run as pipeline_run
+from railsweep.pipeline.execute import run as pipeline_run
 from railsweep.pipeline import store
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.study import load_study

@@ -17,7 +17,7 @@ import pytest
 import xarray as xr
 import zarr
 
-from railsweep.pipeline import run as pipeline_run
+from railsweep.pipeline.execute import run as pipeline_run
 from railsweep.pipeline import store
 from railsweep.pipeline import identity as identity_module
 from railsweep.pipeline.cli import main

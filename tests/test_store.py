@@ -177,7 +177,7 @@ def test_two_rail_store__rail_dim_for_seat_maxima_and_wheel_rail_coordinate(tmp_
     """A two-rail study's store: the rail-seat maxima per rail on (grid, rail), the wheel dim
     with wheel_rail, CF attributes on everything; the batch writer fills them from the runs
     (max over rails = the scalar maxima) and verify finds the store consistent."""
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     path = tmp_path / "two.toml"
     path.write_text(TWO_RAIL_STUDY.format(store=(tmp_path / "two.zarr").as_posix()))
     study = load_study(path)

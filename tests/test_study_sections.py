@@ -14,8 +14,9 @@ from railsweep.kernels import irregularity, presets, simulate
 from railsweep.kernels.contact import WheelFlat
 from railsweep.kernels.simulation import evaluation_window, run_length
 from railsweep.kernels.vehicle import Vehicle, full_car
-from railsweep.pipeline import labels, plan
-from railsweep.pipeline import run as pipeline_run
+from railsweep.pipeline.execute import labels
+from railsweep.pipeline.execute import plan
+from railsweep.pipeline.execute import run as pipeline_run
 from railsweep.pipeline.cli import main
 from railsweep.pipeline.space import KMH, RunSpace
 from railsweep.pipeline.store import BATCH_DONE

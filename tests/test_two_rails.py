@@ -531,7 +531,7 @@ workers = 1
 def test_pipeline_two_rails__study_runs_with_a_flat_on_the_left_wheel(tmp_path):
     """A study on two-rail freight_685 with freight_wagon: per-wheel results for the left
     (flat) and the right wheel; the same vertical profile on both rails."""
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     from railsweep.pipeline import store
     from railsweep.pipeline.space import RunSpace
 
@@ -760,7 +760,7 @@ def test_study_defects_on_one_rail__axis_runs_equal_python_api_runs(tmp_path):
     """A dipped joint under the right rail (its angle an axis) and two hanging seats under the
     left rail, on sampled left / right profiles: every run of the study equals the run built
     with the kernel API to 1e-12, and the right wheel sees the dip, the left one does not."""
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     from railsweep.pipeline.space import RunSpace
     study = load_study_text(tmp_path, DEFECT_STUDY)
     space = RunSpace(study)

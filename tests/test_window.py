@@ -385,7 +385,7 @@ def test_study_without_moving_window__takes_it_on_a_uniform_track_only(tmp_path)
     # track with a hanging sleeper or a wheel flat, and "off" the whole track; the run's
     # header says which
     from railsweep.pipeline.build import build
-    from railsweep.pipeline.labels import header_lines
+    from railsweep.pipeline.execute.labels import header_lines
     from railsweep.pipeline.spec import RunPoint
     point = RunPoint(speed_kmh=300.0, stiffness_ratio=1.0, psd="none")
     plain = _study(tmp_path, "")
@@ -427,7 +427,7 @@ def test_windowed_study__batches_take_the_batched_path(module_write_study, tiny_
     the window covers the track and the batch is the full-track one), and every run's stored
     values equal the single-run path's."""
     from railsweep.kernels import batched
-    from railsweep.pipeline import run as pipeline_run
+    from railsweep.pipeline.execute import run as pipeline_run
     from railsweep.pipeline import store
     from railsweep.pipeline.space import RunSpace
     from railsweep.pipeline.study import load_study

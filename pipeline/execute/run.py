@@ -9,7 +9,7 @@ length of the run geometry, so a result does not depend on worker count, batch s
 Default cluster: ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)`` with
 NUMBA_NUM_THREADS, OMP_NUM_THREADS, MKL_NUM_THREADS and OPENBLAS_NUM_THREADS = 1 in every
 worker; the workers import the modules a batch needs while they start (preload
-:mod:`railsweep.pipeline.workerinit`). The Numba cache is warmed in this process (one short
+:mod:`railsweep.pipeline.execute.workerinit`). The Numba cache is warmed in this process (one short
 run) while the cluster starts and **before** any worker runs a kernel (no task is submitted
 earlier): several processes compiling the same cached functions at once can crash. A new
 store of a study without ``execution.batch_size`` has its batches sized right after that
@@ -63,23 +63,24 @@ import numpy as np
 
 # the runs' summaries low-pass filter the contact force with scipy.signal (imported on first use
 # by railsweep.kernels.simulation, about 0.8 s): imported with this module, it loads in a Dask
-# worker's preload (railsweep.pipeline.workerinit imports this module) instead of in its first
+# worker's preload (railsweep.pipeline.execute.workerinit imports this module) instead of in its first
 # batch; `railsweep run` warms the kernels with a run that needs it anyway
 import scipy.signal  # noqa: F401
 from railsweep.kernels import warmup  # standard library only at import
 
-from . import faults, workerinit
-from . import store as _store
-from .build import build
-from .errors import ClusterError
+from .. import faults
+from . import workerinit
+from .. import store as _store
+from ..build import build
+from ..errors import ClusterError
 from .interrupt import INTERRUPTED, WORKER_PRELOAD, quiet_close
 from .labels import failure_line
-from .space import BATCH_SECONDS, KMH, RunSpace, batch_runs, batch_shape, probe_indices
-from .study.sections import with_execution
-from .spec import StudySpec
-from .identity import identity
-from .validation import one_line
-from .variables import LATERAL_STORED_FROM, STORED_FROM, lateral_scalar_summaries
+from ..space import BATCH_SECONDS, KMH, RunSpace, batch_runs, batch_shape, probe_indices
+from ..study.sections import with_execution
+from ..spec import StudySpec
+from ..identity import identity
+from ..validation import one_line
+from ..variables import LATERAL_STORED_FROM, STORED_FROM, lateral_scalar_summaries
 
 WORKER_ENV = {
     "NUMBA_NUM_THREADS": "1",

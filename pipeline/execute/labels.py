@@ -12,11 +12,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .build import build, moving_window_choice
-from .space import RunSpace
+from ..build import build, moving_window_choice
+from ..space import RunSpace
 
 if TYPE_CHECKING:
-    from .spec import StudySpec
+    from ..spec import StudySpec
 
 VALUES_SHOWN = 12             # values of one dim printed before eliding
 UNIT_SUFFIXES = {"_kmh": "km/h", "_m": "m", "_mm": "mm", "_mrad": "mrad"}   # said by the name

@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import statistics as rs
-from . import store as _store
-from .identity import identity, identity_differences
+from .. import statistics as rs
+from .. import store as _store
+from ..identity import identity, identity_differences
 from .run import run_study
-from .spec import StudySpec, UntilSpec
+from ..spec import StudySpec, UntilSpec
 
 GROWTH_MIN = 1.25   # a grown study has at least this factor more realisations
 

@@ -29,7 +29,7 @@ import threading
 
 _closed = False
 
-BATCH_MODULES = ("railsweep.pipeline.run", "railsweep.pipeline.build",
+BATCH_MODULES = ("railsweep.pipeline.execute.run", "railsweep.pipeline.build",
                  "railsweep.kernels.simulation", "railsweep.kernels.batched", "xarray", "zarr")
 
 QUIET_LOGGERS = ("distributed", "tornado", "asyncio")

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import package_version
-from .study import overrides
-from . import store as _store
+from .. import package_version
+from ..study import overrides
+from .. import store as _store
 from .labels import header_lines
 from .run import (
     COST_PROBE_STEPS,
@@ -35,12 +35,12 @@ from .run import (
     plan_store,
     warm_numba_cache,
 )
-from .statistics import quantile_label
-from .space import BATCH_SECONDS, RunSpace
-from .study.sections import with_execution
-from .spec import StudySpec
-from .study import StudyWarning, load_study
-from .variables import lateral_scalar_summaries
+from ..statistics import quantile_label
+from ..space import BATCH_SECONDS, RunSpace
+from ..study.sections import with_execution
+from ..spec import StudySpec
+from ..study import StudyWarning, load_study
+from ..variables import lateral_scalar_summaries
 
 FIXED_COST_S = 7.5            # [s] start-up of `railsweep run` (cluster, imports): README table
 
@@ -198,7 +198,7 @@ def dry_run(study: StudySpec, workers: int | None = None, batch_size: int | None
           f"{len(plan['probe_seconds'])} probe runs here: {probes} s; plus ~{FIXED_COST_S:g} s "
           f"start-up)", file=out)
     until = study.monte_carlo.until
-    if until is not None:   # railsweep.pipeline.adaptive
+    if until is not None:   # railsweep.pipeline.execute.adaptive
         n = study.monte_carlo.realisations
         more = (space.size * (until.max_realisations - n) / n * plan["seconds_per_run"]
                 / plan["workers"])

@@ -15,16 +15,16 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from . import store as _store
-from .space import RunSpace
+from .. import store as _store
+from ..space import RunSpace
 
 if TYPE_CHECKING:
-    from .spec import StudySpec
+    from ..spec import StudySpec
 
 QUIET_LOGGERS = ("distributed", "tornado", "asyncio", "bokeh")
 
 
-WORKER_PRELOAD = "railsweep.pipeline.workerinit"
+WORKER_PRELOAD = "railsweep.pipeline.execute.workerinit"
 
 
 class _DropStillAlive:
