@@ -115,6 +115,7 @@ from .elements import element_point_flexibility, winkler_element_response, winkl
 from .fields import LATERAL_FIELDS
 from .irregularity import RailProfile
 from .lateral_track import LateralTrack, LateralTrackModel, assemble_lateral, lateral_rail_section
+from .variables import LATERAL_HISTORIES
 from .wheelrail_geometry import LinearGeometry, TabulatedGeometry
 from .wheelset import linear_matrices as wheelset_matrices
 
@@ -764,37 +765,22 @@ class LateralResult:
         bodies = [d for d in range(vehicle.n_dof) if vehicle.dof_kinds[d] == "lateral"
                   and d not in set(lateral_dofs.tolist())]
         state = self.vehicle_state
-        left = "positive to the left"
-
-        def variable(dims, values, units, long_name):
-            return dims, values, {"units": units, "long_name": long_name}
-
-        data = {
-            "lateral_force": variable(("time", "wheel"), lateral, "N",
-                                      f"lateral force Y of the wheel on its rail ({left})"),
-            "vertical_force": variable(("time", "wheel"), self.vertical_force, "N",
-                                       "vertical wheel force Q (from the vertical run)"),
-            "derailment_quotient": variable(("time", "wheel"), derailment_quotient(lateral, self.vertical_force),
-                                            "1", "derailment quotient Y/Q (NaN where Q <= 0)"),
-            "track_shifting_force": variable(
-                ("time", "wheelset"), track_shifting_force(lateral[:, 0::2], lateral[:, 1::2]), "N",
-                f"track-shifting force sum Y of the wheelset ({left})"),
-            "flange_force": variable(("time", "wheel"),
-                                     np.zeros_like(lateral) if self.flange_force is None else self.flange_force, "N",
-                                     f"lateral force of the wheel's flange on its rail, part of Y ({left})"),
-            "yaw_moment": variable(("time", "wheel"), self.contact_force[:, :, 1], "N m",
-                                   "yaw moment of the wheel's creep forces on the wheelset"),
-            "rail_lateral_displacement": variable(("time", "wheel"), self.rail_displacement, "m",
-                                                  f"elastic lateral rail displacement under the wheel ({left})"),
-            "rail_lateral_position": variable(("time", "wheel"), self.rail_lateral, "m",
-                                              f"lateral irregularity of the rail under the wheel ({left})"),
-            "wheelset_lateral": variable(("time", "wheelset"), state[:, 0, lateral_dofs], "m",
-                                         f"wheelset lateral displacement ({left})"),
-            "wheelset_yaw": variable(("time", "wheelset"), state[:, 0, yaw_dofs], "rad",
-                                     "wheelset yaw angle (front turning to the left positive)"),
-            "body_lateral_acceleration": variable(("time", "body"), state[:, 2, bodies], "m/s^2",
-                                                  f"lateral acceleration of the frame / car body ({left})"),
+        values = {
+            "lateral_force": lateral,
+            "vertical_force": self.vertical_force,
+            "derailment_quotient": derailment_quotient(lateral, self.vertical_force),
+            "track_shifting_force": track_shifting_force(lateral[:, 0::2], lateral[:, 1::2]),
+            "flange_force": (np.zeros_like(lateral) if self.flange_force is None
+                             else self.flange_force),
+            "yaw_moment": self.contact_force[:, :, 1],
+            "rail_lateral_displacement": self.rail_displacement,
+            "rail_lateral_position": self.rail_lateral,
+            "wheelset_lateral": state[:, 0, lateral_dofs],
+            "wheelset_yaw": state[:, 0, yaw_dofs],
+            "body_lateral_acceleration": state[:, 2, bodies],
         }
+        data = {name: (variable.dims, values[name], variable.attrs())
+                for name, variable in LATERAL_HISTORIES.items()}
         coords = {"time": ("time", self.time, {"units": "s", "long_name": "time"}),
                   "wheel": ("wheel", np.arange(2 * n_ws), {"units": "1", "long_name": "wheel"}),
                   "wheel_side": ("wheel", np.array(["left", "right"] * n_ws),

@@ -432,3 +432,35 @@ LATERAL_VARIABLES = {
                       "window (NaN: a wheelset without frame)",
                       "peak frame / body lateral acceleration"),)),
 }
+
+# The lateral run's time histories (``LateralResult.to_xarray()``, kernels/lateral_run.py),
+# y positive to the left (track axes); the ones on ``wheel`` or ``wheelset`` a study's store may
+# keep too (``outputs.histories`` of a ``[model.lateral]`` study, railsweep.pipeline.variables)
+LEFT = "positive to the left"
+TWS = ("time", "wheelset")
+LATERAL_HISTORIES = {
+    "lateral_force": Variable(TW, "N", f"lateral force Y of the wheel on its rail ({LEFT})",
+                              "lateral force Y"),
+    "vertical_force": Variable(TW, "N", "vertical wheel force Q (from the vertical run)",
+                               "vertical force Q"),
+    "derailment_quotient": Variable(TW, "1", "derailment quotient Y/Q (NaN where Q <= 0)",
+                                    "derailment quotient Y/Q"),
+    "track_shifting_force": Variable(TWS, "N", f"track-shifting force sum Y of the wheelset "
+                                               f"({LEFT})", "track-shifting force sum Y"),
+    "flange_force": Variable(TW, "N", f"lateral force of the wheel's flange on its rail, part "
+                                      f"of Y ({LEFT})", "flange force"),
+    "yaw_moment": Variable(TW, "N m", "yaw moment of the wheel's creep forces on the wheelset",
+                           "creep yaw moment"),
+    "rail_lateral_displacement": Variable(TW, "m", f"elastic lateral rail displacement under "
+                                                   f"the wheel ({LEFT})",
+                                          "lateral rail displacement"),
+    "rail_lateral_position": Variable(TW, "m", f"lateral irregularity of the rail under the "
+                                               f"wheel ({LEFT})", "rail lateral irregularity"),
+    "wheelset_lateral": Variable(TWS, "m", f"wheelset lateral displacement ({LEFT})",
+                                 "wheelset lateral displacement"),
+    "wheelset_yaw": Variable(TWS, "rad", "wheelset yaw angle (front turning to the left "
+                                         "positive)", "wheelset yaw"),
+    "body_lateral_acceleration": Variable(("time", "body"), "m/s^2", f"lateral acceleration "
+                                          f"of the frame / car body ({LEFT})",
+                                          "frame / body lateral acceleration"),
+}

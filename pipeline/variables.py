@@ -8,16 +8,18 @@ Per run (on the grid dims): :data:`SCALAR_SUMMARIES`; per run and wheel:
 :data:`WHEEL_SUMMARIES`; on two-rail tracks per run and rail: :data:`RAIL_SUMMARIES`;
 ``[model.lateral]`` studies: :data:`LATERAL_SCALAR_SUMMARIES`, per wheel
 :data:`LATERAL_WHEEL_SUMMARIES` and per wheelset :data:`LATERAL_WHEELSET_SUMMARIES`;
-histories (grid dims, ``time``, ``wheel``): the channels of :data:`HISTORY_CHANNELS`, whose
-units, long names and words come from the registry too. :data:`STORED_FROM`: store name ->
+histories (grid dims, ``time``, ``wheel``): the channels of :data:`HISTORY_CHANNELS` and, in
+``[model.lateral]`` studies, of :data:`LATERAL_HISTORY_CHANNELS` (on ``wheel`` or ``wheelset``:
+:data:`HISTORY_DIMS`), whose units, long names and words come from the registries too. :data:`STORED_FROM`: store name ->
 (run variable, ``over``), what ``railsweep.pipeline.execute.run.summarise`` iterates;
 :data:`TITLES`: the report's short titles. Importable without NumPy.
 """
 
 from __future__ import annotations
 
-from railsweep.kernels.variables import (LATERAL_VARIABLES, RAIL_NAMES,  # noqa: F401
-                                          RAIL_SUMMARY_VARIABLES, RUN_COORDINATES, RUN_VARIABLES)
+from railsweep.kernels.variables import (LATERAL_HISTORIES, LATERAL_VARIABLES,  # noqa: F401
+                                          RAIL_NAMES, RAIL_SUMMARY_VARIABLES, RUN_COORDINATES,
+                                          RUN_VARIABLES)
 
 STORED_FROM = {form.name: (run_name, form.over) for run_name, variable in RUN_VARIABLES.items()
                for form in variable.store}
@@ -100,7 +102,15 @@ WHEELSET_COORDINATES = {name: (RUN_COORDINATES[name].units, RUN_COORDINATES[name
 # the per-wheel time histories a study may keep (outputs.histories), resampled on a common grid
 HISTORY_CHANNELS = ("contact_force", "wheel_displacement", "rail_displacement", "irregularity",
                     "rail_bending_moment", "rail_foot_stress", "contact_force_lowpass")
-HISTORY_ATTRS = {name: (RUN_VARIABLES[name].units,
-                        RUN_VARIABLES[name].attrs(cutoff="the run's cut-off")["long_name"])
-                 for name in HISTORY_CHANNELS}
-HISTORY_WORDS = {name: RUN_VARIABLES[name].words for name in HISTORY_CHANNELS}
+# a [model.lateral] study's may add the lateral run's, per wheel or per wheelset (the store's
+# ``wheelset`` dim): all of LATERAL_HISTORIES but Q (contact_force is the vertical run's) and
+# the frame / body accelerations (no ``body`` dim in a store)
+LATERAL_HISTORY_CHANNELS = tuple(name for name, v in LATERAL_HISTORIES.items()
+                                 if v.dims[1:] in (("wheel",), ("wheelset",))
+                                 and name != "vertical_force")
+_HISTORIES = {**{name: RUN_VARIABLES[name] for name in HISTORY_CHANNELS},
+              **{name: LATERAL_HISTORIES[name] for name in LATERAL_HISTORY_CHANNELS}}
+HISTORY_ATTRS = {name: (v.units, v.attrs(cutoff="the run's cut-off")["long_name"])
+                 for name, v in _HISTORIES.items()}
+HISTORY_WORDS = {name: v.words for name, v in _HISTORIES.items()}
+HISTORY_DIMS = {name: v.dims[1] for name, v in _HISTORIES.items()}   # "wheel" | "wheelset"

@@ -266,14 +266,27 @@ def test_zero_alignment__zero_lateral_summaries_and_the_vertical_ones_bit_for_bi
                 assert np.all(np.asarray(a.values[name]) == 0.0), name
 
 
+# the fixture store's histories: the vertical run's Q and the lateral run's, per wheel and
+# per wheelset
+STORED_HISTORIES = ("contact_force", "lateral_force", "derailment_quotient",
+                    "track_shifting_force", "wheelset_yaw", "rail_lateral_displacement")
+
+
+def store_study(store: Path) -> dict:
+    """The fixture store's study: two realisations in one batch, with STORED_HISTORIES."""
+    raw = small(alignment=True, store=store.as_posix())
+    raw["execution"]["batch_size"] = 2
+    raw["outputs"].update(histories=list(STORED_HISTORIES), history_dt=1e-3)
+    return raw
+
+
 @pytest.fixture(scope="module")
 def lateral_store(tmp_path_factory):
     """The shipped study in a 2-run version (one speed, two realisations, one batch: run in
     this process) run by `railsweep run` into a store."""
     from railsweep.pipeline.cli import main
     root = tmp_path_factory.mktemp("lateral")
-    raw = small(alignment=True, store=(root / "lateral.zarr").as_posix())
-    raw["execution"]["batch_size"] = 2
+    raw = store_study(root / "lateral.zarr")
     path = root / "lateral.toml"
     path.write_text(_toml(raw))
     assert main(["run", str(path), "--no-progress"]) == 0
@@ -397,6 +410,55 @@ def test_stored_max_derailment_quotient__is_the_one_of_simulates_own_lateral_res
             result.summaries()["max_contact_force"])
 
 
+def test_stored_lateral_histories__are_simulates_own_lateral_result_resampled(lateral_store):
+    """Each stored history is the run's own (``simulate``'s ``result.lateral.to_xarray()``,
+    the vertical ones ``result.to_xarray()``) linearly interpolated here onto the store's time
+    grid (NaN after the run ends), on the wheel or the wheelset dim, with its units and long
+    name; the batch ran both realisations through the batched kernel, bit-identical to these
+    single runs."""
+    import xarray as xr
+
+    from railsweep.kernels import simulate
+    from railsweep.kernels.variables import LATERAL_HISTORIES
+    from railsweep.pipeline.build import build
+    path, study = lateral_store
+    ds = xr.open_zarr(path)
+    time = ds["time"].values
+    np.testing.assert_allclose(np.diff(time), 1e-3, rtol=1e-9)
+    for name in STORED_HISTORIES[1:]:
+        variable = LATERAL_HISTORIES[name]
+        assert ds[name].dims == ("speed_kmh", "realisation") + variable.dims, name
+        assert ds[name].attrs["units"] == variable.units, name
+        assert ds[name].attrs["long_name"].startswith(variable.long_name), name
+    for realisation in (0, 1):
+        track, vehicle, kwargs = build(study, study.point((0, realisation)))
+        result = simulate(track, vehicle, **kwargs)
+        runs = {"vertical": result.to_xarray(), "lateral": result.lateral.to_xarray()}
+        for name in STORED_HISTORIES:
+            run = runs["vertical" if name == "contact_force" else "lateral"]
+            t, values = run["time"].values, run[name].values
+            expected = np.full((time.size, values.shape[1]), np.nan)
+            inside = time <= t[-1] + 1e-12
+            for j in range(values.shape[1]):
+                expected[inside, j] = np.interp(time[inside], t, values[:, j])
+            stored = ds[name].isel(speed_kmh=0, realisation=realisation).values
+            np.testing.assert_array_equal(stored, expected, err_msg=name)
+        assert np.nanmax(np.abs(ds["lateral_force"].isel(realisation=realisation).values)) > 0
+
+
+def test_lateral_history__needs_the_lateral_table():
+    raw = small(lateral=False)
+    raw["outputs"].update(histories=["contact_force", "track_shifting_force"], history_dt=1e-3)
+    with pytest.raises(StudyError, match=r"^outputs\.histories\[1\]: 'track_shifting_force' "
+                                         r"is a lateral run's history; it needs a "
+                                         r"\[model\.lateral\] table") as error:
+        parse_study(raw)
+    assert "\n" not in str(error.value)
+    raw = small()
+    raw["outputs"].update(histories=["wheelset_lateral"], history_dt=1e-3)
+    assert parse_study(raw).outputs.histories == ("wheelset_lateral",)
+
+
 def test_failed_lateral_run__has_the_status_the_store_knows(monkeypatch):
     from railsweep.kernels import lateral_run
     from railsweep.pipeline.execute import run as pipeline_run
@@ -455,9 +517,7 @@ def test_lateral_store_without_the_99_85_percent_values__repaired_by_run(lateral
     with store.quiet_warnings():
         zarr.consolidate_metadata(str(old))
     assert any("half-made" in line for line in store.verify(old))
-    raw = small(alignment=True, store=old.as_posix())
-    raw["execution"]["batch_size"] = 2
-    (tmp_path / "old.toml").write_text(_toml(raw))
+    (tmp_path / "old.toml").write_text(_toml(store_study(old)))
     assert main(["run", str(tmp_path / "old.toml"), "--no-progress"]) == 0
     assert store.verify(old) == []
     repaired = xr.open_zarr(old)
@@ -481,6 +541,11 @@ def test_report__lateral_section_for_lateral_studies_only(lateral_store, tmp_pat
     page = index.read_text()
     assert "lateral" in set(re.findall(r'<section id="([^"]+)"', page))
     assert (tmp_path / "lateral" / "lateral_vs_speed.png").exists()
+    for name in STORED_HISTORIES:   # the stored histories drawn, per wheel and per wheelset
+        assert (tmp_path / "lateral" / f"history_{name}.png").exists(), name
+    rows = pd.read_csv(tmp_path / "lateral" / "time_histories.csv")
+    shifting = rows[rows["quantity"] == "track-shifting force sum Y"]
+    assert set(shifting["wheelset"].dropna().astype(int)) == {0, 1, 2, 3}
     assert "Nadal" in page and ("Prud&#39;homme" in page or "Prud'homme" in page)
     table = pd.read_csv(tmp_path / "lateral" / "lateral.csv")
     ds = xr.open_zarr(path)

@@ -40,7 +40,7 @@ from ..space import BATCH_SECONDS, RunSpace
 from ..study.sections import with_execution
 from ..spec import StudySpec
 from ..study import StudyWarning, load_study
-from ..variables import lateral_scalar_summaries
+from ..variables import HISTORY_DIMS, lateral_scalar_summaries
 
 FIXED_COST_S = 7.5            # [s] start-up of `railsweep run` (cluster, imports): README table
 
@@ -80,7 +80,9 @@ def store_bytes(study: StudySpec, space: RunSpace) -> int:
                         + _store.nominal_wheelsets(study) * len(_store.LATERAL_WHEELSET_SUMMARIES))
     time_grid = _store.history_time(study)
     if time_grid is not None:
-        per_run += 8 * len(study.outputs.histories) * time_grid.size * n_wheels
+        widths = {"wheel": n_wheels, "wheelset": _store.nominal_wheelsets(study)}
+        per_run += 8 * time_grid.size * sum(widths[HISTORY_DIMS[channel]]
+                                            for channel in study.outputs.histories)
     return per_run * space.size
 
 

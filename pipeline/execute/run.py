@@ -80,7 +80,8 @@ from ..study.sections import with_execution
 from ..spec import StudySpec
 from ..identity import identity
 from ..validation import one_line
-from ..variables import LATERAL_STORED_FROM, STORED_FROM, lateral_scalar_summaries
+from ..variables import (HISTORY_DIMS, LATERAL_HISTORY_CHANNELS, LATERAL_STORED_FROM,
+                         STORED_FROM, lateral_scalar_summaries)
 
 WORKER_ENV = {
     "NUMBA_NUM_THREADS": "1",
@@ -194,17 +195,23 @@ def stability_values(options, vehicle, speed: float, kind: str, track) -> dict:
 
 
 def resample_histories(result, channels, time_grid: np.ndarray) -> dict:
-    """Histories of the named channels on the common time grid (linear; NaN after the end)."""
-    ds = result.to_xarray()
-    t = ds["time"].values
+    """Histories of the named channels on the common time grid (linear; NaN after the end):
+    the vertical run's, and the lateral run's (``LATERAL_HISTORY_CHANNELS``) from its own
+    result."""
     out = {}
-    for channel in channels:
-        values = ds[channel].values
-        grid = np.full((time_grid.size, values.shape[1]), np.nan)
+    lateral = [c for c in channels if c in LATERAL_HISTORY_CHANNELS]
+    for ds, names in ((result.to_xarray(), [c for c in channels if c not in lateral]),
+                      (result.lateral.to_xarray() if lateral else None, lateral)):
+        if not names:
+            continue
+        t = ds["time"].values
         inside = time_grid <= t[-1] + 1e-12
-        for w in range(values.shape[1]):
-            grid[inside, w] = np.interp(time_grid[inside], t, values[:, w])
-        out[channel] = grid
+        for channel in names:
+            values = ds[channel].values
+            grid = np.full((time_grid.size, values.shape[1]), np.nan)
+            for w in range(values.shape[1]):
+                grid[inside, w] = np.interp(time_grid[inside], t, values[:, w])
+            out[channel] = grid
     return out
 
 
@@ -412,7 +419,8 @@ def compute_batch(study: StudySpec, space: RunSpace, batch: int,
     for name in (_store.LATERAL_WHEELSET_SUMMARIES if lateral else ()):
         arrays[name] = np.full(block + (n_wheelsets,), np.nan)
     for channel in study.outputs.histories:
-        arrays[channel] = np.full(block + (time_grid.size, n_wheels), np.nan)
+        width = n_wheels if HISTORY_DIMS[channel] == "wheel" else n_wheelsets
+        arrays[channel] = np.full(block + (time_grid.size, width), np.nan)
     arrays["status"] = np.full(block, _store.NOT_RUN, dtype="int8")
     failures, messages = {}, []
     profiles = {}
@@ -435,8 +443,8 @@ def compute_batch(study: StudySpec, space: RunSpace, batch: int,
                     continue
                 if value.shape != (2,):
                     raise RuntimeError(f"{name}: run gave {value.shape}, store has 2 rails")
-            elif name in _store.LATERAL_WHEELSET_SUMMARIES:
-                if value.shape != (n_wheelsets,):
+            elif name in _store.LATERAL_WHEELSET_SUMMARIES or HISTORY_DIMS.get(name) == "wheelset":
+                if value.shape[-1:] != (n_wheelsets,):   # a summary, or (time, wheelset)
                     raise RuntimeError(f"{name}: run gave {value.shape}, store has "
                                        f"{n_wheelsets} wheelsets")
             elif value.shape[-1:] != (n_wheels,) and value.ndim:

@@ -578,8 +578,9 @@ def _histories(ctx: Context) -> None:
         position = (lead0 - offsets)[None, :] + speed * time[:, None]
         notes.append(f"{label}: {point}; {source}.")
         for channel, values in data.items():
-            series.setdefault(channel, []).append((f"{label}: {point}", position, values,
-                                                   static))
+            # a lateral run's wheelset history: each wheelset at its wheels' (left, right) place
+            at = position if values.shape[1] == offsets.size else position[:, 0::2]
+            series.setdefault(channel, []).append((f"{label}: {point}", at, values, static))
     section.text("Worst and median run of the " + ctx.outputs[0].plain + " (grid "
                  "point and realisation), each wheel against its own position along the track; "
                  "the shaded band is the evaluation window (statistics are taken there only), "
@@ -598,10 +599,11 @@ def _histories(ctx: Context) -> None:
                                            f"history_{channel}.png"))
         for label, position, values in runs_data:
             step = max(1, position.shape[0] // 1500)
+            item = ds[channel].dims[-1] if channel in ds else "wheel"   # wheel | wheelset
             for w in range(values.shape[1]):
                 for t in range(0, position.shape[0], step):
                     if np.isfinite(values[t, w]):
-                        rows.append({"run": label, "quantity": words, "wheel": w,
+                        rows.append({"run": label, "quantity": words, item: w,
                                      "position_m": position[t, w], "value": values[t, w],
                                      "units": shown})
     if rows:

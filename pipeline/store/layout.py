@@ -21,9 +21,10 @@ from ..identity import identity, identity_hash
 from ..model import build_track, build_vehicle
 from ..space import RunSpace, sobol_problem
 from ..spec import KMH, StudySpec, canonical_json
-from ..variables import (BODY_LATERAL_SUMMARIES, FOOT_STRESS_SUMMARIES, HISTORY_ATTRS, LATERAL_SCALAR_SUMMARIES,
-                         LATERAL_WHEEL_SUMMARIES, LATERAL_WHEELSET_SUMMARIES, RAIL_COORDINATES,
-                         RAIL_NAMES, RAIL_SUMMARIES, SCALAR_SUMMARIES, WHEEL_SUMMARIES,
+from ..variables import (BODY_LATERAL_SUMMARIES, FOOT_STRESS_SUMMARIES, HISTORY_ATTRS,
+                         HISTORY_DIMS, LATERAL_SCALAR_SUMMARIES, LATERAL_WHEEL_SUMMARIES,
+                         LATERAL_WHEELSET_SUMMARIES, RAIL_COORDINATES, RAIL_NAMES,
+                         RAIL_SUMMARIES, SCALAR_SUMMARIES, WHEEL_SUMMARIES,
                          WHEELSET_COORDINATES, lateral_scalar_summaries)
 
 if TYPE_CHECKING:   # annotations only: xarray is imported where a dataset is opened
@@ -195,9 +196,11 @@ def template(space: RunSpace, ident: dict | None = None) -> xr.Dataset:
                                                                   "(histories resampled)"})
         for channel in study.outputs.histories:
             units, long_name = HISTORY_ATTRS[channel]
-            shape = grid_shape + (time.size, n_wheels)
-            data[channel] = (grid_dims + ("time", "wheel"),
-                             da.full(shape, np.nan, chunks=chunks + (time.size, n_wheels)),
+            dim = HISTORY_DIMS[channel]   # per wheel, or per wheelset (lateral runs)
+            width = n_wheels if dim == "wheel" else n_wheelsets
+            shape = grid_shape + (time.size, width)
+            data[channel] = (grid_dims + ("time", dim),
+                             da.full(shape, np.nan, chunks=chunks + (time.size, width)),
                              {"units": units, "long_name": long_name + ", linear resampling; "
                               "NaN after the run ends"})
     data["run_warnings"] = (grid_dims, da.zeros(grid_shape, dtype="int8", chunks=chunks), {

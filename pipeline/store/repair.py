@@ -15,8 +15,8 @@ import numpy as np
 
 from ..space import RunSpace
 from ..spec import StudySpec
-from ..variables import (HISTORY_ATTRS, LATERAL_WHEEL_SUMMARIES, LATERAL_WHEELSET_SUMMARIES,
-                         RAIL_SUMMARIES, WHEEL_SUMMARIES)
+from ..variables import (HISTORY_ATTRS, HISTORY_DIMS, LATERAL_WHEEL_SUMMARIES,
+                         LATERAL_WHEELSET_SUMMARIES, RAIL_SUMMARIES, WHEEL_SUMMARIES)
 from .layout import (BATCH_DONE, BOOKKEEPING, NOT_RUN, OK, batch_done_path, chunk_file_path,
                      describe_error, quiet_warnings, status_reasons, summaries_of,
                      write_template_to)
@@ -388,7 +388,7 @@ def variable_dims(space: RunSpace, name: str) -> tuple:
     if name in LATERAL_WHEELSET_SUMMARIES:
         return space.names + ("wheelset",)
     if name in HISTORY_ATTRS:
-        return space.names + ("time", "wheel")
+        return space.names + ("time", HISTORY_DIMS[name])
     return space.names
 
 

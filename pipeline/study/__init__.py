@@ -116,8 +116,9 @@ parameter of that kernel builder (``full_car`` with ``cars`` and ``spacing`` for
 
     [outputs]
     store = "../results/quick.zarr"     # relative to this file's directory
-    histories = ["contact_force"]       # optional: contact_force, wheel_displacement,
-    history_dt = 1e-3                   #   rail_displacement, irregularity; grid step [s]
+    histories = ["contact_force"]       # optional: variables.HISTORY_CHANNELS (contact_force,
+    history_dt = 1e-3                   #   wheel_displacement, ...) and, with [model.lateral],
+                                        #   LATERAL_HISTORY_CHANNELS; grid step [s]
 
     [execution]
     batch_size = 20                     # optional: runs per Dask task (= one Zarr chunk);
@@ -219,7 +220,7 @@ def parse_study(raw: dict) -> StudySpec:
     check_law_parameters(model, axes, sensitivity)
     study = StudySpec(name=name, description=description, model=model, axes=axes,
                       monte_carlo=monte_carlo, sensitivity=sensitivity,
-                      outputs=parse_outputs(raw["outputs"]),
+                      outputs=parse_outputs(raw["outputs"], model),
                       execution=parse_execution(raw.get("execution", {})))
     n_runs = study.n_runs()
     if n_runs > MAX_RUNS:

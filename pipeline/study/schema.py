@@ -28,7 +28,7 @@ from .model_sections import FIELD_LIMITS, track_fields
 from ..spec import SECTION_DEFAULTS, SECTION_NUMBERS, SECTION_WORDS
 from . import (BOOLEAN_FIELDS, DEFAULT_LAYERS, DISTRIBUTIONS, INTEGER_FIELDS, NO_PSD,
                     SENSITIVITY_METHODS, STIFFNESS_MODES)
-from ..variables import HISTORY_CHANNELS, SCALAR_SUMMARIES
+from ..variables import HISTORY_CHANNELS, LATERAL_HISTORY_CHANNELS, SCALAR_SUMMARIES
 
 SCHEMA_ID = "https://railsweep.invalid/schemas/study.schema.json"
 
@@ -348,7 +348,10 @@ def _outputs() -> dict:
                 "store": {"type": "string", "minLength": 1,
                           "description": "Zarr store path, relative to the study file"},
                 "histories": {"type": "array", "uniqueItems": True,
-                              "items": _enum(HISTORY_CHANNELS)},
+                              "items": _enum(HISTORY_CHANNELS + LATERAL_HISTORY_CHANNELS),
+                              "description": "time histories kept per run; the lateral run's "
+                                             f"({', '.join(LATERAL_HISTORY_CHANNELS)}) need "
+                                             "the lateral table (model.lateral)"},
                 "history_dt": _number("outputs.history_dt"),
             }}
 

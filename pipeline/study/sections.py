@@ -16,7 +16,7 @@ from ..validation import (SECTION_DEFAULTS, StudyError, StudyWarning, boolean, c
 from ..spec import (ExecutionSpec, FieldAxis, ModelSpec, MonteCarloSpec, OutputsSpec, PsdAxis,
                    SensitivitySpec, SpeedAxis, StiffnessAxis, UncertainParameter, UntilSpec,
                    frozen)
-from ..variables import HISTORY_CHANNELS, SCALAR_SUMMARIES
+from ..variables import HISTORY_CHANNELS, LATERAL_HISTORY_CHANNELS, SCALAR_SUMMARIES
 
 STIFFNESS_MODES = ("uniform", "transition")
 SENSITIVITY_METHODS = ("sobol", "morris", "latin")
@@ -430,7 +430,9 @@ def parse_sensitivity(raw, model: ModelSpec, axes: tuple) -> SensitivitySpec:
         parameters=tuple(parsed))
 
 
-def parse_outputs(raw) -> OutputsSpec:
+def parse_outputs(raw, model: ModelSpec) -> OutputsSpec:
+    """``[outputs]``: the store path and the history channels (the lateral run's too in a
+    ``[model.lateral]`` study) with their time step."""
     raw = table_of("outputs", raw)
     check_known("outputs", raw, ("store", "histories", "history_dt"))
     if "store" not in raw:
@@ -442,8 +444,14 @@ def parse_outputs(raw) -> OutputsSpec:
     if not isinstance(histories, list):
         raise StudyError(f"outputs.histories: expected a list of channel names, "
                          f"got {kind_of(histories)} {show(histories)}")
-    histories = [string(f"outputs.histories[{i}]", v, HISTORY_CHANNELS)
-                 for i, v in enumerate(histories)]
+    channels = HISTORY_CHANNELS + LATERAL_HISTORY_CHANNELS
+    histories = [string(f"outputs.histories[{i}]", v, channels) for i, v in enumerate(histories)]
+    lateral = [(i, v) for i, v in enumerate(histories) if v in LATERAL_HISTORY_CHANNELS]
+    if lateral and model.lateral is None:
+        i, name = lateral[0]
+        raise StudyError(f"outputs.histories[{i}]: {name!r} is a lateral run's history; it "
+                         f"needs a [model.lateral] table (accepted without it: "
+                         f"{', '.join(HISTORY_CHANNELS)})")
     if len(set(histories)) != len(histories):
         raise StudyError(f"outputs.histories: {histories} repeats a channel")
     history_dt = None
