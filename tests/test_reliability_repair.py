@@ -8,6 +8,7 @@ import json
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import threading
@@ -229,6 +230,66 @@ def test_lock_file_that_is_not_ours__refused_and_never_truncated(kind, tmp_path)
         store.StoreLock(store_path).acquire()
     assert store.lock_path(store_path).read_text() == "not a lock\n"
     assert precious.read_text() == "not a lock\n"
+
+
+@pytest.mark.parametrize("kind", ["hard_link", "fifo"])
+def test_write_lock_file_that_is_not_ours__refused_in_one_line(kind, tmp_path):
+    precious = tmp_path / "precious.txt"
+    precious.write_text("not a lock\n")
+    store_path = tmp_path / "other.zarr"
+    if kind == "hard_link":
+        os.link(precious, store.write_lock_path(store_path))
+    else:
+        os.mkfifo(store.write_lock_path(store_path))
+    expected = "hard links" if kind == "hard_link" else "not a regular file"
+    with pytest.raises(store.StoreError, match=expected) as refused:
+        with store.write_lock(store_path):
+            pass
+    assert "\n" not in str(refused.value)
+    with pytest.raises(store.StoreError, match=expected):
+        store.StoreLock(store_path).acquire()
+    assert not store.lock_path(store_path).exists()   # the refused run left no lock behind
+    assert precious.read_text() == "not a lock\n"
+
+
+@pytest.mark.parametrize("holder", ["this_process", "an_older_railsweep"])
+def test_run_refused_while_the_store_is_locked__the_holder_record_untouched(holder, tmp_path):
+    """A run that fails to take the lock opens STORE.lock and must not change it: the holder's
+    token is its batches' licence to write (a lock library that truncated the file on open,
+    before taking the flock, would erase it). The holder is a StoreLock of this process, or a
+    process holding the flock of the same file directly, as railsweep did before filelock."""
+    store_path = tmp_path / "held.zarr"
+    first = holding = None
+    if holder == "this_process":
+        first = store.StoreLock(store_path).acquire()
+    else:
+        code = ("import fcntl, json, os, socket, sys; "
+                f"fd = os.open({str(store.lock_path(store_path))!r}, os.O_RDWR | os.O_CREAT); "
+                "fcntl.flock(fd, fcntl.LOCK_EX); "
+                "record = {'pid': os.getpid(), 'host': socket.gethostname(), 'start': None, "
+                "'since': 'then', 'token': 'older'}; "
+                "os.pwrite(fd, json.dumps(record).encode(), 0); "
+                "print('held', flush=True); sys.stdin.read()")
+        holding = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                   stdout=subprocess.PIPE, text=True)
+        assert holding.stdout.readline().strip() == "held"
+    try:
+        before = store.lock_path(store_path).read_bytes()
+        with pytest.raises(store.StoreError, match="another `railsweep run` is writing") as error:
+            store.StoreLock(store_path).acquire()
+        pid = os.getpid() if first else holding.pid
+        assert f"pid {pid} on host {socket.gethostname()}" in str(error.value)
+        assert store.lock_path(store_path).read_bytes() == before
+        token = json.loads(before)["token"]
+        assert token == (first.token if first else "older")
+    finally:
+        if first is not None:
+            first.release()
+        else:
+            holding.communicate("")
+    assert not store.lock_path(store_path).exists() or holder == "an_older_railsweep"
+    with store.StoreLock(store_path) as lock:   # the holder gone: taken (over)
+        assert json.loads(store.lock_path(store_path).read_text())["token"] == lock.token
 
 
 # --- the fence ----------------------------------------------------------------------------------

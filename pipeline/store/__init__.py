@@ -74,9 +74,11 @@ as they are.
 
 Writer lock: one ``railsweep run`` writes a store at a time. It holds ``STORE.lock`` (a file
 next to the store, holding pid, host and start time) with an exclusive ``flock`` for the whole
-run; the kernel drops the flock when the process dies, so the lock of a killed run is stale and
-the next run takes it over (with a note naming the dead pid). A lock file naming another host
-is never taken over: flock is not shared by every network file system.
+run, taken and released through ``filelock`` (which neither truncates nor writes the file: the
+record is railsweep's, :mod:`.lock`); the kernel drops the flock when the process dies, so the
+lock of a killed run is stale and the next run takes it over (with a note naming the dead pid).
+A lock file naming another host is never taken over: flock is not shared by every network file
+system.
 
 Writes belong to one run: the lock file also holds the run's random ``token``. A batch writes
 only while it holds the write lock (:func:`write_lock`) and has checked, under it, that the lock
@@ -88,7 +90,7 @@ it is held longer: a stopped worker); a run ending (normally, interrupted or fai
 token and then waits, at most as long, for the write lock. So no batch of a finished run (still
 running on an external cluster, stalled, stopped and resumed) can write into the store of the
 next one. The lock files are opened without following symbolic links and must be regular files
-of railsweep's own (:func:`open_own_file`).
+of railsweep's own (:func:`check_own_file`).
 
 Consistency (:func:`verify`): a batch marked done holds a status >= 0 for every run, finite
 summaries for the ok runs and NaN for the failed ones; a batch not marked done holds nothing
@@ -115,7 +117,7 @@ from .layout import (BATCH_DONE, BOOKKEEPING, CHUNK_CHECKSUM, DAF_ABOVE_BOUND, I
                      nominal_vehicle, nominal_wheelsets, quiet_warnings, read_batch_done,
                      shard_shape, status_reasons, store_encoding, summaries_of, template,
                      write_template_to)
-from .lock import (LOCK_KEYS, StoreLock, WRITE_DRAIN_S, lock_holder, lock_path, open_own_file,
+from .lock import (LOCK_KEYS, StoreLock, WRITE_DRAIN_S, check_own_file, lock_holder, lock_path,
                    read_lock_info, write_lock, write_lock_path)
 from .repair import (attr_repairs, broken_shards, coordinate_problems, damaged_batches,
                      mark_not_done, missing_metadata, repair_structure, reset_region,
@@ -140,7 +142,7 @@ __all__ = [
     "has_foot_section", "history_time", "nominal_rails", "nominal_vehicle", "quiet_warnings",
     "read_batch_done", "shard_shape", "status_reasons", "store_encoding", "template",
     "write_template_to", "LOCK_KEYS", "StoreLock", "WRITE_DRAIN_S", "lock_holder", "lock_path",
-    "open_own_file", "read_lock_info", "write_lock", "write_lock_path", "attr_repairs",
+    "check_own_file", "read_lock_info", "write_lock", "write_lock_path", "attr_repairs",
     "broken_shards", "coordinate_problems", "damaged_batches", "mark_not_done", "missing_metadata",
     "repair_structure", "reset_region", "structure_damage", "template_store", "variable_dims",
     "VIRTUAL_FILE_SYSTEMS", "append_run_log", "check_compatible", "check_store_path", "create",
