@@ -15,7 +15,9 @@ light smoke version, 4 speeds x 8 realisations of dt = 1e-4 s over a 10 m window
 
 1. serially in this process: ``railsweep.pipeline.run.run_batch`` for every batch (the exact
    Dask task body: ``simulate`` per run, summaries, store writes), timing the kernel
-   (``integrate.run_smw`` and ``batched.run_smw_batch``), ``simulate`` and each batch;
+   (``integrate.run_smw`` and ``batched.run_smw_batch``), ``simulate`` and each batch; the
+   script starts itself again with the workers' glibc malloc settings if it was started
+   without them (:func:`with_worker_malloc`), so this process reuses freed memory as they do;
 2. ``railsweep run STUDY.toml --workers 1 --fresh --no-progress`` in a subprocess;
 3. the same with ``--workers 2`` (2 and 3 alternate over the rounds below);
 4. a 1-run copy of the study with 1 and 2 workers: the fixed cost of the command (interpreter,
@@ -649,6 +651,18 @@ def compare_paths(argv) -> dict:
     return out
 
 
+def with_worker_malloc() -> None:
+    """Start this script again (``os.execve``) with the glibc malloc settings of the Dask
+    workers (the MALLOC_ variables of ``pipeline.run.WORKER_ENV``) unless it started with them:
+    glibc reads them only when a process starts. The serial pass then reuses freed memory as
+    the workers do, and the ``railsweep run`` commands inherit them, so a batch they run in
+    their own process does too."""
+    from railsweep.pipeline.run import WORKER_ENV
+    malloc = {name: value for name, value in WORKER_ENV.items() if name.startswith("MALLOC_")}
+    if any(os.environ.get(name) != value for name, value in malloc.items()):
+        os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **malloc})
+
+
 def main(argv=None) -> dict:
     argv = sys.argv[1:] if argv is None else list(argv)
     if "--paths" in argv:
@@ -859,4 +873,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
+    with_worker_malloc()
     main()

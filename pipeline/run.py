@@ -8,7 +8,9 @@ length of the run geometry, so a result does not depend on worker count, batch s
 
 Default cluster: ``LocalCluster(n_workers=2, threads_per_worker=1, processes=True)`` with
 NUMBA_NUM_THREADS, OMP_NUM_THREADS, MKL_NUM_THREADS and OPENBLAS_NUM_THREADS = 1 in every
-worker; the workers import the modules a batch needs while they start (preload
+worker, and glibc's MALLOC_TRIM_THRESHOLD_ and MALLOC_MMAP_THRESHOLD_ set so that a worker
+reuses freed memory (``WORKER_ENV``, in the environment a worker process starts with); the
+workers import the modules a batch needs while they start (preload
 :mod:`railsweep.pipeline.workerinit`). The Numba cache is warmed in this process (one short
 run) while the cluster starts and **before** any worker runs a kernel (no task is submitted
 earlier): several processes compiling the same cached functions at once can crash. A new
@@ -20,9 +22,10 @@ Ctrl-C (every batch written is kept) waits on seconds of work, not minutes. The 
 moves per finished run: each batch tells its runs as they finish (a cell's realisations
 together), through a Dask topic from a worker (:func:`run_batch`, :class:`RunsBar`). A local
 study with a single batch left to compute runs it in this process instead, with no cluster (a
-cluster would only add its start-up). The cluster closes quietly (:func:`close_cluster`). With
-``scheduler="tcp://host:port"`` an existing cluster runs the batches; its workers must see the
-store path and import this railsweep.
+cluster would only add its start-up; this process keeps the malloc settings it started with).
+The cluster closes quietly (:func:`close_cluster`). With ``scheduler="tcp://host:port"`` an
+existing cluster runs the batches; its workers must see the store path and import this
+railsweep, and have the environment they were started with (:func:`connect`).
 
 A run that fails (``res.ok`` False, or an exception inside the run) is recorded with its status
 code and NaN summaries; the study goes on.
@@ -43,7 +46,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime
-import functools
 import importlib.util
 import math
 import os
@@ -81,11 +83,22 @@ from .identity import identity
 from .validation import one_line
 from .variables import LATERAL_STORED_FROM, STORED_FROM, lateral_scalar_summaries
 
+HEAP_KEEP_BYTES = 1 << 31      # freed memory a worker keeps for reuse (see WORKER_ENV)
+HEAP_MMAP_BYTES = 32 << 20     # allocations above this size are mapped apart (glibc's maximum)
 WORKER_ENV = {
     "NUMBA_NUM_THREADS": "1",
     "OMP_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
+    # glibc malloc, read when the process starts: a worker reuses the memory of the previous
+    # runs' histories instead of returning it to the system after every run (Dask's nanny sets
+    # MALLOC_TRIM_THRESHOLD_ = 64 kB). A run's recorder allocates tens of MB that the kernel
+    # then writes for the first time, and on this VM a first touch costs about 7 ms per MB (a
+    # 24 000-step standard-case run: 0.3-0.5 s of page faults in a 0.7-1.4 s run); memory
+    # freed into the heap is reused without them. A worker keeps at most its peak. Other C
+    # libraries ignore both.
+    "MALLOC_TRIM_THRESHOLD_": str(HEAP_KEEP_BYTES),
+    "MALLOC_MMAP_THRESHOLD_": str(HEAP_MMAP_BYTES),
 }
 MESSAGES_KEPT = 5    # failure messages a batch sends back (the codes of all runs are stored)
 MESSAGES_SHOWN = 10  # failure messages printed per session
@@ -359,37 +372,12 @@ def _run_realisations(study: StudySpec, points: list, profiles, time_grid):
 
 SINGLE_RUNS_ENV = "RAILSWEEP_SINGLE_RUNS"   # "1": every run through the single-run path
                                            # (benchmarks/bench_throughput.py --paths compares)
-HEAP_KEEP_BYTES = 1 << 31      # freed memory a process keeps for reuse (see retain_freed_memory)
-HEAP_MMAP_BYTES = 32 << 20     # allocations above this size are mapped apart (glibc's maximum)
-
-
-@functools.lru_cache(maxsize=None)
-def retain_freed_memory() -> bool:
-    """Let this process reuse the memory of the previous runs' histories instead of returning
-    it to the system after every run (glibc ``mallopt``: trim threshold HEAP_KEEP_BYTES, mmap
-    threshold HEAP_MMAP_BYTES; Dask's nanny sets MALLOC_TRIM_THRESHOLD_ = 64 kB). A run's
-    recorder allocates tens of MB that the kernel then writes for the first time, and on this
-    VM a first touch costs about 7 ms per MB (a 24 000-step standard-case run: 0.3-0.5 s of
-    page faults in a 0.7-1.4 s run); memory freed into the heap is reused without them. The
-    process keeps at most its peak. Returns whether the C library took the settings (False
-    on other C libraries: nothing changes)."""
-    import ctypes
-    import ctypes.util
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False
-    m_trim_threshold, m_mmap_threshold = -1, -3        # <malloc.h>
-    return bool(mallopt(m_trim_threshold, HEAP_KEEP_BYTES)
-                and mallopt(m_mmap_threshold, HEAP_MMAP_BYTES))
 
 
 def compute_batch(study: StudySpec, space: RunSpace, batch: int,
                   on_runs=None) -> tuple[dict, dict]:
     """Run one batch; returns (arrays for the store, report). ``on_runs(n)``: told as runs
     finish (:func:`run_points`)."""
-    retain_freed_memory()
     start = time.perf_counter()
     region = space.batch_region(batch)
     block = tuple(s.stop - s.start for s in region.values())
@@ -756,15 +744,23 @@ def prepare_store(study: StudySpec, path: Path, fresh: bool) -> tuple[RunSpace, 
 def local_cluster(workers: int, dashboard_address: str | None):
     """The default cluster: ``workers`` single-threaded worker processes on 127.0.0.1 with
     WORKER_ENV, each with the preload ``interrupt.WORKER_PRELOAD`` (quiet on Ctrl-C; imports what a
-    batch needs while the cluster starts) after any configured preloads."""
+    batch needs while the cluster starts) after any configured preloads.
+
+    WORKER_ENV goes in twice: into the nannies' ``distributed.nanny.pre-spawn-environ``, the
+    environment a worker process starts with (glibc reads the MALLOC_ variables only then;
+    ours replace Dask's MALLOC_TRIM_THRESHOLD_ = 64 kB), and as ``env``, set inside the worker
+    once it runs. A MALLOC_ variable exported where `railsweep run` starts is kept at the
+    spawn (Dask's rule for pre-spawn variables)."""
     import dask
     from distributed import LocalCluster
 
     preload = list(dask.config.get("distributed.worker.preload", []) or [])
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        host="127.0.0.1", env=dict(WORKER_ENV),
-                        dashboard_address=dashboard_address,
-                        preload=preload + [WORKER_PRELOAD])
+    pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **WORKER_ENV}
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": pre_spawn}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            host="127.0.0.1", env=dict(WORKER_ENV),
+                            dashboard_address=dashboard_address,
+                            preload=preload + [WORKER_PRELOAD])
 
 
 def probe_scheduler(address: str, timeout: float | None = None) -> None:
@@ -815,7 +811,14 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
 
 
 def connect(scheduler: str | None, workers: int, dashboard_address: str | None):
-    """(client, cluster or None): the existing scheduler, or a new LocalCluster."""
+    """(client, cluster or None): the existing scheduler, or a new LocalCluster.
+
+    The workers of an existing scheduler run with the environment they were started with:
+    start them with WORKER_ENV (``env NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 ...
+    MALLOC_TRIM_THRESHOLD_=2147483648 MALLOC_MMAP_THRESHOLD_=33554432 dask worker ...``; the
+    nanny passes an exported MALLOC_TRIM_THRESHOLD_ on instead of its 64 kB) or the same in
+    their ``distributed.nanny.pre-spawn-environ``. Without the MALLOC_ pair every run's
+    histories fault in fresh pages (see WORKER_ENV); results do not change."""
     from distributed import Client
     try:
         if scheduler:
@@ -1269,7 +1272,9 @@ def _run_inline(study, space, path, pending, runs_done_before, progress, out, tq
     retried like a Dask task (``BATCH_RETRIES``). The batch runs in a thread (the kernels
     release the GIL), so Ctrl-C and SIGTERM reach the main thread at once: the run then ends
     as with a cluster, the lock's token is revoked and the batch, should it finish, writes
-    nothing. Returns (failed batches, runs)."""
+    nothing. This process has the malloc settings it started with (glibc's defaults unless
+    the MALLOC_ variables of WORKER_ENV were exported before `railsweep run`). Returns
+    (failed batches, runs)."""
     print(f"running {len(pending)} batch(es) in this process (nothing to share out over "
           f"workers, no cluster started)", file=out, flush=True)
     study_json = study.to_json()

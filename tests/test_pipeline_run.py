@@ -876,3 +876,60 @@ def test_worker_silence__turns_off_the_heartbeat_error_log_of_a_worker():
     finally:
         for name, level in levels.items():
             logging.getLogger(name).setLevel(level)
+
+
+def _heap_reuse() -> dict:
+    """In this process: the environment it started with (/proc/self/environ: what glibc read),
+    its environment now, and the page faults of six rounds of allocating, writing and freeing
+    two 19 MB arrays (a run's recorder histories)."""
+    import resource
+    started = dict(item.split("=", 1) for item in
+                   Path("/proc/self/environ").read_bytes().decode().split("\0") if "=" in item)
+    faults = []
+    for _ in range(6):
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        first, second = np.ones(19 << 17), np.ones(19 << 17)
+        del first, second
+        faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+    return {"started": started, "now": dict(os.environ), "faults": faults}
+
+
+HEAP_REUSE_CODE = f"""
+import json, os, resource, numpy as np
+from pathlib import Path
+{__import__("inspect").getsource(_heap_reuse)}
+print(json.dumps(_heap_reuse()["faults"]))
+"""
+
+
+def test_local_cluster_workers__start_with_worker_env_and_reuse_freed_memory(session_cluster):
+    """Dask's nanny sets MALLOC_TRIM_THRESHOLD_ = 64 kB in a worker's starting environment;
+    WORKER_ENV must win there, where glibc reads it (``env=`` alone sets os.environ only once
+    the worker runs). The reference: the same allocations in a process started with Dask's
+    setting fault in every round."""
+    import json
+
+    from distributed import Client
+
+    if session_cluster is None:
+        cluster = pipeline_run.local_cluster(1, ":0")
+        client = Client(cluster)
+    else:
+        (client, _), cluster = session_cluster(None, 2, ":0"), None
+    try:
+        workers = client.run(_heap_reuse)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    env = {name: value for name, value in os.environ.items() if not name.startswith("MALLOC_")}
+    dask_default = subprocess.run([sys.executable, "-c", HEAP_REUSE_CODE], check=True,
+                                  capture_output=True, text=True,
+                                  env={**env, "MALLOC_TRIM_THRESHOLD_": "65536"})
+    reference = json.loads(dask_default.stdout)
+    assert min(reference[1:]) > 100, reference      # fresh pages in every round
+    for worker in workers.values():
+        for name, value in pipeline_run.WORKER_ENV.items():
+            assert worker["started"].get(name) == value, (name, worker["started"].get(name))
+            assert worker["now"].get(name) == value, name
+        assert max(worker["faults"][1:]) * 20 < min(reference[1:]), (worker["faults"], reference)
