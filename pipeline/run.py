@@ -50,8 +50,6 @@ import importlib.util
 import math
 import os
 import shutil
-import socket
-import struct
 import sys
 import threading
 import time
@@ -104,7 +102,7 @@ MESSAGES_KEPT = 5    # failure messages a batch sends back (the codes of all run
 MESSAGES_SHOWN = 10  # failure messages printed per session
 BATCH_RETRIES = 2    # Dask retries of a batch that raised (batches are pure, writes idempotent)
 CONNECT_TIMEOUT_S = 20.0   # bound on reaching an existing scheduler, handshake included
-HANDSHAKE_MAX_BYTES = 1 << 20   # a Dask handshake is a few hundred bytes
+HANDSHAKE_MARGIN_S = 0.2   # of it, left to the handshake once distributed's connection retries end
 DAF_SANITY_BOUND = 10.0    # a DAF above this is flagged (run_warnings); measured wheel-flat
                            # impacts, the harshest common case, stay below ~5
 OUT_OF_CONTACT_FRACTION = 0.5   # a wheel out of contact longer than this share of the window
@@ -764,50 +762,60 @@ def local_cluster(workers: int, dashboard_address: str | None):
 
 
 def probe_scheduler(address: str, timeout: float | None = None) -> None:
-    """Check, within ``timeout`` seconds in all, that a tcp:// address answers like a Dask
-    scheduler: it accepts the connection and sends a handshake frame of plausible size (the
-    first 8 bytes of a Dask TCP message are its length). ClusterError otherwise; other
-    protocols are left to distributed.
+    """Check, within ``timeout`` seconds in all (default CONNECT_TIMEOUT_S), that a tcp://
+    address answers like a Dask scheduler, through distributed's own comm-level connect
+    (``distributed.comm.connect``: the connection, retried as distributed retries it, then the
+    Dask handshake, read and decoded by distributed), closed at once. ClusterError (one line)
+    otherwise; other protocols are left to distributed.
 
-    distributed's own timeouts do not bound this (distributed 2026.11.0, checked with the two
-    servers of tests/test_reliability.py): against a server that accepts and never answers,
-    ``Client(address, timeout=2)`` with ``distributed.comm.timeouts.connect = 2s`` was still
-    waiting after 120 s; against one that answers with an HTTP reply it raised MemoryError
-    allocating the 3 EiB frame the reply's first 8 bytes announce."""
-    protocol, _, rest = address.partition("://")
-    if protocol != "tcp":
+    distributed's timeout bounds the connection, not the handshake (dask/distributed#7698;
+    distributed 2026.11.0, checked with the two servers of tests/test_reliability.py): against
+    a server that accepts and never answers, ``Client(address, timeout=2)`` was still waiting
+    after 120 s. So the whole connect runs under one ``asyncio.wait_for`` of ``timeout``, and
+    distributed's connection retries end HANDSHAKE_MARGIN_S before it (or sooner, after its
+    own ``distributed.comm.timeouts.connect``), so that a connection that never came is told
+    from a handshake that never came. Against a server that answers with an HTTP reply the
+    handshake's decoding raises (MemoryError allocating the 3 EiB frame the reply's first 8
+    bytes announce): it does not speak the Dask protocol."""
+    import asyncio
+
+    import dask
+    from dask.utils import parse_timedelta
+    from distributed.comm import CommClosedError
+    from distributed.comm import connect as comm_connect
+
+    if not address.startswith("tcp://"):
         return
-    host, _, port = rest.rpartition(":")
-    host = host.strip("[]")
     timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
-    deadline = time.monotonic() + timeout
+    connection_s = min(parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"),
+                                       "seconds"),
+                       max(timeout - HANDSHAKE_MARGIN_S, timeout / 2))
 
-    def remaining() -> float:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            raise socket.timeout()
-        return left
+    async def handshake():
+        comm = await asyncio.wait_for(comm_connect(address, timeout=connection_s), timeout)
+        await comm.close()
 
     what = f"the Dask scheduler at {address}"
     try:
-        with socket.create_connection((host, int(port)), timeout=remaining()) as sock:
-            header = b""
-            while len(header) < 8:
-                sock.settimeout(remaining())
-                chunk = sock.recv(8 - len(header))
-                if not chunk:
-                    raise ClusterError(f"cannot connect to {what}: it closed the connection "
-                                       f"without a Dask handshake")
-                header += chunk
-            (length,) = struct.unpack("<Q", header)
-            if not 0 < length <= HANDSHAKE_MAX_BYTES:
-                raise ClusterError(f"cannot connect to {what}: it does not speak the Dask "
-                                   f"protocol (first frame announces {length:.3g} bytes)")
-    except socket.timeout:
+        asyncio.run(handshake())
+    except asyncio.TimeoutError:
         raise ClusterError(f"cannot connect to {what}: no Dask handshake within {timeout:g} s "
                            f"(is it a Dask scheduler?)") from None
-    except OSError as error:
-        raise ClusterError(f"cannot connect to {what} ({_store.describe_error(error)})") from None
+    except CommClosedError:
+        raise ClusterError(f"cannot connect to {what}: it closed the connection without a Dask "
+                           f"handshake") from None
+    except OSError as error:   # no connection within the bound
+        reason = error   # the system's reason of the last attempt, if it failed with one
+        while reason is not None and not (isinstance(reason, OSError) and reason.strerror):
+            reason = reason.__cause__ or reason.__context__
+        why = _store.describe_error(reason) if reason is not None else (
+            "nothing accepted it; is the scheduler running?")
+        raise ClusterError(f"cannot connect to {what}: no connection within {connection_s:.3g} "
+                           f"s ({why})") from None
+    except Exception as error:   # noqa: BLE001 - what distributed's decoding of a reply raised
+        raise ClusterError(f"cannot connect to {what}: it does not speak the Dask protocol "
+                           f"({type(error).__name__} decoding its reply as a Dask "
+                           f"handshake)") from None
 
 
 def connect(scheduler: str | None, workers: int, dashboard_address: str | None):

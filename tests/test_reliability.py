@@ -386,11 +386,66 @@ def _garbage_server():
     return server, None
 
 
+def _scheduler():
+    """A real Dask scheduler (a LocalCluster without workers) on a local tcp address."""
+    from distributed import LocalCluster
+    cluster = LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=":0")
+    return cluster, cluster.scheduler_address
+
+
+@pytest.mark.parametrize("kind, expected", [
+    ("silent", "no Dask handshake within 1 s (is it a Dask scheduler?)"),
+    ("garbage", "it does not speak the Dask protocol"),
+    ("closed_port", "no connection within"),
+    ("scheduler", None),
+])
+def test_probe_scheduler__bounded_by_its_timeout_and_a_real_scheduler_passes(kind, expected):
+    """The probe runs in a thread so that an unbounded wait fails the test instead of hanging
+    it."""
+    import threading
+
+    from railsweep.pipeline.errors import ClusterError
+
+    server = None
+    if kind == "scheduler":
+        server, address = _scheduler()
+    elif kind == "closed_port":
+        address = _closed_port()
+    else:
+        server, _ = (_silent_server if kind == "silent" else _garbage_server)()
+        address = "tcp://127.0.0.1:%d" % server.getsockname()[1]
+    outcome = {}
+
+    def probe():
+        try:
+            pipeline_run.probe_scheduler(address, timeout=1.0)
+            outcome["error"] = None
+        except ClusterError as error:
+            outcome["error"] = str(error)
+
+    thread = threading.Thread(target=probe, daemon=True)
+    started = time.monotonic()
+    try:
+        thread.start()
+        thread.join(10.0)
+        elapsed = time.monotonic() - started
+    finally:
+        if server is not None:
+            server.close()
+    assert not thread.is_alive(), f"the probe of a {kind} server still waits after 10 s"
+    assert elapsed < 1.0 + 0.5, elapsed
+    if expected is None:
+        assert outcome["error"] is None
+    else:
+        error = outcome["error"]
+        assert error.startswith(f"cannot connect to the Dask scheduler at {address}: "), error
+        assert expected in error and "\n" not in error, error
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kind, expected", [
     ("silent", "no Dask handshake within 2 s"),
-    ("garbage", "it does not speak the Dask protocol (first frame announces "
-                f"{int.from_bytes(b'HTTP/1.1', 'little'):.3g} bytes)"),
+    ("garbage", "it does not speak the Dask protocol"),
 ])
 def test_hostile_scheduler__one_line_error_within_the_timeout(kind, expected, partial_store,
                                                              monkeypatch, capsys):
