@@ -653,7 +653,7 @@ def compare_paths(argv) -> dict:
 
 def with_worker_malloc() -> None:
     """Start this script again (``os.execve``) with the glibc malloc settings of the Dask
-    workers (the MALLOC_ variables of ``pipeline.run.WORKER_ENV``) unless it started with them:
+    workers (the MALLOC_ variables of ``pipeline.execute.run.WORKER_ENV``) unless it started with them:
     glibc reads them only when a process starts. The serial pass then reuses freed memory as
     the workers do, and the ``railsweep run`` commands inherit them, so a batch they run in
     their own process does too."""
