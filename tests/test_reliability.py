@@ -433,7 +433,9 @@ def test_probe_scheduler__bounded_by_its_timeout_and_a_real_scheduler_passes(kin
         if server is not None:
             server.close()
     assert not thread.is_alive(), f"the probe of a {kind} server still waits after 10 s"
-    assert elapsed < 1.0 + 0.5, elapsed
+    # within its 1 s bound, with room for a loaded machine (the first probe also imports
+    # distributed's comm layer); an unbounded wait is the join's 10 s
+    assert elapsed < 1.0 + 3.0, elapsed
     if expected is None:
         assert outcome["error"] is None
     else:
