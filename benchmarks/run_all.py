@@ -16,7 +16,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 SCRIPTS = ("kernel", "batched", "scaling", "compile", "throughput", "two_rails", "window",
-           "startup")
+           "lateral", "startup")
 
 
 def main(argv=None) -> int:
