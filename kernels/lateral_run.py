@@ -74,8 +74,12 @@ creepage velocities (Newmark: v1 = c1 u1 + h), so each step is the Sherman-Morri
 solve of the low-rank update: with y = S0^-1 b and the columns Z = S0^-1 B of the contact
 directions (the influence columns of the rail DOFs under the wheels, cached while a wheel is on
 the element, as in :mod:`railsweep.kernels.integrate`), p solves the 2 n_wheels system
-(I - L(B^T-observations of Z)) p = L(observations of y), then u1 = S0^-1 (b + B p). With
-saturation the factors e_i are found by fixed-point iteration of that small system. The flange
+(I - L(B^T-observations of Z)) p = L(observations of y), then u1 = S0^-1 (b + B p). That last
+solve starts from y (:func:`local_resolve`): B p changes the substitutions only in the rows it
+reaches, so they are redone over those rows alone, each pass stopping where its rows come out bit
+for bit as before; b and y's forward substitution are formed in one pass over the rows
+(:func:`predictor_forward`). The numbers are those of two full banded solves per step, bit for
+bit. With saturation the factors e_i are found by fixed-point iteration of that small system. The flange
 spring is one more piecewise-linear term of L on the same observations (d_i), so it is
 condensed with the creep: from the last step's contact set, solve, mark the wheels with
 s d_i > c in contact, and solve again until the set repeats (the saturation iteration inside
@@ -104,6 +108,7 @@ oracle of the tests.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -132,6 +137,10 @@ DOF_KINDS = ("lateral", "roll", "yaw")
 ONE_WAY_NOTE = ("one-way coupling: Q(t) from the vertical run; the lateral motion's load transfer "
                 "back into the vertical dynamics is not modelled")
 N_OBSERVATIONS = 10   # per wheel: y, psi, y', psi', N u, N u', N' u, g P_y, r_y, r_y'
+# the kernel's work over a run, run_lateral_kernel's counts: condensed systems solved, steps solved
+# again because the flange contact set changed, influence columns computed, rows re-solved
+COUNTS = ("condensed_solves", "flange_repeats", "influence_columns", "resolved_rows")
+COUNT_SOLVES, COUNT_FLANGE_REPEATS, COUNT_COLUMNS, COUNT_RESOLVED_ROWS = range(len(COUNTS))
 
 
 @dataclass(frozen=True)
@@ -460,10 +469,10 @@ def _solve_at_factors(base, units, loads, unit, geometry, use_table, local, spee
 
 @njit(cache=True)
 def _solve_contact(base, units, loads, unit, geometry, use_table, local, speed, friction, saturate, tolerance,
-                   max_iter, active, flange, p, scale, work, creep, system):
+                   max_iter, active, flange, p, scale, work, creep, system, counts):
     """p of (I - J) p = L(base), J[:, j] = L(units[j]) (units: the observations of the unit
     contact forces' responses) at the flange contacts active; with saturation the factors
-    scale are iterated to a fixed point. Returns True on convergence."""
+    scale are iterated to a fixed point. Returns True on convergence; counts the solves."""
     n_w = p.size // 2
     scale[:] = 1.0
     ones = np.ones(n_w)
@@ -471,6 +480,7 @@ def _solve_contact(base, units, loads, unit, geometry, use_table, local, speed, 
     for _ in range(max_iter):
         _solve_at_factors(base, units, loads, unit, geometry, use_table, local, speed, scale, active, flange, p,
                           work, creep, system)
+        counts[COUNT_SOLVES] += 1
         if not saturate:
             return True
         solution[:, :] = base
@@ -485,23 +495,28 @@ def _solve_contact(base, units, loads, unit, geometry, use_table, local, speed, 
         if change <= tolerance:   # p at the converged factors
             _solve_at_factors(base, units, loads, unit, geometry, use_table, local, speed, scale, active, flange,
                               p, work, creep, system)
+            counts[COUNT_SOLVES] += 1
             return True
     return False
 
 
 @njit(cache=True)
 def _solve_wheel_rail(base, units, loads, unit, geometry, use_table, local, speed, friction, saturate, tolerance,
-                      max_iter, use_flange, flange, active, flange_force, relative, p, scale, work, creep, system):
+                      max_iter, use_flange, flange, active, flange_force, relative, p, scale, work, creep, system,
+                      counts):
     """p of one step with the flange contacts decided: from the contact set active (the last
     step's), solve (_solve_contact), mark in contact every wheel whose d_i passes its flangeway
     clearance towards its rail (s d_i > c), and solve again until the set repeats; flange_force[i]
     = k_f (d_i - s c) of the wheels in contact (the flange's force on the rail, positive left),
-    0 elsewhere; relative[i] = d_i of the solution. Returns a status code."""
+    0 elsewhere; relative[i] = d_i of the solution. Returns a status code; counts the solves
+    and the repeats."""
     n_w = active.size
     solution = np.empty((n_w, N_OBSERVATIONS))
-    for _ in range(max_iter):
+    for attempt in range(max_iter):
+        if attempt > 0:
+            counts[COUNT_FLANGE_REPEATS] += 1
         if not _solve_contact(base, units, loads, unit, geometry, use_table, local, speed, friction, saturate,
-                              tolerance, max_iter, active, flange, p, scale, work, creep, system):
+                              tolerance, max_iter, active, flange, p, scale, work, creep, system, counts):
             return SATURATION_NOT_CONVERGED
         flange_force[:] = 0.0
         solution[:, :] = base
@@ -538,12 +553,224 @@ def _add_contact_loads(p, step_dofs, step_shapes, wheelset_dofs, track, vehicle)
 
 
 @njit(cache=True)
+def band_rows(band):
+    """Row form of ``banded.band_symv_add(band, x, out, 1.0)`` without its zero entries:
+    (start, source, value) of the terms row i receives from the rows above it (band[j, i - j],
+    j ascending, the order that product scatters them) and (own_start, own_source, own_value)
+    of its own row's terms (band[i, k], k ascending, summed apart and then added), so
+    :func:`predictor_forward` adds the same nonzero products in the same order."""
+    n, width = band.shape
+    count = np.zeros(n + 1, np.int64)
+    own_count = np.zeros(n + 1, np.int64)
+    for j in range(n):
+        for k in range(min(width, n - j)):
+            if band[j, k] != 0.0:
+                own_count[j + 1] += 1
+                if k > 0:
+                    count[j + k + 1] += 1
+    start = np.cumsum(count)
+    own_start = np.cumsum(own_count)
+    source = np.empty(start[n], np.int64)
+    value = np.empty(start[n])
+    own_source = np.empty(own_start[n], np.int64)
+    own_value = np.empty(own_start[n])
+    fill = start[:-1].copy()
+    own_fill = own_start[:-1].copy()
+    for j in range(n):   # rows in ascending order: each target row's terms arrive j ascending
+        for k in range(min(width, n - j)):
+            entry = band[j, k]
+            if entry != 0.0:
+                own_source[own_fill[j]] = j + k
+                own_value[own_fill[j]] = entry
+                own_fill[j] += 1
+                if k > 0:
+                    source[fill[j + k]] = j
+                    value[fill[j + k]] = entry
+                    fill[j + k] += 1
+    return start, source, value, own_start, own_source, own_value
+
+
+@njit(cache=True)
+def predictor_forward(factor, mass_band, damping_rows, inertia, viscous, rhs, forward):
+    """rhs = M inertia + C viscous, the uncoupled step's right-hand side, and forward = L^-1 rhs
+    in one pass over the rows, bit for bit what ``rhs[:] = 0; band_symv_add(M, inertia, rhs,
+    1.0); band_symv_add(C, viscous, rhs, 1.0)`` and band_forward give: row i takes the terms
+    of the rows above it (j ascending, as those products scatter them), then its own row's sum,
+    for M and then for C (damping_rows: C's nonzero entries in that order, :func:`band_rows`;
+    the few per support: for finite values leaving the zero entries out changes no bit, as a
+    sum that starts at +0 never becomes -0 and adding a signed zero to it leaves it as it is),
+    then its forward substitution (band_forward's order). A band of width
+    7 (the two-rail discrete track) takes straight-line code for its inner rows; the row sums
+    are written out (a helper per row, handed the row form's arrays, costs a reference count
+    per array and call)."""
+    n, width = factor.shape
+    c_start, c_source, c_value, c_own_start, c_own_source, c_own_value = damping_rows
+    for i in range(n):
+        s = 0.0
+        if width == 7 and 6 <= i < n - 6:
+            s += mass_band[i - 6, 6] * inertia[i - 6]
+            s += mass_band[i - 5, 5] * inertia[i - 5]
+            s += mass_band[i - 4, 4] * inertia[i - 4]
+            s += mass_band[i - 3, 3] * inertia[i - 3]
+            s += mass_band[i - 2, 2] * inertia[i - 2]
+            s += mass_band[i - 1, 1] * inertia[i - 1]
+            acc = mass_band[i, 0] * inertia[i]
+            acc += mass_band[i, 1] * inertia[i + 1]
+            acc += mass_band[i, 2] * inertia[i + 2]
+            acc += mass_band[i, 3] * inertia[i + 3]
+            acc += mass_band[i, 4] * inertia[i + 4]
+            acc += mass_band[i, 5] * inertia[i + 5]
+            acc += mass_band[i, 6] * inertia[i + 6]
+        else:
+            for j in range(max(0, i - width + 1), i):
+                s += mass_band[j, i - j] * inertia[j]
+            acc = mass_band[i, 0] * inertia[i]
+            for k in range(1, min(width, n - i)):
+                acc += mass_band[i, k] * inertia[i + k]
+        s += acc
+        for q in range(c_start[i], c_start[i + 1]):
+            s += c_value[q] * viscous[c_source[q]]
+        first, last = c_own_start[i], c_own_start[i + 1]
+        if last > first:
+            acc = c_own_value[first] * viscous[c_own_source[first]]
+            for q in range(first + 1, last):
+                acc += c_own_value[q] * viscous[c_own_source[q]]
+            s += acc
+        rhs[i] = s
+        if width == 7 and i >= 6:
+            s -= factor[i - 6, 6] * forward[i - 6]
+            s -= factor[i - 5, 5] * forward[i - 5]
+            s -= factor[i - 4, 4] * forward[i - 4]
+            s -= factor[i - 3, 3] * forward[i - 3]
+            s -= factor[i - 2, 2] * forward[i - 2]
+            s -= factor[i - 1, 1] * forward[i - 1]
+        else:
+            for j in range(max(0, i - width + 1), i):
+                s -= factor[j, i - j] * forward[j]
+        forward[i] = s * factor[i, 0]
+
+
+@njit(cache=True)
+def back_substitute_into(factor, forward, out):
+    """out = L^-T forward, band_back_substitute's arithmetic (forward left as it is); straight-line
+    code for the inner rows of a band of width 7."""
+    n, width = factor.shape
+    for j in range(n - 1, -1, -1):
+        s = forward[j]
+        if width == 7 and j + 6 < n:
+            s -= factor[j, 1] * out[j + 1]
+            s -= factor[j, 2] * out[j + 2]
+            s -= factor[j, 3] * out[j + 3]
+            s -= factor[j, 4] * out[j + 4]
+            s -= factor[j, 5] * out[j + 5]
+            s -= factor[j, 6] * out[j + 6]
+        else:
+            for k in range(1, min(width, n - j)):
+                s -= factor[j, k] * out[j + k]
+        out[j] = s * factor[j, 0]
+
+
+@njit(cache=True)
+def _same_bits(a, b):
+    """a and b are the same double, bit for bit (NaN never; +0 and -0 told apart)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+@njit(cache=True)
+def local_resolve(factor, rhs, forward, solution, loaded, segments):
+    """solution <- (L L^T)^-1 rhs after rhs changed at the DOFs loaded (sorted), in place, where
+    forward = L^-1 (rhs before the change) and solution = L^-T forward: bit for bit what
+    band_solve(factor, rhs) gives, visiting only the rows the change reaches.
+
+    A row of the forward substitution depends on its right-hand side and the width - 1 rows
+    before it, a row of the back substitution on its forward value and the width - 1 rows after
+    it. So the forward pass starts at the first loaded DOF and, once width - 1 consecutive rows
+    come out bit for bit as before and no loaded DOF is next, every row up to the next loaded
+    DOF is unchanged too; the back pass starts at the last row whose forward value changed and
+    stops the same way below the changed rows. (The change decays along the band, so it stops
+    once it is below the last bit of the old values; where those are exactly zero it runs on
+    until the change underflows.) segments (n, 2) is workspace. Returns the rows visited."""
+    n, width = factor.shape
+    quiet_rows = width - 1
+    n_loaded = loaded.size
+    n_segments = 0
+    visited = 0
+    q = 0
+    while q < n_loaded:
+        i = loaded[q]
+        segments[n_segments, 0] = i
+        changed = i
+        quiet = 0
+        while i < n:
+            s = rhs[i]
+            for j in range(max(0, i - width + 1), i):
+                s -= factor[j, i - j] * forward[j]
+            value = s * factor[i, 0]
+            if _same_bits(value, forward[i]):
+                quiet += 1
+            else:
+                quiet = 0
+                changed = i
+            forward[i] = value
+            visited += 1
+            while q < n_loaded and loaded[q] <= i:
+                q += 1
+            i += 1
+            if quiet >= quiet_rows and (q >= n_loaded or loaded[q] > i):
+                break
+        segments[n_segments, 1] = changed
+        n_segments += 1
+    k = n_segments - 1
+    while k >= 0:
+        j = segments[k, 1]
+        quiet = 0
+        while j >= 0:
+            s = forward[j]
+            for m in range(1, min(width, n - j)):
+                s -= factor[j, m] * solution[j + m]
+            value = s * factor[j, 0]
+            if _same_bits(value, solution[j]):
+                quiet += 1
+            else:
+                quiet = 0
+            solution[j] = value
+            visited += 1
+            while k >= 0 and segments[k, 0] >= j:
+                k -= 1
+            j -= 1
+            inside = k >= 0 and segments[k, 1] >= j
+            if quiet >= quiet_rows and not inside:
+                break
+    return visited
+
+
+@njit(cache=True)
+def _loaded_dofs(step_dofs, loaded):
+    """The distinct track DOFs of step_dofs (wheel, 4) in ascending order into loaded; returns
+    their count."""
+    count = 0
+    for i in range(step_dofs.shape[0]):
+        for a in range(4):
+            d = step_dofs[i, a]
+            at = count
+            while at > 0 and loaded[at - 1] > d:
+                at -= 1
+            if at > 0 and loaded[at - 1] == d:
+                continue
+            for m in range(count, at, -1):
+                loaded[m] = loaded[m - 1]
+            loaded[at] = d
+            count += 1
+    return count
+
+
+@njit(cache=True)
 def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, vehicle_damping,
                        vehicle_stiffness, vehicle_force, wheelset_dofs, dofs, shapes, slopes, flexibility,
                        slots, n_slots, rail_position, rail_slope, loads, unit, geometry, speed, dt,
                        friction, saturate, tolerance, max_iter, use_flange, flange, use_table, table,
                        gravitational, track_u, vehicle_u, vehicle_v, out_force, out_rail, out_vehicle,
-                       out_flange):
+                       out_flange, counts):
     """Newmark average-acceleration run of the lateral vehicle on the lateral track (module
     docstring). Inputs per step t and wheel i: dofs, shapes, slopes [4], flexibility, slots,
     rail_position r_y [m], rail_slope r_y' [-], loads Q [N]; use_flange, flange = (clearance [m],
@@ -552,9 +779,17 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     gravitational: whether its F_g acts), else the linear geometry. Initial state: track_u (at rest), vehicle_u,
     vehicle_v. Outputs: out_force[t, i] = (P_y, P_psi) (the flange's force included),
     out_rail[t, i] the rail's elastic lateral displacement under the wheel [m, left],
-    out_vehicle[t] = (u, v, a), out_flange[t, i] the flange's force on the rail [N, left].
+    out_vehicle[t] = (u, v, a), out_flange[t, i] the flange's force on the rail [N, left];
+    counts (N_COUNTS,) int64 the work done (:data:`COUNTS`), added to.
     Returns a status code (OK, NON_FINITE, SATURATION_NOT_CONVERGED, FACTOR_FAILED,
-    FLANGE_NOT_CONVERGED)."""
+    FLANGE_NOT_CONVERGED).
+
+    Per step: one pass forms the uncoupled right-hand side b (the mass and damping products)
+    with the forward substitution of y = S0^-1 b, one the back substitution; the rates of y
+    only where the wheels observe them; the condensed contact; u1 = S0^-1 (b + B p) by
+    :func:`local_resolve` from y (the rows the loads reach); one pass for Newmark's rates and
+    the next step's history terms. Every number is what the two full banded solves per step of
+    the textbook form give, bit for bit (tests/test_lateral_run.py)."""
     beta, gamma = 0.25, 0.5
     c0 = 1.0 / (beta * dt * dt)
     c1 = gamma / (beta * dt)
@@ -562,6 +797,8 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     c3 = 1.0 / (2.0 * beta) - 1.0
     c4 = gamma / beta - 1.0
     c5 = dt * (gamma / (2.0 * beta) - 1.0)
+    rate_v = 1.0 - gamma / beta                       # v1 = c1 (u1 - u) + rate_v v + rate_a a
+    rate_a = dt * (1.0 - gamma / (2.0 * beta))
     n_t = mass_band.shape[0]
     n_v = vehicle_mass.shape[0]
     n_w = dofs.shape[1]
@@ -570,6 +807,7 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     mass_factor, ok_mass = band_factor(mass_band)
     if not (ok and ok_mass):
         return FACTOR_FAILED
+    damping_rows = band_rows(damping_band)
     vehicle_step_inverse = np.linalg.inv(c0 * vehicle_mass + c1 * vehicle_damping + vehicle_stiffness)
     vehicle_mass_inverse = np.linalg.inv(vehicle_mass)
 
@@ -594,9 +832,15 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     creep = np.empty((n_w, 2))
     system = np.empty((k, k))
     rhs = np.empty(n_t)
+    forward = np.empty(n_t)
+    y = np.empty(n_t)
+    inertia = np.empty(n_t)     # c0 u + c2 v + c3 a: multiplied by M in the next right-hand side
+    viscous = np.empty(n_t)     # c1 u + c4 v + c5 a: multiplied by C
+    rate = np.empty(n_t)        # the rate part of y, at the observed DOFs only
     rhs_v = np.empty(n_v)
-    history = np.empty(n_t)
     history_v = np.empty(n_v)
+    loaded = np.empty(4 * n_w, np.int64)
+    segments = np.empty((4 * n_w, 2), np.int64)
 
     # initial acceleration: M a0 = B p0 - C v0 - K u0 (+ F_ext), p0 explicit in the state but for
     # the clamped field g P_y, which is solved with it
@@ -613,7 +857,7 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
         _linearise(table, relative, gravitational, local)
     status = _solve_wheel_rail(base, units, loads[0], unit, geometry, use_table, local, speed, friction, saturate,
                                tolerance, max_iter, use_flange, flange, active, out_flange[0], relative, p, scale,
-                               work, creep, system)
+                               work, creep, system, counts)
     if status != OK:
         return status
     rhs[:] = 0.0
@@ -625,23 +869,24 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     a[:] = rhs
     av[:] = vehicle_mass_inverse @ rhs_v
     _record(0, p, u, uv, vv, av, dofs[0], shapes[0], flexibility[0], out_force, out_rail, out_vehicle)
+    for j in range(n_t):
+        inertia[j] = c0 * u[j] + c2 * v[j] + c3 * a[j]
+        viscous[j] = c1 * u[j] + c4 * v[j] + c5 * a[j]
 
     for t in range(1, dofs.shape[0]):
         # right-hand side of the uncoupled step and its solution y = S0^-1 b
-        history[:] = c0 * u + c2 * v + c3 * a
-        rhs[:] = 0.0
-        band_symv_add(mass_band, history, rhs, 1.0)
-        history[:] = c1 * u + c4 * v + c5 * a
-        band_symv_add(damping_band, history, rhs, 1.0)
+        predictor_forward(factor, mass_band, damping_rows, inertia, viscous, rhs, forward)
+        back_substitute_into(factor, forward, y)
         rhs_v[:] = (vehicle_force + vehicle_mass @ (c0 * uv + c2 * vv + c3 * av)
                     + vehicle_damping @ (c1 * uv + c4 * vv + c5 * av))
-        y = rhs.copy()
-        band_solve(factor, y)
         y_v = vehicle_step_inverse @ rhs_v
         # v1 = c1 u1 + h: the rate part of the observations
-        history[:] = c1 * y + (1.0 - gamma / beta) * v + dt * (1.0 - gamma / (2.0 * beta)) * a - c1 * u
-        history_v[:] = c1 * y_v + (1.0 - gamma / beta) * vv + dt * (1.0 - gamma / (2.0 * beta)) * av - c1 * uv
-        _observe(y, history, y_v, history_v, dofs[t], shapes[t], slopes[t], wheelset_dofs, base)
+        for i in range(n_w):
+            for m in range(4):
+                d = dofs[t, i, m]
+                rate[d] = c1 * y[d] + rate_v * v[d] + rate_a * a[d] - c1 * u[d]
+        history_v[:] = c1 * y_v + rate_v * vv + rate_a * av - c1 * uv
+        _observe(y, rate, y_v, history_v, dofs[t], shapes[t], slopes[t], wheelset_dofs, base)
         for i in range(n_w):
             base[i, 8] = rail_position[t, i]
             base[i, 9] = rail_slope[t, i]
@@ -654,6 +899,7 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                     columns[slot, low[slot]:high[slot]] = 0.0
                     low[slot], high[slot] = influence_column(factor, columns[slot], dof)
                     owner[slot] = dof
+                    counts[COUNT_COLUMNS] += 1
         # observations of the responses to unit contact forces: the condensed (k x k) coupling
         units[:, :, :] = 0.0
         for j in range(k):
@@ -686,18 +932,24 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
             _linearise(table, relative, gravitational, local)
         status = _solve_wheel_rail(base, units, loads[t], unit, geometry, use_table, local, speed, friction,
                                    saturate, tolerance, max_iter, use_flange, flange, active, out_flange[t],
-                                   relative, p, scale, work, creep, system)
+                                   relative, p, scale, work, creep, system, counts)
         if status != OK:
             return status
-        # u1 = S0^-1 (b + B p), then Newmark's rates
+        # u1 = S0^-1 (b + B p) from y, then Newmark's rates and the next step's history terms
         rhs_v_new = rhs_v.copy()
         _add_contact_loads(p, dofs[t], shapes[t], wheelset_dofs, rhs, rhs_v_new)
-        band_solve(factor, rhs)
+        n_loaded = _loaded_dofs(dofs[t], loaded)
+        counts[COUNT_RESOLVED_ROWS] += local_resolve(factor, rhs, forward, y, loaded[:n_loaded], segments)
         new_v = vehicle_step_inverse @ rhs_v_new
-        acceleration = c0 * (rhs - u) - c2 * v - c3 * a
-        v += dt * ((1.0 - gamma) * a + gamma * acceleration)
-        a[:] = acceleration
-        u[:] = rhs
+        for j in range(n_t):
+            acceleration = c0 * (y[j] - u[j]) - c2 * v[j] - c3 * a[j]
+            velocity = v[j] + dt * ((1.0 - gamma) * a[j] + gamma * acceleration)
+            displacement = y[j]
+            u[j] = displacement
+            v[j] = velocity
+            a[j] = acceleration
+            inertia[j] = c0 * displacement + c2 * velocity + c3 * acceleration
+            viscous[j] = c1 * displacement + c4 * velocity + c5 * acceleration
         acceleration_v = c0 * (new_v - uv) - c2 * vv - c3 * av
         vv += dt * ((1.0 - gamma) * av + gamma * acceleration_v)
         av[:] = acceleration_v
@@ -961,8 +1213,9 @@ def run_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackModel
                          setup.loads, setup.rail_position, out_flange)
 
 
-def _run_kernel(setup: LateralSetup):
-    """(status, contact force, rail displacement, vehicle state, flange force) of the fast kernel."""
+def _run_kernel(setup: LateralSetup, counts=None):
+    """(status, contact force, rail displacement, vehicle state, flange force) of the fast kernel;
+    counts: None or an int64 array (len(COUNTS),) the kernel adds its work to."""
     model, vehicle = setup.model, setup.vehicle
     shape = setup.loads.shape
     stiffness_band, mass_band, damping_band = model.lower_bands()
@@ -980,7 +1233,8 @@ def _run_kernel(setup: LateralSetup):
         np.array([vehicle.flange_clearance, vehicle.flange_stiffness]), setup.geometry_table is not None,
         np.zeros((2, 5)) if setup.geometry_table is None else setup.geometry_table, vehicle.gravitational,
         np.zeros(model.n_dof),
-        setup.vehicle_u.copy(), setup.vehicle_v.copy(), out_force, out_rail, out_vehicle, out_flange)
+        setup.vehicle_u.copy(), setup.vehicle_v.copy(), out_force, out_rail, out_vehicle, out_flange,
+        np.zeros(len(COUNTS), np.int64) if counts is None else counts)
     return status, out_force, out_rail, out_vehicle, out_flange
 
 

@@ -12,6 +12,7 @@ from railsweep.kernels import irregularity as ir
 from railsweep.kernels import lateral_run as lr
 from railsweep.kernels import wheelrail_geometry as wg
 from railsweep.kernels import wheelset as ws
+from railsweep.kernels.banded import band_back_substitute, band_factor, band_forward, band_solve, band_symv_add
 from railsweep.kernels.lateral_track import LateralTrack, assemble_lateral, receptance
 
 R0, B = 0.46, 0.75
@@ -369,3 +370,70 @@ def test_run_lateral__refuses_inputs_with_one_line_errors():
         lr.run_lateral(vehicle, track, 10.0, 1e-3, 10, 2.0, WHEEL_LOAD, rail_profiles=(np.zeros(3), None))
     with pytest.raises(ValueError, match="two-rail lateral track"):
         lr.run_lateral(vehicle, LateralTrack(rail=presets.UIC60, n_supports=10), 10.0, 1e-3, 10, 2.0, WHEEL_LOAD)
+
+
+# --- the kernel's banded step: the same numbers as the textbook form's two full solves ---------
+
+def _step_bands(track, dt=5e-5):
+    """(factor of K + c0 M + c1 C, M, C) of a lateral track, Newmark average acceleration at dt."""
+    stiffness, mass, damping = (np.ascontiguousarray(band) for band in assemble_lateral(track).lower_bands())
+    factor, ok = band_factor(stiffness + 4.0 / dt**2 * mass + 2.0 / dt * damping)
+    assert ok
+    return factor, mass, damping
+
+
+def _bits(values):
+    return np.asarray(values).view(np.uint64)
+
+
+@pytest.mark.parametrize("foundation", ["discrete", "winkler"])
+def test_predictor_pass__gives_the_band_products_and_their_solve_bit_for_bit(foundation):
+    # rhs = M inertia + C viscous and y = S0^-1 rhs as the two band_symv_add products and
+    # band_solve give them (discrete: a band of width 7, straight-line code; Winkler: width 6)
+    layers = (dict(n_supports=60) if foundation == "discrete" else
+              dict(foundation="winkler", winkler_stiffness=5e7, winkler_damping=5e4, length=36.0))
+    factor, mass, damping = _step_bands(LateralTrack(rail=presets.UIC60, rails=2, **layers))
+    n = factor.shape[0]
+    inertia, viscous = np.random.default_rng(7).standard_normal((2, n))
+    rhs, forward, solution = np.empty(n), np.empty(n), np.empty(n)
+    lr.predictor_forward(factor, mass, lr.band_rows(damping), inertia, viscous, rhs, forward)
+    lr.back_substitute_into(factor, forward, solution)
+    expected = np.zeros(n)
+    band_symv_add(mass, inertia, expected, 1.0)
+    band_symv_add(damping, viscous, expected, 1.0)
+    assert np.array_equal(_bits(rhs), _bits(expected))
+    band_solve(factor, expected)
+    assert np.array_equal(_bits(solution), _bits(expected))
+
+
+@pytest.mark.parametrize("ahead", ["moving", "at rest"])
+def test_local_resolve__equals_a_full_band_solve_bit_for_bit_visiting_fewer_rows(ahead):
+    # two bogies' rail DOFs loaded anew after y = S0^-1 b: the local re-solve from y gives
+    # band_solve(b + B p) bit for bit; with the track ahead of the loads at rest (b = 0 there)
+    # the change runs on until it underflows, still short of a full solve's 2 n rows
+    track = LateralTrack(rail=presets.UIC60, rails=2, n_supports=240)
+    factor, _, _ = _step_bands(track)
+    n = factor.shape[0]
+    rng = np.random.default_rng(3)
+    rhs = rng.standard_normal(n)
+    if ahead == "at rest":
+        rhs[2080:] = 0.0
+    forward = rhs.copy()
+    band_forward(factor, forward)
+    solution = forward.copy()
+    band_back_substitute(factor, solution)
+    bogie = np.array([0, 1, 3, 4, 68, 69, 71, 72])   # v, theta of both rails' nodes, two wheelsets
+    loaded = np.concatenate([1200 + bogie, 2000 + bogie])
+    rhs[loaded] += 1e4 * rng.standard_normal(loaded.size)
+    expected = rhs.copy()
+    band_solve(factor, expected)
+    visited = lr.local_resolve(factor, rhs, forward, solution, loaded, np.empty((loaded.size, 2), np.int64))
+    assert np.array_equal(_bits(solution), _bits(expected))
+    assert visited < n
+
+
+def test_loaded_dofs__are_the_distinct_dofs_in_ascending_order():
+    step_dofs = np.array([[40, 41, 44, 45], [12, 13, 16, 17], [44, 45, 48, 49]])
+    loaded = np.empty(step_dofs.size, np.int64)
+    count = lr._loaded_dofs(step_dofs, loaded)
+    assert loaded[:count].tolist() == sorted(set(step_dofs.ravel().tolist()))
