@@ -17,7 +17,14 @@ Inside the lateral call, ``lateral_run.run_from_vertical`` (the lateral run: its
 kernel, the result) and ``lateral_run._run_kernel`` (the kernel) are timed too. For diagnosis,
 the lateral kernel per step against its floor: one bare banded solve of the same step matrix
 (``banded.band_solve`` with the kernel's factor, n_steps solves in one njit loop, the
-right-hand side copied back each time; the copy is timed too).
+right-hand side copied back each time; the copy is timed too); and where a kernel step goes:
+the kernel run once more with its counts (condensed solves, flange contact-set repeats,
+influence columns, re-solved rows), and its passes timed alone over as many steps in njit loops
+on the run's own bands (the predictor: b and y = S0^-1 b, ``mass_product``, ``add_band_rows``,
+``forward_substitute`` and ``back_substitute_into``; Newmark's update, ``advance_track``; the recording, ``_record``),
+the re-solve of u1 estimated from its rows at the bare solve's cost per row, and the rest of
+the step (influence columns, the condensed contact with its flange and saturation iterations,
+the vehicle) what remains of the kernel's time.
 
 Points: 220 km/h (the grid's last speed; the issue's 3.3x was measured there) and, without
 ``--quick``, 120 km/h (its first: more steps over the same track, the same vertical window).
@@ -144,6 +151,75 @@ def solve_floor(result, n_steps: int) -> float:
     return (solves - copies) / n_steps, model.n_dof, model.half_bandwidth
 
 
+@njit(cache=True)
+def _predictor_passes(factor, mass_diagonals, damping_rows, inertia, viscous, n_steps):
+    rhs, forward, solution = np.empty(inertia.size), np.empty(inertia.size), np.empty(inertia.size)
+    for _ in range(n_steps):
+        lateral_run.mass_product(mass_diagonals, inertia, rhs)
+        lateral_run.add_band_rows(damping_rows, viscous, rhs)
+        lateral_run.forward_substitute(factor, rhs, forward)
+        lateral_run.back_substitute_into(factor, forward, solution)
+    return solution
+
+
+@njit(cache=True)
+def _update_passes(displacement, n_steps, dt):
+    n = displacement.size
+    u, v, a = np.zeros(n), np.zeros(n), np.zeros(n)
+    inertia, viscous = np.empty(n), np.empty(n)
+    c0, c1 = 4.0 / dt**2, 2.0 / dt
+    for _ in range(n_steps):
+        u[:] = 0.0   # the same work every pass, the state kept from growing
+        lateral_run.advance_track(displacement, u, v, a, inertia, viscous, c0, c1, 4.0 / dt, 1.0, 1.0, 0.0,
+                                  dt, 0.5)
+    return inertia
+
+
+def step_split(result, options, floor: float) -> dict:
+    """The lateral kernel's counts per step and its passes timed alone, process CPU [s/step]."""
+    setup = result.setup
+    start, loads = lateral_run.vertical_wheel_loads(result, options.vehicle)
+    lateral_setup = lateral_run.prepare_lateral(
+        options.vehicle, lateral_run.lateral_track_like(setup.track), setup.speed, setup.dt, loads.shape[0] - 1,
+        start, loads, rail_profiles=options.rail_profiles, friction_coefficient=options.friction_coefficient,
+        initial=options.initial, flange_contact=options.flange_contact)
+    n_steps = lateral_setup.n_steps
+    counts = np.zeros(len(lateral_run.COUNTS), np.int64)
+    begin = time.process_time()
+    status, out_force, out_rail, out_vehicle, _ = lateral_run._run_kernel(lateral_setup, counts)
+    kernel = (time.process_time() - begin) / n_steps
+    model = lateral_setup.model
+    stiffness, mass, damping = (np.ascontiguousarray(band) for band in model.lower_bands())
+    dt = lateral_setup.dt
+    factor, _ = band_factor(stiffness + 4.0 / dt**2 * mass + 2.0 / dt * damping)
+    damping_rows = lateral_run.band_rows(damping)
+    rng = np.random.default_rng(1)
+    inertia, viscous = rng.standard_normal((2, model.n_dof))
+    displacement = 1e-4 * rng.standard_normal(model.n_dof)
+    p = np.zeros(2 * lateral_setup.loads.shape[1])
+    u, uv = np.zeros(model.n_dof), np.zeros(options.vehicle.n_dof)
+    record = lambda: [lateral_run._record(t, p, u, uv, uv, uv, lateral_setup.dofs[t],  # noqa: E731
+                                          lateral_setup.shapes[t], lateral_setup.flexibility[t], out_force,
+                                          out_rail, out_vehicle) for t in range(n_steps)]
+    parts = {}
+    for name, call in (("predictor", lambda: _predictor_passes(factor, np.ascontiguousarray(mass.T), damping_rows, inertia,
+                                                      viscous, n_steps)),
+                       ("update", lambda: _update_passes(displacement, n_steps, dt))):
+        call()
+        begin = time.process_time()
+        call()
+        parts[name] = (time.process_time() - begin) / n_steps
+    record()
+    begin = time.process_time()
+    record()
+    python_loop = (time.process_time() - begin) / n_steps   # _record called from Python: an upper bound
+    per_step = {name: int(value) / n_steps for name, value in zip(lateral_run.COUNTS, counts)}
+    parts["resolve (est.)"] = per_step["resolved_rows"] * floor / (2 * model.n_dof)
+    parts["rest"] = kernel - sum(parts.values())
+    return {"kernel_s_per_step": kernel, "status": int(status), "counts_per_step": per_step,
+            "parts_s_per_step": parts, "record_from_python_s_per_step": python_loop}
+
+
 def measure(speed_kmh: float, rounds: int) -> dict:
     track, vehicle, kwargs = run_inputs(speed_kmh)
     vertical_kwargs = {key: value for key, value in kwargs.items() if key != "lateral"}
@@ -195,6 +271,22 @@ def measure(speed_kmh: float, rounds: int) -> dict:
           f"({entry['lateral_kernel_us_per_step']:.1f} us/step = {entry['kernel_over_bare_solve']:.2f}x one bare "
           f"banded solve of its step matrix, {entry['bare_solve_us_per_step']:.1f} us), its inputs and result "
           f"{entry['lateral_run_s'] - kernel:.2f} s")
+    split = step_split(result, kwargs["lateral"], floor)
+    entry["step_split"] = split
+    counts = split["counts_per_step"]
+    print(f"a kernel step ({split['kernel_s_per_step'] * 1e6:.1f} us, the kernel run again with its counts): "
+          f"{counts['condensed_solves']:.4f} condensed solves, {counts['flange_repeats']:.4f} flange contact-set "
+          f"repeats, {counts['influence_columns']:.3f} influence columns, {counts['resolved_rows']:.0f} of "
+          f"{n_dof} rows re-solved")
+    words = {"predictor": "b = M h_m + C h_c and y = S0^-1 b (the predictor's passes, timed alone)",
+             "update": "Newmark's update with the next history terms (advance_track, timed alone)",
+             "resolve (est.)": "u1 from y over the re-solved rows (at the bare solve's cost per row)",
+             "rest": "the rest: columns, condensation, contact / flange solves, vehicle, recording"}
+    common.table(["part", "us/step", "share"],
+                 [[words[name], value * 1e6, value / split["kernel_s_per_step"]]
+                  for name, value in split["parts_s_per_step"].items()])
+    print(f"(recording alone, _record called from a Python loop: at most "
+          f"{split['record_from_python_s_per_step'] * 1e6:.2f} us/step with the call's overhead)")
     print(load.line())
     return entry
 

@@ -77,9 +77,8 @@ the element, as in :mod:`railsweep.kernels.integrate`), p solves the 2 n_wheels 
 (I - L(B^T-observations of Z)) p = L(observations of y), then u1 = S0^-1 (b + B p). That last
 solve starts from y (:func:`local_resolve`): B p changes the substitutions only in the rows it
 reaches, so they are redone over those rows alone, each pass stopping where its rows come out bit
-for bit as before; b and y's forward substitution are formed in one pass over the rows
-(:func:`predictor_forward`). The numbers are those of two full banded solves per step, bit for
-bit. With saturation the factors e_i are found by fixed-point iteration of that small system. The flange
+for bit as before. The numbers are those of two full banded solves per step, bit for bit (the
+passes over the rows keep the textbook products' and substitutions' order of terms). With saturation the factors e_i are found by fixed-point iteration of that small system. The flange
 spring is one more piecewise-linear term of L on the same observations (d_i), so it is
 condensed with the creep: from the last step's contact set, solve, mark the wheels with
 s d_i > c in contact, and solve again until the set repeats (the saturation iteration inside
@@ -556,9 +555,10 @@ def _add_contact_loads(p, step_dofs, step_shapes, wheelset_dofs, track, vehicle)
 def band_rows(band):
     """Row form of ``banded.band_symv_add(band, x, out, 1.0)`` without its zero entries:
     (start, source, value) of the terms row i receives from the rows above it (band[j, i - j],
-    j ascending, the order that product scatters them) and (own_start, own_source, own_value)
-    of its own row's terms (band[i, k], k ascending, summed apart and then added), so
-    :func:`predictor_forward` adds the same nonzero products in the same order."""
+    j ascending, the order that product scatters them), (own_start, own_source, own_value) of
+    its own row's terms (band[i, k], k ascending, summed apart and then added) and rows, the
+    rows with any term, so :func:`add_band_rows` adds the same nonzero products in the same
+    order."""
     n, width = band.shape
     count = np.zeros(n + 1, np.int64)
     own_count = np.zeros(n + 1, np.int64)
@@ -587,87 +587,145 @@ def band_rows(band):
                     source[fill[j + k]] = j
                     value[fill[j + k]] = entry
                     fill[j + k] += 1
-    return start, source, value, own_start, own_source, own_value
+    rows = np.flatnonzero((start[1:] > start[:-1]) | (own_start[1:] > own_start[:-1]))
+    return start, source, value, own_start, own_source, own_value, rows
 
 
 @njit(cache=True)
-def predictor_forward(factor, mass_band, damping_rows, inertia, viscous, rhs, forward):
-    """rhs = M inertia + C viscous, the uncoupled step's right-hand side, and forward = L^-1 rhs
-    in one pass over the rows, bit for bit what ``rhs[:] = 0; band_symv_add(M, inertia, rhs,
-    1.0); band_symv_add(C, viscous, rhs, 1.0)`` and band_forward give: row i takes the terms
-    of the rows above it (j ascending, as those products scatter them), then its own row's sum,
-    for M and then for C (damping_rows: C's nonzero entries in that order, :func:`band_rows`;
-    the few per support: for finite values leaving the zero entries out changes no bit, as a
-    sum that starts at +0 never becomes -0 and adding a signed zero to it leaves it as it is),
-    then its forward substitution (band_forward's order). A band of width
-    7 (the two-rail discrete track) takes straight-line code for its inner rows; the row sums
-    are written out (a helper per row, handed the row form's arrays, costs a reference count
-    per array and call)."""
-    n, width = factor.shape
-    c_start, c_source, c_value, c_own_start, c_own_source, c_own_value = damping_rows
+def mass_product(diagonals, x, out):
+    """out = M x, bit for bit as ``out[:] = 0; band_symv_add(M, x, out, 1.0)`` gives it, from
+    M's diagonals (diagonals[k, j] = M[j + k, j]): row i adds the terms of the rows above it
+    (j ascending, as that product scatters them) to +0, then its own row's sum. The rows are
+    independent, so a band of width 7 (the two-rail discrete track) takes straight-line code
+    whose indices only add to the loop's (Numba checks a negative index at run time, which
+    kept the loop from vectorising: 8x slower)."""
+    width, n = diagonals.shape
+    first = 0
+    if width == 7:
+        first = max(n - 6, 6)
+        for i in range(n - 12):
+            s = 0.0
+            s += diagonals[6, i] * x[i]
+            s += diagonals[5, i + 1] * x[i + 1]
+            s += diagonals[4, i + 2] * x[i + 2]
+            s += diagonals[3, i + 3] * x[i + 3]
+            s += diagonals[2, i + 4] * x[i + 4]
+            s += diagonals[1, i + 5] * x[i + 5]
+            acc = diagonals[0, i + 6] * x[i + 6]
+            acc += diagonals[1, i + 6] * x[i + 7]
+            acc += diagonals[2, i + 6] * x[i + 8]
+            acc += diagonals[3, i + 6] * x[i + 9]
+            acc += diagonals[4, i + 6] * x[i + 10]
+            acc += diagonals[5, i + 6] * x[i + 11]
+            acc += diagonals[6, i + 6] * x[i + 12]
+            out[i + 6] = s + acc
     for i in range(n):
+        if 6 <= i < first:
+            continue
         s = 0.0
-        if width == 7 and 6 <= i < n - 6:
-            s += mass_band[i - 6, 6] * inertia[i - 6]
-            s += mass_band[i - 5, 5] * inertia[i - 5]
-            s += mass_band[i - 4, 4] * inertia[i - 4]
-            s += mass_band[i - 3, 3] * inertia[i - 3]
-            s += mass_band[i - 2, 2] * inertia[i - 2]
-            s += mass_band[i - 1, 1] * inertia[i - 1]
-            acc = mass_band[i, 0] * inertia[i]
-            acc += mass_band[i, 1] * inertia[i + 1]
-            acc += mass_band[i, 2] * inertia[i + 2]
-            acc += mass_band[i, 3] * inertia[i + 3]
-            acc += mass_band[i, 4] * inertia[i + 4]
-            acc += mass_band[i, 5] * inertia[i + 5]
-            acc += mass_band[i, 6] * inertia[i + 6]
-        else:
-            for j in range(max(0, i - width + 1), i):
-                s += mass_band[j, i - j] * inertia[j]
-            acc = mass_band[i, 0] * inertia[i]
-            for k in range(1, min(width, n - i)):
-                acc += mass_band[i, k] * inertia[i + k]
-        s += acc
-        for q in range(c_start[i], c_start[i + 1]):
-            s += c_value[q] * viscous[c_source[q]]
-        first, last = c_own_start[i], c_own_start[i + 1]
+        for j in range(max(0, i - width + 1), i):
+            s += diagonals[i - j, j] * x[j]
+        acc = diagonals[0, i] * x[i]
+        for k in range(1, min(width, n - i)):
+            acc += diagonals[k, i] * x[i + k]
+        out[i] = s + acc
+
+
+@njit(cache=True)
+def add_band_rows(band_rows_form, x, out):
+    """out += A x, bit for bit as ``band_symv_add(A, x, out, 1.0)`` adds it, over the rows of
+    A's row form (:func:`band_rows`: its nonzero entries in that product's order; for finite
+    values leaving the zero entries out changes no bit, since a sum started at +0 never becomes
+    -0 and adding a signed zero to it leaves it as it is). The damping: a few entries per
+    support."""
+    start, source, value, own_start, own_source, own_value, rows = band_rows_form
+    for i in rows:
+        s = out[i]
+        for q in range(start[i], start[i + 1]):
+            s += value[q] * x[source[q]]
+        first, last = own_start[i], own_start[i + 1]
         if last > first:
-            acc = c_own_value[first] * viscous[c_own_source[first]]
+            acc = own_value[first] * x[own_source[first]]
             for q in range(first + 1, last):
-                acc += c_own_value[q] * viscous[c_own_source[q]]
+                acc += own_value[q] * x[own_source[q]]
             s += acc
-        rhs[i] = s
-        if width == 7 and i >= 6:
-            s -= factor[i - 6, 6] * forward[i - 6]
-            s -= factor[i - 5, 5] * forward[i - 5]
-            s -= factor[i - 4, 4] * forward[i - 4]
-            s -= factor[i - 3, 3] * forward[i - 3]
-            s -= factor[i - 2, 2] * forward[i - 2]
-            s -= factor[i - 1, 1] * forward[i - 1]
-        else:
-            for j in range(max(0, i - width + 1), i):
-                s -= factor[j, i - j] * forward[j]
+        out[i] = s
+
+
+@njit(cache=True)
+def forward_substitute(factor, rhs, forward):
+    """forward = L^-1 rhs, band_forward's arithmetic (rhs left as it is); straight-line code with
+    indices that only add to the loop's for the inner rows of a band of width 7 (see
+    :func:`mass_product`: 1.6x faster than the same loop indexed backwards)."""
+    n, width = factor.shape
+    first = n
+    if width == 7:
+        first = min(6, n)
+    for i in range(first):
+        s = rhs[i]
+        for j in range(max(0, i - width + 1), i):
+            s -= factor[j, i - j] * forward[j]
         forward[i] = s * factor[i, 0]
+    if width == 7:
+        for i in range(n - 6):
+            s = rhs[i + 6]
+            s -= factor[i, 6] * forward[i]
+            s -= factor[i + 1, 5] * forward[i + 1]
+            s -= factor[i + 2, 4] * forward[i + 2]
+            s -= factor[i + 3, 3] * forward[i + 3]
+            s -= factor[i + 4, 2] * forward[i + 4]
+            s -= factor[i + 5, 1] * forward[i + 5]
+            forward[i + 6] = s * factor[i + 6, 0]
 
 
 @njit(cache=True)
 def back_substitute_into(factor, forward, out):
-    """out = L^-T forward, band_back_substitute's arithmetic (forward left as it is); straight-line
-    code for the inner rows of a band of width 7."""
+    """out = L^-T forward, band_back_substitute's arithmetic (forward left as it is);
+    straight-line code for the inner rows of a band of width 7, as :func:`forward_substitute`."""
     n, width = factor.shape
-    for j in range(n - 1, -1, -1):
+    last = -1
+    if width == 7:
+        last = max(n - 7, -1)
+    for j in range(n - 1, last, -1):
         s = forward[j]
-        if width == 7 and j + 6 < n:
+        for k in range(1, min(width, n - j)):
+            s -= factor[j, k] * out[j + k]
+        out[j] = s * factor[j, 0]
+    if width == 7:
+        for q in range(n - 6):
+            j = n - 7 - q
+            s = forward[j]
             s -= factor[j, 1] * out[j + 1]
             s -= factor[j, 2] * out[j + 2]
             s -= factor[j, 3] * out[j + 3]
             s -= factor[j, 4] * out[j + 4]
             s -= factor[j, 5] * out[j + 5]
             s -= factor[j, 6] * out[j + 6]
-        else:
-            for k in range(1, min(width, n - j)):
-                s -= factor[j, k] * out[j + k]
-        out[j] = s * factor[j, 0]
+            out[j] = s * factor[j, 0]
+
+
+@njit(cache=True)
+def history_terms(u, v, a, inertia, viscous, c0, c1, c2, c3, c4, c5):
+    """inertia = c0 u + c2 v + c3 a and viscous = c1 u + c4 v + c5 a: the state's terms that M and C
+    carry into the next step's right-hand side (Newmark's constants c0..c5)."""
+    for j in range(u.size):
+        inertia[j] = c0 * u[j] + c2 * v[j] + c3 * a[j]
+        viscous[j] = c1 * u[j] + c4 * v[j] + c5 * a[j]
+
+
+@njit(cache=True)
+def advance_track(displacement, u, v, a, inertia, viscous, c0, c1, c2, c3, c4, c5, dt, gamma):
+    """Newmark's update of the track to the new displacement u1, a1 = c0 (u1 - u) - c2 v - c3 a,
+    v1 = v + dt ((1 - gamma) a + gamma a1), in place, with the next step's history terms
+    (:func:`history_terms`) in the same pass."""
+    for j in range(u.size):
+        acceleration = c0 * (displacement[j] - u[j]) - c2 * v[j] - c3 * a[j]
+        velocity = v[j] + dt * ((1.0 - gamma) * a[j] + gamma * acceleration)
+        u[j] = displacement[j]
+        v[j] = velocity
+        a[j] = acceleration
+        inertia[j] = c0 * u[j] + c2 * velocity + c3 * acceleration
+        viscous[j] = c1 * u[j] + c4 * velocity + c5 * acceleration
 
 
 @njit(cache=True)
@@ -807,6 +865,7 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     mass_factor, ok_mass = band_factor(mass_band)
     if not (ok and ok_mass):
         return FACTOR_FAILED
+    mass_diagonals = np.ascontiguousarray(mass_band.T)
     damping_rows = band_rows(damping_band)
     vehicle_step_inverse = np.linalg.inv(c0 * vehicle_mass + c1 * vehicle_damping + vehicle_stiffness)
     vehicle_mass_inverse = np.linalg.inv(vehicle_mass)
@@ -869,13 +928,13 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     a[:] = rhs
     av[:] = vehicle_mass_inverse @ rhs_v
     _record(0, p, u, uv, vv, av, dofs[0], shapes[0], flexibility[0], out_force, out_rail, out_vehicle)
-    for j in range(n_t):
-        inertia[j] = c0 * u[j] + c2 * v[j] + c3 * a[j]
-        viscous[j] = c1 * u[j] + c4 * v[j] + c5 * a[j]
+    history_terms(u, v, a, inertia, viscous, c0, c1, c2, c3, c4, c5)
 
     for t in range(1, dofs.shape[0]):
         # right-hand side of the uncoupled step and its solution y = S0^-1 b
-        predictor_forward(factor, mass_band, damping_rows, inertia, viscous, rhs, forward)
+        mass_product(mass_diagonals, inertia, rhs)
+        add_band_rows(damping_rows, viscous, rhs)
+        forward_substitute(factor, rhs, forward)
         back_substitute_into(factor, forward, y)
         rhs_v[:] = (vehicle_force + vehicle_mass @ (c0 * uv + c2 * vv + c3 * av)
                     + vehicle_damping @ (c1 * uv + c4 * vv + c5 * av))
@@ -941,15 +1000,7 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
         n_loaded = _loaded_dofs(dofs[t], loaded)
         counts[COUNT_RESOLVED_ROWS] += local_resolve(factor, rhs, forward, y, loaded[:n_loaded], segments)
         new_v = vehicle_step_inverse @ rhs_v_new
-        for j in range(n_t):
-            acceleration = c0 * (y[j] - u[j]) - c2 * v[j] - c3 * a[j]
-            velocity = v[j] + dt * ((1.0 - gamma) * a[j] + gamma * acceleration)
-            displacement = y[j]
-            u[j] = displacement
-            v[j] = velocity
-            a[j] = acceleration
-            inertia[j] = c0 * displacement + c2 * velocity + c3 * acceleration
-            viscous[j] = c1 * displacement + c4 * velocity + c5 * acceleration
+        advance_track(y, u, v, a, inertia, viscous, c0, c1, c2, c3, c4, c5, dt, gamma)
         acceleration_v = c0 * (new_v - uv) - c2 * vv - c3 * av
         vv += dt * ((1.0 - gamma) * av + gamma * acceleration_v)
         av[:] = acceleration_v

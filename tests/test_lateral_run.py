@@ -396,7 +396,9 @@ def test_predictor_pass__gives_the_band_products_and_their_solve_bit_for_bit(fou
     n = factor.shape[0]
     inertia, viscous = np.random.default_rng(7).standard_normal((2, n))
     rhs, forward, solution = np.empty(n), np.empty(n), np.empty(n)
-    lr.predictor_forward(factor, mass, lr.band_rows(damping), inertia, viscous, rhs, forward)
+    lr.mass_product(np.ascontiguousarray(mass.T), inertia, rhs)
+    lr.add_band_rows(lr.band_rows(damping), viscous, rhs)
+    lr.forward_substitute(factor, rhs, forward)
     lr.back_substitute_into(factor, forward, solution)
     expected = np.zeros(n)
     band_symv_add(mass, inertia, expected, 1.0)
