@@ -305,10 +305,31 @@ def _contact_tables(positions, rails, h, phi, n_elements, rail_v, rail_theta, be
 # --- the kernel ------------------------------------------------------------------------------------
 
 @njit(cache=True)
+def wheel_coefficients(loads, unit, coefficients):
+    """coefficients[i] = (f11, f22, f23, f33) of wheel i under its load Q_i [N]
+    (creep.scaled_coefficients of Kalker's unit-load coefficients unit)."""
+    for i in range(loads.size):
+        f11, f22, f23, f33 = scaled_coefficients(loads[i], unit)
+        coefficients[i, 0] = f11
+        coefficients[i, 1] = f22
+        coefficients[i, 2] = f23
+        coefficients[i, 3] = f33
+
+
+@njit(cache=True)
 def wheel_forces(obs, loads, unit, geometry, speed, scale, out, creep):
     """(P_y [N], P_psi [N m]) of every wheel into out[2 i], out[2 i + 1] from its observations
     obs[i] = (y, psi, y', psi' of its wheelset, N u, N u', N' u of its rail, g P_y, r_y, r_y')
     (module docstring); creep[i] = (Fx, Fy) of the linear law (before saturation). Linear in obs."""
+    coefficients = np.empty((loads.size, 4))
+    wheel_coefficients(loads, unit, coefficients)
+    _wheel_forces(obs, coefficients, loads, geometry, speed, scale, out, creep)
+
+
+@njit(cache=True)
+def _wheel_forces(obs, coefficients, loads, geometry, speed, scale, out, creep):
+    """wheel_forces with each wheel's creep coefficients given (:func:`wheel_coefficients`, once
+    per step: the condensation applies the law to every unit response)."""
     lam, r0, b, eps, sigma, gravity = (geometry[0], geometry[1], geometry[2], geometry[3],
                                        geometry[4], geometry[5])
     for w in range(obs.shape[0] // 2):
@@ -322,7 +343,8 @@ def wheel_forces(obs, loads, unit, geometry, speed, scale, out, creep):
             i = left + side_index
             side = 1.0 - 2.0 * side_index
             relative = rel_l if side_index == 0 else rel_r
-            f11, f22, f23, f33 = scaled_coefficients(loads[i], unit)
+            f11, f22, f23, f33 = (coefficients[i, 0], coefficients[i, 1], coefficients[i, 2],
+                                  coefficients[i, 3])
             xi_x = -side * (lam * relative / r0 + b * obs[i, 3] / speed)
             xi_y = (obs[i, 2] + r0 * roll_rate + obs[i, 5]) / speed - obs[i, 1]
             spin = obs[i, 3] / speed - eps * relative / (b * r0)
@@ -336,12 +358,13 @@ def wheel_forces(obs, loads, unit, geometry, speed, scale, out, creep):
 
 
 @njit(cache=True)
-def tabulated_forces(obs, loads, unit, geometry, local, speed, scale, out, creep, affine):
+def tabulated_forces(obs, coefficients, loads, geometry, local, speed, scale, out, creep, affine):
     """wheel_forces with the contact geometry of a table (wheelrail_geometry.TabulatedGeometry)
     linearised per wheel about a displacement d0 (:func:`_linearise`): local[i] = (radius
     slope, radius offset, angle slope, angle offset, roll slope, gravity slope, gravity offset)
     with r_i - r0 = s (slope d + offset), (delta_i - delta0) s = slope d + offset,
-    phi' = sum over the wheelset's wheels of roll slope d_i', F_g,i / Q_i = slope d + offset.
+    phi' = sum over the wheelset's wheels of roll slope d_i', F_g,i / Q_i = slope d + offset;
+    coefficients: each wheel's (f11, f22, f23, f33) (:func:`wheel_coefficients`).
     affine False: the offsets left out (the response to unit forces, linear in obs)."""
     r0, b = geometry[1], geometry[2]
     on = 1.0 if affine else 0.0
@@ -354,7 +377,8 @@ def tabulated_forces(obs, loads, unit, geometry, local, speed, scale, out, creep
             i = left + side_index
             side = 1.0 - 2.0 * side_index
             relative = _relative(obs, i)
-            f11, f22, f23, f33 = scaled_coefficients(loads[i], unit)
+            f11, f22, f23, f33 = (coefficients[i, 0], coefficients[i, 1], coefficients[i, 2],
+                                  coefficients[i, 3])
             xi_x = -side * ((local[i, 0] * relative + on * local[i, 1]) / r0 + b * obs[i, 3] / speed)
             xi_y = (obs[i, 2] + r0 * roll_rate + obs[i, 5]) / speed - obs[i, 1]
             spin = obs[i, 3] / speed - (local[i, 2] * relative + on * local[i, 3]) / r0
@@ -398,12 +422,13 @@ def _linearise(table, relative, gravitational, local):
 
 
 @njit(cache=True)
-def _law(obs, loads, unit, geometry, use_table, local, speed, scale, out, creep, affine):
-    """The creep and gravitational forces of the linear geometry or of the linearised table."""
+def _law(obs, coefficients, loads, geometry, use_table, local, speed, scale, out, creep, affine):
+    """The creep and gravitational forces of the linear geometry or of the linearised table, at
+    each wheel's creep coefficients (:func:`wheel_coefficients`)."""
     if use_table:
-        tabulated_forces(obs, loads, unit, geometry, local, speed, scale, out, creep, affine)
+        tabulated_forces(obs, coefficients, loads, geometry, local, speed, scale, out, creep, affine)
     else:
-        wheel_forces(obs, loads, unit, geometry, speed, scale, out, creep)
+        _wheel_forces(obs, coefficients, loads, geometry, speed, scale, out, creep)
 
 
 @njit(cache=True)
@@ -450,72 +475,71 @@ def _add_flange(obs, active, flange, out, affine):
 
 
 @njit(cache=True)
-def _solve_at_factors(base, units, loads, unit, geometry, use_table, local, speed, scale, active, flange, p,
-                      work, creep, system):
+def _solve_at_factors(base, units, coefficients, loads, geometry, use_table, local, speed, scale, active, flange,
+                      p, work, creep, system):
     """p of (I - J) p = L(base), J[:, j] = L(units[j]), at the saturation factors scale and
     the flange contacts active (L: wheel_forces plus the flange springs in contact)."""
     k = p.size
     for j in range(k):
-        _law(units[j], loads, unit, geometry, use_table, local, speed, scale, work, creep, False)
+        _law(units[j], coefficients, loads, geometry, use_table, local, speed, scale, work, creep, False)
         _add_flange(units[j], active, flange, work, False)
         for r in range(k):
             system[r, j] = -work[r]
         system[j, j] += 1.0
-    _law(base, loads, unit, geometry, use_table, local, speed, scale, work, creep, True)
+    _law(base, coefficients, loads, geometry, use_table, local, speed, scale, work, creep, True)
     _add_flange(base, active, flange, work, True)
     p[:] = np.linalg.solve(system, work)
 
 
 @njit(cache=True)
-def _solve_contact(base, units, loads, unit, geometry, use_table, local, speed, friction, saturate, tolerance,
-                   max_iter, active, flange, p, scale, work, creep, system, counts):
+def _solve_contact(base, units, coefficients, loads, geometry, use_table, local, speed, friction, saturate,
+                   tolerance, max_iter, active, flange, p, scale, work, creep, system, solution, ones, counts):
     """p of (I - J) p = L(base), J[:, j] = L(units[j]) (units: the observations of the unit
     contact forces' responses) at the flange contacts active; with saturation the factors
-    scale are iterated to a fixed point. Returns True on convergence; counts the solves."""
+    scale are iterated to a fixed point (solution (n_wheels, N_OBSERVATIONS) workspace, ones
+    (n_wheels,) ones). Returns True on convergence; counts the solves."""
     n_w = p.size // 2
     scale[:] = 1.0
-    ones = np.ones(n_w)
-    solution = np.empty((n_w, N_OBSERVATIONS))
     for _ in range(max_iter):
-        _solve_at_factors(base, units, loads, unit, geometry, use_table, local, speed, scale, active, flange, p,
-                          work, creep, system)
+        _solve_at_factors(base, units, coefficients, loads, geometry, use_table, local, speed, scale, active,
+                          flange, p, work, creep, system)
         counts[COUNT_SOLVES] += 1
         if not saturate:
             return True
         solution[:, :] = base
         for j in range(p.size):
             solution += p[j] * units[j]
-        _law(solution, loads, unit, geometry, use_table, local, speed, ones, work, creep, True)
+        _law(solution, coefficients, loads, geometry, use_table, local, speed, ones, work, creep, True)
         change = 0.0
         for i in range(n_w):
             factor = she_factor(np.hypot(creep[i, 0], creep[i, 1]), friction * max(loads[i], 0.0))
             change = max(change, abs(factor - scale[i]))
             scale[i] = factor
         if change <= tolerance:   # p at the converged factors
-            _solve_at_factors(base, units, loads, unit, geometry, use_table, local, speed, scale, active, flange,
-                              p, work, creep, system)
+            _solve_at_factors(base, units, coefficients, loads, geometry, use_table, local, speed, scale, active,
+                              flange, p, work, creep, system)
             counts[COUNT_SOLVES] += 1
             return True
     return False
 
 
 @njit(cache=True)
-def _solve_wheel_rail(base, units, loads, unit, geometry, use_table, local, speed, friction, saturate, tolerance,
-                      max_iter, use_flange, flange, active, flange_force, relative, p, scale, work, creep, system,
-                      counts):
+def _solve_wheel_rail(base, units, coefficients, loads, geometry, use_table, local, speed, friction, saturate,
+                      tolerance, max_iter, use_flange, flange, active, flange_force, relative, p, scale, work, creep,
+                      system, solution, ones, counts):
     """p of one step with the flange contacts decided: from the contact set active (the last
     step's), solve (_solve_contact), mark in contact every wheel whose d_i passes its flangeway
     clearance towards its rail (s d_i > c), and solve again until the set repeats; flange_force[i]
     = k_f (d_i - s c) of the wheels in contact (the flange's force on the rail, positive left),
-    0 elsewhere; relative[i] = d_i of the solution. Returns a status code; counts the solves
-    and the repeats."""
+    0 elsewhere; relative[i] = d_i of the solution (solution, ones: workspace as in
+    :func:`_solve_contact`). Returns a status code; counts the solves and the repeats."""
     n_w = active.size
-    solution = np.empty((n_w, N_OBSERVATIONS))
     for attempt in range(max_iter):
         if attempt > 0:
             counts[COUNT_FLANGE_REPEATS] += 1
-        if not _solve_contact(base, units, loads, unit, geometry, use_table, local, speed, friction, saturate,
-                              tolerance, max_iter, active, flange, p, scale, work, creep, system, counts):
+        if not _solve_contact(base, units, coefficients, loads, geometry, use_table, local, speed, friction,
+                              saturate, tolerance, max_iter, active, flange, p, scale, work, creep, system,
+                              solution, ones, counts):
             return SATURATION_NOT_CONVERGED
         flange_force[:] = 0.0
         solution[:, :] = base
@@ -890,6 +914,9 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     work = np.empty(k)
     creep = np.empty((n_w, 2))
     system = np.empty((k, k))
+    coefficients = np.empty((n_w, 4))
+    solution = np.empty((n_w, N_OBSERVATIONS))
+    ones = np.ones(n_w)
     rhs = np.empty(n_t)
     forward = np.empty(n_t)
     y = np.empty(n_t)
@@ -914,9 +941,10 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
         for i in range(n_w):
             relative[i] = base[i, 0] + base[i, 4] - base[i, 8]
         _linearise(table, relative, gravitational, local)
-    status = _solve_wheel_rail(base, units, loads[0], unit, geometry, use_table, local, speed, friction, saturate,
-                               tolerance, max_iter, use_flange, flange, active, out_flange[0], relative, p, scale,
-                               work, creep, system, counts)
+    wheel_coefficients(loads[0], unit, coefficients)
+    status = _solve_wheel_rail(base, units, coefficients, loads[0], geometry, use_table, local, speed, friction,
+                               saturate, tolerance, max_iter, use_flange, flange, active, out_flange[0], relative, p,
+                               scale, work, creep, system, solution, ones, counts)
     if status != OK:
         return status
     rhs[:] = 0.0
@@ -978,10 +1006,10 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 s = 0.0
                 slope = 0.0
                 for m in range(4):
-                    column = columns[slots[t, i, m]]
+                    slot = slots[t, i, m]
                     weight = shapes[t, i, m]
                     for q in range(4):
-                        value = weight * column[dofs[t, r, q]]
+                        value = weight * columns[slot, dofs[t, r, q]]
                         s += shapes[t, r, q] * value
                         slope += slopes[t, r, q] * value
                 units[j, r, 4] = s
@@ -989,9 +1017,10 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 units[j, r, 6] = slope
         if use_table:   # about the last step's displacements
             _linearise(table, relative, gravitational, local)
-        status = _solve_wheel_rail(base, units, loads[t], unit, geometry, use_table, local, speed, friction,
-                                   saturate, tolerance, max_iter, use_flange, flange, active, out_flange[t],
-                                   relative, p, scale, work, creep, system, counts)
+        wheel_coefficients(loads[t], unit, coefficients)
+        status = _solve_wheel_rail(base, units, coefficients, loads[t], geometry, use_table, local, speed,
+                                   friction, saturate, tolerance, max_iter, use_flange, flange, active,
+                                   out_flange[t], relative, p, scale, work, creep, system, solution, ones, counts)
         if status != OK:
             return status
         # u1 = S0^-1 (b + B p) from y, then Newmark's rates and the next step's history terms
