@@ -271,6 +271,10 @@ def measure(speed_kmh: float, rounds: int) -> dict:
           f"({entry['lateral_kernel_us_per_step']:.1f} us/step = {entry['kernel_over_bare_solve']:.2f}x one bare "
           f"banded solve of its step matrix, {entry['bare_solve_us_per_step']:.1f} us), its inputs and result "
           f"{entry['lateral_run_s'] - kernel:.2f} s")
+    if not hasattr(lateral_run, "COUNTS"):    # an earlier revision's kernel, without its counts
+        print("(this code's lateral kernel counts no work: no split of its step)")
+        print(load.line())
+        return entry
     split = step_split(result, kwargs["lateral"], floor)
     entry["step_split"] = split
     counts = split["counts_per_step"]
