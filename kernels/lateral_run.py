@@ -107,13 +107,14 @@ oracle of the tests.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
 
-from .banded import band_factor, band_solve, band_symv_add, influence_column
+from .banded import (add_band_rows, back_substitute_into, band_factor, band_rows, band_solve,
+                     band_symv_add, forward_substitute, influence_column, local_resolve,
+                     mass_product)
 from .creep import CreepCoefficients, scaled_coefficients, she_factor, unit_creep_coefficients
 from .elements import element_point_flexibility, winkler_element_response, winkler_shape_into
 from .fields import LATERAL_FIELDS
@@ -576,159 +577,6 @@ def _add_contact_loads(p, step_dofs, step_shapes, wheelset_dofs, track, vehicle)
 
 
 @njit(cache=True)
-def band_rows(band):
-    """Row form of ``banded.band_symv_add(band, x, out, 1.0)`` without its zero entries:
-    (start, source, value) of the terms row i receives from the rows above it (band[j, i - j],
-    j ascending, the order that product scatters them), (own_start, own_source, own_value) of
-    its own row's terms (band[i, k], k ascending, summed apart and then added) and rows, the
-    rows with any term, so :func:`add_band_rows` adds the same nonzero products in the same
-    order."""
-    n, width = band.shape
-    count = np.zeros(n + 1, np.int64)
-    own_count = np.zeros(n + 1, np.int64)
-    for j in range(n):
-        for k in range(min(width, n - j)):
-            if band[j, k] != 0.0:
-                own_count[j + 1] += 1
-                if k > 0:
-                    count[j + k + 1] += 1
-    start = np.cumsum(count)
-    own_start = np.cumsum(own_count)
-    source = np.empty(start[n], np.int64)
-    value = np.empty(start[n])
-    own_source = np.empty(own_start[n], np.int64)
-    own_value = np.empty(own_start[n])
-    fill = start[:-1].copy()
-    own_fill = own_start[:-1].copy()
-    for j in range(n):   # rows in ascending order: each target row's terms arrive j ascending
-        for k in range(min(width, n - j)):
-            entry = band[j, k]
-            if entry != 0.0:
-                own_source[own_fill[j]] = j + k
-                own_value[own_fill[j]] = entry
-                own_fill[j] += 1
-                if k > 0:
-                    source[fill[j + k]] = j
-                    value[fill[j + k]] = entry
-                    fill[j + k] += 1
-    rows = np.flatnonzero((start[1:] > start[:-1]) | (own_start[1:] > own_start[:-1]))
-    return start, source, value, own_start, own_source, own_value, rows
-
-
-@njit(cache=True)
-def mass_product(diagonals, x, out):
-    """out = M x, bit for bit as ``out[:] = 0; band_symv_add(M, x, out, 1.0)`` gives it, from
-    M's diagonals (diagonals[k, j] = M[j + k, j]): row i adds the terms of the rows above it
-    (j ascending, as that product scatters them) to +0, then its own row's sum. The rows are
-    independent, so a band of width 7 (the two-rail discrete track) takes straight-line code
-    whose indices only add to the loop's (Numba checks a negative index at run time, which
-    kept the loop from vectorising: 8x slower)."""
-    width, n = diagonals.shape
-    first = 0
-    if width == 7:
-        first = max(n - 6, 6)
-        for i in range(n - 12):
-            s = 0.0
-            s += diagonals[6, i] * x[i]
-            s += diagonals[5, i + 1] * x[i + 1]
-            s += diagonals[4, i + 2] * x[i + 2]
-            s += diagonals[3, i + 3] * x[i + 3]
-            s += diagonals[2, i + 4] * x[i + 4]
-            s += diagonals[1, i + 5] * x[i + 5]
-            acc = diagonals[0, i + 6] * x[i + 6]
-            acc += diagonals[1, i + 6] * x[i + 7]
-            acc += diagonals[2, i + 6] * x[i + 8]
-            acc += diagonals[3, i + 6] * x[i + 9]
-            acc += diagonals[4, i + 6] * x[i + 10]
-            acc += diagonals[5, i + 6] * x[i + 11]
-            acc += diagonals[6, i + 6] * x[i + 12]
-            out[i + 6] = s + acc
-    for i in range(n):
-        if 6 <= i < first:
-            continue
-        s = 0.0
-        for j in range(max(0, i - width + 1), i):
-            s += diagonals[i - j, j] * x[j]
-        acc = diagonals[0, i] * x[i]
-        for k in range(1, min(width, n - i)):
-            acc += diagonals[k, i] * x[i + k]
-        out[i] = s + acc
-
-
-@njit(cache=True)
-def add_band_rows(band_rows_form, x, out):
-    """out += A x, bit for bit as ``band_symv_add(A, x, out, 1.0)`` adds it, over the rows of
-    A's row form (:func:`band_rows`: its nonzero entries in that product's order; for finite
-    values leaving the zero entries out changes no bit, since a sum started at +0 never becomes
-    -0 and adding a signed zero to it leaves it as it is). The damping: a few entries per
-    support."""
-    start, source, value, own_start, own_source, own_value, rows = band_rows_form
-    for i in rows:
-        s = out[i]
-        for q in range(start[i], start[i + 1]):
-            s += value[q] * x[source[q]]
-        first, last = own_start[i], own_start[i + 1]
-        if last > first:
-            acc = own_value[first] * x[own_source[first]]
-            for q in range(first + 1, last):
-                acc += own_value[q] * x[own_source[q]]
-            s += acc
-        out[i] = s
-
-
-@njit(cache=True)
-def forward_substitute(factor, rhs, forward):
-    """forward = L^-1 rhs, band_forward's arithmetic (rhs left as it is); straight-line code with
-    indices that only add to the loop's for the inner rows of a band of width 7 (see
-    :func:`mass_product`: 1.6x faster than the same loop indexed backwards)."""
-    n, width = factor.shape
-    first = n
-    if width == 7:
-        first = min(6, n)
-    for i in range(first):
-        s = rhs[i]
-        for j in range(max(0, i - width + 1), i):
-            s -= factor[j, i - j] * forward[j]
-        forward[i] = s * factor[i, 0]
-    if width == 7:
-        for i in range(n - 6):
-            s = rhs[i + 6]
-            s -= factor[i, 6] * forward[i]
-            s -= factor[i + 1, 5] * forward[i + 1]
-            s -= factor[i + 2, 4] * forward[i + 2]
-            s -= factor[i + 3, 3] * forward[i + 3]
-            s -= factor[i + 4, 2] * forward[i + 4]
-            s -= factor[i + 5, 1] * forward[i + 5]
-            forward[i + 6] = s * factor[i + 6, 0]
-
-
-@njit(cache=True)
-def back_substitute_into(factor, forward, out):
-    """out = L^-T forward, band_back_substitute's arithmetic (forward left as it is);
-    straight-line code for the inner rows of a band of width 7, as :func:`forward_substitute`."""
-    n, width = factor.shape
-    last = -1
-    if width == 7:
-        last = max(n - 7, -1)
-    for j in range(n - 1, last, -1):
-        s = forward[j]
-        for k in range(1, min(width, n - j)):
-            s -= factor[j, k] * out[j + k]
-        out[j] = s * factor[j, 0]
-    if width == 7:
-        for q in range(n - 6):
-            j = n - 7 - q
-            s = forward[j]
-            s -= factor[j, 1] * out[j + 1]
-            s -= factor[j, 2] * out[j + 2]
-            s -= factor[j, 3] * out[j + 3]
-            s -= factor[j, 4] * out[j + 4]
-            s -= factor[j, 5] * out[j + 5]
-            s -= factor[j, 6] * out[j + 6]
-            out[j] = s * factor[j, 0]
-
-
-@njit(cache=True)
 def history_terms(u, v, a, inertia, viscous, c0, c1, c2, c3, c4, c5):
     """inertia = c0 u + c2 v + c3 a and viscous = c1 u + c4 v + c5 a: the state's terms that M and C
     carry into the next step's right-hand side (Newmark's constants c0..c5)."""
@@ -750,80 +598,6 @@ def advance_track(displacement, u, v, a, inertia, viscous, c0, c1, c2, c3, c4, c
         a[j] = acceleration
         inertia[j] = c0 * u[j] + c2 * velocity + c3 * acceleration
         viscous[j] = c1 * u[j] + c4 * velocity + c5 * acceleration
-
-
-@njit(cache=True)
-def _same_bits(a, b):
-    """a and b are the same double, bit for bit (NaN never; +0 and -0 told apart)."""
-    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
-
-
-@njit(cache=True)
-def local_resolve(factor, rhs, forward, solution, loaded, segments):
-    """solution <- (L L^T)^-1 rhs after rhs changed at the DOFs loaded (sorted), in place, where
-    forward = L^-1 (rhs before the change) and solution = L^-T forward: bit for bit what
-    band_solve(factor, rhs) gives, visiting only the rows the change reaches.
-
-    A row of the forward substitution depends on its right-hand side and the width - 1 rows
-    before it, a row of the back substitution on its forward value and the width - 1 rows after
-    it. So the forward pass starts at the first loaded DOF and, once width - 1 consecutive rows
-    come out bit for bit as before and no loaded DOF is next, every row up to the next loaded
-    DOF is unchanged too; the back pass starts at the last row whose forward value changed and
-    stops the same way below the changed rows. (The change decays along the band, so it stops
-    once it is below the last bit of the old values; where those are exactly zero it runs on
-    until the change underflows.) segments (n, 2) is workspace. Returns the rows visited."""
-    n, width = factor.shape
-    quiet_rows = width - 1
-    n_loaded = loaded.size
-    n_segments = 0
-    visited = 0
-    q = 0
-    while q < n_loaded:
-        i = loaded[q]
-        segments[n_segments, 0] = i
-        changed = i
-        quiet = 0
-        while i < n:
-            s = rhs[i]
-            for j in range(max(0, i - width + 1), i):
-                s -= factor[j, i - j] * forward[j]
-            value = s * factor[i, 0]
-            if _same_bits(value, forward[i]):
-                quiet += 1
-            else:
-                quiet = 0
-                changed = i
-            forward[i] = value
-            visited += 1
-            while q < n_loaded and loaded[q] <= i:
-                q += 1
-            i += 1
-            if quiet >= quiet_rows and (q >= n_loaded or loaded[q] > i):
-                break
-        segments[n_segments, 1] = changed
-        n_segments += 1
-    k = n_segments - 1
-    while k >= 0:
-        j = segments[k, 1]
-        quiet = 0
-        while j >= 0:
-            s = forward[j]
-            for m in range(1, min(width, n - j)):
-                s -= factor[j, m] * solution[j + m]
-            value = s * factor[j, 0]
-            if _same_bits(value, solution[j]):
-                quiet += 1
-            else:
-                quiet = 0
-            solution[j] = value
-            visited += 1
-            while k >= 0 and segments[k, 0] >= j:
-                k -= 1
-            j -= 1
-            inside = k >= 0 and segments[k, 1] >= j
-            if quiet >= quiet_rows and not inside:
-                break
-    return visited
 
 
 @njit(cache=True)
