@@ -45,9 +45,11 @@ from numba import njit
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as common  # noqa: E402
+from bench_kernel import repeated_band_solves, repeated_copies  # noqa: E402
 
 from railsweep.kernels import lateral_run, simulate  # noqa: E402
-from railsweep.kernels.banded import band_factor, band_solve  # noqa: E402
+from railsweep.kernels import banded  # noqa: E402
+from railsweep.kernels.banded import band_factor  # noqa: E402
 
 STUDY = common.REPO / "studies" / "hsr_lateral_envelope.toml"
 TARGET_RATIO = 2.5
@@ -109,25 +111,6 @@ def timed_call(track, vehicle, kwargs):
     return result, seconds
 
 
-@njit(cache=True)
-def _bare_solves(factor, rhs, n_steps):
-    """n_steps banded solves with the same factor, rhs copied back before each (kept from
-    drifting to subnormals); returns the last solution."""
-    work = rhs.copy()
-    for _ in range(n_steps):
-        work[:] = rhs
-        band_solve(factor, work)
-    return work
-
-
-@njit(cache=True)
-def _bare_copies(rhs, n_steps):
-    work = rhs.copy()
-    for _ in range(n_steps):
-        work[:] = rhs
-    return work
-
-
 def solve_floor(result, n_steps: int) -> float:
     """Process CPU seconds per step of one bare banded solve of the lateral run's step matrix
     (K + c0 M + c1 C, Newmark average acceleration at the run's dt), the copy back left out."""
@@ -140,13 +123,13 @@ def solve_floor(result, n_steps: int) -> float:
     if not ok:
         raise RuntimeError("the lateral step matrix is not positive definite")
     rhs = np.random.default_rng(0).standard_normal(model.n_dof) * 1e-4
-    _bare_solves(factor, rhs, 2)
-    _bare_copies(rhs, 2)
+    repeated_band_solves(factor, rhs, 2)
+    repeated_copies(rhs, 2)
     start = time.process_time()
-    _bare_solves(factor, rhs, n_steps)
+    repeated_band_solves(factor, rhs, n_steps)
     solves = time.process_time() - start
     start = time.process_time()
-    _bare_copies(rhs, n_steps)
+    repeated_copies(rhs, n_steps)
     copies = time.process_time() - start
     return (solves - copies) / n_steps, model.n_dof, model.half_bandwidth
 
@@ -155,10 +138,10 @@ def solve_floor(result, n_steps: int) -> float:
 def _predictor_passes(factor, mass_diagonals, damping_rows, inertia, viscous, n_steps):
     rhs, forward, solution = np.empty(inertia.size), np.empty(inertia.size), np.empty(inertia.size)
     for _ in range(n_steps):
-        lateral_run.mass_product(mass_diagonals, inertia, rhs)
-        lateral_run.add_band_rows(damping_rows, viscous, rhs)
-        lateral_run.forward_substitute(factor, rhs, forward)
-        lateral_run.back_substitute_into(factor, forward, solution)
+        banded.mass_product(mass_diagonals, inertia, rhs)
+        banded.add_band_rows(damping_rows, viscous, rhs)
+        banded.forward_substitute(factor, rhs, forward)
+        banded.back_substitute_into(factor, forward, solution)
     return solution
 
 
@@ -192,7 +175,7 @@ def step_split(result, options, floor: float) -> dict:
     stiffness, mass, damping = (np.ascontiguousarray(band) for band in model.lower_bands())
     dt = lateral_setup.dt
     factor, _ = band_factor(stiffness + 4.0 / dt**2 * mass + 2.0 / dt * damping)
-    damping_rows = lateral_run.band_rows(damping)
+    damping_rows = banded.band_rows(damping)
     rng = np.random.default_rng(1)
     inertia, viscous = rng.standard_normal((2, model.n_dof))
     displacement = 1e-4 * rng.standard_normal(model.n_dof)
