@@ -59,49 +59,80 @@ def band_forward_gather(factor, b, start, source, value, x):
     """b_i += sum_q value[q] x[source[q]] for q in [start[i], start[i + 1]) (a product in the
     row form of :func:`row_gather`; start of size 0: none), then the forward substitution of
     row i as :func:`band_forward`: one pass for a right-hand side's last product and L z = b.
-    x must not be b unless start is empty."""
+    x must not be b unless start is empty.
+
+    The inner rows of a band of width 6 or 8 take straight-line code whose indices only add to
+    the loop's (row i + 5 from rows i ... i + 4): Numba checks every index that may be negative
+    at run time, and written with i - 5 ... i - 1 the same arithmetic ran 1.6x slower (one- and
+    two-rail tracks, benchmarks/bench_kernel.py)."""
     n, width = factor.shape
     gather = start.size > 0
-    for i in range(n):
+    inner = width if width == 6 or width == 8 else n + 1
+    for i in range(min(inner - 1, n)):
         s = b[i]
         if gather:
             for q in range(start[i], start[i + 1]):
                 s += value[q] * x[source[q]]
-        if width == 6 and i >= 5:
-            s -= factor[i - 5, 5] * b[i - 5]
-            s -= factor[i - 4, 4] * b[i - 4]
-            s -= factor[i - 3, 3] * b[i - 3]
-            s -= factor[i - 2, 2] * b[i - 2]
-            s -= factor[i - 1, 1] * b[i - 1]
-        elif width == 8 and i >= 7:
-            s -= factor[i - 7, 7] * b[i - 7]
-            s -= factor[i - 6, 6] * b[i - 6]
-            s -= factor[i - 5, 5] * b[i - 5]
-            s -= factor[i - 4, 4] * b[i - 4]
-            s -= factor[i - 3, 3] * b[i - 3]
-            s -= factor[i - 2, 2] * b[i - 2]
-            s -= factor[i - 1, 1] * b[i - 1]
-        else:
-            for j in range(max(0, i - width + 1), i):
-                s -= factor[j, i - j] * b[j]
+        for j in range(max(0, i - width + 1), i):
+            s -= factor[j, i - j] * b[j]
         b[i] = s * factor[i, 0]
+    if width == 6:
+        for i in range(n - 5):
+            s = b[i + 5]
+            if gather:
+                for q in range(start[i + 5], start[i + 6]):
+                    s += value[q] * x[source[q]]
+            s -= factor[i, 5] * b[i]
+            s -= factor[i + 1, 4] * b[i + 1]
+            s -= factor[i + 2, 3] * b[i + 2]
+            s -= factor[i + 3, 2] * b[i + 3]
+            s -= factor[i + 4, 1] * b[i + 4]
+            b[i + 5] = s * factor[i + 5, 0]
+    elif width == 8:
+        for i in range(n - 7):
+            s = b[i + 7]
+            if gather:
+                for q in range(start[i + 7], start[i + 8]):
+                    s += value[q] * x[source[q]]
+            s -= factor[i, 7] * b[i]
+            s -= factor[i + 1, 6] * b[i + 1]
+            s -= factor[i + 2, 5] * b[i + 2]
+            s -= factor[i + 3, 4] * b[i + 3]
+            s -= factor[i + 4, 3] * b[i + 4]
+            s -= factor[i + 5, 2] * b[i + 5]
+            s -= factor[i + 6, 1] * b[i + 6]
+            b[i + 7] = s * factor[i + 7, 0]
 
 
 @njit(cache=True)
 def band_back_substitute(factor, b):
     """Solve L^T x = z in place (the second half of :func:`band_solve`): x_j = (z_j -
     sum_k L[j + k, j] x_(j + k)) / L_jj, k ascending; straight-line code for the inner rows of
-    a band of width 6 or 8."""
+    a band of width 6 or 8, counted by a loop index that only grows (see
+    :func:`band_forward_gather`)."""
     n, width = factor.shape
-    for j in range(n - 1, -1, -1):
+    last = -1
+    if width == 6 or width == 8:
+        last = max(n - width, -1)
+    for j in range(n - 1, last, -1):
         s = b[j]
-        if width == 6 and j + 5 < n:
+        for k in range(1, min(width, n - j)):
+            s -= factor[j, k] * b[j + k]
+        b[j] = s * factor[j, 0]
+    if width == 6:
+        for q in range(n - 5):
+            j = n - 6 - q
+            s = b[j]
             s -= factor[j, 1] * b[j + 1]
             s -= factor[j, 2] * b[j + 2]
             s -= factor[j, 3] * b[j + 3]
             s -= factor[j, 4] * b[j + 4]
             s -= factor[j, 5] * b[j + 5]
-        elif width == 8 and j + 7 < n:
+            b[j] = s * factor[j, 0]
+    elif width == 8:
+        for q in range(n - 7):
+            j = n - 8 - q
+            s = b[j]
             s -= factor[j, 1] * b[j + 1]
             s -= factor[j, 2] * b[j + 2]
             s -= factor[j, 3] * b[j + 3]
@@ -109,11 +140,7 @@ def band_back_substitute(factor, b):
             s -= factor[j, 5] * b[j + 5]
             s -= factor[j, 6] * b[j + 6]
             s -= factor[j, 7] * b[j + 7]
-        else:
-            top = min(width, n - j)
-            for k in range(1, top):
-                s -= factor[j, k] * b[j + k]
-        b[j] = s * factor[j, 0]
+            b[j] = s * factor[j, 0]
 
 
 _NO_ROWS = np.zeros(0, np.int64)

@@ -43,8 +43,8 @@ def _column_sweep_solve(factor, b):
     return b
 
 
-@pytest.mark.parametrize("n, width", [(1, 1), (4, 6), (6, 8), (40, 3), (300, 6), (300, 8),
-                                      (300, 9)])
+@pytest.mark.parametrize("n, width", [(1, 1), (4, 6), (5, 6), (6, 6), (7, 6), (6, 8), (7, 8),
+                                      (8, 8), (9, 8), (40, 3), (300, 6), (300, 8), (300, 9)])
 def test_band_solve__rows_equal_the_column_sweep_bit_for_bit_and_solve_the_system(n, width):
     dense, band = _spd_band(n, width, seed=n + width)
     factor, ok = band_factor(band)
