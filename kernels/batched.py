@@ -112,7 +112,7 @@ def _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_
         g = track.gravity[i]
         d0 = diagonals[0, i]
         for r in range(n_r):
-            gr = g + field[r, i] if hht else g
+            gr = g + field[i, r] if hht else g
             y_t[i, r] = gr + d0 * q_m[i, r]
         for k in range(1, mass_width):
             if i + k < n_t:
@@ -176,7 +176,10 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
     backward (n, FAST_WIDTH): the factor's rows padded to FAST_WIDTH; narrow, narrow_back (n,)
     bool: rows whose mass terms beyond offset 3, forward terms beyond offset 3 and damping
     entries beyond the second (back substitution: terms beyond offset 3) are all zero, which
-    the pass skips (adding 0 * finite changes no sum). Missing
+    the pass skips (adding 0 * finite changes no sum); stiffness (n, 2 FAST_WIDTH - 1): [K[i - 5,
+    i], K[i - 4, i], ..., K[i - 1, i], K[i, i], K[i + 1, i], ..., K[i + 5, i]] (band_symv_add's
+    order: the rows above, then the row's own accumulation), narrow_hht (n,) bool: narrow rows
+    whose stiffness terms beyond offset 3 are zero too. Missing
     entries are zeros (adding 0 * finite leaves a sum unchanged), sources inside the array."""
     factor, diagonals = track.factor, track.mass_diagonals
     n, width = factor.shape
@@ -208,21 +211,36 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
         offset = rows - j
         ok = (j >= 0) & (offset < width)
         forward[ok, m] = factor[j[ok], offset[ok]]
+    stiffness = track.stiffness
+    stiffness_rows = np.zeros((n, 2 * FAST_WIDTH - 1))
+    for m in range(FAST_WIDTH - 1):
+        j = rows - (FAST_WIDTH - 1) + m
+        offset = rows - j
+        ok = (j >= 0) & (offset < stiffness.shape[1])
+        stiffness_rows[ok, m] = stiffness[j[ok], offset[ok]]
+    for k in range(stiffness.shape[1]):
+        stiffness_rows[: n - k, FAST_WIDTH - 1 + k] = stiffness[: n - k, k]
     narrow = ((mass[:, 7:] == 0.0).all(axis=1) & (forward[:, :2] == 0.0).all(axis=1)
               & (counts <= 2))
+    narrow_hht = (narrow & (stiffness_rows[:, :2] == 0.0).all(axis=1)
+                  & (stiffness_rows[:, FAST_WIDTH + 3:] == 0.0).all(axis=1))
     narrow_back = (backward[:, 4:] == 0.0).all(axis=1)
-    return mass, damping_source, damping_value, forward, backward, narrow, narrow_back
+    return (mass, damping_source, damping_value, forward, backward, narrow, narrow_back,
+            stiffness_rows, narrow_hht)
 
 
 @njit(cache=True, **NOALIAS)    # its arrays never alias (see _noalias_option)
-def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, narrow, c,
-                          alpha, u_t, v_t, a_t, field, q_m, q_c, y_pad, scatter_row,
-                          scatter_force, n_scatter, acc):
-    """:func:`_rhs_and_forward` unrolled for a band of FAST_WIDTH: q_m, q_c are rings of
-    RING rows (track row j in ring row (j + FAST_WIDTH - 1) & (RING - 1), zero beyond the
-    track), y_pad has FAST_WIDTH - 1 zero rows above and below the track rows, so every row
-    takes the same straight-line code and the loop over the runs vectorises while the working
-    set stays u, v, a and y. Same additions, same order."""
+def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, narrow,
+                          stiffness_rows, narrow_hht, c, alpha, u_t, v_t, a_t, field, q_m, q_c,
+                          q_u, y_pad, scatter_row, scatter_force, n_scatter, acc):
+    """:func:`_rhs_and_forward` unrolled for a band of FAST_WIDTH: q_m, q_c (and q_u, the
+    displacements the HHT term alpha K u reads) are rings of RING rows (track row j in ring
+    row (j + FAST_WIDTH - 1) & (RING - 1), zero beyond the track), y_pad has FAST_WIDTH - 1
+    zero rows above and below the track rows, so every row takes the same straight-line code
+    and the loop over the runs vectorises while the working set stays u, v, a and y. Same
+    additions, same order: with HHT a row's sum stays in a register through the stiffness
+    terms (read from the ring, band_symv_add's order) and the forward substitution; a row that
+    takes a contact force (a few per step) takes the general order of additions."""
     n_t, n_r = u_t.shape
     pad = FAST_WIDTH - 1
     mask = RING - 1
@@ -235,6 +253,7 @@ def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, n
         for r in range(n_r):
             q_m[j, r] = 0.0
             q_c[j, r] = 0.0
+            q_u[j, r] = 0.0
     ahead = 0
     s_ptr = 0
     for i in range(n_t):
@@ -247,10 +266,12 @@ def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, n
                     a = a_t[ahead, r]
                     q_m[out, r] = c[0] * u + c[1] * v + c[2] * a
                     q_c[out, r] = one_a * (c[3] * u + c[4] * v + c[5] * a) + alpha * v
+                    q_u[out, r] = u
             else:
                 for r in range(n_r):
                     q_m[out, r] = 0.0
                     q_c[out, r] = 0.0
+                    q_u[out, r] = 0.0
             ahead += 1
         g = track.gravity[i]
         m0, m1, m2, m3, m4, m5 = (mass[i, 0], mass[i, 1], mass[i, 2], mass[i, 3], mass[i, 4],
@@ -314,9 +335,79 @@ def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, n
                 s -= f4 * y_pad[row - 1, r]
                 y_pad[row, r] = s * inv
             continue
+        if s_ptr >= n_scatter or scatter_row[s_ptr] != i:
+            # HHT, no contact force on the row: alpha K u from the u ring, straight-line
+            w0, w1, w2, w3, w4 = (alpha * stiffness_rows[i, 0], alpha * stiffness_rows[i, 1],
+                                  alpha * stiffness_rows[i, 2], alpha * stiffness_rows[i, 3],
+                                  alpha * stiffness_rows[i, 4])
+            b0, b1, b2, b3, b4, b5 = (stiffness_rows[i, 5], stiffness_rows[i, 6],
+                                      stiffness_rows[i, 7], stiffness_rows[i, 8],
+                                      stiffness_rows[i, 9], stiffness_rows[i, 10])
+            f0, f1, f2, f3, f4 = (forward[i, 0], forward[i, 1], forward[i, 2], forward[i, 3],
+                                  forward[i, 4])
+            inv = factor[i, 0]
+            if narrow_hht[i]:
+                for r in range(n_r):
+                    s = (g + field[i, r]) + m0 * q_m[k0, r]
+                    s += m1 * q_m[kp1, r]
+                    s += m2 * q_m[km1, r]
+                    s += m3 * q_m[kp2, r]
+                    s += m4 * q_m[km2, r]
+                    s += m5 * q_m[kp3, r]
+                    s += m6 * q_m[km3, r]
+                    s += e0 * q_c[s0, r]
+                    s += e1 * q_c[s1, r]
+                    s += w2 * q_u[km3, r]
+                    s += w3 * q_u[km2, r]
+                    s += w4 * q_u[km1, r]
+                    t = b0 * q_u[k0, r]
+                    t += b1 * q_u[kp1, r]
+                    t += b2 * q_u[kp2, r]
+                    t += b3 * q_u[kp3, r]
+                    s += alpha * t
+                    s -= f2 * y_pad[row - 3, r]
+                    s -= f3 * y_pad[row - 2, r]
+                    s -= f4 * y_pad[row - 1, r]
+                    y_pad[row, r] = s * inv
+                continue
+            for r in range(n_r):
+                s = (g + field[i, r]) + m0 * q_m[k0, r]
+                s += m1 * q_m[kp1, r]
+                s += m2 * q_m[km1, r]
+                s += m3 * q_m[kp2, r]
+                s += m4 * q_m[km2, r]
+                s += m5 * q_m[kp3, r]
+                s += m6 * q_m[km3, r]
+                s += m7 * q_m[kp4, r]
+                s += m8 * q_m[km4, r]
+                s += m9 * q_m[kp5, r]
+                s += m10 * q_m[km5, r]
+                s += e0 * q_c[s0, r]
+                s += e1 * q_c[s1, r]
+                s += e2 * q_c[s2, r]
+                s += e3 * q_c[s3, r]
+                s += w0 * q_u[km5, r]
+                s += w1 * q_u[km4, r]
+                s += w2 * q_u[km3, r]
+                s += w3 * q_u[km2, r]
+                s += w4 * q_u[km1, r]
+                t = b0 * q_u[k0, r]
+                t += b1 * q_u[kp1, r]
+                t += b2 * q_u[kp2, r]
+                t += b3 * q_u[kp3, r]
+                t += b4 * q_u[kp4, r]
+                t += b5 * q_u[kp5, r]
+                s += alpha * t
+                s -= f0 * y_pad[row - 5, r]
+                s -= f1 * y_pad[row - 4, r]
+                s -= f2 * y_pad[row - 3, r]
+                s -= f3 * y_pad[row - 2, r]
+                s -= f4 * y_pad[row - 1, r]
+                y_pad[row, r] = s * inv
+            continue
         out = y_pad[row]
         for r in range(n_r):
-            s = (g + field[r, i]) + m0 * q_m[k0, r]
+            s = (g + field[i, r]) + m0 * q_m[k0, r]
             s += m1 * q_m[kp1, r]
             s += m2 * q_m[km1, r]
             s += m3 * q_m[kp2, r]
@@ -680,9 +771,10 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     q_c = q_c_pad[pad:pad + n_t]
     y_t = y_pad[pad:pad + n_t]
     (mass_rows, damping_source, damping_value, forward_rows, backward_rows, narrow,
-     narrow_back) = fast_rows
+     narrow_back, stiffness_rows, narrow_hht) = fast_rows
     q_m_ring = np.zeros((RING, n_r))
     q_c_ring = np.zeros((RING, n_r))
+    q_u_ring = np.zeros((RING, n_r))
     y_v = np.empty((n_v, n_r))
     r_v = np.empty((n_v, n_r))
     q_mv = np.empty((n_v, n_r))
@@ -709,7 +801,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     # first right-hand side, run by run as integrate.run_smw has them
     damped = track.foundation_damping.size > 0 and track.foundation_damping.max() > 0.0
     # each run's field part of the right-hand side (HHT only: read by its row pass alone)
-    field = np.zeros((n_r, n_t if alpha != 0.0 else 0))
+    field = np.zeros((n_t if alpha != 0.0 else 0, n_r))
     spans = np.zeros((n_r, 2), np.int64)
     field_dofs = -np.ones((2, n_w, 4), np.int64)
     field_q = np.zeros((2, n_r, n_w, 4))
@@ -722,7 +814,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             field_entries(coupling, coupling_dofs, np.int64(0), p[r], field_dofs[0],
                           field_q[0, r], field_r[0, r])
             field_load(c, one_a, alpha, damped, field_v[r], field_a[r], damp_v[r], damp_a[r],
-                       field_dofs[0], field_q[0, r], field_r[0, r], field[r])
+                       field_dofs[0], field_q[0, r], field_r[0, r], field[:, r])
             field_span(field_v[r], field_a[r], damp_v[r], damp_a[r], spans[r])
     else:
         field_coupling_at(track, wheels[0], ctrl, dt, np.int64(1), coupling, coupling_dofs, series,
@@ -858,8 +950,9 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         # --- track: F^ and y = K0^-1 F^ ----------------------------------------------------------
         if fast:
             _rhs_and_forward_fast(track, mass_rows, damping_source, damping_value, forward_rows,
-                                  narrow, c, alpha, u_t, v_t, a_t, field, q_m_ring, q_c_ring,
-                                  y_pad, scatter_row, scatter_force, n_scatter, acc)
+                                  narrow, stiffness_rows, narrow_hht, c, alpha, u_t, v_t, a_t,
+                                  field, q_m_ring, q_c_ring, q_u_ring, y_pad, scatter_row,
+                                  scatter_force, n_scatter, acc)
         else:
             _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t,
                              a_t, field, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter,
@@ -974,7 +1067,8 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
                     field_advance_and_load(c, dt, ctrl.gamma, one_a, alpha, damped, field_v[r],
                                            field_a[r], damp_v[r], damp_a[r], field_dofs[old],
                                            field_q[old, r], field_r[old, r], field_dofs[new],
-                                           field_q[new, r], field_r[new, r], field[r], spans[r])
+                                           field_q[new, r], field_r[new, r], field[:, r],
+                                           spans[r])
         _advance_batch(y_t, u_t, v_t, a_t, c, dt, ctrl.gamma)
         _advance_batch(y_v, u_v, v_v, a_v, c, dt, ctrl.gamma)
         for r in range(n_r):
@@ -1091,7 +1185,8 @@ def batch_rows(track_arrays, force_general: bool = False) -> tuple:
     if not fast:
         fast_rows = (np.zeros((1, 2 * FAST_WIDTH - 1)), np.zeros((1, FAST_DAMPING), np.int64),
                      np.zeros((1, FAST_DAMPING)), np.zeros((1, FAST_WIDTH - 1)),
-                     np.zeros((1, FAST_WIDTH)), np.zeros(1, np.bool_), np.zeros(1, np.bool_))
+                     np.zeros((1, FAST_WIDTH)), np.zeros(1, np.bool_), np.zeros(1, np.bool_),
+                     np.zeros((1, 2 * FAST_WIDTH - 1)), np.zeros(1, np.bool_))
     return row_start, gather_source, gather_value, fast, fast_rows
 
 
