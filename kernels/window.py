@@ -423,6 +423,20 @@ class SegmentRecorder:
         record.probe_displacement[:] = self.static_probe[:, 0]
         record.probe_moment[:] = self.static_probe[:, 1]
         self.ever_out = np.zeros(self.static_pad.size, bool)
+        # the segments' scratch histories, one buffer per channel reused by every segment: a new
+        # array per segment is fresh memory each time (its pages faulted in as the kernel
+        # writes them)
+        self.scratch = {}
+
+    def _scratch(self, name: str, rows: int, columns: int) -> np.ndarray:
+        """A zeroed C-contiguous (rows, columns) array on the reused buffer of ``name``."""
+        size = rows * columns
+        buffer = self.scratch.get(name)
+        if buffer is None or buffer.size < size:
+            buffer = self.scratch[name] = np.empty(size)
+        out = buffer[:size].reshape(rows, columns)
+        out.fill(0.0)
+        return out
 
     def segment(self, done: int, steps: int, offset_bays: int, wheels, ctrl, p) -> _Segment:
         setup, window, rec = self.setup, self.window, self.record
@@ -491,13 +505,13 @@ class SegmentRecorder:
         history_rows = rows if rec.pad_force.shape[0] else 0
         segment_record = rec._replace(
             **{name: getattr(rec, name)[step_view] for name in STEP_CHANNELS},
-            pad_force=np.zeros((history_rows, n_in)),
-            sleeper_acceleration=np.zeros((history_rows, n_in)),
+            pad_force=self._scratch("pad_force", history_rows, n_in),
+            sleeper_acceleration=self._scratch("sleeper_acceleration", history_rows, n_in),
             max_pad=np.full(n_in, -np.inf), max_sleeper=np.full(n_in, -np.inf),
             max_ballast=np.full(n_in, -np.inf), max_sleeper_acceleration=np.full(n_in, -np.inf),
             probe_element=element.astype(np.int64), probe_xi=xi.astype(float),
-            probe_displacement=np.zeros((rows, probes_in.size)),
-            probe_moment=np.zeros((rows, probes_in.size)),
+            probe_displacement=self._scratch("probe_displacement", rows, probes_in.size),
+            probe_moment=self._scratch("probe_moment", rows, probes_in.size),
         )
         return _Segment(row0, rows, segment_record, supports, np.zeros(rows), seats_in,
                         seats_out, correction, probes_in, probes_out, probe_correction)
@@ -512,7 +526,8 @@ class SegmentRecorder:
         if self.seat_support.size:
             inside = _as_slice(s.seats_in)
             if rec.pad_force.shape[0]:
-                rec.pad_force[view, inside] = s.record.pad_force + s.seat_correction["pad"]
+                _add_into(rec.pad_force, view, inside, s.record.pad_force,
+                          s.seat_correction["pad"])
                 rec.sleeper_acceleration[view, inside] = s.record.sleeper_acceleration
             for name, key in (("max_pad", "pad"), ("max_sleeper", "sleeper"),
                               ("max_ballast", "ballast")):
@@ -523,9 +538,11 @@ class SegmentRecorder:
                 rec.max_sleeper_acceleration[inside], s.record.max_sleeper_acceleration)
             self.ever_out[s.seats_out] = True
         if self.probe_x.size:
-            rec.probe_displacement[view, s.probes_in] = (s.record.probe_displacement
-                                                         + s.probe_correction[0])
-            rec.probe_moment[view, s.probes_in] = s.record.probe_moment + s.probe_correction[1]
+            probes = _as_slice(s.probes_in)
+            _add_into(rec.probe_displacement, view, probes, s.record.probe_displacement,
+                      s.probe_correction[0])
+            _add_into(rec.probe_moment, view, probes, s.record.probe_moment,
+                      s.probe_correction[1])
         self.first = False
 
     def close(self) -> None:
@@ -536,6 +553,14 @@ class SegmentRecorder:
             rec.max_sleeper[out] = np.maximum(rec.max_sleeper[out], self.static_sleeper[out])
             rec.max_ballast[out] = np.maximum(rec.max_ballast[out], self.static_ballast[out])
             rec.max_sleeper_acceleration[out] = np.maximum(rec.max_sleeper_acceleration[out], 0.0)
+
+
+def _add_into(array: np.ndarray, rows: slice, columns, a, b) -> None:
+    """array[rows, columns] = a + b, written in place (no temporary) where columns is a slice."""
+    if isinstance(columns, slice):
+        np.add(a, b, out=array[rows, columns])
+    else:
+        array[rows, columns] = a + b
 
 
 def _as_slice(index: np.ndarray):
