@@ -49,7 +49,7 @@ PEAK_TOLERANCE = 0.01
 
 # --- (b) the floor ----------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit   # not cached: Numba's cache would keep the kernels' code it inlines after they change
 def repeated_band_solves(factor, rhs, n_steps):
     """n_steps banded substitutions with the same factor (the rhs is copied back each time so
     the values stay those of a real step and never drift into subnormals)."""
@@ -70,7 +70,7 @@ def repeated_copies(rhs, n_steps):
 
 # --- (c) explicit central difference ------------------------------------------------------------
 
-@njit(cache=True)
+@njit   # not cached: Numba's cache would keep the kernels' code it inlines after they change
 def central_difference(mass_factor, stiffness, damping, gravity, node_w_dof, node_theta_dof, h,
                        phi, vehicle_mass_inverse, vehicle_stiffness, vehicle_damping,
                        vehicle_gravity, wheel_dof, x_start, hertz_constant, speed, profile_x0,

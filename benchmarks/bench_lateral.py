@@ -134,7 +134,7 @@ def solve_floor(result, n_steps: int) -> float:
     return (solves - copies) / n_steps, model.n_dof, model.half_bandwidth
 
 
-@njit(cache=True)
+@njit   # not cached: Numba's cache would keep the kernels' code it inlines after they change
 def _predictor_passes(factor, mass_diagonals, damping_rows, inertia, viscous, n_steps):
     rhs, forward, solution = np.empty(inertia.size), np.empty(inertia.size), np.empty(inertia.size)
     for _ in range(n_steps):

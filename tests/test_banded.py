@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from railsweep.kernels.banded import (band_back_substitute, band_factor, band_forward,
-                                      band_forward_gather, band_solve, coo_symv_add,
-                                      diagonal_pattern, diagonal_rows_symv_add,
+                                      band_forward_gather, band_solve, band_symv_add,
+                                      coo_symv_add, diagonal_pattern, diagonal_rows_symv_add,
                                       diagonal_symv_add, empty_diagonals, pattern_symv_add,
                                       row_gather)
 
@@ -122,3 +122,30 @@ def test_diagonal_rows_symv_add__equals_the_diagonal_passes_bit_for_bit(n, width
     for k in range(1, min(width, n)):
         dense += np.diag(diagonals[k, : n - k], -k) + np.diag(diagonals[k, : n - k], k)
     np.testing.assert_allclose(rows, start + dense @ x, rtol=1e-12, atol=1e-12)
+
+
+def _column_sweep_symv_add(band, x, out, scale):
+    """band_symv_add as it was written before the row form: a column sweep."""
+    n, width = band.shape
+    out = out.copy()
+    for j in range(n):
+        acc = band[j, 0] * x[j]
+        for k in range(1, min(width, n - j)):
+            out[j + k] += scale * band[j, k] * x[j]
+            acc += band[j, k] * x[j + k]
+        out[j] += scale * acc
+    return out
+
+
+@pytest.mark.parametrize("n, width", [(1, 1), (3, 6), (9, 6), (10, 6), (11, 6), (12, 6),
+                                      (13, 8), (14, 8), (15, 8), (300, 6), (300, 8), (300, 9),
+                                      (40, 3)])
+def test_band_symv_add__rows_equal_the_column_sweep_bit_for_bit(n, width):
+    dense, band = _spd_band(n, width, seed=2 * n + width)
+    rng = np.random.default_rng(n)
+    x, out = rng.standard_normal(n), rng.standard_normal(n)
+    expected = _column_sweep_symv_add(band, x, out, -0.1)
+    got = out.copy()
+    band_symv_add(band, x, got, -0.1)
+    np.testing.assert_array_equal(got.view(np.int64), expected.view(np.int64))
+    np.testing.assert_allclose(got, out - 0.1 * dense @ x, rtol=1e-12, atol=1e-12)
