@@ -161,23 +161,26 @@ def _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_
 
 
 FAST_WIDTH = 6       # band width (half bandwidth + 1) of the fused row pass' unrolled fast path
+WIDE_WIDTH = 8       # ... and of its two-rail variant (_rhs_and_forward_wide)
 FAST_DAMPING = 4     # damping entries per row it takes
-RING = 16            # rows of the q_m / q_c rings (>= 2 FAST_WIDTH + 1, a power of two)
+RING = 16            # rows of the q_m / q_c / q_u rings (>= 2 WIDE_WIDTH - 1, a power of two)
 
 
 def fast_row_arrays(track, row_start, gather_source, gather_value):
     """Per-row coefficients of the unrolled row pass, or None when the band is wider than
-    FAST_WIDTH or a row has more than FAST_DAMPING damping entries (the general pass then runs).
+    WIDE_WIDTH or a row has more than FAST_DAMPING damping entries (the general pass then
+    runs). W: FAST_WIDTH for a band up to that wide (one rail), else WIDE_WIDTH (two rails);
+    the arrays' widths follow it (narrow, narrow_back and narrow_hht serve W = FAST_WIDTH):
 
-    mass (n, 2 FAST_WIDTH - 1): [d0(i), d1(i), d1(i-1), d2(i), d2(i-2), ...] for the sources
+    mass (n, 2 W - 1): [d0(i), d1(i), d1(i-1), d2(i), d2(i-2), ...] for the sources
     q(i), q(i+1), q(i-1), q(i+2), q(i-2), ... (diagonal_symv_add's order of additions);
     damping_source / damping_value (n, FAST_DAMPING): the row's entries in entry order;
-    forward (n, FAST_WIDTH - 1): L[i, j] for j = i - FAST_WIDTH + 1 ... i - 1 ascending;
-    backward (n, FAST_WIDTH): the factor's rows padded to FAST_WIDTH; narrow, narrow_back (n,)
+    forward (n, W - 1): L[i, j] for j = i - W + 1 ... i - 1 ascending;
+    backward (n, W): the factor's rows padded to W; narrow, narrow_back (n,)
     bool: rows whose mass terms beyond offset 3, forward terms beyond offset 3 and damping
     entries beyond the second (back substitution: terms beyond offset 3) are all zero, which
-    the pass skips (adding 0 * finite changes no sum); stiffness (n, 2 FAST_WIDTH - 1): [K[i - 5,
-    i], K[i - 4, i], ..., K[i - 1, i], K[i, i], K[i + 1, i], ..., K[i + 5, i]] (band_symv_add's
+    the pass skips (adding 0 * finite changes no sum); stiffness (n, 2 W - 1): [K[i - W + 1,
+    i], ..., K[i - 1, i], K[i, i], K[i + 1, i], ..., K[i + W - 1, i]] (band_symv_add's
     order: the rows above, then the row's own accumulation), narrow_hht (n,) bool: narrow rows
     whose stiffness terms beyond offset 3 are zero too. Missing
     entries are zeros (adding 0 * finite leaves a sum unchanged), sources inside the array."""
@@ -185,12 +188,12 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
     n, width = factor.shape
     counts = np.diff(row_start)
     reach = np.abs(gather_source - np.repeat(np.arange(n), counts)).max(initial=0)
-    if width > FAST_WIDTH or diagonals.shape[0] > FAST_WIDTH or (counts.size and
-                                                                  counts.max() > FAST_DAMPING) \
-            or reach > FAST_WIDTH - 1:
+    w = FAST_WIDTH if width <= FAST_WIDTH else WIDE_WIDTH
+    if width > WIDE_WIDTH or diagonals.shape[0] > w or (
+            counts.size and counts.max() > FAST_DAMPING) or reach > w - 1:
         return None
     rows = np.arange(n)
-    mass = np.zeros((n, 2 * FAST_WIDTH - 1))
+    mass = np.zeros((n, 2 * w - 1))
     mass[:, 0] = diagonals[0]
     for k in range(1, diagonals.shape[0]):
         mass[: n - k, 2 * k - 1] = diagonals[k, : n - k]
@@ -201,29 +204,29 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
         has = counts > d
         damping_source[has, d] = gather_source[row_start[:-1][has] + d]
         damping_value[has, d] = gather_value[row_start[:-1][has] + d]
-    backward = np.zeros((n, FAST_WIDTH))
+    backward = np.zeros((n, w))
     backward[:, :width] = factor
     for k in range(1, width):
         backward[n - k:, k] = 0.0          # beyond the last row (band_solve never reads them)
-    forward = np.zeros((n, FAST_WIDTH - 1))
-    for m in range(FAST_WIDTH - 1):
-        j = rows - (FAST_WIDTH - 1) + m
+    forward = np.zeros((n, w - 1))
+    for m in range(w - 1):
+        j = rows - (w - 1) + m
         offset = rows - j
         ok = (j >= 0) & (offset < width)
         forward[ok, m] = factor[j[ok], offset[ok]]
     stiffness = track.stiffness
-    stiffness_rows = np.zeros((n, 2 * FAST_WIDTH - 1))
-    for m in range(FAST_WIDTH - 1):
-        j = rows - (FAST_WIDTH - 1) + m
+    stiffness_rows = np.zeros((n, 2 * w - 1))
+    for m in range(w - 1):
+        j = rows - (w - 1) + m
         offset = rows - j
         ok = (j >= 0) & (offset < stiffness.shape[1])
         stiffness_rows[ok, m] = stiffness[j[ok], offset[ok]]
     for k in range(stiffness.shape[1]):
-        stiffness_rows[: n - k, FAST_WIDTH - 1 + k] = stiffness[: n - k, k]
+        stiffness_rows[: n - k, w - 1 + k] = stiffness[: n - k, k]
     narrow = ((mass[:, 7:] == 0.0).all(axis=1) & (forward[:, :2] == 0.0).all(axis=1)
               & (counts <= 2))
     narrow_hht = (narrow & (stiffness_rows[:, :2] == 0.0).all(axis=1)
-                  & (stiffness_rows[:, FAST_WIDTH + 3:] == 0.0).all(axis=1))
+                  & (stiffness_rows[:, w + 3:] == 0.0).all(axis=1))
     narrow_back = (backward[:, 4:] == 0.0).all(axis=1)
     return (mass, damping_source, damping_value, forward, backward, narrow, narrow_back,
             stiffness_rows, narrow_hht)
@@ -504,6 +507,231 @@ def _backward_fast(backward, narrow_back, y_pad):
             y_pad[row, r] = s * inv
 
 
+@njit(cache=True, **NOALIAS)    # as _rhs_and_forward_fast
+def _rhs_and_forward_wide(track, mass, damping_source, damping_value, forward, stiffness_rows,
+                          c, alpha, u_t, v_t, a_t, field, q_m, q_c, q_u, y_pad, scatter_row,
+                          scatter_force, n_scatter):
+    """:func:`_rhs_and_forward_fast` for a band of WIDE_WIDTH (two rails; y_pad with
+    WIDE_WIDTH - 1 zero rows above and below the track rows), without the narrow rows: the
+    same additions in the same order."""
+    n_t, n_r = u_t.shape
+    pad = WIDE_WIDTH - 1
+    mask = RING - 1
+    one_a = 1.0 + alpha
+    hht = alpha != 0.0
+    stiffness = track.stiffness
+    stiffness_width = stiffness.shape[1]
+    factor = track.factor
+    for j in range(RING):
+        for r in range(n_r):
+            q_m[j, r] = 0.0
+            q_c[j, r] = 0.0
+            q_u[j, r] = 0.0
+    ahead = 0
+    s_ptr = 0
+    for i in range(n_t):
+        while ahead <= i + pad:
+            out = (ahead + pad) & mask
+            if ahead < n_t:
+                for r in range(n_r):
+                    u = u_t[ahead, r]
+                    v = v_t[ahead, r]
+                    a = a_t[ahead, r]
+                    q_m[out, r] = c[0] * u + c[1] * v + c[2] * a
+                    q_c[out, r] = one_a * (c[3] * u + c[4] * v + c[5] * a) + alpha * v
+                    q_u[out, r] = u
+            else:
+                for r in range(n_r):
+                    q_m[out, r] = 0.0
+                    q_c[out, r] = 0.0
+                    q_u[out, r] = 0.0
+            ahead += 1
+        g = track.gravity[i]
+        (m0, m1, m2, m3, m4, m5, m6, m7, m8, m9, m10, m11, m12, m13, m14) = (
+            mass[i, 0], mass[i, 1], mass[i, 2], mass[i, 3], mass[i, 4], mass[i, 5], mass[i, 6],
+            mass[i, 7], mass[i, 8], mass[i, 9], mass[i, 10], mass[i, 11], mass[i, 12],
+            mass[i, 13], mass[i, 14])
+        e0, e1, e2, e3 = (damping_value[i, 0], damping_value[i, 1], damping_value[i, 2],
+                          damping_value[i, 3])
+        row = i + pad
+        k0 = row & mask
+        kp1, km1 = (row + 1) & mask, (row - 1) & mask
+        kp2, km2 = (row + 2) & mask, (row - 2) & mask
+        kp3, km3 = (row + 3) & mask, (row - 3) & mask
+        kp4, km4 = (row + 4) & mask, (row - 4) & mask
+        kp5, km5 = (row + 5) & mask, (row - 5) & mask
+        kp6, km6 = (row + 6) & mask, (row - 6) & mask
+        kp7, km7 = (row + 7) & mask, (row - 7) & mask
+        s0 = (damping_source[i, 0] + pad) & mask
+        s1 = (damping_source[i, 1] + pad) & mask
+        s2 = (damping_source[i, 2] + pad) & mask
+        s3 = (damping_source[i, 3] + pad) & mask
+        f0, f1, f2, f3, f4, f5, f6 = (
+            forward[i, 0], forward[i, 1], forward[i, 2], forward[i, 3], forward[i, 4],
+            forward[i, 5], forward[i, 6])
+        inv = factor[i, 0]
+        if not hht:
+            for r in range(n_r):
+                s = g + m0 * q_m[k0, r]
+                s += m1 * q_m[kp1, r]
+                s += m2 * q_m[km1, r]
+                s += m3 * q_m[kp2, r]
+                s += m4 * q_m[km2, r]
+                s += m5 * q_m[kp3, r]
+                s += m6 * q_m[km3, r]
+                s += m7 * q_m[kp4, r]
+                s += m8 * q_m[km4, r]
+                s += m9 * q_m[kp5, r]
+                s += m10 * q_m[km5, r]
+                s += m11 * q_m[kp6, r]
+                s += m12 * q_m[km6, r]
+                s += m13 * q_m[kp7, r]
+                s += m14 * q_m[km7, r]
+                s += e0 * q_c[s0, r]
+                s += e1 * q_c[s1, r]
+                s += e2 * q_c[s2, r]
+                s += e3 * q_c[s3, r]
+                s -= f0 * y_pad[row - 7, r]
+                s -= f1 * y_pad[row - 6, r]
+                s -= f2 * y_pad[row - 5, r]
+                s -= f3 * y_pad[row - 4, r]
+                s -= f4 * y_pad[row - 3, r]
+                s -= f5 * y_pad[row - 2, r]
+                s -= f6 * y_pad[row - 1, r]
+                y_pad[row, r] = s * inv
+            continue
+        if s_ptr >= n_scatter or scatter_row[s_ptr] != i:
+            w0, w1, w2, w3, w4, w5, w6 = (
+                alpha * stiffness_rows[i, 0], alpha * stiffness_rows[i, 1],
+                alpha * stiffness_rows[i, 2], alpha * stiffness_rows[i, 3],
+                alpha * stiffness_rows[i, 4], alpha * stiffness_rows[i, 5],
+                alpha * stiffness_rows[i, 6])
+            b0, b1, b2, b3, b4, b5, b6, b7 = (
+                stiffness_rows[i, 7], stiffness_rows[i, 8], stiffness_rows[i, 9],
+                stiffness_rows[i, 10], stiffness_rows[i, 11], stiffness_rows[i, 12],
+                stiffness_rows[i, 13], stiffness_rows[i, 14])
+            for r in range(n_r):
+                s = (g + field[i, r]) + m0 * q_m[k0, r]
+                s += m1 * q_m[kp1, r]
+                s += m2 * q_m[km1, r]
+                s += m3 * q_m[kp2, r]
+                s += m4 * q_m[km2, r]
+                s += m5 * q_m[kp3, r]
+                s += m6 * q_m[km3, r]
+                s += m7 * q_m[kp4, r]
+                s += m8 * q_m[km4, r]
+                s += m9 * q_m[kp5, r]
+                s += m10 * q_m[km5, r]
+                s += m11 * q_m[kp6, r]
+                s += m12 * q_m[km6, r]
+                s += m13 * q_m[kp7, r]
+                s += m14 * q_m[km7, r]
+                s += e0 * q_c[s0, r]
+                s += e1 * q_c[s1, r]
+                s += e2 * q_c[s2, r]
+                s += e3 * q_c[s3, r]
+                s += w0 * q_u[km7, r]
+                s += w1 * q_u[km6, r]
+                s += w2 * q_u[km5, r]
+                s += w3 * q_u[km4, r]
+                s += w4 * q_u[km3, r]
+                s += w5 * q_u[km2, r]
+                s += w6 * q_u[km1, r]
+                t = b0 * q_u[k0, r]
+                t += b1 * q_u[kp1, r]
+                t += b2 * q_u[kp2, r]
+                t += b3 * q_u[kp3, r]
+                t += b4 * q_u[kp4, r]
+                t += b5 * q_u[kp5, r]
+                t += b6 * q_u[kp6, r]
+                t += b7 * q_u[kp7, r]
+                s += alpha * t
+                s -= f0 * y_pad[row - 7, r]
+                s -= f1 * y_pad[row - 6, r]
+                s -= f2 * y_pad[row - 5, r]
+                s -= f3 * y_pad[row - 4, r]
+                s -= f4 * y_pad[row - 3, r]
+                s -= f5 * y_pad[row - 2, r]
+                s -= f6 * y_pad[row - 1, r]
+                y_pad[row, r] = s * inv
+            continue
+        # a row that takes a contact force: the general order (as _rhs_and_forward_fast)
+        out = y_pad[row]
+        for r in range(n_r):
+            s = (g + field[i, r]) + m0 * q_m[k0, r]
+            s += m1 * q_m[kp1, r]
+            s += m2 * q_m[km1, r]
+            s += m3 * q_m[kp2, r]
+            s += m4 * q_m[km2, r]
+            s += m5 * q_m[kp3, r]
+            s += m6 * q_m[km3, r]
+            s += m7 * q_m[kp4, r]
+            s += m8 * q_m[km4, r]
+            s += m9 * q_m[kp5, r]
+            s += m10 * q_m[km5, r]
+            s += m11 * q_m[kp6, r]
+            s += m12 * q_m[km6, r]
+            s += m13 * q_m[kp7, r]
+            s += m14 * q_m[km7, r]
+            s += e0 * q_c[s0, r]
+            s += e1 * q_c[s1, r]
+            s += e2 * q_c[s2, r]
+            s += e3 * q_c[s3, r]
+            out[r] = s
+        for j in range(max(0, i - stiffness_width + 1), i):
+            w = alpha * stiffness[j, i - j]
+            src = u_t[j]
+            for r in range(n_r):
+                out[r] += w * src[r]
+        top = min(stiffness_width, n_t - i)
+        b0 = stiffness[i, 0]
+        own = u_t[i]
+        for r in range(n_r):
+            t = b0 * own[r]
+            for k in range(1, top):
+                t += stiffness[i, k] * u_t[i + k, r]
+            out[r] += alpha * t
+        while s_ptr < n_scatter and scatter_row[s_ptr] == i:
+            for r in range(n_r):
+                out[r] -= scatter_force[s_ptr, r]
+            s_ptr += 1
+        for r in range(n_r):
+            s = y_pad[row, r]
+            s -= f0 * y_pad[row - 7, r]
+            s -= f1 * y_pad[row - 6, r]
+            s -= f2 * y_pad[row - 5, r]
+            s -= f3 * y_pad[row - 4, r]
+            s -= f4 * y_pad[row - 3, r]
+            s -= f5 * y_pad[row - 2, r]
+            s -= f6 * y_pad[row - 1, r]
+            y_pad[row, r] = s * inv
+
+
+@njit(cache=True)
+def _backward_wide(backward, y_pad):
+    """:func:`_backward_fast` for a band of WIDE_WIDTH (y_pad with WIDE_WIDTH - 1 zero rows
+    above and below the track rows), without the narrow rows; same order."""
+    pad = WIDE_WIDTH - 1
+    n = backward.shape[0]
+    n_r = y_pad.shape[1]
+    for j in range(n - 1, -1, -1):
+        row = j + pad
+        f1, f2, f3, f4, f5, f6, f7 = (
+            backward[j, 1], backward[j, 2], backward[j, 3], backward[j, 4], backward[j, 5],
+            backward[j, 6], backward[j, 7])
+        inv = backward[j, 0]
+        for r in range(n_r):
+            s = y_pad[row, r]
+            s -= f1 * y_pad[row + 1, r]
+            s -= f2 * y_pad[row + 2, r]
+            s -= f3 * y_pad[row + 3, r]
+            s -= f4 * y_pad[row + 4, r]
+            s -= f5 * y_pad[row + 5, r]
+            s -= f6 * y_pad[row + 6, r]
+            s -= f7 * y_pad[row + 7, r]
+            y_pad[row, r] = s * inv
+
+
 @njit(cache=True)
 def _advance_batch(u_new, u, v, a, c, dt, gamma):
     """Newmark update of v, a and then u <- u_new for R runs (integrate._advance per column)."""
@@ -763,15 +991,16 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
     alpha = ctrl.alpha
     one_a = 1.0 + alpha
     c = step_constants(dt, ctrl.beta, ctrl.gamma)
-    pad = FAST_WIDTH - 1
+    (mass_rows, damping_source, damping_value, forward_rows, backward_rows, narrow,
+     narrow_back, stiffness_rows, narrow_hht) = fast_rows
+    wide = fast and mass_rows.shape[1] == 2 * WIDE_WIDTH - 1     # the two-rail band's pass
+    pad = WIDE_WIDTH - 1 if wide else FAST_WIDTH - 1
     q_m_pad = np.zeros((n_t + 2 * pad, n_r))
     q_c_pad = np.zeros((n_t + 2 * pad, n_r))
     y_pad = np.zeros((n_t + 2 * pad, n_r))
     q_m = q_m_pad[pad:pad + n_t]
     q_c = q_c_pad[pad:pad + n_t]
     y_t = y_pad[pad:pad + n_t]
-    (mass_rows, damping_source, damping_value, forward_rows, backward_rows, narrow,
-     narrow_back, stiffness_rows, narrow_hht) = fast_rows
     q_m_ring = np.zeros((RING, n_r))
     q_c_ring = np.zeros((RING, n_r))
     q_u_ring = np.zeros((RING, n_r))
@@ -948,7 +1177,12 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
         for i in range(n_w):
             rolled[i] = ctrl.speed * t1
         # --- track: F^ and y = K0^-1 F^ ----------------------------------------------------------
-        if fast:
+        if wide:
+            _rhs_and_forward_wide(track, mass_rows, damping_source, damping_value, forward_rows,
+                                  stiffness_rows, c, alpha, u_t, v_t, a_t, field, q_m_ring,
+                                  q_c_ring, q_u_ring, y_pad, scatter_row, scatter_force,
+                                  n_scatter)
+        elif fast:
             _rhs_and_forward_fast(track, mass_rows, damping_source, damping_value, forward_rows,
                                   narrow, stiffness_rows, narrow_hht, c, alpha, u_t, v_t, a_t,
                                   field, q_m_ring, q_c_ring, q_u_ring, y_pad, scatter_row,
@@ -957,7 +1191,9 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t,
                              a_t, field, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter,
                              acc)
-        if fast:
+        if wide:
+            _backward_wide(backward_rows, y_pad)
+        elif fast:
             _backward_fast(backward_rows, narrow_back, y_pad)
         else:
             _backward(track.factor, y_t)

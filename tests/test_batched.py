@@ -215,21 +215,28 @@ def test_unrolled_row_pass__compiles_with_numba_noalias_flag():
     assert batched._rhs_and_forward_fast.targetoptions.get("_noalias") is True
 
 
+@pytest.mark.parametrize("rails", [1, 2])
 @pytest.mark.parametrize("alpha", [0.0, -0.1])
-def test_unrolled_row_pass__is_the_general_pass_bit_for_bit(alpha):
-    """The unrolled row pass (narrow and full rows, with HHT the stiffness terms from the u ring
-    and the rows that take a contact force) gives the general pass's numbers bit for bit, on
-    the standard track's step matrix with random states, moving-field loads and contact forces."""
+def test_unrolled_row_pass__is_the_general_pass_bit_for_bit(alpha, rails):
+    """The unrolled row pass (one rail: narrow and full rows; two rails: the wide band's pass;
+    with HHT the stiffness terms from the u ring and the rows that take a contact force) and
+    its back substitution give the general passes' numbers bit for bit, on the standard
+    track's step matrix with random states, moving-field loads and contact forces."""
     from railsweep.kernels import batched
     from railsweep.kernels.integrate import step_constants
     from railsweep.kernels.simulation import kernel_arrays
 
-    setup = prepare(presets.track("ballasted_uic60"), VEHICLE, SPEED, **SHORT)
+    vehicle = VEHICLE if rails == 1 else presets.vehicle("full_car_hs_3d")
+    setup = prepare(presets.track("ballasted_uic60", rails=rails), vehicle, SPEED, **SHORT)
     track = kernel_arrays(setup)[0]
     row_start, source, value, fast, fast_rows = batched.batch_rows(track)
     assert fast
-    narrow, narrow_hht = fast_rows[5], fast_rows[8]
-    assert narrow_hht.any() and (~narrow_hht).any() and narrow.any()
+    mass, d_source, d_value, forward, backward, narrow, narrow_back, stiffness_rows, \
+        narrow_hht = fast_rows
+    width = batched.FAST_WIDTH if rails == 1 else batched.WIDE_WIDTH
+    assert mass.shape[1] == 2 * width - 1
+    if rails == 1:
+        assert narrow_hht.any() and (~narrow_hht).any() and narrow.any()
     n_t, n_r = track.factor.shape[0], 5
     rng = np.random.default_rng(4)
     u, v, a = (rng.standard_normal((n_t, n_r)) * scale for scale in (1e-4, 1e-2, 1.0))
@@ -241,16 +248,27 @@ def test_unrolled_row_pass__is_the_general_pass_bit_for_bit(alpha):
     n_scatter = 6 if alpha != 0.0 else 0       # the kernel scatters alpha U(t0) p0 with HHT only
     c = step_constants(5e-5, 0.25, 0.5) if alpha == 0.0 else step_constants(
         5e-5, (1 - alpha) ** 2 / 4, 0.5 - alpha)
-    pad = batched.FAST_WIDTH - 1
     general = np.zeros((n_t, n_r))
     batched._rhs_and_forward(track, row_start, source, value, c, alpha, u, v, a, field,
                              np.zeros((n_t, n_r)), np.zeros((n_t, n_r)), general, scatter_row,
                              scatter_force, n_scatter, np.empty(n_r))
+    pad = width - 1
     y_pad = np.zeros((n_t + 2 * pad, n_r))
     rings = [np.zeros((batched.RING, n_r)) for _ in range(3)]
-    mass, d_source, d_value, forward, _, narrow, _, stiffness_rows, narrow_hht = fast_rows
-    batched._rhs_and_forward_fast(track, mass, d_source, d_value, forward, narrow,
-                                  stiffness_rows, narrow_hht, c, alpha, u, v, a, field, *rings,
-                                  y_pad, scatter_row, scatter_force, n_scatter, np.empty(n_r))
+    if rails == 1:
+        batched._rhs_and_forward_fast(track, mass, d_source, d_value, forward, narrow,
+                                      stiffness_rows, narrow_hht, c, alpha, u, v, a, field,
+                                      *rings, y_pad, scatter_row, scatter_force, n_scatter,
+                                      np.empty(n_r))
+    else:
+        batched._rhs_and_forward_wide(track, mass, d_source, d_value, forward, stiffness_rows,
+                                      c, alpha, u, v, a, field, *rings, y_pad, scatter_row,
+                                      scatter_force, n_scatter)
     assert np.isfinite(general).all()
+    np.testing.assert_array_equal(y_pad[pad:pad + n_t].view(np.int64), general.view(np.int64))
+    batched._backward(track.factor, general)
+    if rails == 1:
+        batched._backward_fast(backward, narrow_back, y_pad)
+    else:
+        batched._backward_wide(backward, y_pad)
     np.testing.assert_array_equal(y_pad[pad:pad + n_t].view(np.int64), general.view(np.int64))
