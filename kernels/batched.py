@@ -232,10 +232,59 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
             stiffness_rows, narrow_hht)
 
 
+@njit(cache=True)
+def _contact_row(track, mass, damping_source, damping_value, alpha, u_t, field, q_m, q_c, y_pad,
+                 i, pad, scatter_row, scatter_force, n_scatter, s_ptr):
+    """Row i of an unrolled pass (band width pad + 1, HHT) that takes contact forces, in the
+    general pass's order of additions: gravity and field, the mass terms in ``mass``'s order,
+    the damping entries, alpha K u (band_symv_add's order), the forces scatter_force[s] of the
+    rows scatter_row[s] == i from s_ptr on, then the forward substitution; a few rows per step,
+    so loops rather than straight-line code. Returns the next s_ptr."""
+    n_t, n_r = u_t.shape
+    mask = RING - 1
+    row = i + pad
+    factor = track.factor
+    stiffness = track.stiffness
+    stiffness_width = stiffness.shape[1]
+    g = track.gravity[i]
+    out = y_pad[row]
+    for r in range(n_r):
+        s = (g + field[i, r]) + mass[i, 0] * q_m[row & mask, r]
+        for k in range(1, pad + 1):
+            s += mass[i, 2 * k - 1] * q_m[(row + k) & mask, r]
+            s += mass[i, 2 * k] * q_m[(row - k) & mask, r]
+        for d in range(damping_source.shape[1]):
+            s += damping_value[i, d] * q_c[(damping_source[i, d] + pad) & mask, r]
+        out[r] = s
+    for j in range(max(0, i - stiffness_width + 1), i):
+        w = alpha * stiffness[j, i - j]
+        for r in range(n_r):
+            out[r] += w * u_t[j, r]
+    top = min(stiffness_width, n_t - i)
+    for r in range(n_r):
+        t = stiffness[i, 0] * u_t[i, r]
+        for k in range(1, top):
+            t += stiffness[i, k] * u_t[i + k, r]
+        out[r] += alpha * t
+    while s_ptr < n_scatter and scatter_row[s_ptr] == i:
+        for r in range(n_r):
+            out[r] -= scatter_force[s_ptr, r]
+        s_ptr += 1
+    inv = factor[i, 0]
+    width = factor.shape[1]
+    for r in range(n_r):
+        s = out[r]
+        for k in range(pad, 0, -1):
+            if i - k >= 0 and k < width:
+                s -= factor[i - k, k] * y_pad[row - k, r]
+        out[r] = s * inv
+    return s_ptr
+
+
 @njit(cache=True, **NOALIAS)    # its arrays never alias (see _noalias_option)
 def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, narrow,
                           stiffness_rows, narrow_hht, c, alpha, u_t, v_t, a_t, field, q_m, q_c,
-                          q_u, y_pad, scatter_row, scatter_force, n_scatter, acc):
+                          q_u, y_pad, scatter_row, scatter_force, n_scatter):
     """:func:`_rhs_and_forward` unrolled for a band of FAST_WIDTH: q_m, q_c (and q_u, the
     displacements the HHT term alpha K u reads) are rings of RING rows (track row j in ring
     row (j + FAST_WIDTH - 1) & (RING - 1), zero beyond the track), y_pad has FAST_WIDTH - 1
@@ -249,17 +298,14 @@ def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, n
     mask = RING - 1
     one_a = 1.0 + alpha
     hht = alpha != 0.0
-    stiffness = track.stiffness
-    stiffness_width = stiffness.shape[1]
     factor = track.factor
-    for j in range(RING):
-        for r in range(n_r):
-            q_m[j, r] = 0.0
-            q_c[j, r] = 0.0
-            q_u[j, r] = 0.0
+    q_m[:] = 0.0
+    q_c[:] = 0.0
+    q_u[:] = 0.0
     ahead = 0
     s_ptr = 0
     for i in range(n_t):
+        # the ring rows written here, not by a shared helper: as a call the pass ran 2.6x slower
         while ahead <= i + pad:
             out = (ahead + pad) & mask
             if ahead < n_t:
@@ -408,57 +454,9 @@ def _rhs_and_forward_fast(track, mass, damping_source, damping_value, forward, n
                 s -= f4 * y_pad[row - 1, r]
                 y_pad[row, r] = s * inv
             continue
-        out = y_pad[row]
-        for r in range(n_r):
-            s = (g + field[i, r]) + m0 * q_m[k0, r]
-            s += m1 * q_m[kp1, r]
-            s += m2 * q_m[km1, r]
-            s += m3 * q_m[kp2, r]
-            s += m4 * q_m[km2, r]
-            s += m5 * q_m[kp3, r]
-            s += m6 * q_m[km3, r]
-            s += m7 * q_m[kp4, r]
-            s += m8 * q_m[km4, r]
-            s += m9 * q_m[kp5, r]
-            s += m10 * q_m[km5, r]
-            s += e0 * q_c[s0, r]
-            s += e1 * q_c[s1, r]
-            s += e2 * q_c[s2, r]
-            s += e3 * q_c[s3, r]
-            out[r] = s
-        # alpha K u (band_symv_add's order), then the HHT contact forces
-        for j in range(max(0, i - stiffness_width + 1), i):
-            w = alpha * stiffness[j, i - j]
-            src = u_t[j]
-            for r in range(n_r):
-                out[r] += w * src[r]
-        top = min(stiffness_width, n_t - i)
-        b0 = stiffness[i, 0]
-        own = u_t[i]
-        for r in range(n_r):
-            acc[r] = b0 * own[r]
-        for k in range(1, top):
-            bk = stiffness[i, k]
-            src = u_t[i + k]
-            for r in range(n_r):
-                acc[r] += bk * src[r]
-        for r in range(n_r):
-            out[r] += alpha * acc[r]
-        while s_ptr < n_scatter and scatter_row[s_ptr] == i:
-            for r in range(n_r):
-                out[r] -= scatter_force[s_ptr, r]
-            s_ptr += 1
-        f0, f1, f2, f3, f4 = (forward[i, 0], forward[i, 1], forward[i, 2], forward[i, 3],
-                              forward[i, 4])
-        inv = factor[i, 0]
-        for r in range(n_r):
-            s = y_pad[row, r]
-            s -= f0 * y_pad[row - 5, r]
-            s -= f1 * y_pad[row - 4, r]
-            s -= f2 * y_pad[row - 3, r]
-            s -= f3 * y_pad[row - 2, r]
-            s -= f4 * y_pad[row - 1, r]
-            y_pad[row, r] = s * inv
+        s_ptr = _contact_row(track, mass, damping_source, damping_value, alpha, u_t, field,
+                             q_m, q_c, y_pad, i, pad, scatter_row, scatter_force, n_scatter,
+                             s_ptr)
 
 
 @njit(cache=True)
@@ -519,17 +517,14 @@ def _rhs_and_forward_wide(track, mass, damping_source, damping_value, forward, s
     mask = RING - 1
     one_a = 1.0 + alpha
     hht = alpha != 0.0
-    stiffness = track.stiffness
-    stiffness_width = stiffness.shape[1]
     factor = track.factor
-    for j in range(RING):
-        for r in range(n_r):
-            q_m[j, r] = 0.0
-            q_c[j, r] = 0.0
-            q_u[j, r] = 0.0
+    q_m[:] = 0.0
+    q_c[:] = 0.0
+    q_u[:] = 0.0
     ahead = 0
     s_ptr = 0
     for i in range(n_t):
+        # the ring rows written here, not by a shared helper: as a call the pass ran 2.6x slower
         while ahead <= i + pad:
             out = (ahead + pad) & mask
             if ahead < n_t:
@@ -655,56 +650,9 @@ def _rhs_and_forward_wide(track, mass, damping_source, damping_value, forward, s
                 s -= f6 * y_pad[row - 1, r]
                 y_pad[row, r] = s * inv
             continue
-        # a row that takes a contact force: the general order (as _rhs_and_forward_fast)
-        out = y_pad[row]
-        for r in range(n_r):
-            s = (g + field[i, r]) + m0 * q_m[k0, r]
-            s += m1 * q_m[kp1, r]
-            s += m2 * q_m[km1, r]
-            s += m3 * q_m[kp2, r]
-            s += m4 * q_m[km2, r]
-            s += m5 * q_m[kp3, r]
-            s += m6 * q_m[km3, r]
-            s += m7 * q_m[kp4, r]
-            s += m8 * q_m[km4, r]
-            s += m9 * q_m[kp5, r]
-            s += m10 * q_m[km5, r]
-            s += m11 * q_m[kp6, r]
-            s += m12 * q_m[km6, r]
-            s += m13 * q_m[kp7, r]
-            s += m14 * q_m[km7, r]
-            s += e0 * q_c[s0, r]
-            s += e1 * q_c[s1, r]
-            s += e2 * q_c[s2, r]
-            s += e3 * q_c[s3, r]
-            out[r] = s
-        for j in range(max(0, i - stiffness_width + 1), i):
-            w = alpha * stiffness[j, i - j]
-            src = u_t[j]
-            for r in range(n_r):
-                out[r] += w * src[r]
-        top = min(stiffness_width, n_t - i)
-        b0 = stiffness[i, 0]
-        own = u_t[i]
-        for r in range(n_r):
-            t = b0 * own[r]
-            for k in range(1, top):
-                t += stiffness[i, k] * u_t[i + k, r]
-            out[r] += alpha * t
-        while s_ptr < n_scatter and scatter_row[s_ptr] == i:
-            for r in range(n_r):
-                out[r] -= scatter_force[s_ptr, r]
-            s_ptr += 1
-        for r in range(n_r):
-            s = y_pad[row, r]
-            s -= f0 * y_pad[row - 7, r]
-            s -= f1 * y_pad[row - 6, r]
-            s -= f2 * y_pad[row - 5, r]
-            s -= f3 * y_pad[row - 4, r]
-            s -= f4 * y_pad[row - 3, r]
-            s -= f5 * y_pad[row - 2, r]
-            s -= f6 * y_pad[row - 1, r]
-            y_pad[row, r] = s * inv
+        s_ptr = _contact_row(track, mass, damping_source, damping_value, alpha, u_t, field,
+                             q_m, q_c, y_pad, i, pad, scatter_row, scatter_force, n_scatter,
+                             s_ptr)
 
 
 @njit(cache=True)
@@ -1186,7 +1134,7 @@ def run_smw_batch(track, vehicle, wheels, supports, ctrl, row_start, gather_sour
             _rhs_and_forward_fast(track, mass_rows, damping_source, damping_value, forward_rows,
                                   narrow, stiffness_rows, narrow_hht, c, alpha, u_t, v_t, a_t,
                                   field, q_m_ring, q_c_ring, q_u_ring, y_pad, scatter_row,
-                                  scatter_force, n_scatter, acc)
+                                  scatter_force, n_scatter)
         else:
             _rhs_and_forward(track, row_start, gather_source, gather_value, c, alpha, u_t, v_t,
                              a_t, field, q_m, q_c, y_t, scatter_row, scatter_force, n_scatter,

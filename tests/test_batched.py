@@ -258,8 +258,7 @@ def test_unrolled_row_pass__is_the_general_pass_bit_for_bit(alpha, rails):
     if rails == 1:
         batched._rhs_and_forward_fast(track, mass, d_source, d_value, forward, narrow,
                                       stiffness_rows, narrow_hht, c, alpha, u, v, a, field,
-                                      *rings, y_pad, scatter_row, scatter_force, n_scatter,
-                                      np.empty(n_r))
+                                      *rings, y_pad, scatter_row, scatter_force, n_scatter)
     else:
         batched._rhs_and_forward_wide(track, mass, d_source, d_value, forward, stiffness_rows,
                                       c, alpha, u, v, a, field, *rings, y_pad, scatter_row,
