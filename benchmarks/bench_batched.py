@@ -61,6 +61,7 @@ BATCH_SIZES = (1, 4, 8, 16, 32)
 MULTI_RHS = (16, 32)             # the right-hand sides of the honest floors
 TARGET_MULTI_RHS_RATIO = 1.3     # batched kernel / R-right-hand-side floor, per right-hand side
 WINDOW_RUNS = 16                 # realisations of the windowed rows
+TARGET_WINDOW_OVERHEAD = 0.15    # issue 29: the window's bookkeeping <= 15 % of its kernel
 
 
 @njit(cache=True)
@@ -125,15 +126,16 @@ def realisation_setups(n_runs: int, quick: bool, moving_window=None):
                         length, realisation=r)[0]}) for r in range(n_runs)]
 
 
-def time_window_batch(setups, times: list) -> tuple[float, float]:
-    """(kernel seconds, whole seconds) of one windowed batch of ``setups``: the kernel
-    its segments' ``run_smw_batch`` calls (``times``: the list :func:`batch_timer` fills)."""
+def time_batch(setups, times: list) -> tuple[float, float]:
+    """(kernel seconds, whole seconds) of one batch of ``setups`` (full track or windowed): the
+    kernel its ``run_smw_batch`` calls (``times``: the list :func:`batch_timer` fills), the
+    whole the march (the runs' start, segments, results)."""
     first = len(times)
     start = time.perf_counter()
     results = march(setups, batched=True)
     whole = time.perf_counter() - start
     if not all(r.ok for r in results):
-        raise RuntimeError("a windowed benchmark run failed")
+        raise RuntimeError("a benchmark batch failed")
     return float(sum(times[first:])), whole
 
 
@@ -183,7 +185,7 @@ def main(argv=None) -> dict:
     rounds = 4 if quick else 3
     floor, single, per_batch = [], [], {r: [] for r in BATCH_SIZES}
     multi_floor = {r: [] for r in MULTI_RHS}
-    window_kernel, window_whole = [], []
+    window_kernel, window_whole, full_whole = [], [], []
     load = common.LoadMonitor().start()
     with batch_timer() as times:
         for round_index in range(rounds):
@@ -198,9 +200,11 @@ def main(argv=None) -> dict:
             single.append(kernel_seconds / n_steps)
             order = BATCH_SIZES if round_index % 2 == 0 else BATCH_SIZES[::-1]
             for n_runs in order:
-                march(setups[:n_runs], batched=True)
-                per_batch[n_runs].append(times[-1] / (n_runs * n_steps))
-            kernel_s, whole_s = time_window_batch(window_setups, times)
+                kernel_s, whole_s = time_batch(setups[:n_runs], times)
+                per_batch[n_runs].append(kernel_s / (n_runs * n_steps))
+                if n_runs == WINDOW_RUNS:
+                    full_whole.append(whole_s / (n_runs * n_steps))
+            kernel_s, whole_s = time_batch(window_setups, times)
             window_kernel.append(kernel_s / (len(window_setups) * n_steps))
             window_whole.append(whole_s / (len(window_setups) * n_steps))
     load.stop()
@@ -248,12 +252,22 @@ def main(argv=None) -> dict:
           f"substitution of the same K0 per right-hand side: "
           + ", ".join(f"R = {r} {v:.2f}x" for r, v in ratios.items()) + f" -> {verdict}")
     window_ratio = results["window_kernel"]["over_floor"]
-    window_full = results[str(n_window)]["over_floor"]
-    window_verdict = common.verdict(results["window_whole"]["over_floor"] <= window_full)
+    full_whole_a, window_whole_a = np.array(full_whole), np.array(window_whole)
+    results["full_whole"] = {"us_per_realisation_step": full_whole_a * 1e6,
+                             "over_floor": float(np.median(full_whole_a / floor_a))}
+    whole_ratio = float(np.median(window_whole_a / full_whole_a))
+    overhead = float(np.median(window_whole_a / np.array(window_kernel) - 1.0))
+    results["window_whole_over_full_whole"] = whole_ratio
+    results["window_overhead_over_kernel"] = overhead
+    window_verdict = common.verdict(whole_ratio <= 1.0)
+    overhead_verdict = common.verdict(overhead <= TARGET_WINDOW_OVERHEAD)
     print(f"  on the {plan.length:.1f} m moving window ({n_window} runs, the same full-track "
-          f"floor): kernel {window_ratio:.2f}x, whole march "
-          f"{results['window_whole']['over_floor']:.2f}x vs the full-track batch "
-          f"{window_full:.2f}x (never slower: {window_verdict})")
+          f"floor): kernel {window_ratio:.2f}x; whole march {np.median(window_whole_a) * 1e6:.2f}"
+          f" us per realisation-step against the full-track batch's whole march "
+          f"{np.median(full_whole_a) * 1e6:.2f}: {whole_ratio:.2f}x (never slower: "
+          f"{window_verdict}); the window's whole march beyond its kernel (the runs' start on "
+          f"the window, segment bookkeeping, results) {100 * overhead:.0f} % of its kernel "
+          f"time (target <= {100 * TARGET_WINDOW_OVERHEAD:.0f} %: {overhead_verdict})")
     print(load.line())
     out["floor_us_per_step"] = floor_a * 1e6
     out["single_us_per_step"] = single_a * 1e6
@@ -262,6 +276,7 @@ def main(argv=None) -> dict:
     out["max_contact_force_difference_N"] = deviation
     out["window_max_contact_force_difference_N"] = window_deviation
     out["window_verdict"] = window_verdict
+    out["window_overhead_verdict"] = overhead_verdict
     out["multi_rhs_floor_us_per_rhs_step"] = {str(r): v * 1e6 for r, v in multi_a.items()}
     out["target"] = (f"batched R = {', '.join(map(str, MULTI_RHS))} <= {TARGET_MULTI_RHS_RATIO}x "
                      f"the R-right-hand-side floor")
