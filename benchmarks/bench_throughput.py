@@ -187,6 +187,7 @@ def find_pipeline() -> Path:
 
 
 # the standard case of benchmarks/README.md as a study, and the light --quick version
+PATHS_BATCH_SIZE = 20    # --paths: runs per batch unless --batch-size says otherwise
 FULL_CASE = dict(speeds=[common.SPEED_KMH], realisations=200, batch_size=10, dt=common.DT,
                  evaluation_length=common.EVALUATION_LENGTH, run_in=20.0, boundary=10.0)
 QUICK_CASE = dict(speeds=[240, 280, 320, 360], realisations=8, batch_size=4, dt=1e-4,
@@ -566,10 +567,11 @@ def compare_paths(argv) -> dict:
     * batched + window: the same study with ``moving_window = "auto"`` in [model]; the
       realisations of the cell run through the batched kernel on the moving window.
 
-    Both studies run with ``--batch-size N`` runs per batch (default: the pipeline's own
-    default, ``execution.batch_size`` of a study that does not set it, 20; the default
-    measurement above keeps 10): a batch's realisations are the R runs of one batched kernel
-    call, so N sets R (10 batches of 20 share out evenly over 2 workers).
+    Both studies run with ``--batch-size N`` runs per batch (default PATHS_BATCH_SIZE = 20,
+    the batch size of the earlier measurements; a study without ``batch_size`` now gets its
+    batches from the pipeline's sizing rule; the default measurement above keeps 10): a
+    batch's realisations are the R runs of one batched kernel call, so N sets R (10 batches of
+    20 share out evenly over 2 workers).
 
     Runs per core-second = runs / (wall x workers); the median over the rounds of each round's
     ratio (batched + window / single) decides, and both are set against the first round's
@@ -588,9 +590,7 @@ def compare_paths(argv) -> dict:
     exe = find_pipeline()
     case = QUICK_CASE if args.quick else FULL_CASE
     if not args.quick:
-        from railsweep.pipeline.validation import SECTION_DEFAULTS
-        batch_size = args.batch_size or SECTION_DEFAULTS["execution.batch_size"]
-        case = {**case, "batch_size": int(batch_size)}
+        case = {**case, "batch_size": int(args.batch_size or PATHS_BATCH_SIZE)}
     elif args.batch_size:
         case = {**case, "batch_size": args.batch_size}
     n_runs = len(case["speeds"]) * case["realisations"]
