@@ -166,11 +166,24 @@ FAST_DAMPING = 4     # damping entries per row it takes
 RING = 16            # rows of the q_m / q_c / q_u rings (>= 2 WIDE_WIDTH - 1, a power of two)
 
 
+def _rows_above(band, w):
+    """(n, w - 1): band[j, i - j] (= A[i, j] of lower band rows) for j = i - w + 1 ... i - 1
+    ascending in row i, zero where j < 0 or i - j is outside the band."""
+    n, width = band.shape
+    rows = np.arange(n)
+    out = np.zeros((n, w - 1))
+    for m in range(w - 1):
+        j = rows - (w - 1) + m
+        ok = (j >= 0) & (rows - j < width)
+        out[ok, m] = band[j[ok], (rows - j)[ok]]
+    return out
+
+
 def fast_row_arrays(track, row_start, gather_source, gather_value):
     """Per-row coefficients of the unrolled row pass, or None when the band is wider than
     WIDE_WIDTH or a row has more than FAST_DAMPING damping entries (the general pass then
     runs). W: FAST_WIDTH for a band up to that wide (one rail), else WIDE_WIDTH (two rails);
-    the arrays' widths follow it (narrow, narrow_back and narrow_hht serve W = FAST_WIDTH):
+    the arrays' widths follow it (narrow, narrow_back and narrow_hht: all False for WIDE_WIDTH):
 
     mass (n, 2 W - 1): [d0(i), d1(i), d1(i-1), d2(i), d2(i-2), ...] for the sources
     q(i), q(i+1), q(i-1), q(i+2), q(i-2), ... (diagonal_symv_add's order of additions);
@@ -208,26 +221,19 @@ def fast_row_arrays(track, row_start, gather_source, gather_value):
     backward[:, :width] = factor
     for k in range(1, width):
         backward[n - k:, k] = 0.0          # beyond the last row (band_solve never reads them)
-    forward = np.zeros((n, w - 1))
-    for m in range(w - 1):
-        j = rows - (w - 1) + m
-        offset = rows - j
-        ok = (j >= 0) & (offset < width)
-        forward[ok, m] = factor[j[ok], offset[ok]]
+    forward = _rows_above(factor, w)
     stiffness = track.stiffness
     stiffness_rows = np.zeros((n, 2 * w - 1))
-    for m in range(w - 1):
-        j = rows - (w - 1) + m
-        offset = rows - j
-        ok = (j >= 0) & (offset < stiffness.shape[1])
-        stiffness_rows[ok, m] = stiffness[j[ok], offset[ok]]
+    stiffness_rows[:, : w - 1] = _rows_above(stiffness, w)
     for k in range(stiffness.shape[1]):
         stiffness_rows[: n - k, w - 1 + k] = stiffness[: n - k, k]
-    narrow = ((mass[:, 7:] == 0.0).all(axis=1) & (forward[:, :2] == 0.0).all(axis=1)
-              & (counts <= 2))
+    # the narrow rows' tests read the one-rail layout; the wide pass has no narrow rows
+    one_rail = w == FAST_WIDTH
+    narrow = one_rail & ((mass[:, 7:] == 0.0).all(axis=1) & (forward[:, :2] == 0.0).all(axis=1)
+                         & (counts <= 2))
     narrow_hht = (narrow & (stiffness_rows[:, :2] == 0.0).all(axis=1)
                   & (stiffness_rows[:, w + 3:] == 0.0).all(axis=1))
-    narrow_back = (backward[:, 4:] == 0.0).all(axis=1)
+    narrow_back = one_rail & (backward[:, 4:] == 0.0).all(axis=1)
     return (mass, damping_source, damping_value, forward, backward, narrow, narrow_back,
             stiffness_rows, narrow_hht)
 
