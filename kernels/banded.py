@@ -524,7 +524,7 @@ def band_symv_add(band, x, out, scale):
             acc += band[i, 6] * x[i + 6]
             acc += band[i, 7] * x[i + 7]
             out[i] = s + scale * acc
-    for i in range(max(head, inner + head), n):
+    for i in range(head + inner, n):
         _band_row_add(band, x, out, scale, i)
 
 
