@@ -217,15 +217,24 @@ def test_symlinked_lock_file__refused_in_one_line_and_its_target_untouched(which
     assert not store.lock_path(store_path).exists() or which == "lock"
 
 
-@pytest.mark.parametrize("kind", ["hard_link", "foreign_content"])
-def test_lock_file_that_is_not_ours__refused_and_never_truncated(kind, tmp_path):
+def _not_ours(lock, kind, tmp_path):
+    """Put a file that is not a railsweep lock at ``lock``: a hard link to a precious file, a
+    FIFO or foreign content; returns the precious file."""
     precious = tmp_path / "precious.txt"
     precious.write_text("not a lock\n")
-    store_path = tmp_path / "other.zarr"
     if kind == "hard_link":
-        os.link(precious, store.lock_path(store_path))
+        os.link(precious, lock)
+    elif kind == "fifo":
+        os.mkfifo(lock)
     else:
-        store.lock_path(store_path).write_text("not a lock\n")
+        lock.write_text("not a lock\n")
+    return precious
+
+
+@pytest.mark.parametrize("kind", ["hard_link", "foreign_content"])
+def test_lock_file_that_is_not_ours__refused_and_never_truncated(kind, tmp_path):
+    store_path = tmp_path / "other.zarr"
+    precious = _not_ours(store.lock_path(store_path), kind, tmp_path)
     with pytest.raises(store.StoreError, match="hard links|something other than a railsweep"):
         store.StoreLock(store_path).acquire()
     assert store.lock_path(store_path).read_text() == "not a lock\n"
@@ -234,13 +243,8 @@ def test_lock_file_that_is_not_ours__refused_and_never_truncated(kind, tmp_path)
 
 @pytest.mark.parametrize("kind", ["hard_link", "fifo"])
 def test_write_lock_file_that_is_not_ours__refused_in_one_line(kind, tmp_path):
-    precious = tmp_path / "precious.txt"
-    precious.write_text("not a lock\n")
     store_path = tmp_path / "other.zarr"
-    if kind == "hard_link":
-        os.link(precious, store.write_lock_path(store_path))
-    else:
-        os.mkfifo(store.write_lock_path(store_path))
+    precious = _not_ours(store.write_lock_path(store_path), kind, tmp_path)
     expected = "hard links" if kind == "hard_link" else "not a regular file"
     with pytest.raises(store.StoreError, match=expected) as refused:
         with store.write_lock(store_path):
