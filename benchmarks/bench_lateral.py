@@ -40,6 +40,12 @@ lengths under ballasted_uic60, windowed and on the whole track, in alternated ro
 CPU time of ``run_lateral``, medians): the window's cost on the long track over the short one
 (a run's cost set by the vehicle, not the track) and the window against the whole track.
 
+The batch (``lateral_run.run_lateral_batch``: a study cell's realisations stepped together, the
+realisations innermost in the banded passes): 16 lateral runs of the Manchester car at 216 km/h
+on the whole ~180 m lateral track and on its lateral window, each with its own alignment and
+wheel loads (the vertical runs' Q(t) replaced by constant loads drawn per wheel), stepped
+together against the same runs one by one, in alternated rounds (process CPU, medians).
+
 Target (issue 25): with the lateral run, the call costs <= 2.5x the vertical run alone.
 Section ``lateral`` of benchmarks/results.json.
 """
@@ -180,7 +186,8 @@ def step_split(result, options, floor: float) -> dict:
     n_steps = lateral_setup.n_steps
     counts = np.zeros(len(lateral_run.COUNTS), np.int64)
     begin = time.process_time()
-    status, out_force, out_rail, out_vehicle, _ = lateral_run._run_kernel(lateral_setup, counts)
+    status, out_force, out_rail, out_vehicle, _ = lateral_run._run_kernel([lateral_setup], counts)
+    status = status[0]
     kernel = (time.process_time() - begin) / n_steps
     model = lateral_setup.model
     stiffness, mass, damping = (np.ascontiguousarray(band) for band in model.lower_bands())
@@ -191,8 +198,8 @@ def step_split(result, options, floor: float) -> dict:
     inertia, viscous = rng.standard_normal((2, model.n_dof))
     displacement = 1e-4 * rng.standard_normal(model.n_dof)
     p = np.zeros(2 * lateral_setup.loads.shape[1])
-    u, uv = np.zeros(model.n_dof), np.zeros(options.vehicle.n_dof)
-    record = lambda: [lateral_run._record(t, p, u, uv, uv, uv, lateral_setup.dofs[t],  # noqa: E731
+    u, uv = np.zeros((model.n_dof, 1)), np.zeros(options.vehicle.n_dof)
+    record = lambda: [lateral_run._record(t, 0, p, u, uv, uv, uv, lateral_setup.dofs[t],  # noqa: E731
                                           lateral_setup.shapes[t], lateral_setup.flexibility[t], out_force,
                                           out_rail, out_vehicle) for t in range(n_steps)]
     parts = {}
@@ -291,6 +298,18 @@ def measure(speed_kmh: float, rounds: int) -> dict:
     return entry
 
 
+def alternated_medians(calls: dict, rounds: int) -> dict:
+    """The median process CPU seconds of each call, over ``rounds`` rounds that run every call,
+    the order reversed every other round."""
+    times = {key: [] for key in calls}
+    for r in range(rounds):
+        for key in (list(calls) if r % 2 == 0 else list(calls)[::-1]):
+            start = time.process_time()
+            calls[key]()
+            times[key].append(time.process_time() - start)
+    return {key: float(np.median(values)) for key, values in times.items()}
+
+
 WINDOW_TRACK_SUPPORTS = (300, 1200)   # ~180 m and ~720 m of lateral track, both longer than the window
 WINDOW = "auto"                        # the default tolerance, a study's
 
@@ -312,18 +331,12 @@ def window_costs(quick: bool, rounds: int) -> dict:
         for window in (WINDOW, None):
             calls[(supports, window)] = (lambda lt=lateral_track, p=profile, w=window: lateral_run.run_lateral(
                 vehicle, lt, 60.0, 1e-4, n_steps, 30.0, 70e3, rail_profiles=(p, p), moving_window=w))
-    times = {key: [] for key in calls}
     plans = {}
     for (supports, window), call in calls.items():
         result = call()                                   # warm-up
         if window is not None:
             plans[f"{supports} supports"] = result.window or "the whole track (no shorter window)"
-    for r in range(rounds):
-        for key in (list(calls) if r % 2 == 0 else list(calls)[::-1]):
-            start = time.process_time()
-            calls[key]()
-            times[key].append(time.process_time() - start)
-    median = {key: float(np.median(values)) for key, values in times.items()}
+    median = alternated_medians(calls, rounds)
     short, long = WINDOW_TRACK_SUPPORTS
     out = {"n_steps": n_steps, "seconds": {f"{s} supports, {'window' if w else 'whole track'}": t
                                            for (s, w), t in median.items()},
@@ -341,6 +354,54 @@ def window_costs(quick: bool, rounds: int) -> dict:
     return out
 
 
+
+BATCH_REALISATIONS = 16   # the lateral runs of one cell stepped together, as a study's batch runs them
+
+
+def batch_costs(quick: bool, rounds: int) -> dict:
+    """CPU seconds of BATCH_REALISATIONS lateral runs stepped together
+    (``lateral_run.run_lateral_batch``, as a study cell's) against the same runs one by one, on
+    the whole ~180 m lateral track and on the lateral window (module docstring), and their
+    ratios."""
+    from railsweep.kernels import irregularity, lateral_vehicles, presets
+    vehicle = lateral_vehicles.lateral_vehicle("benchmark_car", 0.15)
+    n_steps = 2500 if quick else 5000
+    track = presets.track("ballasted_uic60", n_supports=WINDOW_TRACK_SUPPORTS[0]).replace(
+        rails=2, sleeper_mass=320.0, sleeper_roll_inertia=180.0)
+    rng = np.random.default_rng(5)
+    first = None
+    setups = []
+    for _ in range(BATCH_REALISATIONS):
+        values = np.convolve(rng.normal(0.0, 1e-3, int(track.total_length / 0.05)), np.ones(60) / 60, "same") * 6
+        profile = irregularity.RailProfile(0.0, 0.05, values)
+        loads = 70e3 * (1.0 + 0.1 * rng.standard_normal(2 * vehicle.n_wheelsets))
+        if first is None:
+            first = lateral_run.prepare_lateral(vehicle, lateral_run.lateral_track_like(track), 60.0, 1e-4, n_steps,
+                                                30.0, loads, rail_profiles=(profile, profile), alpha=-0.1)
+            setups.append(first)
+        else:
+            setups.append(lateral_run.with_realisation(first, loads, (profile, profile)))
+    calls = {}
+    for window in (None, 1e-3):
+        calls[("together", window)] = lambda w=window: lateral_run.run_lateral_batch(setups, w)
+        calls[("one by one", window)] = lambda w=window: [lateral_run.run_lateral_batch([s], w) for s in setups]
+    for call in calls.values():
+        call()                                            # warm-up
+    median = alternated_medians(calls, rounds)
+    per_step = {key: value / (BATCH_REALISATIONS * n_steps) for key, value in median.items()}
+    out = {"realisations": BATCH_REALISATIONS, "n_steps": n_steps,
+           "us_per_realisation_step": {f"{how}, {'window' if w else 'whole track'}": t * 1e6
+                                       for (how, w), t in per_step.items()},
+           "together_over_alone_whole": median[("together", None)] / median[("one by one", None)],
+           "together_over_alone_window": median[("together", 1e-3)] / median[("one by one", 1e-3)]}
+    print(f"\n{BATCH_REALISATIONS} lateral runs stepped together vs one by one, {n_steps} steps at 216 km/h "
+          f"(CPU, median of {rounds}):")
+    for name, value in out["us_per_realisation_step"].items():
+        print(f"  {name:32s} {value:6.1f} us per realisation-step")
+    print(f"  together / one by one: {out['together_over_alone_whole']:.3f} (whole track), "
+          f"{out['together_over_alone_window']:.3f} (window)")
+    return out
+
 def main(argv=None) -> int:
     args = common.start(__doc__, "lateral run: simulate with lateral vs the vertical run alone", argv)
     rounds = 3 if args.quick else 5
@@ -353,6 +414,7 @@ def main(argv=None) -> int:
     print(f"\nwith the lateral run / the vertical run alone at {speeds[0]:g} km/h: {first['ratio']:.3f} "
           f"(target <= {TARGET_RATIO}: {common.verdict(first['ratio'] <= TARGET_RATIO)})")
     section["window"] = window_costs(bool(args.quick), rounds)
+    section["batch"] = batch_costs(bool(args.quick), rounds)
     section["environment"] = common.environment()
     common.write_results("lateral", section)
     return 0

@@ -36,6 +36,32 @@ __all__ = ["band_back_substitute", "band_factor", "band_forward", "band_forward_
            "pattern_symv_add", "row_gather"]
 
 
+def _noalias_option() -> dict:
+    """``{"_noalias": True}`` where this Numba has the compiler flag ``noalias`` (it marks every
+    pointer argument of the compiled function as not aliasing any other; Numba sets it for the
+    kernels of its parallel loops), registered as an njit option of the CPU target; ``{}``
+    where it has not (the functions then compile without it: the same results, slower).
+
+    The batched kernel's unrolled row pass (``batched._rhs_and_forward_fast``) writes its rows
+    of y and the q_m, q_c rings while it reads them and u, v, a, all separate allocations of
+    ``batched.run_smw_batch``; without the flag LLVM guards each row's vectorised loop over the
+    runs with about fifteen pointer-overlap checks and register spills (measured, standard
+    track, R = 16: 9.2 -> 7.2 us per realisation-step for the pass, results bit-identical)."""
+    try:
+        from numba.core import compiler, cpu, options
+        if "noalias" not in compiler.Flags.options:
+            return {}
+        if not isinstance(getattr(cpu.CPUTargetOptions, "_noalias", None),
+                          options.TargetOptions.Mapping):
+            cpu.CPUTargetOptions._noalias = options.TargetOptions.Mapping("noalias")
+    except (ImportError, AttributeError, TypeError):
+        return {}
+    return {"_noalias": True}
+
+
+NOALIAS = _noalias_option()
+
+
 @njit(cache=True)
 def band_solve(factor, b):
     """Solve (L L^T) x = b in place; factor from :func:`band_factor` (lower band rows
@@ -802,6 +828,242 @@ def local_resolve(factor, rhs, forward, solution, loaded, segments):
             else:
                 quiet = 0
             solution[j] = value
+            visited += 1
+            while k >= 0 and segments[k, 0] >= j:
+                k -= 1
+            j -= 1
+            inside = k >= 0 and segments[k, 1] >= j
+            if quiet >= quiet_rows and not inside:
+                break
+    return visited
+
+
+# --- the same passes on several right-hand sides at once (the lateral kernel's batch): x (n, R),
+# the realisations innermost, so the band's entries are read once for all R and each term is a
+# unit-stride loop over the realisations; each column's terms come in the single passes' order,
+# so column r is bit for bit what the pass above gives for it alone. One column (R = 1) takes
+# the single pass (its straight-line code for a band of width 7) -----------------------------
+
+@njit(cache=True, **NOALIAS)
+def mass_product_many(diagonals, x, out):
+    """out[:, r] = M x[:, r] for every column r, bit for bit as :func:`mass_product` (a band of
+    width 7: its inner rows in straight-line code, a row's sums in registers across the loop over
+    the columns)."""
+    width, n = diagonals.shape
+    n_r = x.shape[1]
+    if n_r == 1:
+        mass_product(diagonals, x.reshape(n), out.reshape(n))
+        return
+    first = 0
+    if width == 7:
+        first = max(n - 6, 6)
+        for q in range(n - 12):
+            for r in range(n_r):
+                s = 0.0
+                s += diagonals[6, q] * x[q, r]
+                s += diagonals[5, q + 1] * x[q + 1, r]
+                s += diagonals[4, q + 2] * x[q + 2, r]
+                s += diagonals[3, q + 3] * x[q + 3, r]
+                s += diagonals[2, q + 4] * x[q + 4, r]
+                s += diagonals[1, q + 5] * x[q + 5, r]
+                acc = diagonals[0, q + 6] * x[q + 6, r]
+                acc += diagonals[1, q + 6] * x[q + 7, r]
+                acc += diagonals[2, q + 6] * x[q + 8, r]
+                acc += diagonals[3, q + 6] * x[q + 9, r]
+                acc += diagonals[4, q + 6] * x[q + 10, r]
+                acc += diagonals[5, q + 6] * x[q + 11, r]
+                acc += diagonals[6, q + 6] * x[q + 12, r]
+                out[q + 6, r] = s + acc
+    acc_row = np.empty(n_r)
+    for i in range(n):
+        if 6 <= i < first:
+            continue
+        for r in range(n_r):
+            out[i, r] = 0.0
+        for j in range(max(0, i - width + 1), i):
+            c = diagonals[i - j, j]
+            for r in range(n_r):
+                out[i, r] += c * x[j, r]
+        c = diagonals[0, i]
+        for r in range(n_r):
+            acc_row[r] = c * x[i, r]
+        for k in range(1, min(width, n - i)):
+            c = diagonals[k, i]
+            for r in range(n_r):
+                acc_row[r] += c * x[i + k, r]
+        for r in range(n_r):
+            out[i, r] += acc_row[r]
+
+
+@njit(cache=True, **NOALIAS)
+def add_band_rows_many(band_rows_form, x, out):
+    """out[:, r] += A x[:, r] for every column r, bit for bit as :func:`add_band_rows`."""
+    n, n_r = x.shape
+    if n_r == 1:
+        add_band_rows(band_rows_form, x.reshape(n), out.reshape(n))
+        return
+    start, source, value, own_start, own_source, own_value, rows = band_rows_form
+    acc = np.empty(n_r)
+    for i in rows:
+        for q in range(start[i], start[i + 1]):
+            c, j = value[q], source[q]
+            for r in range(n_r):
+                out[i, r] += c * x[j, r]
+        first, last = own_start[i], own_start[i + 1]
+        if last > first:
+            c, j = own_value[first], own_source[first]
+            for r in range(n_r):
+                acc[r] = c * x[j, r]
+            for q in range(first + 1, last):
+                c, j = own_value[q], own_source[q]
+                for r in range(n_r):
+                    acc[r] += c * x[j, r]
+            for r in range(n_r):
+                out[i, r] += acc[r]
+
+
+@njit(cache=True, **NOALIAS)
+def forward_substitute_many(factor, rhs, forward):
+    """forward[:, r] = L^-1 rhs[:, r] for every column r, bit for bit as
+    :func:`forward_substitute` (rhs left as it is; a band of width 7 as :func:`mass_product_many`)."""
+    n, width = factor.shape
+    n_r = rhs.shape[1]
+    if n_r == 1:
+        forward_substitute(factor, rhs.reshape(n), forward.reshape(n))
+        return
+    first = min(6, n) if width == 7 else n
+    for i in range(first):
+        for r in range(n_r):
+            forward[i, r] = rhs[i, r]
+        for j in range(max(0, i - width + 1), i):
+            c = factor[j, i - j]
+            for r in range(n_r):
+                forward[i, r] -= c * forward[j, r]
+        c = factor[i, 0]
+        for r in range(n_r):
+            forward[i, r] *= c
+    if width == 7:
+        for q in range(n - 6):
+            for r in range(n_r):
+                s = rhs[q + 6, r]
+                s -= factor[q, 6] * forward[q, r]
+                s -= factor[q + 1, 5] * forward[q + 1, r]
+                s -= factor[q + 2, 4] * forward[q + 2, r]
+                s -= factor[q + 3, 3] * forward[q + 3, r]
+                s -= factor[q + 4, 2] * forward[q + 4, r]
+                s -= factor[q + 5, 1] * forward[q + 5, r]
+                forward[q + 6, r] = s * factor[q + 6, 0]
+
+
+@njit(cache=True, **NOALIAS)
+def back_substitute_many(factor, forward, out):
+    """out[:, r] = L^-T forward[:, r] for every column r, bit for bit as
+    :func:`back_substitute_into` (forward left as it is; a band of width 7 as
+    :func:`mass_product_many`)."""
+    n, width = factor.shape
+    n_r = forward.shape[1]
+    if n_r == 1:
+        back_substitute_into(factor, forward.reshape(n), out.reshape(n))
+        return
+    last = max(n - 7, -1) if width == 7 else -1
+    for j in range(n - 1, last, -1):
+        for r in range(n_r):
+            out[j, r] = forward[j, r]
+        for k in range(1, min(width, n - j)):
+            c = factor[j, k]
+            for r in range(n_r):
+                out[j, r] -= c * out[j + k, r]
+        c = factor[j, 0]
+        for r in range(n_r):
+            out[j, r] *= c
+    if width == 7:
+        for q in range(n - 6):
+            j = n - 7 - q
+            for r in range(n_r):
+                s = forward[j, r]
+                s -= factor[j, 1] * out[j + 1, r]
+                s -= factor[j, 2] * out[j + 2, r]
+                s -= factor[j, 3] * out[j + 3, r]
+                s -= factor[j, 4] * out[j + 4, r]
+                s -= factor[j, 5] * out[j + 5, r]
+                s -= factor[j, 6] * out[j + 6, r]
+                out[j, r] = s * factor[j, 0]
+
+
+@njit(cache=True)
+def _same_row(a, b, i):
+    """Row i of a and b is the same in every column, bit for bit (:func:`same_bits`)."""
+    for r in range(a.shape[1]):
+        if not same_bits(a[i, r], b[r]):
+            return False
+    return True
+
+
+@njit(cache=True, **NOALIAS)
+def local_resolve_many(factor, rhs, forward, solution, loaded, segments):
+    """:func:`local_resolve` of every column at once (the same loaded DOFs in each): a pass
+    stops where width - 1 consecutive rows come out bit for bit as before in every column, so
+    each column visits at least the rows its own re-solve would, and the rows it visits beyond
+    them recompute their old values exactly. Bit for bit what band_solve(factor, rhs[:, r]) gives
+    for each r. Returns the rows visited (each counting every column)."""
+    n, width = factor.shape
+    n_r = rhs.shape[1]
+    if n_r == 1:
+        return local_resolve(factor, rhs.reshape(n), forward.reshape(n), solution.reshape(n), loaded, segments)
+    quiet_rows = width - 1
+    n_loaded = loaded.size
+    n_segments = 0
+    visited = 0
+    old = np.empty(n_r)
+    q = 0
+    while q < n_loaded:
+        i = loaded[q]
+        segments[n_segments, 0] = i
+        changed = i
+        quiet = 0
+        while i < n:
+            for r in range(n_r):
+                old[r] = forward[i, r]
+                forward[i, r] = rhs[i, r]
+            for j in range(max(0, i - width + 1), i):
+                c = factor[j, i - j]
+                for r in range(n_r):
+                    forward[i, r] -= c * forward[j, r]
+            c = factor[i, 0]
+            for r in range(n_r):
+                forward[i, r] *= c
+            if _same_row(forward, old, i):
+                quiet += 1
+            else:
+                quiet = 0
+                changed = i
+            visited += 1
+            while q < n_loaded and loaded[q] <= i:
+                q += 1
+            i += 1
+            if quiet >= quiet_rows and (q >= n_loaded or loaded[q] > i):
+                break
+        segments[n_segments, 1] = changed
+        n_segments += 1
+    k = n_segments - 1
+    while k >= 0:
+        j = segments[k, 1]
+        quiet = 0
+        while j >= 0:
+            for r in range(n_r):
+                old[r] = solution[j, r]
+                solution[j, r] = forward[j, r]
+            for m in range(1, min(width, n - j)):
+                c = factor[j, m]
+                for r in range(n_r):
+                    solution[j, r] -= c * solution[j + m, r]
+            c = factor[j, 0]
+            for r in range(n_r):
+                solution[j, r] *= c
+            if _same_row(solution, old, j):
+                quiet += 1
+            else:
+                quiet = 0
             visited += 1
             while k >= 0 and segments[k, 0] >= j:
                 k -= 1

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 from numba.typed import List
 
-from .banded import row_gather
+from .banded import NOALIAS, row_gather
 from .integrate import (CACHE_FULL, COLUMNS_PER_WHEEL, DIVERGED, ENERGY_GROWTH, NON_FINITE, OK,
                         acquire_column,
                         add_element_flexibility, condensed_matrix_packed, contact_approach,
@@ -50,32 +50,6 @@ from .integrate import (CACHE_FULL, COLUMNS_PER_WHEEL, DIVERGED, ENERGY_GROWTH, 
                         step_peak_force, wheel_elements)
 
 __all__ = ["batch_recorder", "batch_rows", "run_smw_batch", "typed_list"]
-
-
-def _noalias_option() -> dict:
-    """``{"_noalias": True}`` where this Numba has the compiler flag ``noalias`` (it marks every
-    pointer argument of the compiled function as not aliasing any other; Numba sets it for the
-    kernels of its parallel loops), registered as an njit option of the CPU target; ``{}``
-    where it has not (the functions then compile without it: the same results, slower).
-
-    The unrolled row pass (:func:`_rhs_and_forward_fast`) writes its rows of y and the q_m,
-    q_c rings while it reads them and u, v, a, all separate allocations of
-    :func:`run_smw_batch`; without the flag LLVM guards each row's vectorised loop over the
-    runs with about fifteen pointer-overlap checks and register spills (measured, standard
-    track, R = 16: 9.2 -> 7.2 us per realisation-step for the pass, results bit-identical)."""
-    try:
-        from numba.core import compiler, cpu, options
-        if "noalias" not in compiler.Flags.options:
-            return {}
-        if not isinstance(getattr(cpu.CPUTargetOptions, "_noalias", None),
-                          options.TargetOptions.Mapping):
-            cpu.CPUTargetOptions._noalias = options.TargetOptions.Mapping("noalias")
-    except (ImportError, AttributeError, TypeError):
-        return {}
-    return {"_noalias": True}
-
-
-NOALIAS = _noalias_option()
 
 
 @njit(cache=True)

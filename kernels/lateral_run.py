@@ -104,6 +104,11 @@ condensed with the creep: from the last step's contact set, solve, mark the whee
 s d_i > c in contact, and solve again until the set repeats (the saturation iteration inside
 each solve); a step without any flange contact does exactly the arithmetic of a run without
 flanges.
+Realisations of one run (the same vehicle, track, speed and parameters; their own wheel loads
+and rails: a study cell's) are stepped together (:func:`run_lateral_batch`), the track's state
+(n_dofs, R) with the realisations innermost, so the band passes read the band once for all of
+them and the influence columns serve them all; each realisation's numbers are its own run's,
+bit for bit (docs/design.md, section 4b).
 The same equations are solved directly, the whole coupled system one sparse matrix per step, by
 :mod:`railsweep.kernels.lateral_reference` (``run_lateral(..., solver="reference")``), the
 oracle of the tests.
@@ -127,14 +132,14 @@ oracle of the tests.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, is_dataclass, replace
 
 import numpy as np
 from numba import njit
 
-from .banded import (add_band_rows, back_substitute_into, band_factor, band_rows, band_solve,
-                     band_symv_add, forward_substitute, influence_column, local_resolve,
-                     mass_product)
+from .banded import (add_band_rows_many, back_substitute_many, band_factor, band_rows, band_solve,
+                     band_symv_add, forward_substitute_many, influence_column, local_resolve_many,
+                     mass_product_many)
 from .creep import CreepCoefficients, scaled_coefficients, she_factor, unit_creep_coefficients
 from .elements import (clamped_element_rotation, element_point_flexibility, rotation_shape4, winkler_element_response,
                        winkler_element_rotation, winkler_shape_into)
@@ -455,9 +460,10 @@ def _law(obs, coefficients, loads, geometry, use_table, local, speed, scale, out
 
 
 @njit(cache=True)
-def _observe(track, track_rate, vehicle, vehicle_rate, step_dofs, step_shapes, step_slopes,
+def _observe(track, track_rate, r, vehicle, vehicle_rate, step_dofs, step_shapes, step_slopes,
              wheelset_dofs, obs):
-    """obs[:, 0:7] of a state (track u, its rate, vehicle u, its rate) at one step; 7:10 zero."""
+    """obs[:, 0:7] of realisation r's state (track u and its rate (n_dofs, R), vehicle u and its
+    rate) at one step; 7:10 zero."""
     for i in range(obs.shape[0]):
         w = i // 2
         obs[i, 0] = vehicle[wheelset_dofs[w, 0]]
@@ -469,9 +475,9 @@ def _observe(track, track_rate, vehicle, vehicle_rate, step_dofs, step_shapes, s
         slope = 0.0
         for a in range(4):
             d = step_dofs[i, a]
-            s += step_shapes[i, a] * track[d]
-            s_rate += step_shapes[i, a] * track_rate[d]
-            slope += step_slopes[i, a] * track[d]
+            s += step_shapes[i, a] * track[d, r]
+            s_rate += step_shapes[i, a] * track_rate[d, r]
+            slope += step_slopes[i, a] * track[d, r]
         obs[i, 4] = s
         obs[i, 5] = s_rate
         obs[i, 6] = slope
@@ -677,34 +683,45 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                        slots, rail_position, rail_slope, loads, unit, geometry, speed, dt, alpha,
                        friction, saturate, tolerance, max_iter, use_flange, flange, use_table, table,
                        gravitational, track_u, track_v, track_a, vehicle_u, vehicle_v, vehicle_a, active, relative,
-                       p, track_previous, begin, columns, owner, low, high, out_force, out_rail, out_vehicle, out_flange, counts):
-    """Newmark average-acceleration (alpha 0) or HHT-alpha run of the lateral vehicle on the
-    lateral track (module docstring). Inputs per step t and wheel i: dofs, shapes, slopes [4], flexibility, slots,
-    rail_position r_y [m], rail_slope r_y' [-], loads Q [N]; use_flange, flange = (clearance [m],
-    stiffness [N/m], cot of the flange angle [-]) of the flange contact; use_table, table (n, 5) the tabulated contact
-    geometry (TabulatedGeometry.table; linearised per wheel about the last step's d_i,
-    gravitational: whether its F_g acts), else the linear geometry. State at the first step, advanced in
-    place to the last: the track's and the vehicle's displacement, velocity and acceleration (track_u,
-    track_v, track_a, vehicle_u, vehicle_v, vehicle_a), the flange contact set ``active`` and each wheel's
-    d_i ``relative`` and the wheel-rail forces ``p`` (2 n_wheels) of the last step, and with HHT
-    ``track_previous`` (n_dofs) = alpha' b of the last step (b its right-hand side before B p; below);
-    begin True: the run starts here (track_v, track_a, active, relative and p zero), its initial acceleration is solved and step 0 recorded; False: the arrays are a
-    segment of a longer run (:mod:`railsweep.kernels.lateral_window`) whose step 0 the previous
-    segment solved and recorded, and the state is that step's. columns (n_slots, n_dofs), owner,
-    low, high (n_slots,) int64: the influence columns of S0 cached by slot (owner -1: empty), kept
-    between the segments of one track (a column depends only on S0 and its DOF). Outputs: out_force[t, i] = (P_y, P_psi) (the flange's force included),
-    out_rail[t, i] the rail's elastic lateral displacement under the wheel [m, left],
-    out_vehicle[t] = (u, v, a), out_flange[t, i] the flange's force on the rail [N, left];
-    counts (N_COUNTS,) int64 the work done (:data:`COUNTS`), added to.
-    Returns a status code (OK, NON_FINITE, SATURATION_NOT_CONVERGED, FACTOR_FAILED,
-    FLANGE_NOT_CONVERGED).
+                       p, track_previous, status, begin, columns, owner, low, high, out_force, out_rail, out_vehicle,
+                       out_flange, counts):
+    """Newmark average-acceleration (alpha 0) or HHT-alpha runs of the lateral vehicle on the
+    lateral track (module docstring): R realisations at once (one run: R = 1), the same vehicle,
+    track, speed, contact tables and parameters, each with its own wheel loads, rails and state.
+    Inputs per step t, realisation r and wheel i: dofs, shapes, slopes [4], flexibility, slots
+    (per t and i: the wheels are in the same place in every realisation), rail_position[t, r]
+    r_y [m], rail_slope[t, r] r_y' [-], loads[t, r] Q [N]; use_flange, flange = (clearance [m],
+    stiffness [N/m], cot of the flange angle [-]) of the flange contact; use_table, table (n, 5)
+    the tabulated contact geometry (TabulatedGeometry.table; linearised per wheel about the last
+    step's d_i, gravitational: whether its F_g acts), else the linear geometry. State at the first
+    step, advanced in place to the last: the track's displacement, velocity and acceleration
+    (track_u, track_v, track_a: (n_dofs, R), the realisations innermost), the vehicle's
+    (vehicle_u, vehicle_v, vehicle_a: (R, n_vehicle)), the flange contact set ``active`` and each
+    wheel's d_i ``relative`` (R, n_wheels) and the wheel-rail forces ``p`` (R, 2 n_wheels) of the
+    last step, with HHT ``track_previous`` (n_dofs, R) = alpha' b of the last step (b its
+    right-hand side before B p; below), and status (R,) each realisation's status code: one that
+    is not OK on entry is not stepped, and one that fails keeps its code, its outputs from then on
+    untouched and its track state at zero (so it costs the re-solve nothing);
+    begin True: the runs start here (track_v, track_a, active, relative and p zero), their initial
+    acceleration is solved and step 0 recorded; False: the arrays are a segment of longer runs
+    (:mod:`railsweep.kernels.lateral_window`) whose step 0 the previous segment solved and
+    recorded, and the state is that step's. columns (n_slots, n_dofs), owner, low, high (n_slots,)
+    int64: the influence columns of S0 cached by slot (owner -1: empty), kept between the segments
+    of one track (a column depends only on S0 and its DOF). Outputs: out_force[t, r, i] = (P_y,
+    P_psi) (the flange's force included), out_rail[t, r, i] the rail's elastic lateral
+    displacement under the wheel [m, left], out_vehicle[t, r] = (u, v, a), out_flange[t, r, i]
+    the flange's force on the rail [N, left]; counts (N_COUNTS,) int64 the work done
+    (:data:`COUNTS`), added to. Returns OK, or FACTOR_FAILED (every run's status too).
 
-    Per step: one pass forms the uncoupled right-hand side b (the mass and damping products)
-    with the forward substitution of y = S0^-1 b, one the back substitution; the rates of y
-    only where the wheels observe them; the condensed contact; u1 = S0^-1 (b + B p) by
-    :func:`local_resolve` from y (the rows the loads reach); one pass for Newmark's rates and
-    the next step's history terms. Every number is what the two full banded solves per step of
-    the textbook form give, bit for bit (tests/test_lateral_run.py)."""
+    Per step: one pass forms the uncoupled right-hand sides b (the mass and damping products),
+    one the forward substitution of y = S0^-1 b and one the back substitution, each over every
+    realisation at once (banded.*_many: the band read once for all R); the rates of y only
+    where the wheels observe them; the influence columns and the responses to unit contact
+    forces once for all R (they depend only on where the wheels are); per realisation the
+    condensed contact; u1 = S0^-1 (b + B p) by :func:`local_resolve_many` from y (the rows the
+    loads reach); one pass for Newmark's rates and the next step's history terms. Every number
+    of a realisation is what the two full banded solves per step of the textbook form give for
+    it alone, bit for bit (tests/test_lateral_run.py)."""
     beta, gamma = (1.0 - alpha) ** 2 / 4.0, 0.5 - alpha      # alpha = 0: average acceleration
     hht = alpha != 0.0
     # HHT-alpha divided through by 1 + alpha, so the contact forces p1 enter unscaled: S0 =
@@ -725,12 +742,15 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     rate_a = dt * (1.0 - gamma / (2.0 * beta))
     history = history_coefficients(c0, c1, c2, c3, c4, c5, alpha)
     n_t = mass_band.shape[0]
+    n_r = status.size
     n_v = vehicle_mass.shape[0]
     n_w = dofs.shape[1]
     k = 2 * n_w
+    size = n_t * n_r
     step_band = stiffness_band + (c0 * mass_scale if hht else c0) * mass_band + c1 * damping_band
     factor, ok = band_factor(step_band)
     if not ok:
+        status[:] = FACTOR_FAILED
         return FACTOR_FAILED
     mass_diagonals = np.ascontiguousarray(mass_band.T)
     damping_rows = band_rows(damping_band)
@@ -738,7 +758,6 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                                          + vehicle_stiffness)
 
     u, v, a = track_u, track_v, track_a
-    uv, vv, av = vehicle_u, vehicle_v, vehicle_a
     base = np.empty((n_w, N_OBSERVATIONS))
     units = np.zeros((k, n_w, N_OBSERVATIONS))
     scale = np.ones(n_w)
@@ -751,12 +770,12 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     tread = np.empty(n_w)
     solution = np.empty((n_w, N_OBSERVATIONS))
     ones = np.ones(n_w)
-    rhs = np.empty(n_t)
-    forward = np.empty(n_t)
-    y = np.empty(n_t)
-    inertia = np.empty(n_t)     # c0 u + c2 v + c3 a: multiplied by M in the next right-hand side
-    viscous = np.empty(n_t)     # c1 u + c4 v + c5 a: multiplied by C
-    rate = np.empty(n_t)        # the rate part of y, at the observed DOFs only
+    rhs = np.empty((n_t, n_r))
+    forward = np.empty((n_t, n_r))
+    y = np.empty((n_t, n_r))
+    inertia = np.empty((n_t, n_r))  # c0 u + c2 v + c3 a: multiplied by M in the next right-hand side
+    viscous = np.empty((n_t, n_r))  # c1 u + c4 v + c5 a: multiplied by C
+    rate = np.empty((n_t, n_r))     # the rate part of y, at the observed DOFs only
     rhs_v = np.empty(n_v)
     history_v = np.empty(n_v)
     loaded = np.empty(4 * n_w, np.int64)
@@ -767,71 +786,64 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
         # the clamped field g P_y, which is solved with it
         mass_factor, ok = band_factor(mass_band)
         if not ok:
+            status[:] = FACTOR_FAILED
             return FACTOR_FAILED
-        _observe(u, v, uv, vv, dofs[0], shapes[0], slopes[0], wheelset_dofs, base)
-        for i in range(n_w):
-            base[i, 8] = rail_position[0, i]
-            base[i, 9] = rail_slope[0, i]
         units[:, :, :] = 0.0
         for i in range(n_w):
             units[2 * i, i, 6] = flexibility[0, i, 1]
             units[2 * i, i, 7] = flexibility[0, i, 0]
-        if use_table:   # about the start's displacements, the clamped field left out
+        column = np.empty(n_t)
+        for r in range(n_r):
+            if status[r] != OK:
+                continue
+            _observe(u, v, r, vehicle_u[r], vehicle_v[r], dofs[0], shapes[0], slopes[0], wheelset_dofs, base)
             for i in range(n_w):
-                relative[i] = base[i, 0] + base[i, 4] - base[i, 8]
-            _linearise(table, relative, gravitational, local)
-        status = _solve_wheel_rail(base, units, coefficients, unit, loads[0], tread, geometry, use_table, local, speed,
-                                   friction, saturate, tolerance, max_iter, use_flange, flange, active, out_flange[0],
-                                   relative, p, scale, work, creep, system, solution, ones, counts)
-        if status != OK:
-            return status
-        rhs[:] = 0.0
-        band_symv_add(damping_band, v, rhs, -1.0)
-        band_symv_add(stiffness_band, u, rhs, -1.0)
-        rhs_v[:] = vehicle_force - vehicle_damping @ vv - vehicle_stiffness @ uv
-        _add_contact_loads(p, dofs[0], shapes[0], wheelset_dofs, rhs, rhs_v)
-        band_solve(mass_factor, rhs)
-        a[:] = rhs
-        av[:] = np.linalg.inv(vehicle_mass) @ rhs_v
-        _record(0, p, u, uv, vv, av, dofs[0], shapes[0], flexibility[0], out_force, out_rail, out_vehicle)
-        if hht:   # alpha' (S0 u0 - B0 p0)
-            track_previous[:] = 0.0
-            band_symv_add(step_band, u, track_previous, previous_scale)
-            rhs_v[:] = 0.0
-            _add_contact_loads(-previous_scale * p, dofs[0], shapes[0], wheelset_dofs, track_previous, rhs_v)
-    history_terms(u, v, a, inertia, viscous, history)
+                base[i, 8] = rail_position[0, r, i]
+                base[i, 9] = rail_slope[0, r, i]
+            if use_table:   # about the start's displacements, the clamped field left out
+                for i in range(n_w):
+                    relative[r, i] = base[i, 0] + base[i, 4] - base[i, 8]
+                _linearise(table, relative[r], gravitational, local)
+            code = _solve_wheel_rail(base, units, coefficients, unit, loads[0, r], tread, geometry, use_table, local,
+                                     speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
+                                     out_flange[0, r], relative[r], p[r], scale, work, creep, system, solution, ones,
+                                     counts)
+            if code != OK:
+                status[r] = code
+                continue
+            column[:] = 0.0
+            band_symv_add(damping_band, v[:, r].copy(), column, -1.0)
+            band_symv_add(stiffness_band, u[:, r].copy(), column, -1.0)
+            rhs_v[:] = vehicle_force - vehicle_damping @ vehicle_v[r] - vehicle_stiffness @ vehicle_u[r]
+            _add_contact_loads(p[r], dofs[0], shapes[0], wheelset_dofs, column, rhs_v)
+            band_solve(mass_factor, column)
+            a[:, r] = column
+            vehicle_a[r] = np.linalg.inv(vehicle_mass) @ rhs_v
+            if hht:   # alpha' (S0 u0 - B0 p0)
+                column[:] = 0.0
+                band_symv_add(step_band, u[:, r].copy(), column, previous_scale)
+                rhs_v[:] = 0.0
+                _add_contact_loads(-previous_scale * p[r], dofs[0], shapes[0], wheelset_dofs, column, rhs_v)
+                track_previous[:, r] = column
+        for r in range(n_r):
+            if status[r] == OK:
+                _record(0, r, p[r], u, vehicle_u[r], vehicle_v[r], vehicle_a[r], dofs[0], shapes[0], flexibility[0],
+                        out_force, out_rail, out_vehicle)
+    history_terms(u.reshape(size), v.reshape(size), a.reshape(size), inertia.reshape(size), viscous.reshape(size),
+                  history)
 
     for t in range(1, dofs.shape[0]):
-        # right-hand side of the uncoupled step and its solution y = S0^-1 b
-        mass_product(mass_diagonals, inertia, rhs)
-        add_band_rows(damping_rows, viscous, rhs)
-        if hht:   # alpha' b of the last step; the vehicle's -alpha' B p of the last step
-            for j in range(n_t):
-                rhs[j] += track_previous[j]
-            previous_loads[:] = 0.0
-            for i in range(n_w):
-                previous_loads[wheelset_dofs[i // 2, 0]] -= previous_scale * p[2 * i]
-                previous_loads[wheelset_dofs[i // 2, 1]] -= previous_scale * p[2 * i + 1]
-        forward_substitute(factor, rhs, forward)
-        back_substitute_into(factor, forward, y)
-        if hht:
-            rhs_v[:] = (mass_scale * vehicle_force + vehicle_mass @ (mass_scale * (c0 * uv + c2 * vv + c3 * av))
-                        + vehicle_damping @ (c1 * uv + c4 * vv + c5 * av + previous_scale * vv)
-                        + previous_scale * (vehicle_stiffness @ uv) + previous_loads)
-        else:
-            rhs_v[:] = (vehicle_force + vehicle_mass @ (c0 * uv + c2 * vv + c3 * av)
-                        + vehicle_damping @ (c1 * uv + c4 * vv + c5 * av))
-        y_v = vehicle_step_inverse @ rhs_v
-        # v1 = c1 u1 + h: the rate part of the observations
-        for i in range(n_w):
-            for m in range(4):
-                d = dofs[t, i, m]
-                rate[d] = c1 * y[d] + rate_v * v[d] + rate_a * a[d] - c1 * u[d]
-        history_v[:] = c1 * y_v + rate_v * vv + rate_a * av - c1 * uv
-        _observe(y, rate, y_v, history_v, dofs[t], shapes[t], slopes[t], wheelset_dofs, base)
-        for i in range(n_w):
-            base[i, 8] = rail_position[t, i]
-            base[i, 9] = rail_slope[t, i]
+        if not np.any(status == OK):
+            break
+        # right-hand sides of the uncoupled step and their solutions y = S0^-1 b
+        mass_product_many(mass_diagonals, inertia, rhs)
+        add_band_rows_many(damping_rows, viscous, rhs)
+        if hht:   # alpha' b of the last step
+            rhs += track_previous
+        forward_substitute_many(factor, rhs, forward)
+        back_substitute_many(factor, forward, y)
+        if hht:   # this step's alpha' b, before B p
+            np.multiply(rhs, previous_scale, track_previous)
         # the influence columns of the rail DOFs under the wheels (computed once per DOF visit)
         for i in range(n_w):
             for m in range(4):
@@ -848,71 +860,102 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
             i = j // 2
             w = i // 2
             vehicle_dof = wheelset_dofs[w, j % 2]
-            for r in range(n_w):
-                wr = r // 2
-                units[j, r, 0] = vehicle_step_inverse[wheelset_dofs[wr, 0], vehicle_dof]
-                units[j, r, 1] = vehicle_step_inverse[wheelset_dofs[wr, 1], vehicle_dof]
-                units[j, r, 2] = c1 * units[j, r, 0]
-                units[j, r, 3] = c1 * units[j, r, 1]
+            for q in range(n_w):
+                wq = q // 2
+                units[j, q, 0] = vehicle_step_inverse[wheelset_dofs[wq, 0], vehicle_dof]
+                units[j, q, 1] = vehicle_step_inverse[wheelset_dofs[wq, 1], vehicle_dof]
+                units[j, q, 2] = c1 * units[j, q, 0]
+                units[j, q, 3] = c1 * units[j, q, 1]
             if j % 2 == 1:
                 continue
             units[j, i, 7] = flexibility[t, i, 0]
-            for r in range(n_w):
+            for q in range(n_w):
                 s = 0.0
                 slope = 0.0
                 for m in range(4):
                     slot = slots[t, i, m]
                     weight = shapes[t, i, m]
-                    for q in range(4):
-                        value = weight * columns[slot, dofs[t, r, q]]
-                        s += shapes[t, r, q] * value
-                        slope += slopes[t, r, q] * value
-                units[j, r, 4] = s
-                units[j, r, 5] = c1 * s
-                units[j, r, 6] = slope
+                    for e in range(4):
+                        value = weight * columns[slot, dofs[t, q, e]]
+                        s += shapes[t, q, e] * value
+                        slope += slopes[t, q, e] * value
+                units[j, q, 4] = s
+                units[j, q, 5] = c1 * s
+                units[j, q, 6] = slope
             units[j, i, 6] += flexibility[t, i, 1]
-        if use_table:   # about the last step's displacements
-            _linearise(table, relative, gravitational, local)
-        status = _solve_wheel_rail(base, units, coefficients, unit, loads[t], tread, geometry, use_table, local,
-                                   speed, friction, saturate, tolerance, max_iter, use_flange, flange, active,
-                                   out_flange[t], relative, p, scale, work, creep, system, solution, ones, counts)
-        if status != OK:
-            return status
+        for r in range(n_r):
+            if status[r] != OK:
+                continue
+            uv, vv, av = vehicle_u[r], vehicle_v[r], vehicle_a[r]
+            if hht:   # the vehicle's -alpha' B p of the last step
+                previous_loads[:] = 0.0
+                for i in range(n_w):
+                    previous_loads[wheelset_dofs[i // 2, 0]] -= previous_scale * p[r, 2 * i]
+                    previous_loads[wheelset_dofs[i // 2, 1]] -= previous_scale * p[r, 2 * i + 1]
+                rhs_v[:] = (mass_scale * vehicle_force + vehicle_mass @ (mass_scale * (c0 * uv + c2 * vv + c3 * av))
+                            + vehicle_damping @ (c1 * uv + c4 * vv + c5 * av + previous_scale * vv)
+                            + previous_scale * (vehicle_stiffness @ uv) + previous_loads)
+            else:
+                rhs_v[:] = (vehicle_force + vehicle_mass @ (c0 * uv + c2 * vv + c3 * av)
+                            + vehicle_damping @ (c1 * uv + c4 * vv + c5 * av))
+            y_v = vehicle_step_inverse @ rhs_v
+            # v1 = c1 u1 + h: the rate part of the observations
+            for i in range(n_w):
+                for m in range(4):
+                    d = dofs[t, i, m]
+                    rate[d, r] = c1 * y[d, r] + rate_v * v[d, r] + rate_a * a[d, r] - c1 * u[d, r]
+            history_v[:] = c1 * y_v + rate_v * vv + rate_a * av - c1 * uv
+            _observe(y, rate, r, y_v, history_v, dofs[t], shapes[t], slopes[t], wheelset_dofs, base)
+            for i in range(n_w):
+                base[i, 8] = rail_position[t, r, i]
+                base[i, 9] = rail_slope[t, r, i]
+            if use_table:   # about the last step's displacements
+                _linearise(table, relative[r], gravitational, local)
+            code = _solve_wheel_rail(base, units, coefficients, unit, loads[t, r], tread, geometry, use_table, local,
+                                     speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
+                                     out_flange[t, r], relative[r], p[r], scale, work, creep, system, solution, ones,
+                                     counts)
+            if code != OK:
+                status[r] = code
+                continue
+            # B p into this realisation's right-hand side; the vehicle's step
+            _add_contact_loads(p[r], dofs[t], shapes[t], wheelset_dofs, rhs[:, r], rhs_v)
+            new_v = vehicle_step_inverse @ rhs_v
+            acceleration_v = c0 * (new_v - uv) - c2 * vv - c3 * av
+            vv += dt * ((1.0 - gamma) * av + gamma * acceleration_v)
+            av[:] = acceleration_v
+            uv[:] = new_v
         # u1 = S0^-1 (b + B p) from y, then Newmark's rates and the next step's history terms
-        if hht:
-            for j in range(n_t):
-                track_previous[j] = previous_scale * rhs[j]
-        rhs_v_new = rhs_v.copy()
-        _add_contact_loads(p, dofs[t], shapes[t], wheelset_dofs, rhs, rhs_v_new)
         n_loaded = _loaded_dofs(dofs[t], loaded)
-        counts[COUNT_RESOLVED_ROWS] += local_resolve(factor, rhs, forward, y, loaded[:n_loaded], segments)
-        new_v = vehicle_step_inverse @ rhs_v_new
-        advance_track(y, u, v, a, inertia, viscous, c0, c2, c3, dt, gamma, history)
-        acceleration_v = c0 * (new_v - uv) - c2 * vv - c3 * av
-        vv += dt * ((1.0 - gamma) * av + gamma * acceleration_v)
-        av[:] = acceleration_v
-        uv[:] = new_v
-        _record(t, p, u, uv, vv, av, dofs[t], shapes[t], flexibility[t], out_force, out_rail, out_vehicle)
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(uv))):
-            return NON_FINITE
+        counts[COUNT_RESOLVED_ROWS] += local_resolve_many(factor, rhs, forward, y, loaded[:n_loaded], segments)
+        advance_track(y.reshape(size), u.reshape(size), v.reshape(size), a.reshape(size), inertia.reshape(size),
+                      viscous.reshape(size), c0, c2, c3, dt, gamma, history)
+        for r in range(n_r):
+            if status[r] == OK:
+                _record(t, r, p[r], u, vehicle_u[r], vehicle_v[r], vehicle_a[r], dofs[t], shapes[t],
+                        flexibility[t], out_force, out_rail, out_vehicle)
+                if not (np.all(np.isfinite(p[r])) and np.all(np.isfinite(vehicle_u[r]))):
+                    status[r] = NON_FINITE
+            if status[r] != OK:   # at rest from here: a zero state stays zero without loads
+                for state in (u, v, a, inertia, viscous, track_previous):
+                    state[:, r] = 0.0
     return OK
 
 
 @njit(cache=True)
-def _record(t, p, u, uv, vv, av, step_dofs, step_shapes, step_flexibility, out_force, out_rail, out_vehicle):
+def _record(t, r, p, u, uv, vv, av, step_dofs, step_shapes, step_flexibility, out_force, out_rail, out_vehicle):
+    """Step t of realisation r into the outputs (track u (n_dofs, R))."""
     for i in range(step_dofs.shape[0]):
-        out_force[t, i, 0] = p[2 * i]
-        out_force[t, i, 1] = p[2 * i + 1]
+        out_force[t, r, i, 0] = p[2 * i]
+        out_force[t, r, i, 1] = p[2 * i + 1]
         s = 0.0
         for m in range(4):
-            s += step_shapes[i, m] * u[step_dofs[i, m]]
-        out_rail[t, i] = -(s + step_flexibility[i, 0] * p[2 * i])
-    out_vehicle[t, 0] = uv
-    out_vehicle[t, 1] = vv
-    out_vehicle[t, 2] = av
+            s += step_shapes[i, m] * u[step_dofs[i, m], r]
+        out_rail[t, r, i] = -(s + step_flexibility[i, 0] * p[2 * i])
+    out_vehicle[t, r, 0] = uv
+    out_vehicle[t, r, 1] = vv
+    out_vehicle[t, r, 2] = av
 
-
-# --- the run: inputs resolved, the kernel called, the results wrapped -----------------------------
 
 @dataclass
 class LateralResult:
@@ -1088,14 +1131,7 @@ def prepare_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackM
     if wheel_x.min() < 0 or wheel_x.max() > length:
         raise ValueError(f"lateral_run: the wheels run from {wheel_x.min():.3f} to {wheel_x.max():.3f} m, "
                          f"outside the lateral track [0, {length:.3f}] m (start, speed, n_steps)")
-    loads = np.asarray(normal_force, float)
-    if loads.ndim == 0:
-        loads = np.full((n_steps + 1, n_w), float(loads))
-    elif loads.shape == (n_w,):
-        loads = np.broadcast_to(loads, (n_steps + 1, n_w)).copy()
-    if loads.shape != (n_steps + 1, n_w) or not np.all(np.isfinite(loads)):
-        raise ValueError(f"lateral_run.normal_force must be finite, a scalar, ({n_w},) or "
-                         f"({n_steps + 1}, {n_w}) [N], got shape {np.shape(normal_force)}")
+    loads = _wheel_loads(normal_force, n_steps, n_w)
     n_v = vehicle.n_dof
     if initial is None:
         vehicle_u, vehicle_v = np.zeros(n_v), np.zeros(n_v)
@@ -1103,17 +1139,12 @@ def prepare_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackM
         vehicle_u, vehicle_v = (np.array(value, float).reshape(-1) for value in initial)
         if vehicle_u.shape != (n_v,) or vehicle_v.shape != (n_v,):
             raise ValueError(f"lateral_run.initial must be (displacement, velocity), {n_v} values each")
-    if len(rail_profiles) != 2 or not all(p is None or isinstance(p, RailProfile) for p in rail_profiles):
-        raise ValueError("lateral_run.rail_profiles must be (left, right), each a RailProfile or None")
     force = np.zeros(n_v) if vehicle_force is None else np.array(vehicle_force, float).reshape(-1)
     if force.shape != (n_v,):
         raise ValueError(f"lateral_run.vehicle_force must have {n_v} values, got {force.shape}")
 
+    rail_position, rail_slope = _rails(rail_profiles, wheel_x)
     dofs, shapes, slopes, flexibility, slots, n_slots = contact_tables(model, vehicle, wheel_x)
-    shape = (n_steps + 1, n_w)
-    rail_position, rail_slope = np.empty(shape), np.empty(shape)
-    for rail in (0, 1):
-        rail_position[:, rail::2], rail_slope[:, rail::2] = _lateral_profile(rail_profiles[rail], wheel_x[:, rail::2])
 
     g = vehicle.geometry
     geometry = np.array([g.conicity, g.rolling_radius, g.half_gauge, g.contact_angle_parameter,
@@ -1123,6 +1154,37 @@ def prepare_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackM
                         None if friction_coefficient is None else float(friction_coefficient), force,
                         vehicle_u, vehicle_v, float(tolerance), int(max_iter), bool(flange_contact),
                         g.table() if isinstance(g, TabulatedGeometry) else None, float(alpha))
+
+
+def _wheel_loads(normal_force, n_steps: int, n_w: int) -> np.ndarray:
+    """Q (n_steps + 1, n_w) [N] of :func:`run_lateral`'s normal_force, checked."""
+    loads = np.asarray(normal_force, float)
+    if loads.ndim == 0:
+        loads = np.full((n_steps + 1, n_w), float(loads))
+    elif loads.shape == (n_w,):
+        loads = np.broadcast_to(loads, (n_steps + 1, n_w)).copy()
+    if loads.shape != (n_steps + 1, n_w) or not np.all(np.isfinite(loads)):
+        raise ValueError(f"lateral_run.normal_force must be finite, a scalar, ({n_w},) or "
+                         f"({n_steps + 1}, {n_w}) [N], got shape {np.shape(normal_force)}")
+    return loads
+
+
+def _rails(rail_profiles, wheel_x: np.ndarray) -> tuple:
+    """(r_y, r_y') (steps, n_wheels) of the (left, right) rail profiles under the wheels, checked."""
+    if len(rail_profiles) != 2 or not all(p is None or isinstance(p, RailProfile) for p in rail_profiles):
+        raise ValueError("lateral_run.rail_profiles must be (left, right), each a RailProfile or None")
+    rail_position, rail_slope = np.empty(wheel_x.shape), np.empty(wheel_x.shape)
+    for rail in (0, 1):
+        rail_position[:, rail::2], rail_slope[:, rail::2] = _lateral_profile(rail_profiles[rail], wheel_x[:, rail::2])
+    return rail_position, rail_slope
+
+
+def with_realisation(setup: LateralSetup, normal_force, rail_profiles=(None, None)) -> LateralSetup:
+    """``setup`` with another realisation's wheel loads and rails (arguments as
+    :func:`run_lateral`): the runs of one batch (:func:`run_lateral_batch`) share the rest."""
+    rail_position, rail_slope = _rails(rail_profiles, setup.wheel_x)
+    return replace(setup, loads=_wheel_loads(normal_force, setup.n_steps, setup.vehicle.n_wheels),
+                   rail_position=rail_position, rail_slope=rail_slope)
 
 
 def run_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackModel, speed: float, dt: float,
@@ -1158,19 +1220,73 @@ def run_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackModel
     setup = prepare_lateral(vehicle, track, speed, dt, n_steps, start, normal_force, rail_profiles,
                             friction_coefficient, initial, vehicle_force, tolerance, max_iter, flange_contact,
                             alpha)
-    plan = None if window_tol is None else plan_lateral_window(setup, window_tol)
-    if plan is not None:
-        status, out_force, out_rail, out_vehicle, out_flange = run_windowed(setup, plan)
-    elif solver == "reference":
-        from .lateral_reference import run_reference
-        converged, out_force, out_rail, out_vehicle, out_flange = run_reference(setup)
-        status = OK if converged else SATURATION_NOT_CONVERGED
-        if converged and not (np.all(np.isfinite(out_force)) and np.all(np.isfinite(out_vehicle))):
-            status = NON_FINITE
+    if solver == "smw":
+        return run_lateral_batch([setup], window_tol)[0]
+    from .lateral_reference import run_reference
+    converged, *outputs = run_reference(setup)
+    status = OK if converged else SATURATION_NOT_CONVERGED
+    if converged and not (np.all(np.isfinite(outputs[0])) and np.all(np.isfinite(outputs[2]))):
+        status = NON_FINITE
+    return _result(setup, status, outputs, None)
+
+
+def _result(setup: LateralSetup, status: int, outputs, window: str | None) -> LateralResult:
+    """The :class:`LateralResult` of a run's (contact force, rail displacement, vehicle state,
+    flange force)."""
+    out_force, out_rail, out_vehicle, out_flange = outputs
+    return LateralResult(setup.vehicle, int(status), setup.time, setup.wheel_x, out_force, out_rail, out_vehicle,
+                         setup.loads, setup.rail_position, out_flange, window)
+
+
+def run_lateral_batch(setups: list, moving_window: float | None = None) -> list:
+    """The :class:`LateralResult` of each prepared run of ``setups`` (:func:`prepare_lateral`,
+    the others :func:`with_realisation` of the first: they differ only in their wheel loads and
+    rails), stepped together by the fast kernel (one run: a batch of one); moving_window: None
+    (the whole lateral track) or the tolerance of the lateral moving window (the whole track
+    where it would not be shorter)."""
+    check_batch(setups)
+    plan = None if moving_window is None else plan_lateral_window(setups[0], moving_window)
+    if plan is None:
+        status, *outputs = _run_kernel(setups)
     else:
-        status, out_force, out_rail, out_vehicle, out_flange = _run_kernel(setup)
-    return LateralResult(vehicle, int(status), setup.time, setup.wheel_x, out_force, out_rail, out_vehicle,
-                         setup.loads, setup.rail_position, out_flange, None if plan is None else f"lateral {plan.describe()}")
+        status, *outputs = run_windowed(setups, plan)
+    window = None if plan is None else f"lateral {plan.describe()}"
+    return [_result(setup, status[r], [np.ascontiguousarray(out[:, r]) for out in outputs], window)
+            for r, setup in enumerate(setups)]
+
+
+_REALISATION_FIELDS = ("loads", "rail_position", "rail_slope")
+
+
+def check_batch(setups: list) -> None:
+    """Raise a one-line ValueError unless ``setups`` is a batch: at least one run on one lateral
+    track model, all but their wheel loads and rails (:data:`_REALISATION_FIELDS`) the same."""
+    if not setups:
+        raise ValueError("lateral_run: a batch needs at least one run")
+    first = setups[0]
+    for setup in setups[1:]:
+        if setup.model is not first.model:
+            raise ValueError("lateral_run: the runs of a batch must share their lateral track model (one "
+                             "assemble_lateral; with_realisation keeps it)")
+        for field in fields(LateralSetup):
+            if field.name in _REALISATION_FIELDS or field.name == "model":
+                continue
+            if not _same(getattr(first, field.name), getattr(setup, field.name)):
+                raise ValueError(f"lateral_run: the runs of a batch must share {field.name!r} (only their wheel "
+                                 f"loads and rails differ)")
+
+
+def _same(a, b) -> bool:
+    """a and b are the same value: the same object, equal arrays, dataclasses of the same values."""
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.shape(a) == np.shape(b) and np.array_equal(a, b)
+    if is_dataclass(a) and type(a) is type(b):
+        return all(_same(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return bool(a == b)
 
 
 def column_cache(n_slots: int, n_dof: int) -> tuple:
@@ -1179,28 +1295,36 @@ def column_cache(n_slots: int, n_dof: int) -> tuple:
             np.zeros(n_slots, np.int64))
 
 
-def _start_state(setup: LateralSetup, n_dof: int) -> tuple:
-    """The kernel's state at a run's start on a lateral track of n_dof DOFs (run_lateral_kernel's
-    track_u .. track_previous): the track at rest, the vehicle at the setup's initial state."""
-    n_w = setup.loads.shape[1]
-    return (np.zeros(n_dof), np.zeros(n_dof), np.zeros(n_dof), setup.vehicle_u.copy(), setup.vehicle_v.copy(),
-            np.zeros(setup.vehicle.n_dof), np.zeros(n_w, np.bool_), np.zeros(n_w), np.zeros(2 * n_w),
-            np.zeros(n_dof))
+def _start_state(setups: list, n_dof: int) -> tuple:
+    """The kernel's state at the runs' start on a lateral track of n_dof DOFs (run_lateral_kernel's
+    track_u .. status): the track at rest, the vehicle at the setups' initial state, every run OK."""
+    n_r, n_w, n_v = len(setups), setups[0].vehicle.n_wheels, setups[0].vehicle.n_dof
+    track = tuple(np.zeros((n_dof, n_r)) for _ in range(3))
+    vehicle = (np.array([s.vehicle_u for s in setups]), np.array([s.vehicle_v for s in setups]),
+               np.zeros((n_r, n_v)))
+    return (*track, *vehicle, np.zeros((n_r, n_w), np.bool_), np.zeros((n_r, n_w)), np.zeros((n_r, 2 * n_w)),
+            np.zeros((n_dof, n_r)), np.full(n_r, OK, np.int64))
 
 
-def _call_kernel(setup: LateralSetup, bands, tables, span, state, cache, outputs, counts, begin):
-    """run_lateral_kernel on the steps ``span`` of ``setup``: bands (K, M, C) of the track solved,
-    tables (dofs, shapes, slopes, flexibility, slots) of those steps on it, the state
-    (:func:`_start_state`) and column cache (:func:`column_cache`) advanced in place, outputs
-    (contact force, rail displacement, vehicle state, flange force) of the whole run. Returns the
-    status."""
+def _inputs(setups: list) -> tuple:
+    """(rail_position, rail_slope, loads) of the runs, (steps, R, n_wheels) each."""
+    return tuple(np.stack([getattr(s, name) for s in setups], axis=1)
+                 for name in ("rail_position", "rail_slope", "loads"))
+
+
+def _call_kernel(setup: LateralSetup, inputs, bands, tables, span, state, cache, outputs, counts, begin):
+    """run_lateral_kernel on the steps ``span`` of the runs of ``setup``'s batch: inputs
+    (:func:`_inputs`), bands (K, M, C) of the track solved, tables (dofs, shapes, slopes,
+    flexibility, slots) of those steps on it, the state (:func:`_start_state`) and column cache
+    (:func:`column_cache`) advanced in place, outputs (contact force, rail displacement, vehicle
+    state, flange force) of the whole runs."""
     vehicle = setup.vehicle
     stiffness_band, mass_band, damping_band = bands
     saturate = setup.friction is not None
-    return run_lateral_kernel(
+    run_lateral_kernel(
         mass_band, damping_band, stiffness_band, vehicle.mass, vehicle.damping, vehicle.stiffness,
-        setup.vehicle_force, vehicle.wheelset_dofs, *tables, setup.rail_position[span], setup.rail_slope[span],
-        setup.loads[span], setup.unit, setup.geometry, setup.speed, setup.dt, setup.alpha,
+        setup.vehicle_force, vehicle.wheelset_dofs, *tables, *(values[span] for values in inputs),
+        setup.unit, setup.geometry, setup.speed, setup.dt, setup.alpha,
         setup.friction if saturate else 0.0, saturate, setup.tolerance, setup.max_iter, setup.flange_contact,
         np.array([vehicle.flange_clearance, vehicle.flange_stiffness, 1.0 / np.tan(vehicle.flange_angle)]),
         setup.geometry_table is not None,
@@ -1208,10 +1332,12 @@ def _call_kernel(setup: LateralSetup, bands, tables, span, state, cache, outputs
         *state, begin, *cache, *(out[span] for out in outputs), counts)
 
 
-def _outputs(setup: LateralSetup) -> tuple:
-    """Zeroed (contact force, rail displacement, vehicle state, flange force) of a run."""
-    shape = setup.loads.shape
-    return (np.zeros(shape + (2,)), np.zeros(shape), np.zeros((shape[0], 3, setup.vehicle.n_dof)),
+def _outputs(setups: list) -> tuple:
+    """Zeroed (contact force, rail displacement, vehicle state, flange force) of the runs, each
+    (steps, R, ...)."""
+    steps, n_w = setups[0].loads.shape
+    shape = (steps, len(setups), n_w)
+    return (np.zeros(shape + (2,)), np.zeros(shape), np.zeros((steps, len(setups), 3, setups[0].vehicle.n_dof)),
             np.zeros(shape))
 
 
@@ -1219,16 +1345,19 @@ def _bands(model: LateralTrackModel) -> tuple:
     return tuple(np.ascontiguousarray(band) for band in model.lower_bands())
 
 
-def _run_kernel(setup: LateralSetup, counts=None):
-    """(status, contact force, rail displacement, vehicle state, flange force) of the fast kernel;
-    counts: None or an int64 array (len(COUNTS),) the kernel adds its work to."""
+def _run_kernel(setups: list, counts=None):
+    """(status (R,), contact force, rail displacement, vehicle state, flange force) of the fast
+    kernel on the whole track, the outputs (steps, R, ...); counts: None or an int64 array
+    (len(COUNTS),) the kernel adds its work to."""
+    setup = setups[0]
     model = setup.model
-    outputs = _outputs(setup)
+    outputs = _outputs(setups)
+    state = _start_state(setups, model.n_dof)
     tables = (setup.dofs, setup.shapes, setup.slopes, setup.flexibility, setup.slots)
-    status = _call_kernel(setup, _bands(model), tables, slice(None), _start_state(setup, model.n_dof),
-                          column_cache(setup.n_slots, model.n_dof), outputs,
-                          np.zeros(len(COUNTS), np.int64) if counts is None else counts, True)
-    return (status, *outputs)
+    _call_kernel(setup, _inputs(setups), _bands(model), tables, slice(None), state,
+                 column_cache(setup.n_slots, model.n_dof), outputs,
+                 np.zeros(len(COUNTS), np.int64) if counts is None else counts, True)
+    return (state[-1], *outputs)
 
 
 # --- the run on a moving window of the lateral track (kernels/lateral_window.py) ---------------------
@@ -1244,29 +1373,31 @@ def _dofs_per_unit(window, full, nodes: int) -> int:
 
 
 def _shift(state: np.ndarray, dofs: int) -> None:
-    """Move a window state forward by ``dofs`` DOFs in place, the entering DOFs at rest."""
+    """Move a window state (n_dofs, R) forward by ``dofs`` DOFs in place, the entering DOFs at rest."""
     if dofs == 0:
         return
     state[:-dofs] = state[dofs:].copy()
     state[-dofs:] = 0.0
 
 
-def run_segments(setup: LateralSetup, window_model, steps, offsets, counts=None):
-    """(status, contact force, rail displacement, vehicle state, flange force) of the lateral run
-    ``setup`` marched in segments on ``window_model`` (a uniform lateral track, or the run's own):
-    segment k covers the steps steps[k] .. steps[k + 1] on the window placed ``offsets[k]`` units
-    along the track (non-decreasing). The segments' kernel calls continue one run
-    (:mod:`railsweep.kernels.lateral_window`)."""
+def run_segments(setups: list, window_model, steps, offsets, counts=None):
+    """(status (R,), contact force, rail displacement, vehicle state, flange force) of the lateral
+    runs ``setups`` (a batch, :func:`run_lateral_batch`) marched in segments on ``window_model``
+    (a uniform lateral track, or the runs' own): segment k covers the steps steps[k] ..
+    steps[k + 1] on the window placed ``offsets[k]`` units along the track (non-decreasing). The
+    segments' kernel calls continue one run (:mod:`railsweep.kernels.lateral_window`)."""
+    setup = setups[0]
     model = setup.model
     unit, nodes = unit_length(model.track, model.element_length)
     per_unit = _dofs_per_unit(window_model, model, nodes)
-    outputs = _outputs(setup)
+    outputs = _outputs(setups)
+    inputs = _inputs(setups)
     counts = np.zeros(len(COUNTS), np.int64) if counts is None else counts
     bands = _bands(window_model)
-    state = _start_state(setup, window_model.n_dof)
-    track_u, track_v, track_a, previous = state[0], state[1], state[2], state[9]
+    state = _start_state(setups, window_model.n_dof)
+    track_u, track_v, track_a, previous, status = state[0], state[1], state[2], state[9], state[10]
     cache = None
-    status, placed = OK, offsets[0]
+    placed = offsets[0]
     for k in range(len(steps) - 1):
         t0, t1 = int(steps[k]), int(steps[k + 1])
         for track_state in (track_u, track_v, track_a, previous):
@@ -1276,16 +1407,17 @@ def run_segments(setup: LateralSetup, window_model, steps, offsets, counts=None)
         *tables, n_slots = contact_tables(window_model, setup.vehicle, setup.wheel_x[span] - offsets[k] * unit)
         if cache is None:
             cache = column_cache(n_slots, window_model.n_dof)
-        status = _call_kernel(setup, bands, tables, span, state, cache, outputs, counts, t0 == 0)
-        if status != OK:
+        _call_kernel(setup, inputs, bands, tables, span, state, cache, outputs, counts, t0 == 0)
+        if not np.any(status == OK):
             break
     return (status, *outputs)
 
 
-def run_windowed(setup: LateralSetup, plan, counts=None):
-    """:func:`run_segments` of the lateral run ``setup`` on the moving window ``plan`` (a
+def run_windowed(setups: list, plan, counts=None):
+    """:func:`run_segments` of the lateral runs ``setups`` on the moving window ``plan`` (a
     :class:`~railsweep.kernels.window.WindowPlan` of
     :func:`~railsweep.kernels.lateral_window.plan_lateral_window`)."""
+    setup = setups[0]
     model = setup.model
     unit, _ = unit_length(model.track, model.element_length)
     window = assemble_lateral(sized_like(model.track, plan.bays, model.element_length))
@@ -1295,7 +1427,7 @@ def run_windowed(setup: LateralSetup, plan, counts=None):
     offsets = np.clip(np.floor((trailing - plan.behind) / unit).astype(np.int64), 0,
                       max(0, full_units - plan.bays))
     offsets = np.maximum.accumulate(offsets)
-    return run_segments(setup, window, steps, [int(o) for o in offsets], counts)
+    return run_segments(setups, window, steps, [int(o) for o in offsets], counts)
 
 
 # --- one-way coupling with a vertical run -----------------------------------------------------------
@@ -1368,10 +1500,36 @@ def run_from_vertical(result, options: LateralOptions) -> LateralResult:
     docstring): the same speed, time step, steps and time integration (the vertical run's HHT
     alpha, 0 for Newmark's average acceleration), each wheel's Q(t) the vertical contact force of
     its wheel at every step."""
-    setup = result.setup
-    start, loads = vertical_wheel_loads(result, options.vehicle)
-    track = lateral_track_like(setup.track) if options.track is None else options.track
-    return run_lateral(options.vehicle, track, setup.speed, setup.dt, loads.shape[0] - 1, start, loads,
-                       rail_profiles=options.rail_profiles, friction_coefficient=options.friction_coefficient,
-                       initial=options.initial, flange_contact=options.flange_contact,
-                       moving_window=options.moving_window, alpha=setup.alpha)
+    return run_batch_from_vertical([result], [options])[0]
+
+
+def run_batch_from_vertical(results: list, options: list) -> list:
+    """:func:`run_from_vertical` of each vertical run of ``results`` with its ``options``, the
+    lateral runs stepped together (:func:`run_lateral_batch`): the realisations of one study
+    cell, the same vehicle, track, speed and options but for their rail profiles (a ValueError
+    says what else differs)."""
+    first = options[0]
+    for option in options[1:]:
+        for field in fields(LateralOptions):
+            if field.name != "rail_profiles" and not _same(getattr(first, field.name), getattr(option, field.name)):
+                raise ValueError(f"lateral_run: the runs of a batch must share LateralOptions.{field.name} "
+                                 f"(only rail_profiles differ)")
+    setup = results[0].setup
+    track = lateral_track_like(setup.track) if first.track is None else first.track
+    model = assemble_lateral(track)
+    setups, first_start = [], None
+    for result, option in zip(results, options):
+        start, loads = vertical_wheel_loads(result, first.vehicle)
+        if not setups:
+            first_start = start
+            setups.append(prepare_lateral(first.vehicle, model, setup.speed, setup.dt, loads.shape[0] - 1, start,
+                                          loads, rail_profiles=option.rail_profiles,
+                                          friction_coefficient=first.friction_coefficient, initial=first.initial,
+                                          flange_contact=first.flange_contact, alpha=setup.alpha))
+        else:
+            vertical = result.setup
+            if (vertical.speed, vertical.dt, vertical.alpha, start) != (setup.speed, setup.dt, setup.alpha,
+                                                                        first_start):
+                raise ValueError("lateral_run: the vertical runs of a batch must share speed, dt, alpha and start")
+            setups.append(with_realisation(setups[0], loads, option.rail_profiles))
+    return run_lateral_batch(setups, window_tolerance(first.moving_window))

@@ -204,15 +204,16 @@ def test_batch_without_support_histories__keeps_every_summary_and_other_record(i
 
 def test_unrolled_row_pass__compiles_with_numba_noalias_flag():
     """The batched row pass relies on Numba's private ``noalias`` compiler flag (registered by
-    batched._noalias_option; benchmarks/README.md: 9.2 -> 7.2 us per realisation-step at
+    banded._noalias_option; benchmarks/README.md: 9.2 -> 7.2 us per realisation-step at
     R = 16, results bit-identical). Should a Numba release drop or rename it, the kernel still
     runs without it, slower: this test says so instead of the benchmark drifting silently."""
     from numba.core import compiler
 
-    from railsweep.kernels import batched
+    from railsweep.kernels import banded, batched
     assert "noalias" in compiler.Flags.options, "this Numba has no 'noalias' compiler flag"
-    assert batched.NOALIAS == {"_noalias": True}
+    assert banded.NOALIAS == {"_noalias": True}
     assert batched._rhs_and_forward_fast.targetoptions.get("_noalias") is True
+    assert banded.forward_substitute_many.targetoptions.get("_noalias") is True   # the lateral batch's
 
 
 @pytest.mark.parametrize("rails", [1, 2])

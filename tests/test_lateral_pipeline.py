@@ -540,17 +540,42 @@ def test_lateral_history__needs_the_lateral_table():
     assert parse_study(raw).outputs.histories == ("wheelset_lateral",)
 
 
+def test_cell__lateral_runs_stepped_together_are_each_runs_own(monkeypatch):
+    # the realisations of one cell go through the lateral kernel as one batch (not one by one
+    # after a refused batch), and each stored value is that of the run alone
+    from railsweep.kernels import lateral_run
+    from railsweep.pipeline.execute import run as pipeline_run
+    study = parse_study(small(alignment=True, realisations=3))
+    points = [study.point((0, r)) for r in range(3)]
+    sizes, original = [], lateral_run.run_lateral_batch
+
+    def counted(setups, moving_window=None):
+        sizes.append(len(setups))
+        return original(setups, moving_window)
+    monkeypatch.setattr(lateral_run, "run_lateral_batch", counted)
+    together = pipeline_run.run_points(study, points)
+    assert sizes == [3]
+    alone = [pipeline_run.run_point(study, point) for point in points]
+    assert sizes == [3, 1, 1, 1]
+    for a, b in zip(together, alone):
+        assert a.status == b.status == 0
+        for name, value in b.values.items():
+            np.testing.assert_array_equal(a.values[name], value, err_msg=name)
+    assert together[0].values["max_lateral_force"] != together[1].values["max_lateral_force"]
+
+
 def test_failed_lateral_run__has_the_status_the_store_knows(monkeypatch):
     from railsweep.kernels import lateral_run
     from railsweep.pipeline.execute import run as pipeline_run
     from railsweep.pipeline import store
-    original = lateral_run.run_from_vertical
+    original = lateral_run.run_lateral_batch
 
-    def failing(result, options):
-        lateral = original(result, options)
-        lateral.status = lateral_run.NON_FINITE
-        return lateral
-    monkeypatch.setattr(lateral_run, "run_from_vertical", failing)   # solve imports it per run
+    def failing(setups, moving_window=None):   # what one run and a cell's batch both call
+        laterals = original(setups, moving_window)
+        for lateral in laterals:
+            lateral.status = lateral_run.NON_FINITE
+        return laterals
+    monkeypatch.setattr(lateral_run, "run_lateral_batch", failing)
     study = parse_study(small())
     outcome = pipeline_run.run_point(study, study.point((0, 0)))
     assert outcome.status == store.LATERAL_FAILED

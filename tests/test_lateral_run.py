@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from railsweep.kernels import banded
 from railsweep.kernels import bogie as bg
 from railsweep.kernels import creep, presets, simulate
 from railsweep.kernels import irregularity as ir
@@ -161,12 +162,12 @@ def test_wheel_on_a_node__the_run_is_the_same_in_either_element(beam):
         x_wheels[step] += side
         *tables, n_slots = lr.contact_tables(setup.model, vehicle, x_wheels)
         elements.append(tables[0][step, 0])
-        runs.append(lr._run_kernel(replace(setup, wheel_x=x_wheels, dofs=tables[0], shapes=tables[1],
-                                           slopes=tables[2], flexibility=tables[3], slots=tables[4],
-                                           n_slots=n_slots)))
+        runs.append(lr.run_lateral_batch([replace(setup, wheel_x=x_wheels, dofs=tables[0], shapes=tables[1],
+                                                  slopes=tables[2], flexibility=tables[3], slots=tables[4],
+                                                  n_slots=n_slots)])[0])
     assert not np.array_equal(*elements)   # the leading wheel's DOFs: two different elements
-    (status_a, force_a, *_), (status_b, force_b, *_) = runs
-    assert status_a == status_b == lr.OK
+    assert runs[0].ok and runs[1].ok
+    force_a, force_b = runs[0].contact_force, runs[1].contact_force
     peak = np.abs(force_a).max()
     assert peak > 1e2
     np.testing.assert_allclose(force_b, force_a, rtol=0, atol=1e-7 * peak)
@@ -418,51 +419,59 @@ def _bits(values):
     return np.asarray(values).view(np.uint64)
 
 
+@pytest.mark.parametrize("columns", [1, 5])
 @pytest.mark.parametrize("foundation", ["discrete", "winkler"])
-def test_predictor_pass__gives_the_band_products_and_their_solve_bit_for_bit(foundation):
-    # rhs = M inertia + C viscous and y = S0^-1 rhs as the two band_symv_add products and
-    # band_solve give them (discrete: a band of width 7, straight-line code; Winkler: width 6)
+def test_predictor_pass__gives_the_band_products_and_their_solve_bit_for_bit(foundation, columns):
+    # rhs = M inertia + C viscous and y = S0^-1 rhs of each realisation (column) as the two
+    # band_symv_add products and band_solve give them for it alone (discrete: a band of width 7,
+    # one column through the straight-line code; Winkler: width 6)
     layers = (dict(n_supports=60) if foundation == "discrete" else
               dict(foundation="winkler", winkler_stiffness=5e7, winkler_damping=5e4, length=36.0))
     factor, mass, damping = _step_bands(LateralTrack(rail=presets.UIC60, rails=2, **layers))
     n = factor.shape[0]
-    inertia, viscous = np.random.default_rng(7).standard_normal((2, n))
-    rhs, forward, solution = np.empty(n), np.empty(n), np.empty(n)
-    lr.mass_product(np.ascontiguousarray(mass.T), inertia, rhs)
-    lr.add_band_rows(lr.band_rows(damping), viscous, rhs)
-    lr.forward_substitute(factor, rhs, forward)
-    lr.back_substitute_into(factor, forward, solution)
-    expected = np.zeros(n)
-    band_symv_add(mass, inertia, expected, 1.0)
-    band_symv_add(damping, viscous, expected, 1.0)
-    assert np.array_equal(_bits(rhs), _bits(expected))
-    band_solve(factor, expected)
-    assert np.array_equal(_bits(solution), _bits(expected))
+    inertia, viscous = np.random.default_rng(7).standard_normal((2, n, columns))
+    rhs, forward, solution = np.empty((n, columns)), np.empty((n, columns)), np.empty((n, columns))
+    banded.mass_product_many(np.ascontiguousarray(mass.T), inertia, rhs)
+    banded.add_band_rows_many(lr.band_rows(damping), viscous, rhs)
+    banded.forward_substitute_many(factor, rhs, forward)
+    banded.back_substitute_many(factor, forward, solution)
+    for r in range(columns):
+        expected = np.zeros(n)
+        band_symv_add(mass, inertia[:, r].copy(), expected, 1.0)
+        band_symv_add(damping, viscous[:, r].copy(), expected, 1.0)
+        assert np.array_equal(_bits(rhs[:, r]), _bits(expected))
+        band_solve(factor, expected)
+        assert np.array_equal(_bits(solution[:, r]), _bits(expected))
 
 
+@pytest.mark.parametrize("columns", [1, 4])
 @pytest.mark.parametrize("ahead", ["moving", "at rest"])
-def test_local_resolve__equals_a_full_band_solve_bit_for_bit_visiting_fewer_rows(ahead):
+def test_local_resolve__equals_a_full_band_solve_bit_for_bit_visiting_fewer_rows(ahead, columns):
     # two bogies' rail DOFs loaded anew after y = S0^-1 b: the local re-solve from y gives
-    # band_solve(b + B p) bit for bit; with the track ahead of the loads at rest (b = 0 there)
-    # the change runs on until it underflows, still short of a full solve's 2 n rows
+    # band_solve(b + B p) of each column bit for bit; with the track ahead of the loads at rest
+    # (b = 0 there; in the first column only when there are several, so the columns stop at
+    # different rows) the change runs on until it underflows, still short of a full solve's 2 n rows
     track = LateralTrack(rail=presets.UIC60, rails=2, n_supports=240)
     factor, _, _ = _step_bands(track)
     n = factor.shape[0]
     rng = np.random.default_rng(3)
-    rhs = rng.standard_normal(n)
+    rhs = rng.standard_normal((n, columns))
     if ahead == "at rest":
-        rhs[2080:] = 0.0
-    forward = rhs.copy()
-    band_forward(factor, forward)
-    solution = forward.copy()
-    band_back_substitute(factor, solution)
+        rhs[2080:, 0] = 0.0
+    forward, solution = np.empty_like(rhs), np.empty_like(rhs)
+    for r in range(columns):
+        forward[:, r] = rhs[:, r]
+        band_forward(factor, forward[:, r])
+        solution[:, r] = forward[:, r]
+        band_back_substitute(factor, solution[:, r])
     bogie = np.array([0, 1, 3, 4, 68, 69, 71, 72])   # v, theta of both rails' nodes, two wheelsets
     loaded = np.concatenate([1200 + bogie, 2000 + bogie])
-    rhs[loaded] += 1e4 * rng.standard_normal(loaded.size)
-    expected = rhs.copy()
-    band_solve(factor, expected)
-    visited = lr.local_resolve(factor, rhs, forward, solution, loaded, np.empty((loaded.size, 2), np.int64))
-    assert np.array_equal(_bits(solution), _bits(expected))
+    rhs[loaded] += 1e4 * rng.standard_normal((loaded.size, columns))
+    visited = banded.local_resolve_many(factor, rhs, forward, solution, loaded, np.empty((loaded.size, 2), np.int64))
+    for r in range(columns):
+        expected = rhs[:, r].copy()
+        band_solve(factor, expected)
+        assert np.array_equal(_bits(solution[:, r]), _bits(expected))
     assert visited < n
 
 

@@ -43,10 +43,10 @@ def test_segments_on_the_whole_track__are_the_one_call_run_bit_for_bit(table, al
     setup = lr.prepare_lateral(vehicle, ref._track(), ref.SPEED, ref.DT, ref.N_STEPS, ref.START, ref.WHEEL_LOAD,
                                rail_profiles=ref._sharp_alignment(20e-3),
                                friction_coefficient=0.15, alpha=alpha)
-    one = lr._run_kernel(setup)
+    one = lr._run_kernel([setup])
     steps = [0, 1, 7, 64, 65, 200, ref.N_STEPS]
-    cut = lr.run_segments(setup, setup.model, steps, [0] * (len(steps) - 1))
-    assert one[0] == cut[0] == lr.OK
+    cut = lr.run_segments([setup], setup.model, steps, [0] * (len(steps) - 1))
+    assert one[0][0] == cut[0][0] == lr.OK
     assert np.abs(one[4]).max() > 0.0     # the flanges touch: the contact set is carried too
     for a, b in zip(one[1:], cut[1:]):
         np.testing.assert_array_equal(a, b)

@@ -362,16 +362,33 @@ def _run_realisations(study: StudySpec, points: list, profiles, time_grid):
         results = drive.march(setups, batched=True, support_histories=time_grid is not None)
     except Exception as error:   # noqa: BLE001 - counted, reported; the runs go one by one
         return None, f"{type(error).__name__}: {one_line(error)}"
+    _lateral_runs(results, laterals)
     for i, result, vehicle, lateral in zip(members, results, vehicles, laterals):
         warn_rigid_reimpacts(result)
-        if lateral is not None and result.ok:
-            try:
+        if lateral is not None and result.ok and result.lateral is None:
+            try:   # the batch could not take it: alone, so its own error is reported
                 result.lateral = run_from_vertical(result, lateral)
             except Exception as error:   # noqa: BLE001 - one bad run must not stop the study
                 outcomes[i] = error_outcome(error)
                 continue
         outcomes[i] = _outcome(result, vehicle, study, time_grid, lateral)
     return outcomes, None
+
+
+def _lateral_runs(results: list, laterals: list) -> None:
+    """The lateral runs of a cell's vertical runs that ran (``result.lateral``), stepped together
+    by the lateral kernel (``lateral_run.run_batch_from_vertical``); left None where that raised,
+    for the caller to run them one by one."""
+    from railsweep.kernels.lateral_run import run_batch_from_vertical
+    pairs = [(result, lateral) for result, lateral in zip(results, laterals) if lateral is not None and result.ok]
+    if not pairs:
+        return
+    try:
+        batch = run_batch_from_vertical([result for result, _ in pairs], [lateral for _, lateral in pairs])
+    except Exception:   # noqa: BLE001 - each run alone says what is wrong with it
+        return
+    for (result, _), lateral_result in zip(pairs, batch):
+        result.lateral = lateral_result
 
 
 # --- one batch --------------------------------------------------------------------------------
