@@ -838,12 +838,15 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
         # right-hand sides of the uncoupled step and their solutions y = S0^-1 b
         mass_product_many(mass_diagonals, inertia, rhs)
         add_band_rows_many(damping_rows, viscous, rhs)
-        if hht:   # alpha' b of the last step
-            rhs += track_previous
+        flat_rhs, flat_previous = rhs.reshape(size), track_previous.reshape(size)
+        if hht:   # alpha' b of the last step (flat loops: a 2-D array expression cost 17 us a step)
+            for j in range(size):
+                flat_rhs[j] += flat_previous[j]
         forward_substitute_many(factor, rhs, forward)
         back_substitute_many(factor, forward, y)
         if hht:   # this step's alpha' b, before B p
-            np.multiply(rhs, previous_scale, track_previous)
+            for j in range(size):
+                flat_previous[j] = previous_scale * flat_rhs[j]
         # the influence columns of the rail DOFs under the wheels (computed once per DOF visit)
         for i in range(n_w):
             for m in range(4):
