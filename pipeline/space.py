@@ -9,9 +9,11 @@ dims). So batches are disjoint, chunk-aligned, and their runs are contiguous in 
 
 A study file without ``execution.batch_size`` gets batches sized by :func:`batch_runs`: about
 BATCH_SECONDS of work each at the cost of a run measured on this machine
-(``railsweep.pipeline.execute.run.measure_run_seconds``), and never fewer batches than workers when
-the study has at least as many runs, so every worker has work and a batch already written is
-never more than a few seconds of work (what Ctrl-C can lose, what the progress bar waits for).
+(``railsweep.pipeline.execute.run.measure_run_seconds``), but no fewer runs than a cell's
+realisations (the batched kernels step them together at a fraction of their cost alone), and
+never fewer batches than workers when the study has at least as many runs, so every worker has
+work and a batch in flight is a few seconds of work, or one cell's realisations where runs are
+costly (what Ctrl-C can lose).
 
 [1] A. Saltelli (2002), "Making best use of model evaluations to compute sensitivity indices",
     Computer Physics Communications 145, 280-297.
@@ -102,14 +104,18 @@ def round_down_125(count: float) -> int:
 
 
 def batch_runs(n_runs: int, workers: int, seconds_per_run: float | None = None,
-               max_runs: int = MAX_BATCH_RUNS) -> int:
+               max_runs: int = MAX_BATCH_RUNS, realisations: int = 1) -> int:
     """Runs per batch of a study whose file gives no ``batch_size``: BATCH_SECONDS /
     ``seconds_per_run`` [s] rounded down to 1, 2, 5 x 10^k (MAX_BATCH_RUNS when the cost is
-    not measured), at most ``max_runs``, and at most n_runs // workers (at least 1), so a
-    study of n_runs >= workers runs has at least one batch per worker and a smaller one a batch
-    per run."""
+    not measured), but no fewer than the ``realisations`` of one cell, at most ``max_runs``,
+    and at most n_runs // workers (at least 1), so a study of n_runs >= workers runs has at
+    least one batch per worker and a smaller one a batch per run. A cell's realisations are kept
+    together because the batched kernels step them together (vertical and lateral) at a
+    fraction of their cost one by one (about a third for 16 lateral runs: benchmarks/
+    bench_lateral.py), which batches of one run of a costly study lost; such a batch holds more
+    than BATCH_SECONDS of work, so an interrupted run redoes more."""
     if seconds_per_run is not None and math.isfinite(seconds_per_run) and seconds_per_run > 0:
-        by_cost = round_down_125(BATCH_SECONDS / seconds_per_run)
+        by_cost = max(round_down_125(BATCH_SECONDS / seconds_per_run), int(realisations))
     else:
         by_cost = MAX_BATCH_RUNS
     return max(1, min(by_cost, int(max_runs), int(n_runs) // max(int(workers), 1)))

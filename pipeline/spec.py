@@ -542,7 +542,8 @@ class ExecutionSpec:
 
     batch_size: int | None = declared(
         "runs per Dask task (one Zarr chunk); omitted: sized from a run's measured cost (a few "
-        "seconds of work, at least one batch per worker)", Number(1, 100_000, integer=True))
+        "seconds of work, but a cell's realisations together; at least one batch per worker)",
+        Number(1, 100_000, integer=True))
     workers: int = declared("LocalCluster worker processes", Number(1, 256, integer=True),
                             omitted=2)
 

@@ -631,16 +631,18 @@ def test_study_summaries__are_the_same_with_and_without_histories_and_those_of_e
 # --- batches sized from a run's cost ------------------------------------------------------------
 
 # the tiny study without batch_size, 2 speeds x 1 stiffness ratio x 3 realisations: 6 runs
-SIX_RUNS = TINY_STUDY.replace("batch_size = {batch_size}\n", "").replace(
-    "values = [0.5, 2.0]", "values = [1.0]").replace("realisations = 8", "realisations = 3")
+SIX_RUNS_GIVEN_BATCHES = TINY_STUDY.replace("values = [0.5, 2.0]", "values = [1.0]").replace(
+    "realisations = 8", "realisations = 3")
+SIX_RUNS = SIX_RUNS_GIVEN_BATCHES.replace("batch_size = {batch_size}\n", "")
 REPORTED_SECONDS_PER_RUN = 19.0   # the issue's 6-run study: 19 s a run on its machine
 
 
-def test_six_expensive_runs__are_shared_over_both_workers_one_run_a_batch(
+def test_six_expensive_runs__are_shared_over_both_workers_one_cell_a_batch(
         module_write_study, monkeypatch):
     """The reported study (6 runs of 19 s, no batch_size) ran as one batch of 6 in the command
-    with the second core idle: sized from the measured cost it is 6 one-run batches on the
-    cluster (the bar moves per batch, here per run)."""
+    with the second core idle: sized from the measured cost it is a batch per grid cell on the
+    cluster, two batches of the cell's 3 realisations (they run together in the batched
+    kernels), one per worker."""
     measured = []
 
     def measure(study, space=None):
@@ -655,11 +657,11 @@ def test_six_expensive_runs__are_shared_over_both_workers_one_run_a_batch(
     summary = pipeline_run.run_study(study, progress=False, dashboard_address=":0", out=out)
     assert measured == ["tiny"]
     assert "dashboard:" in out.getvalue()
-    assert "in 6 batches of up to 1" in out.getvalue()
-    assert f"batch size 1 from {REPORTED_SECONDS_PER_RUN:.3g} s per run" in out.getvalue()
+    assert "in 2 batches of up to 3" in out.getvalue()
+    assert f"batch size 3 from {REPORTED_SECONDS_PER_RUN:.3g} s per run" in out.getvalue()
     ds = xr.open_zarr(summary.store)
-    assert ds.attrs["batch_chunks"] == [1, 1, 1]
-    assert store.read_batch_done(study.store, 6).all()
+    assert ds.attrs["batch_chunks"] == [1, 1, 3]
+    assert store.read_batch_done(study.store, 2).all()
     assert summary.runs_this_session == summary.runs_done == 6 and not summary.batches_failed
 
 
@@ -712,9 +714,8 @@ def test_measure_run_seconds__one_cost_per_probe_point_with_a_part_of_each_run(
 def test_ctrl_c_after_two_batches__keeps_every_batch_written(module_write_study, monkeypatch):
     """Ctrl-C (its flag, as the SIGINT handler sets it) once two one-run batches reported:
     every batch already written stays done, the rest write nothing, and a rerun computes only
-    what is missing (the issue: Ctrl-C at 50 s kept 0 of 60 runs)."""
-    monkeypatch.setattr(pipeline_run, "measure_run_seconds",
-                        lambda study, space=None: [REPORTED_SECONDS_PER_RUN])
+    what is missing (the issue: Ctrl-C at 50 s kept 0 of 60 runs). The six runs in batches of
+    one (batch_size 1: a measured cost would keep each cell's 3 realisations together)."""
     take_report, reported = pipeline_run._take_report, []
 
     def interrupt_after_two(report, *args):
@@ -724,7 +725,7 @@ def test_ctrl_c_after_two_batches__keeps_every_batch_written(module_write_study,
         return take_report(report, *args)
 
     monkeypatch.setattr(pipeline_run, "_take_report", interrupt_after_two)
-    study = load_study(module_write_study("six_runs_interrupted", SIX_RUNS))
+    study = load_study(module_write_study("six_runs_interrupted", SIX_RUNS_GIVEN_BATCHES, batch_size=1))
     try:
         with pytest.raises(KeyboardInterrupt):
             pipeline_run.run_study(study, progress=False, dashboard_address=":0",

@@ -48,22 +48,24 @@ def test_dry_run_of_a_grown_store__shows_the_batches_the_run_then_uses(write_stu
 
 def test_dry_run_of_a_new_store_without_batch_size__sizes_batches_as_the_run_does(
         write_study, capsys, monkeypatch):
-    """A measured cost of 1.5 s a run: batches of round_down_125(4 / 1.5) = 2 runs, in the dry
-    run's plan and in the store the run makes."""
+    """A measured cost of 1.5 s a run: batches of max(round_down_125(4 / 1.5) = 2, the cell's
+    8 realisations) = 8 runs, in the dry run's plan and in the store the run makes."""
     monkeypatch.setattr(pipeline_run, "measure_run_seconds", lambda study, space=None: [1.5])
     monkeypatch.setattr(plan, "measure_run_seconds", lambda study, space=None: [1.5])
     path = write_study("auto", NO_BATCH_SIZE)
     study = load_study(path)
-    expected = batch_shape(RunSpace(study).shape, batch_runs(32, 2, 1.5))
-    assert math.prod(expected) == 2
+    shape = RunSpace(study).shape
+    assert shape[-1] == 8
+    expected = batch_shape(shape, batch_runs(32, 2, 1.5, realisations=shape[-1]))
+    assert math.prod(expected) == 8
     assert main(["run", str(path), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert planned_batches(out) == (32, 16, 2)
-    assert "batch size 2: sized from the cost per run" in out
+    assert planned_batches(out) == (32, 4, 8)
+    assert "batch size 8: sized from the cost per run" in out
     assert main(["run", str(path), "-q"]) == 0
     ds = xr.open_zarr(study.store)
     assert tuple(ds.attrs["batch_chunks"]) == expected
-    assert zarr.open_array(Path(study.store) / store.BATCH_DONE, mode="r").shape == (16,)
+    assert zarr.open_array(Path(study.store) / store.BATCH_DONE, mode="r").shape == (4,)
 
 
 def test_dry_run_of_a_grown_store__counts_the_runs_of_a_partial_batch_it_reruns(

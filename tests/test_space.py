@@ -40,6 +40,19 @@ def test_batch_runs__hold_about_batch_seconds_of_work(seconds):
     assert runs == MAX_BATCH_RUNS or runs == 1 or runs * seconds > BATCH_SECONDS / 2.5
 
 
+@pytest.mark.parametrize("realisations", [1, 3, 20, 50])
+@pytest.mark.parametrize("seconds", [0.01, 0.5, 8.2, 60.0])
+def test_batch_runs__keep_a_cells_realisations_together(seconds, realisations):
+    # the batched kernels step a cell's realisations together, so a costly study's batch is a
+    # cell (at most MAX_BATCH_RUNS, at least one batch per worker), a cheap one's as before
+    runs = batch_runs(10**6, 2, seconds, realisations=realisations)
+    alone = batch_runs(10**6, 2, seconds)
+    assert runs == max(alone, min(realisations, MAX_BATCH_RUNS))
+    assert batch_runs(120, 2, 8.2, realisations=20) == 20      # hsr_lateral_envelope: 6 cells of 20
+    assert batch_runs(20, 2, 8.2, realisations=20) == 10       # one cell, two workers
+    assert batch_runs(10**6, 2, None, realisations=realisations) == MAX_BATCH_RUNS
+
+
 @pytest.mark.parametrize("seconds", [None, 1e-3, 0.05, 1.0, 19.0, math.nan, 0.0])
 @pytest.mark.parametrize("workers", [1, 2, 3, 4])
 def test_batch_runs__never_fewer_batches_than_workers(seconds, workers):

@@ -191,7 +191,8 @@ def dry_run(study: StudySpec, workers: int | None = None, batch_size: int | None
     print(_runs_line(space, pending, done), file=out)
     if sized_here and study.execution.batch_size is None:
         print(f"batch size {plan['batch_runs']}: sized from the cost per run below (about "
-              f"{BATCH_SECONDS:g} s of work per batch, at least one batch per worker)",
+              f"{BATCH_SECONDS:g} s of work per batch, but a cell's realisations together; at least "
+              f"one batch per worker)",
               file=out)
     print(f"disk: at most {_size_text(plan['bytes'])} (uncompressed)", file=out)
     wall = FIXED_COST_S + (plan["wall_seconds"] - FIXED_COST_S) * pending / max(plan["runs"], 1)

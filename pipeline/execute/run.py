@@ -662,12 +662,12 @@ def measure_run_seconds(study: StudySpec, space: RunSpace | None = None) -> list
 
 def batch_space(study: StudySpec, seconds_per_run: float | None = None) -> RunSpace:
     """The run space of a new store: batches of the study's ``batch_size``, or without one
-    of ``space.batch_runs`` runs at ``seconds_per_run`` [s] (a few seconds of work each, at
-    least one batch per worker)."""
+    of ``space.batch_runs`` runs at ``seconds_per_run`` [s] (a few seconds of work each, but a
+    cell's realisations together; at least one batch per worker)."""
     space = RunSpace(study)
     if study.execution.batch_size is not None:
         return space
-    runs = batch_runs(space.size, study.execution.workers, seconds_per_run)
+    runs = batch_runs(space.size, study.execution.workers, seconds_per_run, realisations=space.shape[-1])
     return RunSpace(study, batch_shape(space.shape, runs))
 
 
@@ -1125,8 +1125,9 @@ def run_study(study: StudySpec, scheduler: str | None = None, workers: int | Non
                   f"{dict(zip(space.names, space.shape))}", file=out)
             if per_run is not None:
                 print(f"batch size {math.prod(space.chunks)} from {per_run:.3g} s per run "
-                      f"measured here (about {BATCH_SECONDS:g} s of work per batch, at least "
-                      f"one batch per worker; execution.batch_size sets it)", file=out)
+                      f"measured here (about {BATCH_SECONDS:g} s of work per batch, but a cell's "
+                      f"realisations together; at least one batch per worker; "
+                      f"execution.batch_size sets it)", file=out)
             if runs_done_before:
                 print(f"resuming: {space.n_batches - len(pending)} batches "
                       f"({runs_done_before} runs) already in {path}", file=out)
