@@ -68,6 +68,31 @@ def test_dry_run_of_a_new_store_without_batch_size__sizes_batches_as_the_run_doe
     assert zarr.open_array(Path(study.store) / store.BATCH_DONE, mode="r").shape == (4,)
 
 
+def test_estimate__scales_a_run_alone_by_what_its_cells_realisations_cost_together(
+        write_study, capsys, monkeypatch):
+    """The wall-time estimate takes the cost of a run alone times the ratio measured on the
+    first probe cell's realisations stepped together (the batch's 8), and the dry run says so;
+    a study of one realisation a cell has no ratio (its runs go one by one)."""
+    monkeypatch.setattr(plan, "measure_run_seconds", lambda study, space=None: [1.5])
+    measured = []
+
+    def ratio(study, realisations, space=None):
+        measured.append((realisations, pipeline_run.measure_cell_ratio(study, realisations, space)))
+        return measured[-1][1]
+    monkeypatch.setattr(plan, "measure_cell_ratio", ratio)
+    study = load_study(write_study("auto", NO_BATCH_SIZE))
+    result = plan.estimate(study)
+    [(runs, value)] = measured
+    assert runs == 8 and value is not None and 0.0 < value <= 1.0
+    assert result["cell_ratio"] == value and result["cell_runs"] == 8
+    assert result["wall_seconds"] == plan.FIXED_COST_S + 32 * 1.5 * value / result["workers"]
+    assert main(["run", str(write_study("auto", NO_BATCH_SIZE)), "--dry-run"]) == 0
+    assert "a cell's 8 realisations run together at " in capsys.readouterr().out
+    single = load_study(write_study("single", NO_BATCH_SIZE.replace("realisations = 8", "realisations = 1")))
+    assert pipeline_run.measure_cell_ratio(single, 8) is None
+    assert pipeline_run.measure_cell_ratio(study, 1) is None
+
+
 def test_dry_run_of_a_grown_store__counts_the_runs_of_a_partial_batch_it_reruns(
         write_study, capsys):
     """Batches of 5 realisations over 8 (blocks 0:5 and 5:8), grown to 12: the batch 5:8

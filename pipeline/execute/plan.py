@@ -4,8 +4,9 @@
 - :func:`estimate`: runs, batches, disk size (uncompressed upper bound of the store's
   variables) and the wall time from the cost of a run measured on this machine
   (``run.measure_run_seconds``: the grid's first, middle and last points, a few hundred time
-  steps of each, the kernels warmed first so no compile is timed), divided over the workers,
-  plus the fixed start-up cost.
+  steps of each, the kernels warmed first so no compile is timed), scaled by what a cell's
+  realisations cost per run when a batch steps them together (``run.measure_cell_ratio``),
+  divided over the workers, plus the fixed start-up cost.
 - :func:`dry_run`: all of the above, printed; nothing is written (no store, no lock). Its
   batches are the ones the run will use: an existing store's own (kept when it is resumed or
   grown), for a new store the study's ``batch_size`` or, without one, batches sized from the
@@ -31,6 +32,7 @@ from .labels import header_lines
 from .run import (
     COST_PROBE_STEPS,
     batch_space,
+    measure_cell_ratio,
     measure_run_seconds,
     plan_store,
     warm_numba_cache,
@@ -104,21 +106,25 @@ def _time_text(seconds: float) -> str:
 
 def estimate(study: StudySpec, workers: int | None = None, space: RunSpace | None = None) -> dict:
     """Runs, batches, disk size and a wall-time estimate from the cost of a run measured here
-    (``run.measure_run_seconds`` after the kernels' warm-up). ``space``: the batches the run
-    will use (an existing store's); None: a new store's, sized as the run sizes them
-    (``run.batch_space`` at the measured cost)."""
+    (``run.measure_run_seconds`` after the kernels' warm-up), scaled by what a batch's
+    realisations of one cell cost together per run over that cost alone
+    (``run.measure_cell_ratio``, ``cell_ratio``: None when they do not run together).
+    ``space``: the batches the run will use (an existing store's); None: a new store's, sized as
+    the run sizes them (``run.batch_space`` at the measured cost)."""
     workers = study.execution.workers if workers is None else workers
     warm_numba_cache(study)
     seconds = measure_run_seconds(study, RunSpace(study))
     per_run = float(np.mean(seconds)) if seconds else math.nan
     if space is None:
         space = batch_space(study, per_run if seconds else None)
+    together = space.chunks[-1]   # a batch's realisations of one cell, which run together
+    ratio = measure_cell_ratio(study, together) if seconds else None
     parallel = max(1, min(workers, space.n_batches))
-    wall = FIXED_COST_S + space.size * per_run / parallel
+    wall = FIXED_COST_S + space.size * per_run * (1.0 if ratio is None else ratio) / parallel
     return {"runs": space.size, "batches": space.n_batches,
             "batch_runs": math.prod(space.chunks), "bytes": store_bytes(study, space),
             "probe_seconds": seconds, "seconds_per_run": per_run, "workers": parallel,
-            "wall_seconds": wall, "space": space}
+            "cell_ratio": ratio, "cell_runs": together, "wall_seconds": wall, "space": space}
 
 
 def store_state(study: StudySpec, path: Path, fresh: bool = False) -> tuple:
@@ -196,15 +202,19 @@ def dry_run(study: StudySpec, workers: int | None = None, batch_size: int | None
               file=out)
     print(f"disk: at most {_size_text(plan['bytes'])} (uncompressed)", file=out)
     wall = FIXED_COST_S + (plan["wall_seconds"] - FIXED_COST_S) * pending / max(plan["runs"], 1)
+    ratio = plan["cell_ratio"]
+    together = ("" if ratio is None else
+                f"; a cell's {plan['cell_runs']} realisations run together at {ratio:.2f} of that each, "
+                f"measured on them")
     print(f"time: about {_time_text(wall)} on {plan['workers']} worker(s) "
           f"({plan['seconds_per_run']:.2f} s per run measured on {COST_PROBE_STEPS} steps of "
-          f"{len(plan['probe_seconds'])} probe runs here: {probes} s; plus ~{FIXED_COST_S:g} s "
-          f"start-up)", file=out)
+          f"{len(plan['probe_seconds'])} probe runs here: {probes} s{together}; plus "
+          f"~{FIXED_COST_S:g} s start-up)", file=out)
     until = study.monte_carlo.until
     if until is not None:   # railsweep.pipeline.execute.adaptive
         n = study.monte_carlo.realisations
         more = (space.size * (until.max_realisations - n) / n * plan["seconds_per_run"]
-                / plan["workers"])
+                * (1.0 if ratio is None else ratio) / plan["workers"])
         print(f"until: the run then grows the study until the "
               f"{quantile_label(until.quantile)} of {until.output} is within "
               f"+-{100 * until.half_width:g} % in every cell, up to "

@@ -660,6 +660,61 @@ def measure_run_seconds(study: StudySpec, space: RunSpace | None = None) -> list
     return seconds
 
 
+
+def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | None = None) -> float | None:
+    """The cost of a grid cell's first ``realisations`` runs stepped together, per run, over the
+    cost of one of them alone: the first probe point's cell, COST_PROBE_STEPS steps of each run,
+    the vertical runs through the batched kernel and their lateral runs (a ``[model.lateral]``
+    study) through the lateral batch, as :func:`run_points` runs a batch's cell, timed here after
+    an untimed step of each way (the kernels loaded); at most 1. None when the study has one
+    realisation a cell or its cell's runs cannot go together (a batch then runs them one by
+    one). What the estimate of a study's wall time scales the cost of a run alone by."""
+    import dataclasses
+
+    from railsweep.kernels import drive
+    from railsweep.kernels.lateral_run import run_batch_from_vertical, run_from_vertical
+    from railsweep.kernels.simulation import prepare
+    from railsweep.kernels.solve import run_prepared
+    space = RunSpace(study) if space is None else space
+    if realisations < 2 or space.shape[-1] < 2:
+        return None
+    cell = probe_indices(space)[0][:-1]
+    setups, laterals = [], []
+    try:
+        for r in range(min(int(realisations), space.shape[-1])):
+            track, vehicle, kwargs = build(study, space.point(cell + (r,)))
+            options = dict(kwargs)
+            laterals.append(options.pop("lateral", None))
+            setup = prepare(track, vehicle, options.pop("speed"), **options)
+            setups.append(dataclasses.replace(setup, n_steps=min(setup.n_steps, COST_PROBE_STEPS)))
+        drive.check_shared_step_matrix(setups)
+
+        def alone(steps=None):
+            setup = setups[0] if steps is None else dataclasses.replace(setups[0], n_steps=steps)
+            result = run_prepared(setup)
+            if laterals[0] is not None and result.ok:
+                run_from_vertical(result, laterals[0])
+
+        def together(steps=None):
+            batch = setups if steps is None else [dataclasses.replace(s, n_steps=steps) for s in setups]
+            results = drive.march(batch, batched=True, support_histories=False)
+            pairs = [(result, lateral) for result, lateral in zip(results, laterals)
+                     if lateral is not None and result.ok]
+            if pairs:
+                run_batch_from_vertical([result for result, _ in pairs], [lateral for _, lateral in pairs])
+
+        alone(1)
+        together(1)
+        start = time.perf_counter()
+        alone()
+        one = time.perf_counter() - start
+        start = time.perf_counter()
+        together()
+        all_of_them = time.perf_counter() - start
+    except Exception:   # noqa: BLE001 - a batch that cannot run goes one by one: no ratio
+        return None
+    return min(1.0, all_of_them / (len(setups) * one))
+
 def batch_space(study: StudySpec, seconds_per_run: float | None = None) -> RunSpace:
     """The run space of a new store: batches of the study's ``batch_size``, or without one
     of ``space.batch_runs`` runs at ``seconds_per_run`` [s] (a few seconds of work each, but a
