@@ -660,7 +660,6 @@ def measure_run_seconds(study: StudySpec, space: RunSpace | None = None) -> list
     return seconds
 
 
-
 def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | None = None) -> float | None:
     """The cost of a grid cell's first ``realisations`` runs stepped together, per run, over the
     cost of one of them alone: the first probe point's cell, COST_PROBE_STEPS steps of each run,
@@ -672,7 +671,7 @@ def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | No
     import dataclasses
 
     from railsweep.kernels import drive
-    from railsweep.kernels.lateral_run import run_batch_from_vertical, run_from_vertical
+    from railsweep.kernels.lateral_run import run_from_vertical
     from railsweep.kernels.simulation import prepare
     from railsweep.kernels.solve import run_prepared
     space = RunSpace(study) if space is None else space
@@ -697,11 +696,7 @@ def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | No
 
         def together(steps=None):
             batch = setups if steps is None else [dataclasses.replace(s, n_steps=steps) for s in setups]
-            results = drive.march(batch, batched=True, support_histories=False)
-            pairs = [(result, lateral) for result, lateral in zip(results, laterals)
-                     if lateral is not None and result.ok]
-            if pairs:
-                run_batch_from_vertical([result for result, _ in pairs], [lateral for _, lateral in pairs])
+            _lateral_runs(drive.march(batch, batched=True, support_histories=False), laterals)
 
         alone(1)
         together(1)
