@@ -589,21 +589,27 @@ def warm_numba_cache(study: StudySpec) -> None:
         _warm_batched(study, space)
 
 
+def _prepared(study: StudySpec, point, **overrides) -> tuple:
+    """(the prepared vertical run, its LateralOptions or None) of a grid point as a batch builds
+    it (:func:`~railsweep.pipeline.build.build`, then ``simulation.prepare``; ``overrides`` join
+    the options): what the warm-up and the cost probes run."""
+    from railsweep.kernels.simulation import prepare
+    track, vehicle, kwargs = build(study, point)
+    options = dict(kwargs, **overrides)
+    lateral = options.pop("lateral", None)
+    return prepare(track, vehicle, options.pop("speed"), **options), lateral
+
 def _warm_batched(study: StudySpec, space: RunSpace) -> None:
     """Two short realisations of the grid's first cell through the batched kernel (as
     :func:`_run_realisations` prepares them); any failure is left to the batches."""
     from railsweep.kernels import drive
-    from railsweep.kernels.simulation import prepare
     axis = space.names.index("realisation")
     setups = []
     try:
         for realisation in (0, 1):
             index = [0] * len(space.shape)
             index[axis] = realisation
-            track, vehicle, kwargs = build(study, space.point(tuple(index)))
-            options = dict(kwargs, **WARM_UP_GEOMETRY)
-            options.pop("lateral", None)   # run after the batched kernel, one run at a time
-            setups.append(prepare(track, vehicle, options.pop("speed"), **options))
+            setups.append(_prepared(study, space.point(tuple(index)), **WARM_UP_GEOMETRY)[0])
         drive.check_shared_step_matrix(setups)
         drive.march(setups, batched=True)
     except Exception:   # noqa: BLE001 - not batchable: the batches take the single-run path
@@ -625,17 +631,13 @@ def measure_run_seconds(study: StudySpec, space: RunSpace | None = None) -> list
     import dataclasses
 
     from railsweep.kernels.lateral_run import run_from_vertical
-    from railsweep.kernels.simulation import prepare
     from railsweep.kernels.solve import run_prepared
     space = RunSpace(study) if space is None else space
     seconds = []
     for index in probe_indices(space):
         try:
             start = time.perf_counter()
-            track, vehicle, kwargs = build(study, space.point(index))
-            options = dict(kwargs)
-            lateral = options.pop("lateral", None)
-            setup = prepare(track, vehicle, options.pop("speed"), **options)
+            setup, lateral = _prepared(study, space.point(index))
             built = time.perf_counter() - start
             one_step = dataclasses.replace(setup, n_steps=1)
             first = run_prepared(one_step)
@@ -672,7 +674,6 @@ def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | No
 
     from railsweep.kernels import drive
     from railsweep.kernels.lateral_run import run_from_vertical
-    from railsweep.kernels.simulation import prepare
     from railsweep.kernels.solve import run_prepared
     space = RunSpace(study) if space is None else space
     if realisations < 2 or space.shape[-1] < 2:
@@ -681,10 +682,8 @@ def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | No
     setups, laterals = [], []
     try:
         for r in range(min(int(realisations), space.shape[-1])):
-            track, vehicle, kwargs = build(study, space.point(cell + (r,)))
-            options = dict(kwargs)
-            laterals.append(options.pop("lateral", None))
-            setup = prepare(track, vehicle, options.pop("speed"), **options)
+            setup, lateral = _prepared(study, space.point(cell + (r,)))
+            laterals.append(lateral)
             setups.append(dataclasses.replace(setup, n_steps=min(setup.n_steps, COST_PROBE_STEPS)))
         drive.check_shared_step_matrix(setups)
 
