@@ -251,13 +251,14 @@ def _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, activ
     return a, p, False
 
 
-def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, previous):
+def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, previous, loads):
     """The coupled system of step t: lhs a - B p = rhs and p = G (O_u (known_u + a_u a) + O_v
     (known_v + a_v a) + O_p p + o) + p0, iterated on the saturation factors and on the flange
     contacts (active, updated in place: from the last step's set until it repeats; a wheel is
     in contact when s d > c). known = (known_u, known_v); previous: each wheel's relative
     displacement d [m] a table is linearised about (:class:`_Step`), or None for the start's,
-    d of the known state without the clamped field. Returns (a, p, flange force, d, converged)."""
+    d of the known state without the clamped field; loads: each wheel's Q [N] at this step.
+    Returns (a, p, flange force, d, converged)."""
     operators = _step_operators(setup, t)
     _, o_u, o_v, o_p, o = operators
     vehicle = setup.vehicle
@@ -266,8 +267,7 @@ def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, previous):
     if previous is None:
         start = observed.reshape(n_w, OBSERVATIONS)
         previous = start[:, 0] + start[:, 4] - start[:, 8]
-    loads = setup.loads[t]
-    step = _Step(setup, t, previous)
+    step = _Step(setup, t, previous, loads)
     coupling = a_u * o_u + a_v * o_v
     side = np.where(np.arange(n_w) % 2 == 0, 1.0, -1.0)
     for _ in range(REFERENCE_MAX_ITER):
@@ -289,9 +289,19 @@ def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, previous):
     return a, p, np.zeros(n_w), relative, False
 
 
+def _wheel_loads(setup, t, p):
+    """Each wheel's Q at step t [N]: the vertical run's, plus the roll load transfer of the last
+    step's contact forces p (setup.load_transfer = r0 / (2 b), 0 for none): the wheelset's moment
+    r0 (Y_L + Y_R) about its axle, Y = -P_y on the rails, balanced by b (Q_L - Q_R)."""
+    lateral = p[0::2].reshape(-1, 2)                     # P_y of the (left, right) wheels
+    sum_y = -lateral.sum(axis=1)
+    side = np.tile([1.0, -1.0], sum_y.size)
+    return setup.loads[t] + setup.load_transfer * side * np.repeat(sum_y, 2)
+
+
 def run_reference(setup):
     """(converged, contact force (t, wheel, 2), rail displacement (t, wheel), vehicle state
-    (t, 3, n_dof), flange force (t, wheel)) of a :class:`railsweep.kernels.lateral_run.LateralSetup`, the module's
+    (t, 3, n_dof), flange force (t, wheel), wheel load (t, wheel)) of a :class:`railsweep.kernels.lateral_run.LateralSetup`, the module's
     direct solve of every step; converged False when a step's saturation factors did not reach
     their fixed point or its flange contacts did not settle (the outputs stop at the step
     before)."""
@@ -306,23 +316,26 @@ def run_reference(setup):
     out_rail = np.zeros((n_records, n_w))
     out_vehicle = np.zeros((n_records, 3, n_v))
     out_flange = np.zeros((n_records, n_w))
+    out_load = np.zeros((n_records, n_w))
     active = np.zeros(n_w, bool)
-    failed = False, out_force, out_rail, out_vehicle, out_flange
+    failed = False, out_force, out_rail, out_vehicle, out_flange, out_load
 
-    def record(t, p, u, v, a, flange):
+    def record(t, p, u, v, a, flange, loads):
         out_force[t] = p.reshape(n_w, 2)
         rows = np.arange(n_w)
         nodal = np.einsum("ia,ia->i", setup.shapes[t], u[setup.dofs[t]])
         out_rail[t] = -(nodal + setup.flexibility[t, :, 0] * p[2 * rows])
         out_vehicle[t] = u[n_t:], v[n_t:], a[n_t:]
         out_flange[t] = flange
+        out_load[t] = loads
 
     # start: the forces of the initial state (their clamped field solved with them), then a0
+    loads = _wheel_loads(setup, 0, np.zeros(2 * n_w))     # at rest: no contact forces before the start
     a, p, flange, relative, converged = _solve_coupled(setup, 0, mass, force - damping @ v - stiffness @ u,
-                                                       0.0, 0.0, (u, v), active, None)
+                                                       0.0, 0.0, (u, v), active, None, loads)
     if not converged:
         return failed
-    record(0, p, u, v, a, flange)
+    record(0, p, u, v, a, flange, loads)
     alpha = setup.alpha
     beta, gamma = (1.0 - alpha) ** 2 / 4.0, 0.5 - alpha        # 1/4, 1/2 at alpha = 0
     # HHT-alpha: M a1 + (1 + alpha)(C v1 + K u1 - B1 p1) - alpha (C v0 + K u0 - B0 p0) = F, divided
@@ -334,11 +347,12 @@ def run_reference(setup):
         rhs = force / (1.0 + alpha) - damping @ v_predicted - stiffness @ u_predicted
         if alpha != 0.0:   # alpha' (C v0 + K u0 - B0 p0), B0 at the last step's contact points
             rhs += alpha / (1.0 + alpha) * (damping @ v + stiffness @ u - _step_operators(setup, t - 1)[0] @ p)
+        loads = _wheel_loads(setup, t, p)
         a, p, flange, relative, converged = _solve_coupled(setup, t, lhs, rhs, beta * dt * dt, gamma * dt,
-                                                           (u_predicted, v_predicted), active, relative)
+                                                           (u_predicted, v_predicted), active, relative, loads)
         if not converged:
             return failed
         u = u_predicted + beta * dt * dt * a
         v = v_predicted + gamma * dt * a
-        record(t, p, u, v, a, flange)
-    return True, out_force, out_rail, out_vehicle, out_flange
+        record(t, p, u, v, a, flange, loads)
+    return True, out_force, out_rail, out_vehicle, out_flange, out_load

@@ -63,10 +63,10 @@ Kaas-Petersen [8] (values as recalled, not checked against the papers); that sti
 the rail's own lateral flexibility, which here the lateral track adds in series (d_i includes
 the rails' displacement), so the flange of the flexible track is softer than Cooperrider's.
 The flange's normal force, frictionless at the flange angle gamma_f (default 70 deg), has the
-vertical component |Y_f| cot(gamma_f): that part of the wheel's Q (from the vertical run) is
-carried by the flange, so the tread carries Q - |Y_f| cot(gamma_f), and its Kalker
-coefficients, its gravitational force and its saturation limit mu Q are taken at that load (a
-fixed point of the step, solved with the contact set; Q itself and Y/Q are unchanged). Not
+vertical component |Y_f| cot(gamma_f): that part of the wheel's Q (the vertical run's with the
+load transfer below) is carried by the flange, so the tread carries Q - |Y_f| cot(gamma_f), and
+its Kalker coefficients, its gravitational force and its saturation limit mu Q are taken at that
+load (a fixed point of the step, solved with the contact set; Q and Y/Q keep the whole Q). Not
 modelled: the flange contact's longitudinal position ahead of the axle (its yaw moment) and
 its friction.
 
@@ -76,9 +76,27 @@ wheelset) and their difference under unequal loads; the reactions of the yaw mom
 on the rails, which have no longitudinal or torsional DOFs here; the rail's roll; the clamped
 element field's velocity (the field enters the rail's lateral position and rotation under the
 wheel);
-two wheels in one rail element coupling through that field. The coupling with
-the vertical run is **one way**: Q(t) comes from the vertical run of the same vehicle, and the
-load transfer the lateral motion would cause back into the vertical dynamics is not modelled.
+two wheels in one rail element coupling through that field.
+
+Load transfer (``load_transfer``, on by default): the lateral contact forces act at the rails,
+r0 below the axle, so a wheelset's sum Y = Y_L + Y_R (its force on the rails, positive left) has
+the moment r0 sum Y about the axle. The wheelset, rigid in roll and held at two contacts 2 b
+apart, balances it by its wheel loads: Q_L - Q_R = (r0 / b) sum Y, each wheel's Q the vertical
+run's Q(t) +/- (r0 / (2 b)) sum Y (the wheel the wheelset pushes against, the flanging wheel,
+loaded). The contacts carry the moment because in roll they are far stiffer than the primary
+suspension: Hertz in series with the track, about 10^8 N m/rad (2 k b^2 with some 10^8 N/m per
+wheel), against 2 k_pz d^2 of about 2 10^6 N m/rad. It is explicit, from the forces of the last
+step (:func:`transferred_loads`), as the tabulated geometry is. The balance is quasi-static: it
+leaves out the wheelset's roll inertia. A one-DOF estimate of its roll on the contacts (about
+10^3 kg m^2 on 10^8 N m/rad) puts that mode near 50 Hz, so the transfer would be short of its
+dynamic value by about 1 / (1 - (f / 50 Hz)^2) - 1: some 19 % at the 20 Hz of the assessment's
+low pass, under 3 % at the hunting frequencies of a few hertz. That Q is what the creep coefficients,
+the saturation limit mu Q, the gravitational force, the flange's share and Y/Q take, and what
+``vertical_force`` records. The coupling with the vertical run is otherwise **one way**: Q(t)
+comes from the vertical run of the same vehicle, whose track and vehicle do not see the
+transfer (it moves load between the rails, the sum over a wheelset unchanged), and the roll
+moments of the lateral suspension forces on the frames and body (their heights are not in the
+vehicle's data) are not transferred.
 
 Integration (docs/design.md, section 4b): Newmark's average acceleration, or HHT-alpha
 (``alpha`` < 0: the vertical run's, when the lateral run follows one), on
@@ -164,8 +182,9 @@ STATUS_REASONS = {OK: "ok", NON_FINITE: "non-finite state",
                   FACTOR_FAILED: "step matrix not positive definite",
                   FLANGE_NOT_CONVERGED: "flange contact set did not settle"}
 DOF_KINDS = ("lateral", "roll", "yaw")
-ONE_WAY_NOTE = ("one-way coupling: Q(t) from the vertical run; the lateral motion's load transfer "
-                "back into the vertical dynamics is not modelled")
+COUPLING_NOTES = {False: "one-way coupling: Q(t) from the vertical run, which does not see the lateral motion",
+                  True: "one-way coupling: Q(t) from the vertical run plus each wheelset's roll load transfer "
+                        "+/-(r0 / 2b) sum Y; the vertical run does not see the lateral motion"}
 N_OBSERVATIONS = 10   # per wheel: y, psi, y', psi', N u, N u', theta_r, g P_y, r_y, r_y'
 # the kernel's work over a run, run_lateral_kernel's counts: condensed systems solved, steps solved
 # again because the flange contact set changed, influence columns computed, rows re-solved
@@ -610,6 +629,23 @@ def _solve_wheel_rail(base, units, coefficients, unit, step_loads, tread, geomet
 
 
 @njit(cache=True)
+def transferred_loads(loads, p, transfer, out):
+    """Each wheel's Q this step [N] into out: the vertical run's Q (``loads``) plus the roll load
+    transfer of its wheelset, +transfer * sum Y on the left wheel and -transfer * sum Y on the
+    right, sum Y = -(P_y,L + P_y,R) the wheelset's force on the rails at the last step (``p``,
+    positive left), transfer = r0 / (2 b) (0: the vertical run's Q unchanged). The wheelset,
+    rigid in roll on its two contacts, balances the moment r0 sum Y of the lateral contact forces
+    about its axle by (Q_L - Q_R) b (module docstring)."""
+    for i in range(out.size):
+        out[i] = loads[i]
+    if transfer != 0.0:
+        for i in range(out.size):
+            w = i // 2
+            sum_y = -(p[4 * w] + p[4 * w + 2])
+            out[i] += (transfer if i % 2 == 0 else -transfer) * sum_y
+
+
+@njit(cache=True)
 def _add_contact_loads(p, step_dofs, step_shapes, wheelset_dofs, track, vehicle):
     """track += sum_i P_y,i N_i on the rail DOFs under wheel i; vehicle += P_y, P_psi on the
     wheelset DOFs (B p of the module docstring)."""
@@ -682,9 +718,9 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                        vehicle_stiffness, vehicle_force, wheelset_dofs, dofs, shapes, slopes, flexibility,
                        slots, rail_position, rail_slope, loads, unit, geometry, speed, dt, alpha,
                        friction, saturate, tolerance, max_iter, use_flange, flange, use_table, table,
-                       gravitational, track_u, track_v, track_a, vehicle_u, vehicle_v, vehicle_a, active, relative,
-                       p, track_previous, status, begin, columns, owner, low, high, out_force, out_rail, out_vehicle,
-                       out_flange, counts):
+                       gravitational, transfer, track_u, track_v, track_a, vehicle_u, vehicle_v, vehicle_a, active,
+                       relative, p, track_previous, status, begin, columns, owner, low, high, out_force, out_rail,
+                       out_vehicle, out_flange, out_load, counts):
     """Newmark average-acceleration (alpha 0) or HHT-alpha runs of the lateral vehicle on the
     lateral track (module docstring): R realisations at once (one run: R = 1), the same vehicle,
     track, speed, contact tables and parameters, each with its own wheel loads, rails and state.
@@ -693,7 +729,8 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     r_y [m], rail_slope[t, r] r_y' [-], loads[t, r] Q [N]; use_flange, flange = (clearance [m],
     stiffness [N/m], cot of the flange angle [-]) of the flange contact; use_table, table (n, 5)
     the tabulated contact geometry (TabulatedGeometry.table; linearised per wheel about the last
-    step's d_i, gravitational: whether its F_g acts), else the linear geometry. State at the first
+    step's d_i, gravitational: whether its F_g acts), else the linear geometry; transfer r0 / (2 b)
+    [-] of the wheelsets' roll load transfer (0: none; :func:`transferred_loads`). State at the first
     step, advanced in place to the last: the track's displacement, velocity and acceleration
     (track_u, track_v, track_a: (n_dofs, R), the realisations innermost), the vehicle's
     (vehicle_u, vehicle_v, vehicle_a: (R, n_vehicle)), the flange contact set ``active`` and each
@@ -710,7 +747,8 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     of one track (a column depends only on S0 and its DOF). Outputs: out_force[t, r, i] = (P_y,
     P_psi) (the flange's force included), out_rail[t, r, i] the rail's elastic lateral
     displacement under the wheel [m, left], out_vehicle[t, r] = (u, v, a), out_flange[t, r, i]
-    the flange's force on the rail [N, left]; counts (N_COUNTS,) int64 the work done
+    the flange's force on the rail [N, left], out_load[t, r, i] the wheel's Q with the load
+    transfer [N]; counts (N_COUNTS,) int64 the work done
     (:data:`COUNTS`), added to. Returns OK, or FACTOR_FAILED (every run's status too).
 
     Per step: one pass forms the uncoupled right-hand sides b (the mass and damping products),
@@ -768,6 +806,7 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     system = np.empty((k, k))
     coefficients = np.empty((n_w, 4))
     tread = np.empty(n_w)
+    wheel_loads = np.empty(n_w)
     solution = np.empty((n_w, N_OBSERVATIONS))
     ones = np.ones(n_w)
     rhs = np.empty((n_t, n_r))
@@ -804,7 +843,9 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 for i in range(n_w):
                     relative[r, i] = base[i, 0] + base[i, 4] - base[i, 8]
                 _linearise(table, relative[r], gravitational, local)
-            code = _solve_wheel_rail(base, units, coefficients, unit, loads[0, r], tread, geometry, use_table, local,
+            transferred_loads(loads[0, r], p[r], transfer, wheel_loads)
+            out_load[0, r] = wheel_loads
+            code = _solve_wheel_rail(base, units, coefficients, unit, wheel_loads, tread, geometry, use_table, local,
                                      speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
                                      out_flange[0, r], relative[r], p[r], scale, work, creep, system, solution, ones,
                                      counts)
@@ -914,7 +955,9 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 base[i, 9] = rail_slope[t, r, i]
             if use_table:   # about the last step's displacements
                 _linearise(table, relative[r], gravitational, local)
-            code = _solve_wheel_rail(base, units, coefficients, unit, loads[t, r], tread, geometry, use_table, local,
+            transferred_loads(loads[t, r], p[r], transfer, wheel_loads)
+            out_load[t, r] = wheel_loads
+            code = _solve_wheel_rail(base, units, coefficients, unit, wheel_loads, tread, geometry, use_table, local,
                                      speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
                                      out_flange[t, r], relative[r], p[r], scale, work, creep, system, solution, ones,
                                      counts)
@@ -971,10 +1014,11 @@ class LateralResult:
     contact_force: np.ndarray    # (time, wheel, 2): P_y [N], P_psi [N m] on the wheelset
     rail_displacement: np.ndarray   # (time, wheel) [m, left], elastic, with the clamped field
     vehicle_state: np.ndarray    # (time, 3, n_dof): displacement, velocity, acceleration
-    vertical_force: np.ndarray   # (time, wheel) Q [N]
+    vertical_force: np.ndarray   # (time, wheel) Q [N], with the load transfer when load_transfer
     rail_lateral: np.ndarray     # (time, wheel) r_y [m, left]: the rail's irregularity position
     flange_force: np.ndarray | None = None   # (time, wheel) [N, left]: the flange's force on the rail (in Y)
     window: str | None = None    # how the lateral track was solved: the moving window's plan, or None (whole track)
+    load_transfer: bool = False  # whether vertical_force has the wheelsets' roll load transfer
 
     @property
     def ok(self) -> bool:
@@ -1026,8 +1070,9 @@ class LateralResult:
                   "body": ("body", np.array([vehicle.dof_names[d] for d in bodies], dtype=str),
                            {"units": "1", "long_name": "frame or car body DOF"})}
         return xr.Dataset(data, coords=coords,
-                          attrs={"status": self.status, "reason": self.reason, "coupling": ONE_WAY_NOTE,
-                                 "vehicle": vehicle.name, "axes": "x forward, y to the left (track axes)",
+                          attrs={"status": self.status, "reason": self.reason,
+                                 "coupling": COUPLING_NOTES[self.load_transfer], "vehicle": vehicle.name,
+                                 "axes": "x forward, y to the left (track axes)",
                                  "lateral_track": self.window or "the whole lateral track every step"})
 
 
@@ -1049,7 +1094,8 @@ class LateralSetup:
     Per step t and wheel i: dofs, shapes N, slopes N_theta (the rotation shape functions) [1/m, -]
     (t, i, 4), flexibility (g [m/N], g_theta [rad/N]) (t, i, 2),
     slots (the influence-column ring), rail_position r_y [m], rail_slope r_y' [-], loads Q [N];
-    geometry = (lambda, r0, b, eps, sigma, K_g / W); unit: Kalker's coefficients at 1 N.
+    geometry = (lambda, r0, b, eps, sigma, K_g / W); unit: Kalker's coefficients at 1 N;
+    loads are the vertical run's Q, to which the kernel adds the load transfer.
     """
 
     vehicle: LateralVehicle
@@ -1078,6 +1124,7 @@ class LateralSetup:
     flange_contact: bool
     geometry_table: np.ndarray | None = None   # TabulatedGeometry.table(), None: LinearGeometry
     alpha: float = 0.0          # HHT-alpha of the time integration (0: Newmark's average acceleration)
+    load_transfer: float = 0.0  # r0 / (2 b) of the wheelsets' roll load transfer, 0: none (transferred_loads)
 
     @property
     def n_steps(self) -> int:
@@ -1111,7 +1158,7 @@ def prepare_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackM
                     n_steps: int, start: float, normal_force, rail_profiles=(None, None),
                     friction_coefficient: float | None = None, initial=None, vehicle_force=None,
                     tolerance: float = 1e-10, max_iter: int = 100, flange_contact: bool = True,
-                    alpha: float = 0.0) -> LateralSetup:
+                    alpha: float = 0.0, load_transfer: bool = True) -> LateralSetup:
     """The :class:`LateralSetup` of a run (arguments as :func:`run_lateral`), inputs checked."""
     if not (isinstance(alpha, (int, float, np.floating)) and -1.0 / 3.0 <= alpha <= 0.0):
         raise ValueError(f"lateral_run.alpha must be in [-1/3, 0] (HHT-alpha; 0: average acceleration), got {alpha!r}")
@@ -1156,7 +1203,8 @@ def prepare_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackM
                         flexibility, slots, n_slots, rail_position, rail_slope, geometry, vehicle.unit_creep(),
                         None if friction_coefficient is None else float(friction_coefficient), force,
                         vehicle_u, vehicle_v, float(tolerance), int(max_iter), bool(flange_contact),
-                        g.table() if isinstance(g, TabulatedGeometry) else None, float(alpha))
+                        g.table() if isinstance(g, TabulatedGeometry) else None, float(alpha),
+                        g.rolling_radius / (2.0 * g.half_gauge) if load_transfer else 0.0)
 
 
 def _wheel_loads(normal_force, n_steps: int, n_w: int) -> np.ndarray:
@@ -1194,7 +1242,8 @@ def run_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackModel
                 n_steps: int, start: float, normal_force, rail_profiles=(None, None),
                 friction_coefficient: float | None = None, initial=None, vehicle_force=None,
                 tolerance: float = 1e-10, max_iter: int = 100, flange_contact: bool = True,
-                solver: str = "smw", moving_window: float | str | None = None, alpha: float = 0.0) -> LateralResult:
+                solver: str = "smw", moving_window: float | str | None = None, alpha: float = 0.0,
+                load_transfer: bool = True) -> LateralResult:
     """Run the lateral vehicle over the two-rail lateral track (module docstring).
 
     speed v [m/s] (> 0), dt [s] (> 0), n_steps (>= 1); start [m]: position of the leading
@@ -1213,7 +1262,10 @@ def run_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackModel
     moving_window: None (the whole lateral track every step), "auto" (the default tolerance) or the
     tolerance of the moving window of :mod:`railsweep.kernels.lateral_window`, which bounds its
     error (a uniform lateral track; the fast kernel only);
-    alpha: HHT-alpha in [-1/3, 0] of the time integration (0: Newmark's average acceleration).
+    alpha: HHT-alpha in [-1/3, 0] of the time integration (0: Newmark's average acceleration);
+    load_transfer: whether each wheelset's lateral contact forces transfer load between its wheels
+    (Q_L, Q_R = Q -/+ ... : module docstring, :func:`transferred_loads`), False: every wheel's Q
+    is normal_force.
     """
     if solver not in SOLVERS:
         raise ValueError(f"lateral_run.solver must be one of {SOLVERS}, got {solver!r}")
@@ -1222,7 +1274,7 @@ def run_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackModel
         raise ValueError("lateral_run.moving_window needs solver='smw' (the reference solver runs the whole track)")
     setup = prepare_lateral(vehicle, track, speed, dt, n_steps, start, normal_force, rail_profiles,
                             friction_coefficient, initial, vehicle_force, tolerance, max_iter, flange_contact,
-                            alpha)
+                            alpha, load_transfer)
     if solver == "smw":
         return run_lateral_batch([setup], window_tol)[0]
     from .lateral_reference import run_reference
@@ -1236,9 +1288,9 @@ def run_lateral(vehicle: LateralVehicle, track: LateralTrack | LateralTrackModel
 def _result(setup: LateralSetup, status: int, outputs, window: str | None) -> LateralResult:
     """The :class:`LateralResult` of a run's (contact force, rail displacement, vehicle state,
     flange force)."""
-    out_force, out_rail, out_vehicle, out_flange = outputs
+    out_force, out_rail, out_vehicle, out_flange, out_load = outputs
     return LateralResult(setup.vehicle, int(status), setup.time, setup.wheel_x, out_force, out_rail, out_vehicle,
-                         setup.loads, setup.rail_position, out_flange, window)
+                         out_load, setup.rail_position, out_flange, window, setup.load_transfer != 0.0)
 
 
 def run_lateral_batch(setups: list, moving_window: float | None = None) -> list:
@@ -1320,7 +1372,7 @@ def _call_kernel(setup: LateralSetup, inputs, bands, tables, span, state, cache,
     (:func:`_inputs`), bands (K, M, C) of the track solved, tables (dofs, shapes, slopes,
     flexibility, slots) of those steps on it, the state (:func:`_start_state`) and column cache
     (:func:`column_cache`) advanced in place, outputs (contact force, rail displacement, vehicle
-    state, flange force) of the whole runs."""
+    state, flange force, wheel load) of the whole runs."""
     vehicle = setup.vehicle
     stiffness_band, mass_band, damping_band = bands
     saturate = setup.friction is not None
@@ -1332,16 +1384,16 @@ def _call_kernel(setup: LateralSetup, inputs, bands, tables, span, state, cache,
         np.array([vehicle.flange_clearance, vehicle.flange_stiffness, 1.0 / np.tan(vehicle.flange_angle)]),
         setup.geometry_table is not None,
         np.zeros((2, 5)) if setup.geometry_table is None else setup.geometry_table, vehicle.gravitational,
-        *state, begin, *cache, *(out[span] for out in outputs), counts)
+        setup.load_transfer, *state, begin, *cache, *(out[span] for out in outputs), counts)
 
 
 def _outputs(setups: list) -> tuple:
-    """Zeroed (contact force, rail displacement, vehicle state, flange force) of the runs, each
-    (steps, R, ...)."""
+    """Zeroed (contact force, rail displacement, vehicle state, flange force, wheel load) of the
+    runs, each (steps, R, ...)."""
     steps, n_w = setups[0].loads.shape
     shape = (steps, len(setups), n_w)
     return (np.zeros(shape + (2,)), np.zeros(shape), np.zeros((steps, len(setups), 3, setups[0].vehicle.n_dof)),
-            np.zeros(shape))
+            np.zeros(shape), np.zeros(shape))
 
 
 def _bands(model: LateralTrackModel) -> tuple:
@@ -1349,8 +1401,8 @@ def _bands(model: LateralTrackModel) -> tuple:
 
 
 def _run_kernel(setups: list, counts=None):
-    """(status (R,), contact force, rail displacement, vehicle state, flange force) of the fast
-    kernel on the whole track, the outputs (steps, R, ...); counts: None or an int64 array
+    """(status (R,), contact force, rail displacement, vehicle state, flange force, wheel load) of
+    the fast kernel on the whole track, the outputs (steps, R, ...); counts: None or an int64 array
     (len(COUNTS),) the kernel adds its work to."""
     setup = setups[0]
     model = setup.model
@@ -1384,8 +1436,8 @@ def _shift(state: np.ndarray, dofs: int) -> None:
 
 
 def run_segments(setups: list, window_model, steps, offsets, counts=None):
-    """(status (R,), contact force, rail displacement, vehicle state, flange force) of the lateral
-    runs ``setups`` (a batch, :func:`run_lateral_batch`) marched in segments on ``window_model``
+    """(status (R,), contact force, rail displacement, vehicle state, flange force, wheel load) of
+    the lateral runs ``setups`` (a batch, :func:`run_lateral_batch`) marched in segments on ``window_model``
     (a uniform lateral track, or the runs' own): segment k covers the steps steps[k] ..
     steps[k + 1] on the window placed ``offsets[k]`` units along the track (non-decreasing). The
     segments' kernel calls continue one run (:mod:`railsweep.kernels.lateral_window`)."""
@@ -1461,6 +1513,7 @@ class LateralOptions:
     initial: tuple | None = None
     flange_contact: bool = True
     moving_window: float | str | None = None
+    load_transfer: bool = True
 
 
 def lateral_track_like(track, **layers) -> LateralTrack:
@@ -1528,7 +1581,8 @@ def run_batch_from_vertical(results: list, options: list) -> list:
             setups.append(prepare_lateral(first.vehicle, model, setup.speed, setup.dt, loads.shape[0] - 1, start,
                                           loads, rail_profiles=option.rail_profiles,
                                           friction_coefficient=first.friction_coefficient, initial=first.initial,
-                                          flange_contact=first.flange_contact, alpha=setup.alpha))
+                                          flange_contact=first.flange_contact, alpha=setup.alpha,
+                                          load_transfer=first.load_transfer))
         else:
             vertical = result.setup
             if (vertical.speed, vertical.dt, vertical.alpha, start) != (setup.speed, setup.dt, setup.alpha,

@@ -44,4 +44,9 @@ source files themselves: :mod:`railsweep.kernels.cache`.) Importable without Num
 # (lateral_window, whose tolerance now bounds its error: moves the lateral results of studies
 # whose lateral window is shorter than their track, within that tolerance); new lateral summaries:
 # the sum-Y instability criterion (sliding r.m.s. over 100 m, f0 +/- 2 Hz) and its ratio
-NUMERICS_VERSION = "2026.12.24.6"
+# 2026.12.25.1: the lateral run's wheel loads carry each wheelset's roll load transfer, +/- (r0 / 2b)
+# sum Y of the last step (lateral_run.transferred_loads; LateralOptions.load_transfer, on by
+# default): moves every lateral result of a run with lateral forces (Q, Y/Q and Q's 99.85 % value
+# by the transfer itself, Y through the creep coefficients and saturation limits at the new loads);
+# the vertical numbers and the linear critical speeds do not move
+NUMERICS_VERSION = "2026.12.25.1"

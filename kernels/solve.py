@@ -75,7 +75,7 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     lateral vehicle then runs over the lateral track under the vertical run's wheel forces
     (:func:`~railsweep.kernels.lateral_run.run_from_vertical`, one-way coupling: the lateral
     motion does not feed back into the vertical run, whose results are those of a run without
-    the option); its :class:`~railsweep.kernels.lateral_run.LateralResult` is ``result.lateral``
+    the option; the lateral run's Q carries each wheelset's roll load transfer); its :class:`~railsweep.kernels.lateral_run.LateralResult` is ``result.lateral``
     (None without the option or when the vertical run failed).
     """
     if solver not in SOLVERS:

@@ -211,4 +211,5 @@ def lateral_options(spec: StudySpec, point: RunPoint, vehicle, track, length: fl
         moving_window = None   # (a lateral track needs discrete supports: run_from_vertical says so)
     return LateralOptions(lateral, track=own_track,
                           rail_profiles=rail_profiles,
-                          friction_coefficient=table.friction_coefficient, moving_window=moving_window)
+                          friction_coefficient=table.friction_coefficient, moving_window=moving_window,
+                          load_transfer=table.load_transfer)

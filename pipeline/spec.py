@@ -283,11 +283,12 @@ class ProfilesSpec:
 @dataclass(frozen=True)
 class LateralSpec:
     """``[model.lateral]``: the lateral run after the vertical one (``railsweep.kernels.lateral_run``,
-    one-way coupling): the lateral vehicle by name (``names.LATERAL_VEHICLES``; its wheelsets at
-    the vertical vehicle's wheelset offsets), the equivalent conicity lambda [-] of conical
-    wheels or a profile pair's table (``profiles``, then ``conicity`` None), and the friction
-    coefficient mu (None: Kalker's linear creep law; given: Shen-Hedrick-Elkins saturation at
-    mu Q)."""
+    one-way coupling with each wheelset's roll load transfer): the lateral vehicle by name
+    (``names.LATERAL_VEHICLES``; its wheelsets at the vertical vehicle's wheelset offsets), the
+    equivalent conicity lambda [-] of conical wheels or a profile pair's table (``profiles``,
+    then ``conicity`` None), the friction coefficient mu (None: Kalker's linear creep law;
+    given: Shen-Hedrick-Elkins saturation at mu Q) and whether the wheel loads carry the roll
+    load transfer (``load_transfer``)."""
 
     vehicle: str = declared("lateral vehicle (Manchester benchmark wheelset, bogie or car); "
                             "its wheelsets at model.vehicle's wheelset offsets")
@@ -305,25 +306,33 @@ class LateralSpec:
         "on this track (rigid, or flexible: the lateral track's layers smeared); omit for none",
         default=None)
     profiles: ProfilesSpec | None = None
+    load_transfer: bool = declared(
+        "each wheel's Q carries its wheelset's roll load transfer, +/- (r0 / 2b) sum Y (the "
+        "lateral contact forces' moment about the axle); false: the vertical run's Q alone",
+        omitted=True, default=True)
 
     @classmethod
     def from_data(cls, data: Mapping) -> "LateralSpec":
         own = ("vehicle", "conicity", "friction_coefficient", "stability")
         profiles = data.get("profiles")
         return cls(**{key: data.get(key) for key in own},
-                   fields=frozen({k: v for k, v in data.items() if k not in (*own, "profiles")}),
-                   profiles=None if profiles is None else ProfilesSpec.from_data(profiles))
+                   fields=frozen({k: v for k, v in data.items()
+                                  if k not in (*own, "profiles", "load_transfer")}),
+                   profiles=None if profiles is None else ProfilesSpec.from_data(profiles),
+                   load_transfer=data.get("load_transfer", True))
 
     def to_data(self) -> dict:
         """The table as the canonical JSON keeps it (the fields flat, as in the study file;
-        a table without them or without ``stability`` reads as before, so such studies keep
-        their hash)."""
+        a table without them, without ``stability`` or with the default ``load_transfer`` reads
+        as before, so such studies keep their hash)."""
         data = {"vehicle": self.vehicle, "conicity": self.conicity,
                 "friction_coefficient": self.friction_coefficient, **thawed(self.fields)}
         if self.stability is not None:
             data["stability"] = self.stability
         if self.profiles is not None:   # absent otherwise: such studies keep their hash
             data["profiles"] = self.profiles.to_data()
+        if not self.load_transfer:
+            data["load_transfer"] = False
         return data
 
 

@@ -59,7 +59,9 @@ def test_schema__lists_the_lateral_fields_with_units_and_ranges():
     lateral = model["lateral"]
     from railsweep.kernels.fields import LATERAL_FIELDS
     assert set(lateral["properties"]) == {"vehicle", "conicity", "friction_coefficient", "stability",
-                                          "profiles", *LATERAL_FIELDS}
+                                          "profiles", "load_transfer", *LATERAL_FIELDS}
+    assert lateral["properties"]["load_transfer"]["type"] == "boolean"
+    assert lateral["properties"]["load_transfer"]["default"] is True
     assert lateral["properties"]["pad_lateral_stiffness"]["minimum"] == \
         LATERAL_FIELDS["pad_lateral_stiffness"].low
     assert "[N/m]" in lateral["properties"]["pad_lateral_stiffness"]["description"]
@@ -934,6 +936,26 @@ def test_stability__refused_outside_its_tracks_and_absent_from_studies_without_i
     with pytest.raises(StudyError, match=r"^model\.lateral\.stability: "):
         parse_study(raw)
     assert "stability" not in parse_study(small()).definition()["model"]["lateral"]
+
+
+def test_load_transfer__on_by_default_off_when_asked_and_refused_unless_a_boolean():
+    from railsweep.pipeline.build import build
+    default = parse_study(small(realisations=1))
+    assert default.model.lateral.load_transfer is True
+    assert "load_transfer" not in default.definition()["model"]["lateral"]   # the hash as before
+    raw = small(realisations=1)
+    raw["model"]["lateral"]["load_transfer"] = True
+    assert parse_study(raw).hash == default.hash
+    raw["model"]["lateral"]["load_transfer"] = False
+    off = parse_study(raw)
+    assert off.hash != default.hash and off.model.lateral.load_transfer is False
+    assert type(off).from_json(off.to_json()) == off
+    for study, expected in ((default, True), (off, False)):
+        _, _, kwargs = build(study, study.point((0, 0)))
+        assert kwargs["lateral"].load_transfer is expected
+    raw["model"]["lateral"]["load_transfer"] = "yes"
+    with pytest.raises(StudyError, match=r"^model\.lateral\.load_transfer: expected true or false"):
+        parse_study(raw)
 
 
 def test_stability_values__nan_when_the_search_fails_or_finds_none(monkeypatch):

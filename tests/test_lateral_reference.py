@@ -55,6 +55,7 @@ def _assert_same(fast, reference, rtol=1e-9):
     and kind of the vehicle state on its own)."""
     outputs = [(fast.contact_force[:, :, c], reference.contact_force[:, :, c]) for c in (0, 1)]
     outputs.append((fast.rail_displacement, reference.rail_displacement))
+    outputs.append((fast.vertical_force, reference.vertical_force))   # Q with the load transfer
     outputs += [(fast.vehicle_state[:, kind], reference.vehicle_state[:, kind]) for kind in range(3)]
     for ours, theirs in outputs:
         peak = np.abs(theirs).max(axis=0)
@@ -78,16 +79,23 @@ def test_saturated_creep__kernel_equals_the_reference():
     _assert_same(fast, reference)
 
 
-@pytest.mark.parametrize("friction", [None, 0.3])
-def test_wheel_losing_contact__has_no_force_in_either_solver(friction):
-    # the leading left wheel's Q falls to zero for 60 steps (a wheel lifting off) and comes back
+@pytest.mark.parametrize("friction, transfer", [(None, False), (0.3, False), (None, True)])
+def test_wheel_losing_contact__has_no_force_in_either_solver(friction, transfer):
+    # the leading left wheel's Q from the vertical run falls to zero for 60 steps (a wheel lifting
+    # off) and comes back; with the load transfer its Q is then the transfer alone, which the
+    # alignment bump to the right makes negative there (the wheelset pushes the right rail)
     loads = np.full((N_STEPS + 1, 4), WHEEL_LOAD)
     off = slice(150, 210)
     loads[off, 0] = 0.0
     loads[:, 1] += np.linspace(0.0, 20e3, N_STEPS + 1)
-    fast, reference = _both(loads, rail_profiles=_alignment(4e-3, gauge=0.5), friction_coefficient=friction)
+    fast, reference = _both(loads, rail_profiles=_alignment(-4e-3, gauge=0.5), friction_coefficient=friction,
+                            load_transfer=transfer)
     for run in (fast, reference):
-        assert np.all(run.contact_force[off, 0] == 0.0)
+        transferred = np.abs(run.vertical_force - loads).max()
+        assert transferred > 100.0 if transfer else transferred == 0.0
+        unloaded = run.vertical_force[:, 0] <= 0.0
+        assert np.array_equal(np.flatnonzero(unloaded), np.arange(off.start, off.stop))
+        assert np.all(run.contact_force[unloaded, 0] == 0.0)
         assert np.abs(run.contact_force[120:150, 0, 0]).max() > 100.0
     _assert_same(fast, reference)
 

@@ -202,6 +202,33 @@ def test_quasi_static_lateral_load__matches_the_lateral_tracks_static_receptance
     assert np.all(expected > 1e-5)
 
 
+@pytest.mark.parametrize("load", [20e3, 200e3])
+def test_load_transfer__a_lateral_force_loads_the_wheel_it_pushes_towards_by_r0_f_over_2b(load):
+    # statics of the rigid wheelset without lateral suspension under a constant force F at its
+    # axle: its lateral momentum gives the rails sum Y = F - m y'' (Y on the rails, positive
+    # left), and its roll about the axle, with the rails' forces r0 below it and the wheels 2 b
+    # apart, b (Q_L - Q_R) = r0 sum Y. So at every step Q_L - Q = Q - Q_R = r0 (F - m y'') / (2 b)
+    # of the step before (the transfer is explicit), and once settled r0 F / (2 b): the wheel on
+    # the side F pushes to is loaded. 200 kN pushes the left wheel's flange onto its rail, whose
+    # force is part of sum Y
+    wheelset = ws.Wheelset(MASS, YAW_INERTIA, AXLE_LOAD, CONE, KALKER, yaw_stiffness=5e6, yaw_damping=1e4)
+    track = LateralTrack(rail=presets.UIC60, rails=2, n_supports=31)
+    result = lr.run_lateral(lr.wheelset_vehicle(wheelset), track, 1.0, 2e-3, 2500, 8.0, WHEEL_LOAD,
+                            vehicle_force=[load, 0.0])
+    assert result.ok
+    assert (result.flange_force[-1, 0] > 500.0) == (load > 100e3)
+    q = result.vertical_force
+    transfer = R0 * (load - MASS * result.vehicle_state[:-1, 2, 0]) / (2 * B)
+    np.testing.assert_allclose(q[1:, 0] - WHEEL_LOAD, transfer, rtol=0, atol=1e-12 * AXLE_LOAD + 1e-13 * load)
+    np.testing.assert_allclose(q[1:, 1] - WHEEL_LOAD, -transfer, rtol=0, atol=1e-12 * AXLE_LOAD + 1e-13 * load)
+    assert np.all(q[0] == WHEEL_LOAD)
+    # settled: the residual creep of the slow rolling leaves sum Y within 1e-3 of F
+    assert q[-1, 0] - WHEEL_LOAD == pytest.approx(R0 * load / (2 * B), rel=2e-3)
+    unloaded = lr.run_lateral(lr.wheelset_vehicle(wheelset), track, 1.0, 2e-3, 2500, 8.0, WHEEL_LOAD,
+                              vehicle_force=[load, 0.0], load_transfer=False)
+    assert np.all(unloaded.vertical_force == WHEEL_LOAD)
+
+
 def test_unloaded_wheel__loses_its_creep_force():
     # Q of the left wheel falls to zero half way: from then on that wheel exerts no force at all
     # (Hertz ellipse of zero size, no gravitational share); the right wheel still does
@@ -247,7 +274,8 @@ def test_simulate_with_lateral__no_excitation_gives_zero_lateral_outputs_and_the
 def test_simulate_with_lateral__takes_each_wheels_vertical_force_and_runs_on_its_alignment():
     # cross level in the vertical run (left and right profiles differ), an alignment defect in
     # the lateral one: Q of each lateral wheel is the contact force of the vertical wheel at its
-    # offset on its rail, and the run responds
+    # offset on its rail plus its wheelset's roll load transfer, (r0 / 2b) sum Y of the step before
+    # onto the left wheel and off the right one, and the run responds
     track = presets.track("ballasted_uic60", n_supports=80).replace(rails=2, sleeper_mass=320.0,
                                                                    sleeper_roll_inertia=180.0)
     car = presets.vehicle("full_car_hs_3d")
@@ -261,7 +289,13 @@ def test_simulate_with_lateral__takes_each_wheels_vertical_force_and_runs_on_its
                       irregularity=(left, right), lateral=options)
     assert result.ok and result.lateral.ok
     contact = result.record.contact_force           # wheels: (1 left, 1 right, 2 left, 2 right, ...)
-    np.testing.assert_array_equal(result.lateral.vertical_force, contact[:, :4])
+    lateral_force = result.lateral.lateral_force
+    sum_y = lateral_force[:-1, 0::2] + lateral_force[:-1, 1::2]
+    transfer = np.repeat(R0 / (2 * B) * sum_y, 2, axis=1) * np.tile([1.0, -1.0], 2)
+    assert np.abs(transfer).max() > 100.0
+    np.testing.assert_array_equal(result.lateral.vertical_force[0], contact[0, :4])
+    np.testing.assert_allclose(result.lateral.vertical_force[1:], contact[1:, :4] + transfer, rtol=0,
+                               atol=1e-12 * np.abs(contact).max())
     assert np.abs(contact[:, 0] - contact[:, 1]).max() > 1e3
     np.testing.assert_allclose(result.lateral.wheel_x[:, 0], result.setup.x_start[0]
                                + 40.0 * result.step_time, rtol=0, atol=1e-9)
@@ -270,7 +304,7 @@ def test_simulate_with_lateral__takes_each_wheels_vertical_force_and_runs_on_its
 
 def test_simulate_with_lateral__a_one_rail_vehicle_gives_both_wheels_its_force():
     # the one-rail quarter bogie is the symmetric half of a wheelset: each lateral wheel takes its
-    # contact force; a pure alignment bump then loads the two wheels alike
+    # contact force, plus or minus the wheelset's roll load transfer of the step before
     x, alignment = _alignment_bump(60.0, start=25.3, wavelength=2.0)
     profile = ir.RailProfile(0.0, 0.05, -alignment)
     options = lr.LateralOptions(lr.wheelset_vehicle(_suspended(lateral_damping=1e4)), rail_profiles=(profile, profile))
@@ -279,7 +313,13 @@ def test_simulate_with_lateral__a_one_rail_vehicle_gives_both_wheels_its_force()
                       irregularity=ir.sinusoid(0.3e-3, 2.0, 48.0), lateral=options)
     assert result.ok and result.lateral.ok
     contact = result.record.contact_force[:, 0]
-    np.testing.assert_array_equal(result.lateral.vertical_force, np.column_stack([contact, contact]))
+    sum_y = result.lateral.lateral_force[:-1].sum(axis=1)
+    transfer = R0 / (2 * B) * sum_y
+    assert np.abs(transfer).max() > 10.0
+    q = result.lateral.vertical_force
+    np.testing.assert_array_equal(q[0], [contact[0], contact[0]])
+    np.testing.assert_allclose(q[1:], np.column_stack([contact[1:] + transfer, contact[1:] - transfer]), rtol=0,
+                               atol=1e-12 * contact.max())
     assert np.ptp(contact) > 1e3
     assert np.abs(result.lateral.lateral_force).max() > 100.0
 

@@ -919,7 +919,8 @@ def _lateral(ctx: Context) -> None:
     else:
         geometry = f"conical wheels of equivalent conicity {lateral.conicity:g}"
     section.text(f"Lateral run of the {lateral.vehicle} (Manchester benchmark) under each "
-                 f"vertical run (one-way coupling: Q(t) from the vertical run), wheel-rail "
+                 f"vertical run (one-way coupling: Q(t) from the vertical run plus each "
+                 f"wheelset's roll load transfer of its lateral forces), wheel-rail "
                  f"geometry {geometry} unless an axis varies it. Y/Q of each "
                  f"wheel and the track-shifting force sum Y of each wheelset are low-passed at "
                  f"20 Hz and averaged over 2 m of track (EN 14363-style estimates); shown are "

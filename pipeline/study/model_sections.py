@@ -477,7 +477,7 @@ def _parse_moving_window(value, track):
 # conicity, the friction coefficient and the lateral track and vehicle fields of
 # railsweep.kernels.fields.LATERAL_FIELDS
 LATERAL_FIELDS = ("conicity", "friction_coefficient", *KERNEL_LATERAL_FIELDS)
-LATERAL_KEYS = ("vehicle", "stability", "profiles", *LATERAL_FIELDS)
+LATERAL_KEYS = ("vehicle", "stability", "profiles", "load_transfer", *LATERAL_FIELDS)
 PROFILE_ARRAYS = ("wheel_lateral_m", "wheel_radius_m", "rail_lateral_m", "rail_height_m")
 PROFILE_NUMBERS = ("half_gauge_m", "max_displacement_m", "displacement_step_m")
 
@@ -542,8 +542,11 @@ def _parse_lateral(where: str, raw, vehicle, track) -> LateralSpec:
     stability = None   # omitted: older studies keep their hash (LateralSpec.to_data)
     if "stability" in raw:
         stability = string(f"{where}.stability", raw["stability"], STABILITY_TRACKS)
+    transfer = boolean(f"{where}.load_transfer", raw.get("load_transfer",
+                                                                  SECTION_DEFAULTS["model.lateral.load_transfer"]))
     return LateralSpec(vehicle=name, conicity=conicity, friction_coefficient=friction,
-                       fields=frozen(fields), stability=stability, profiles=profiles)
+                       fields=frozen(fields), stability=stability, profiles=profiles,
+                       load_transfer=transfer)
 
 
 def parse_model(raw) -> ModelSpec:

@@ -224,8 +224,8 @@ def _lateral() -> dict:
             "required": ["vehicle"],
             "oneOf": [{"required": ["conicity"]}, {"required": ["profiles"]}],
             "description": "the lateral run after the vertical one (one-way coupling: Q(t) "
-                           "from the vertical run); needs a two-rail vehicle whose wheelsets "
-                           "sit at the lateral vehicle's offsets and a discrete-support track; "
+                           "from the vertical run plus each wheelset's roll load transfer); "
+                           "needs a two-rail vehicle whose wheelsets sit at the lateral vehicle's offsets and a discrete-support track; "
                            "its wheel-rail geometry from conicity (conical wheels) or from "
                            "[model.lateral.profiles] (a profile pair), one of the two",
             "properties": {
@@ -234,6 +234,8 @@ def _lateral() -> dict:
                 "profiles": _profiles(),
                 "friction_coefficient": _number("model.lateral.friction_coefficient"),
                 "stability": _enum(names.STABILITY_TRACKS, SECTION_WORDS["model.lateral.stability"]),
+                "load_transfer": {"type": "boolean", "default": SECTION_DEFAULTS["model.lateral.load_transfer"],
+                                  "description": SECTION_WORDS["model.lateral.load_transfer"]},
                 **{f.name: _limited(f.low, f.high, f.unit, words=f.words)
                    for f in LATERAL_FIELDS.values()},
             }}
