@@ -87,10 +87,12 @@ loaded). The contacts carry the moment because in roll they are far stiffer than
 suspension: Hertz in series with the track, about 10^8 N m/rad (2 k b^2 with some 10^8 N/m per
 wheel), against 2 k_pz d^2 of about 2 10^6 N m/rad. It is explicit, from the forces of the last
 step (:func:`transferred_loads`), as the tabulated geometry is. The balance is quasi-static: it
-leaves out the wheelset's roll inertia. A one-DOF estimate of its roll on the contacts (about
-10^3 kg m^2 on 10^8 N m/rad) puts that mode near 50 Hz, so the transfer would be short of its
-dynamic value by about 1 / (1 - (f / 50 Hz)^2) - 1: some 19 % at the 20 Hz of the assessment's
-low pass, under 3 % at the hunting frequencies of a few hertz. That Q is what the creep coefficients,
+leaves out the roll dynamics of the wheelset on the track. The vertical model's own matrices in
+the frequency domain (the benchmark car on the two-rail ballasted track, Hertz linearised at the
+static loads; tests/test_lateral_run.py) give b (Q_L - Q_R) / M = 0.985 at 0 Hz (the primaries
+take the rest to the other wheelsets), 1.00 at 5 Hz, 1.03 at 10 Hz, 1.23 at 20 Hz and a
+resonance near 40 Hz: the quasi-static transfer holds within 3 % up to 10 Hz and is some 20 %
+short at the 20 Hz of the assessment's low pass. That Q is what the creep coefficients,
 the saturation limit mu Q, the gravitational force, the flange's share and Y/Q take, and what
 ``vertical_force`` records. The coupling with the vertical run is otherwise **one way**: Q(t)
 comes from the vertical run of the same vehicle, whose track and vehicle do not see the

@@ -229,6 +229,49 @@ def test_load_transfer__a_lateral_force_loads_the_wheel_it_pushes_towards_by_r0_
     assert np.all(unloaded.vertical_force == WHEEL_LOAD)
 
 
+def _roll_moment_transfer(frequencies):
+    """(Q_L - Q_R) b / M of the leading wheelset of the benchmark car on the two-rail ballasted
+    track under a harmonic roll moment M on that wheelset, from the vertical model's own
+    matrices in the frequency domain: (K + U k_s U^T - w^2 M + i w C) x = f, the Hertz contacts
+    linearised at the static loads (k_H = 1.5 C_H^(2/3) P^(1/3) in series with the clamped
+    rail's G, as the reference solver's linear law), the moment as the forces -/+ M / (2 b) on
+    the wheelset's contact-point coordinates (z_l, z_r)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from railsweep.kernels import simulation as sim
+    track = presets.track("ballasted_uic60", n_supports=80).replace(rails=2, sleeper_mass=320.0,
+                                                                   sleeper_roll_inertia=180.0)
+    setup = sim.prepare(track, presets.vehicle("benchmark_car_3d"), 60.0, start=25.0, travel=1.0)
+    stiffness, mass, damping, _ = sim.full_matrices(setup)
+    contact = sim.contact_vectors(setup, 0.0)
+    _, loads = sim.static_equilibrium(setup)[:2]
+    hertz = 1.5 * setup.wheel_arrays().param[:, 0] ** (2 / 3) * loads ** (1 / 3)
+    series = np.linalg.inv(np.diag(1.0 / hertz) + sim.contact_flexibility(setup, 0.0))
+    static = (stiffness + contact @ sp.csr_matrix(series) @ contact.T).tocsc()
+    n_t, wheel_dofs = setup.model.n_dof, setup.vehicle.wheel_dofs
+    force = np.zeros(static.shape[0], complex)
+    force[n_t + wheel_dofs[0]], force[n_t + wheel_dofs[1]] = -1.0 / (2 * B), 1.0 / (2 * B)   # M = 1 N m
+    out = []
+    for frequency in frequencies:
+        w = 2 * np.pi * frequency
+        x = spla.spsolve((static - w * w * mass + 1j * w * damping).tocsc(), force)
+        p = series @ (contact.T @ x)
+        out.append(abs(p[1] - p[0]) * B)
+    return np.array(out)
+
+
+def test_load_transfer__quasi_static_balance_holds_on_the_vertical_track_below_10_hz():
+    # the transfer's premise, from the vertical model (not the lateral kernel): the wheelset's
+    # contacts carry its roll moment, b (Q_L - Q_R) = M, within 3 % up to 10 Hz (the primaries
+    # take 1.5 % to the other wheelsets at 0 Hz; above, the wheelset's roll on the track
+    # resonates near 40 Hz: at 20 Hz the dynamic transfer exceeds the quasi-static by ~25 %,
+    # docs/design.md section 4b)
+    ratio = _roll_moment_transfer([0.0, 5.0, 10.0, 20.0])
+    assert np.all(np.abs(ratio[:3] - 1.0) < 0.03)
+    assert 1.1 < ratio[3] < 1.5
+
+
 def test_unloaded_wheel__loses_its_creep_force():
     # Q of the left wheel falls to zero half way: from then on that wheel exerts no force at all
     # (Hertz ellipse of zero size, no gravitational share); the right wheel still does
