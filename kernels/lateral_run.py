@@ -98,7 +98,12 @@ the saturation limit mu Q, the gravitational force, the flange's share and Y/Q t
 comes from the vertical run of the same vehicle, whose track and vehicle do not see the
 transfer (it moves load between the rails, the sum over a wheelset unchanged), and the roll
 moments of the lateral suspension forces on the frames and body (their heights are not in the
-vehicle's data) are not transferred.
+vehicle's data) are not transferred. Nor is the transfer from the axle load's lateral offset
+against the contact points (a cone on knife-edge rails: 2 Q0 y / (2 b) onto the wheel the
+wheelset has moved towards: 0.3 kN at the 3-4 mm r.m.s. wheelset displacement of the shipped
+envelope study at 220 km/h, whose r.m.s. sum Y of 10-14 kN transfers 3-4 kN; for a profile pair
+it depends on where the contact points move),
+which belongs with the nominal contact forces the perturbation model leaves out (above).
 
 Integration (docs/design.md, section 4b): Newmark's average acceleration, or HHT-alpha
 (``alpha`` < 0: the vertical run's, when the lateral run follows one), on
