@@ -135,6 +135,12 @@ LATERAL_VEHICLE_TABLE = (
           "lateral vehicle has yaw dampers"),
     Field("yaw_damper_stiffness", 1e4, 1e10, "N/m", "yaw damper end (series) stiffness, each "
           "of the pair; given, the lateral vehicle has yaw dampers"),
+    Field("secondary_height", 0.3, 3.0, "m", "height of the secondary suspension's lateral "
+          "action above the rail; with frame_height, each bogie frame's roll moment (the "
+          "secondary's lateral force and the body's roll at that height, the frame's inertia) "
+          "moves load between its wheels"),
+    Field("frame_height", 0.3, 2.0, "m", "height of the bogie frame's centre of mass above the "
+          "rail; with secondary_height, the frames' roll moments move load between the wheels"),
 )
 LATERAL_FIELDS = {field.name: field for field in LATERAL_TRACK_TABLE + LATERAL_VEHICLE_TABLE}
 assert len(LATERAL_FIELDS) == len(LATERAL_TRACK_TABLE) + len(LATERAL_VEHICLE_TABLE)

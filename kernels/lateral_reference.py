@@ -289,14 +289,21 @@ def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, previous, loads)
     return a, p, np.zeros(n_w), relative, False
 
 
-def _wheel_loads(setup, t, p):
+def _wheel_loads(setup, t, p, vehicle_state):
     """Each wheel's Q at step t [N]: the vertical run's, plus the roll load transfer of the last
     step's contact forces p (setup.load_transfer = r0 / (2 b), 0 for none): the wheelset's moment
-    r0 (Y_L + Y_R) about its axle, Y = -P_y on the rails, balanced by b (Q_L - Q_R)."""
+    r0 (Y_L + Y_R) about its axle, Y = -P_y on the rails, and the roll moment its frame passes
+    through the primary suspension (LateralVehicle.roll_moments at the last step's vehicle
+    displacement, velocity and acceleration ``vehicle_state``), balanced by b (Q_L - Q_R)."""
+    if setup.load_transfer == 0.0:
+        return setup.loads[t]
     lateral = p[0::2].reshape(-1, 2)                     # P_y of the (left, right) wheels
-    sum_y = -lateral.sum(axis=1)
-    side = np.tile([1.0, -1.0], sum_y.size)
-    return setup.loads[t] + setup.load_transfer * side * np.repeat(sum_y, 2)
+    moment = setup.geometry[1] * -lateral.sum(axis=1)   # r0 sum Y
+    roll = setup.vehicle.roll_moments
+    if roll is not None:
+        moment = moment + sum(roll[k] @ vehicle_state[k] for k in range(3))
+    side = np.tile([1.0, -1.0], moment.size)
+    return setup.loads[t] + side * np.repeat(moment, 2) / (2.0 * setup.geometry[2])
 
 
 def run_reference(setup):
@@ -330,7 +337,8 @@ def run_reference(setup):
         out_load[t] = loads
 
     # start: the forces of the initial state (their clamped field solved with them), then a0
-    loads = _wheel_loads(setup, 0, np.zeros(2 * n_w))     # at rest: no contact forces before the start
+    # no contact forces before the start; the vehicle's initial state, its acceleration not yet known
+    loads = _wheel_loads(setup, 0, np.zeros(2 * n_w), (u[n_t:], v[n_t:], np.zeros(n_v)))
     a, p, flange, relative, converged = _solve_coupled(setup, 0, mass, force - damping @ v - stiffness @ u,
                                                        0.0, 0.0, (u, v), active, None, loads)
     if not converged:
@@ -347,7 +355,7 @@ def run_reference(setup):
         rhs = force / (1.0 + alpha) - damping @ v_predicted - stiffness @ u_predicted
         if alpha != 0.0:   # alpha' (C v0 + K u0 - B0 p0), B0 at the last step's contact points
             rhs += alpha / (1.0 + alpha) * (damping @ v + stiffness @ u - _step_operators(setup, t - 1)[0] @ p)
-        loads = _wheel_loads(setup, t, p)
+        loads = _wheel_loads(setup, t, p, (u[n_t:], v[n_t:], a[n_t:]))
         a, p, flange, relative, converged = _solve_coupled(setup, t, lhs, rhs, beta * dt * dt, gamma * dt,
                                                            (u_predicted, v_predicted), active, relative, loads)
         if not converged:

@@ -94,11 +94,19 @@ take the rest to the other wheelsets), 1.00 at 5 Hz, 1.03 at 10 Hz, 1.23 at 20 H
 resonance near 40 Hz: the quasi-static transfer holds within 3 % up to 10 Hz and is some 20 %
 short at the 20 Hz of the assessment's low pass. That Q is what the creep coefficients,
 the saturation limit mu Q, the gravitational force, the flange's share and Y/Q take, and what
-``vertical_force`` records. The coupling with the vertical run is otherwise **one way**: Q(t)
-comes from the vertical run of the same vehicle, whose track and vehicle do not see the
-transfer (it moves load between the rails, the sum over a wheelset unchanged), and the roll
-moments of the lateral suspension forces on the frames and body (their heights are not in the
-vehicle's data) are not transferred. Nor is the transfer from the axle load's lateral offset
+``vertical_force`` records. A vehicle whose frames' heights are known
+(:attr:`LateralVehicle.roll_moments`, :func:`add_frame_roll`: lateral_vehicles.benchmark_car
+and bogie_vehicle given secondary_height and frame_height) also passes each frame's roll moment
+to its wheelsets, half each: the secondary's lateral force at its height, the frame's lateral
+inertia at its centre and the body's roll on the secondary vertical springs, about the axle
+height where the primary's lateral forces act, read from the vehicle's state of the last step;
+the wheelsets' r0 sum Y and the frames' moments together carry the car's whole overturning
+moment (tests/test_lateral_run.py: F (h_s + h) + W h |phi| under a steady lateral force on the
+body). Without the heights (the presets: they are not in the benchmark's data as held here)
+only r0 sum Y moves load, a fifth of that overturning moment in that test. The coupling with the
+vertical run is otherwise **one way**: Q(t) comes from the vertical run of the same vehicle,
+whose track and vehicle do not see the transfer (it moves load between the rails, the sum over
+a wheelset unchanged). Nor is the transfer from the axle load's lateral offset
 against the contact points (a cone on knife-edge rails: 2 Q0 y / (2 b) onto the wheel the
 wheelset has moved towards: 0.3 kN at the 3-4 mm r.m.s. wheelset displacement of the shipped
 envelope study at 220 km/h, whose r.m.s. sum Y of 10-14 kN transfers 3-4 kN; for a profile pair
@@ -157,7 +165,7 @@ oracle of the tests.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, is_dataclass, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 
 import numpy as np
 from numba import njit
@@ -233,13 +241,18 @@ class LateralVehicle:
     flange_clearance: float = FLANGE_CLEARANCE
     flange_stiffness: float = FLANGE_STIFFNESS
     flange_angle: float = FLANGE_ANGLE
+    # (3, n_wheelsets, n) [N m per m, per m/s, per m/s^2 of each DOF]: the roll moment each
+    # wheelset's primary suspension passes from its frame, loading the left wheel positive,
+    # roll_moments[0] @ u + [1] @ v + [2] @ a (:func:`frame_roll_moments`); None: none. Left out
+    # of the store's identity when None (pipeline/identity.py), so such vehicles keep it
+    roll_moments: np.ndarray | None = field(default=None, metadata={"identity": "omit_none"})
 
     def __post_init__(self):
-        for name, field in FLANGE_FIELDS.items():
+        for name, flange_field in FLANGE_FIELDS.items():
             value = getattr(self, name)
-            if not field.low <= value <= field.high:
-                raise ValueError(f"lateral_vehicle.{name} ({field.words}) must be in [{field.low:g}, "
-                                 f"{field.high:g}] {field.unit}, got {value!r}")
+            if not flange_field.low <= value <= flange_field.high:
+                raise ValueError(f"lateral_vehicle.{name} ({flange_field.words}) must be in "
+                                 f"[{flange_field.low:g}, {flange_field.high:g}] {flange_field.unit}, got {value!r}")
         mass = np.atleast_2d(np.asarray(self.mass, float))
         n = mass.shape[0]
         for name in ("mass", "damping", "stiffness"):
@@ -263,6 +276,12 @@ class LateralVehicle:
             raise ValueError(f"lateral_vehicle.dof_names must name each of the {n} DOFs")
         object.__setattr__(self, "wheelset_dofs", dofs)
         object.__setattr__(self, "wheelset_offsets", offsets)
+        if self.roll_moments is not None:
+            moments = np.asarray(self.roll_moments, float)
+            if moments.shape != (3, dofs.shape[0], n) or not np.all(np.isfinite(moments)):
+                raise ValueError(f"lateral_vehicle.roll_moments must be a finite (3, {dofs.shape[0]}, {n}) "
+                                 f"array or None, got shape {moments.shape}")
+            object.__setattr__(self, "roll_moments", moments)
         r0 = self.geometry.rolling_radius
         if self.curvature_long is None:
             object.__setattr__(self, "curvature_long", 0.5 / r0)
@@ -306,17 +325,56 @@ def wheelset_vehicle(wheelset, curvature_long: float | None = None,
                           gravitational=wheelset.gravitational)
 
 
-def bogie_vehicle(bogie, curvature_long: float | None = None,
-                  curvature_lat: float | None = None) -> LateralVehicle:
+def bogie_vehicle(bogie, curvature_long: float | None = None, curvature_lat: float | None = None,
+                  secondary_height: float | None = None, frame_height: float | None = None) -> LateralVehicle:
     """A :class:`~railsweep.kernels.bogie.Bogie` as a lateral vehicle: q = (y_1, psi_1, y_2, psi_2,
     y_f, psi_f), the frame on its secondary suspension to a body running straight at the speed;
-    the leading wheelset at offset 0, the trailing one 2 l behind."""
+    the leading wheelset at offset 0, the trailing one 2 l behind. secondary_height and
+    frame_height [m] above the rail (both or neither): the frame's roll moments pass to the
+    wheelsets' loads (:func:`add_frame_roll`)."""
     bare = replace(bogie, wheelset=replace(bogie.wheelset, creep_coefficients=_NO_CREEP, gravitational=False))
     mass, damping, stiffness = bare.linear_matrices(1.0)
+    roll = None
+    if secondary_height is not None or frame_height is not None:
+        roll = np.zeros((3, 2, 6))
+        secondary = np.zeros(6)
+        secondary[4] = -1.0          # the body runs straight: the spring's extension is -y_f
+        add_frame_roll(roll, (0, 1), secondary, bogie.secondary_lateral_stiffness, bogie.secondary_lateral_damping,
+                       4, bogie.frame_mass, secondary_height, frame_height, bogie.wheelset.geometry.rolling_radius)
     return LateralVehicle("bogie", mass, damping, stiffness, [[0, 1], [2, 3]], [0.0, 2 * bogie.half_wheelbase],
                           ("wheelset_1", "wheelset_1_yaw", "wheelset_2", "wheelset_2_yaw", "frame", "frame_yaw"),
                           ("lateral", "yaw") * 3, bogie.wheelset.geometry, curvature_long, curvature_lat,
-                          gravitational=bogie.wheelset.gravitational)
+                          gravitational=bogie.wheelset.gravitational, roll_moments=roll)
+
+
+def add_frame_roll(roll, wheelsets, secondary, secondary_stiffness, secondary_damping, frame_dof, frame_mass,
+                   secondary_height, frame_height, rolling_radius, body_roll_dof=None, roll_stiffness=0.0,
+                   roll_damping=0.0):
+    """Add to ``roll`` (LateralVehicle.roll_moments, (3, n_wheelsets, n)) the roll moment a bogie
+    frame passes to each of its ``wheelsets`` (indices; half each, the frame level on its primary
+    suspension and its own roll inertia left out). About the axle height r0 (``rolling_radius``),
+    where the primary's lateral forces act, the frame takes the secondary's lateral force F_s at
+    the secondary's height h_s (``secondary_height`` above the rail), the inertia force
+    -m_t y_t'' at its centre h_t (``frame_height``) and, from a rolling body, the secondary's
+    vertical springs' moment K_r phi + C_r phi' (``roll_stiffness``, ``roll_damping`` [N m/rad,
+    N m s/rad] of the body's roll DOF ``body_roll_dof``, phi positive left side up, which unloads
+    the left wheels): M_t = (h_s - r0) F_s - (h_t - r0) m_t y_t'' - K_r phi - C_r phi', loading the
+    left wheels positive. F_s = k_s s.u + c_s s.v on the frame, s (``secondary``, (n,)) the
+    spring's extension per DOF, k_s, c_s its stiffness and damping [N/m, N s/m]; frame_dof the
+    frame's lateral DOF, frame_mass m_t [kg]."""
+    if secondary_height is None or frame_height is None:
+        raise ValueError("lateral_run: the frame's roll moments need secondary_height and frame_height [m] "
+                         "above the rail, both")
+    for name, value in (("secondary_height", secondary_height), ("frame_height", frame_height)):
+        if not 0.0 < value <= 5.0:
+            raise ValueError(f"lateral_run.{name} must be in (0, 5] m above the rail, got {value!r}")
+    for w in wheelsets:
+        roll[0, w] += 0.5 * (secondary_height - rolling_radius) * secondary_stiffness * secondary
+        roll[1, w] += 0.5 * (secondary_height - rolling_radius) * secondary_damping * secondary
+        roll[2, w, frame_dof] -= 0.5 * (frame_height - rolling_radius) * frame_mass
+        if body_roll_dof is not None:
+            roll[0, w, body_roll_dof] -= 0.5 * roll_stiffness
+            roll[1, w, body_roll_dof] -= 0.5 * roll_damping
 
 
 # --- the contact point's shape functions along the run --------------------------------------------
@@ -636,13 +694,15 @@ def _solve_wheel_rail(base, units, coefficients, unit, step_loads, tread, geomet
 
 
 @njit(cache=True)
-def transferred_loads(loads, p, transfer, out):
+def transferred_loads(loads, p, transfer, use_roll, moments, half_gauge, out):
     """Each wheel's Q this step [N] into out: the vertical run's Q (``loads``) plus the roll load
     transfer of its wheelset, +transfer * sum Y on the left wheel and -transfer * sum Y on the
     right, sum Y = -(P_y,L + P_y,R) the wheelset's force on the rails at the last step (``p``,
-    positive left), transfer = r0 / (2 b) (0: the vertical run's Q unchanged). The wheelset,
+    positive left), transfer = r0 / (2 b) (0: the vertical run's Q unchanged); with use_roll also
+    +/- M_w / (2 b), M_w = ``moments[w]`` [N m] the roll moment the wheelset's primary suspension
+    passes from its frame (loading the left wheel positive), b = ``half_gauge`` [m]. The wheelset,
     rigid in roll on its two contacts, balances the moment r0 sum Y of the lateral contact forces
-    about its axle by (Q_L - Q_R) b (module docstring)."""
+    about its axle, and M_w, by (Q_L - Q_R) b (module docstring)."""
     for i in range(out.size):
         out[i] = loads[i]
     if transfer != 0.0:
@@ -650,6 +710,20 @@ def transferred_loads(loads, p, transfer, out):
             w = i // 2
             sum_y = -(p[4 * w] + p[4 * w + 2])
             out[i] += (transfer if i % 2 == 0 else -transfer) * sum_y
+            if use_roll:
+                out[i] += (0.5 if i % 2 == 0 else -0.5) * moments[w] / half_gauge
+
+
+@njit(cache=True)
+def frame_roll_moments(roll_map, u, v, a, out):
+    """out[w] = roll_map[0, w] @ u + roll_map[1, w] @ v + roll_map[2, w] @ a [N m]: the roll moment
+    each wheelset's primary suspension passes from its frame at the vehicle state (u, v, a)
+    (LateralVehicle.roll_moments)."""
+    for w in range(out.size):
+        s = 0.0
+        for k in range(u.size):
+            s += roll_map[0, w, k] * u[k] + roll_map[1, w, k] * v[k] + roll_map[2, w, k] * a[k]
+        out[w] = s
 
 
 @njit(cache=True)
@@ -725,9 +799,9 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                        vehicle_stiffness, vehicle_force, wheelset_dofs, dofs, shapes, slopes, flexibility,
                        slots, rail_position, rail_slope, loads, unit, geometry, speed, dt, alpha,
                        friction, saturate, tolerance, max_iter, use_flange, flange, use_table, table,
-                       gravitational, transfer, track_u, track_v, track_a, vehicle_u, vehicle_v, vehicle_a, active,
-                       relative, p, track_previous, status, begin, columns, owner, low, high, out_force, out_rail,
-                       out_vehicle, out_flange, out_load, counts):
+                       gravitational, transfer, use_roll, roll_map, track_u, track_v, track_a, vehicle_u, vehicle_v,
+                       vehicle_a, active, relative, p, track_previous, status, begin, columns, owner, low, high,
+                       out_force, out_rail, out_vehicle, out_flange, out_load, counts):
     """Newmark average-acceleration (alpha 0) or HHT-alpha runs of the lateral vehicle on the
     lateral track (module docstring): R realisations at once (one run: R = 1), the same vehicle,
     track, speed, contact tables and parameters, each with its own wheel loads, rails and state.
@@ -737,8 +811,10 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     stiffness [N/m], cot of the flange angle [-]) of the flange contact; use_table, table (n, 5)
     the tabulated contact geometry (TabulatedGeometry.table; linearised per wheel about the last
     step's d_i, gravitational: whether its F_g acts), else the linear geometry; transfer r0 / (2 b)
-    [-] of the wheelsets' roll load transfer (0: none; :func:`transferred_loads`). State at the first
-    step, advanced in place to the last: the track's displacement, velocity and acceleration
+    [-] of the wheelsets' roll load transfer (0: none; :func:`transferred_loads`), with use_roll
+    the frames' roll moments too (roll_map: LateralVehicle.roll_moments, at the vehicle's state of
+    the last step; :func:`frame_roll_moments`). State at the first step, advanced in place to the
+    last: the track's displacement, velocity and acceleration
     (track_u, track_v, track_a: (n_dofs, R), the realisations innermost), the vehicle's
     (vehicle_u, vehicle_v, vehicle_a: (R, n_vehicle)), the flange contact set ``active`` and each
     wheel's d_i ``relative`` (R, n_wheels) and the wheel-rail forces ``p`` (R, 2 n_wheels) of the
@@ -814,6 +890,7 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     coefficients = np.empty((n_w, 4))
     tread = np.empty(n_w)
     wheel_loads = np.empty(n_w)
+    moments = np.zeros(n_w // 2)
     solution = np.empty((n_w, N_OBSERVATIONS))
     ones = np.ones(n_w)
     rhs = np.empty((n_t, n_r))
@@ -850,7 +927,9 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 for i in range(n_w):
                     relative[r, i] = base[i, 0] + base[i, 4] - base[i, 8]
                 _linearise(table, relative[r], gravitational, local)
-            transferred_loads(loads[0, r], p[r], transfer, wheel_loads)
+            if use_roll:
+                frame_roll_moments(roll_map, vehicle_u[r], vehicle_v[r], vehicle_a[r], moments)
+            transferred_loads(loads[0, r], p[r], transfer, use_roll, moments, geometry[2], wheel_loads)
             out_load[0, r] = wheel_loads
             code = _solve_wheel_rail(base, units, coefficients, unit, wheel_loads, tread, geometry, use_table, local,
                                      speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
@@ -962,7 +1041,9 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 base[i, 9] = rail_slope[t, r, i]
             if use_table:   # about the last step's displacements
                 _linearise(table, relative[r], gravitational, local)
-            transferred_loads(loads[t, r], p[r], transfer, wheel_loads)
+            if use_roll:
+                frame_roll_moments(roll_map, vehicle_u[r], vehicle_v[r], vehicle_a[r], moments)
+            transferred_loads(loads[t, r], p[r], transfer, use_roll, moments, geometry[2], wheel_loads)
             out_load[t, r] = wheel_loads
             code = _solve_wheel_rail(base, units, coefficients, unit, wheel_loads, tread, geometry, use_table, local,
                                      speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
@@ -1330,11 +1411,11 @@ def check_batch(setups: list) -> None:
         if setup.model is not first.model:
             raise ValueError("lateral_run: the runs of a batch must share their lateral track model (one "
                              "assemble_lateral; with_realisation keeps it)")
-        for field in fields(LateralSetup):
-            if field.name in _REALISATION_FIELDS or field.name == "model":
+        for f in fields(LateralSetup):
+            if f.name in _REALISATION_FIELDS or f.name == "model":
                 continue
-            if not _same(getattr(first, field.name), getattr(setup, field.name)):
-                raise ValueError(f"lateral_run: the runs of a batch must share {field.name!r} (only their wheel "
+            if not _same(getattr(first, f.name), getattr(setup, f.name)):
+                raise ValueError(f"lateral_run: the runs of a batch must share {f.name!r} (only their wheel "
                                  f"loads and rails differ)")
 
 
@@ -1391,7 +1472,9 @@ def _call_kernel(setup: LateralSetup, inputs, bands, tables, span, state, cache,
         np.array([vehicle.flange_clearance, vehicle.flange_stiffness, 1.0 / np.tan(vehicle.flange_angle)]),
         setup.geometry_table is not None,
         np.zeros((2, 5)) if setup.geometry_table is None else setup.geometry_table, vehicle.gravitational,
-        setup.load_transfer, *state, begin, *cache, *(out[span] for out in outputs), counts)
+        setup.load_transfer, vehicle.roll_moments is not None,
+        np.zeros((3, vehicle.n_wheelsets, vehicle.n_dof)) if vehicle.roll_moments is None else vehicle.roll_moments,
+        *state, begin, *cache, *(out[span] for out in outputs), counts)
 
 
 def _outputs(setups: list) -> tuple:
@@ -1573,9 +1656,9 @@ def run_batch_from_vertical(results: list, options: list) -> list:
     says what else differs)."""
     first = options[0]
     for option in options[1:]:
-        for field in fields(LateralOptions):
-            if field.name != "rail_profiles" and not _same(getattr(first, field.name), getattr(option, field.name)):
-                raise ValueError(f"lateral_run: the runs of a batch must share LateralOptions.{field.name} "
+        for f in fields(LateralOptions):
+            if f.name != "rail_profiles" and not _same(getattr(first, f.name), getattr(option, f.name)):
+                raise ValueError(f"lateral_run: the runs of a batch must share LateralOptions.{f.name} "
                                  f"(only rail_profiles differ)")
     setup = results[0].setup
     track = lateral_track_like(setup.track) if first.track is None else first.track

@@ -60,7 +60,7 @@ import numpy as np
 
 from .bogie import Bogie
 from .creep import creep_coefficients
-from .lateral_run import RAIL_CROWN_RADIUS_60E1, LateralVehicle
+from .lateral_run import RAIL_CROWN_RADIUS_60E1, LateralVehicle, add_frame_roll
 from .wheelrail_geometry import LinearGeometry, conical_on_knife_edge
 from .wheelset import Wheelset
 
@@ -133,6 +133,7 @@ def _parameters(overrides: dict) -> dict:
 
 
 def benchmark_car(conicity: float | None, axle_load: float | None = None, geometry=None,
+                  secondary_height: float | None = None, frame_height: float | None = None,
                   **overrides) -> LateralVehicle:
     """The benchmark vehicle's lateral subsystem, 15 DOFs: body lateral y_c, roll phi_c (left side
     up), yaw psi_c; each bogie frame's lateral y_t and yaw psi_t (front bogie first, at +l_c);
@@ -151,7 +152,11 @@ def benchmark_car(conicity: float | None, axle_load: float | None = None, geomet
     is in the creepages), the yaw dampers (:func:`with_yaw_dampers` adds them) and anti-roll bar
     of [1], the body's flexibility.
 
-    geometry as :func:`benchmark_wheelset`.
+    geometry as :func:`benchmark_wheelset`. secondary_height, frame_height [m] above the rail
+    (both or neither; not in [1]'s data as held here): each frame's roll moment, from the
+    secondary's lateral force at its height, the frame's inertia at its centre and the body's
+    roll on the secondary vertical springs, passes to its wheelsets' loads
+    (lateral_run.add_frame_roll).
 
     [2] V.K. Garg, R.V. Dukkipati, Dynamics of Railway Vehicle Systems, Academic Press, 1984.
     """
@@ -191,12 +196,23 @@ def benchmark_car(conicity: float | None, axle_load: float | None = None, geomet
                     wheelset.lateral_damping)
             connect([(ws_yaw, 1.0), (yaw, -1.0)], wheelset.yaw_stiffness, wheelset.yaw_damping)
     stiffness[body_roll, body_roll] -= p["body_mass"] * GRAVITY * height
+    roll = None
+    if secondary_height is not None or frame_height is not None:
+        roll = np.zeros((3, 4, n))
+        for b, (frame, position) in enumerate(zip(frames, (half_spacing, -half_spacing))):
+            secondary = np.zeros(n)
+            secondary[[body_y, body_yaw, body_roll, frame[0]]] = 1.0, position, height, -1.0
+            add_frame_roll(roll, (2 * b, 2 * b + 1), secondary, 2 * p["secondary_lateral_stiffness"],
+                           2 * p["secondary_lateral_damping"], frame[0], p["frame_mass"], secondary_height,
+                           frame_height, wheelset.geometry.rolling_radius, body_roll,
+                           2 * p["secondary_vertical_stiffness"] * spacing**2,
+                           2 * p["secondary_vertical_damping"] * spacing**2)
     offsets = [0.0, 2 * half_base, 2 * half_spacing, 2 * half_spacing + 2 * half_base]
     names = ("body", "body_roll", "body_yaw", "frame_1", "frame_1_yaw", "frame_2", "frame_2_yaw") + tuple(
         f"wheelset_{w + 1}{suffix}" for w in range(4) for suffix in ("", "_yaw"))
     kinds = ("lateral", "roll", "yaw") + ("lateral", "yaw") * 6
     return LateralVehicle("benchmark_car", mass, damping, stiffness, wheelsets, offsets, names, kinds,
-                          wheelset.geometry)
+                          wheelset.geometry, roll_moments=roll)
 
 
 # Yaw dampers: not in this module's table of [1]; typical of passenger coaches, assumed (not from
@@ -204,6 +220,9 @@ def benchmark_car(conicity: float | None, axle_load: float | None = None, geomet
 # the bogie at the lateral semi-spacing
 YAW_DAMPER = dict(yaw_damper_damping=250e3, yaw_damper_stiffness=6e6, yaw_damper_semi_spacing=1.3)
 YAW_DAMPER_NODE_INERTIA = 1.0   # [kg m^2] of the node between a damper and its end stiffness
+# the heights above the rail [m] that give the frames' roll moments (benchmark_car; not in [1]'s
+# data as held here, so no default: without them only the wheelsets' own sum Y moves load)
+FRAME_ROLL_FIELDS = ("secondary_height", "frame_height")
 
 
 def with_yaw_dampers(vehicle: LateralVehicle, frame_yaw_dofs, body_yaw_dof: int | None = None,
@@ -248,8 +267,13 @@ def with_yaw_dampers(vehicle: LateralVehicle, frame_yaw_dofs, body_yaw_dof: int 
             dashpot[body_yaw_dof] = -1.0
         damping_matrix += yaw_damping * np.outer(dashpot, dashpot)
     names = vehicle.dof_names + tuple(f"{vehicle.dof_names[frame].removesuffix('_yaw')}_yaw_damper" for frame in frames)
+    roll = None
+    if vehicle.roll_moments is not None:   # the damper nodes pass no roll moment
+        roll = np.zeros(vehicle.roll_moments.shape[:2] + (n + m,))
+        roll[:, :, :n] = vehicle.roll_moments
     return replace(vehicle, name=f"{vehicle.name}_yaw_dampers", mass=mass, damping=damping_matrix,
-                   stiffness=stiffness_matrix, dof_names=names, dof_kinds=vehicle.dof_kinds + ("yaw",) * m)
+                   stiffness=stiffness_matrix, dof_names=names, dof_kinds=vehicle.dof_kinds + ("yaw",) * m,
+                   roll_moments=roll)
 
 
 def lateral_vehicle(name: str, conicity: float | None, geometry=None, **overrides) -> LateralVehicle:
@@ -262,7 +286,9 @@ def lateral_vehicle(name: str, conicity: float | None, geometry=None, **override
     flange_stiffness [N/m]) and the yaw dampers' yaw_damper_damping [N s/m] and
     yaw_damper_stiffness [N/m]: either given, each bogie frame gets its pair of yaw dampers to
     the body (:func:`with_yaw_dampers`, the other value and the semi-spacing from YAW_DAMPER;
-    a lone wheelset has no frame for them). geometry: a wheel-rail geometry instead of the
+    a lone wheelset has no frame for them); secondary_height and frame_height [m] above the
+    rail, both given: the frames' roll moments pass to the wheel loads (:func:`benchmark_car`;
+    a lone wheelset has no frame). geometry: a wheel-rail geometry instead of the
     conical one at ``conicity`` (then None), as :func:`benchmark_wheelset`."""
     from .lateral_run import FLANGE_FIELDS, bogie_vehicle, wheelset_vehicle
     from .names import LATERAL_VEHICLES
@@ -272,12 +298,16 @@ def lateral_vehicle(name: str, conicity: float | None, geometry=None, **override
     if dampers and name == "wheelset":
         raise ValueError("lateral.yaw_damper_*: the wheelset has no bogie frame for yaw dampers "
                          "(accepted: vehicle bogie or benchmark_car)")
+    heights = {key: overrides.pop(key) for key in FRAME_ROLL_FIELDS if key in overrides}
+    if heights and (name == "wheelset" or len(heights) != len(FRAME_ROLL_FIELDS)):
+        raise ValueError("lateral.secondary_height, lateral.frame_height: both, for a vehicle with a bogie "
+                         f"frame (bogie or benchmark_car), got {sorted(heights)} for {name!r}")
     if name == "wheelset":
         vehicle = wheelset_vehicle(benchmark_wheelset(conicity, geometry=geometry, **overrides))
     elif name == "bogie":
-        vehicle = bogie_vehicle(benchmark_bogie(conicity, geometry=geometry, **overrides))
+        vehicle = bogie_vehicle(benchmark_bogie(conicity, geometry=geometry, **overrides), **heights)
     elif name == "benchmark_car":
-        vehicle = benchmark_car(conicity, geometry=geometry, **overrides)
+        vehicle = benchmark_car(conicity, geometry=geometry, **heights, **overrides)
     else:
         raise ValueError(f"lateral.vehicle must be one of {LATERAL_VEHICLES}, got {name!r}")
     if dampers:

@@ -24,7 +24,9 @@ PSD_PROBE_POINTS = 16   # wavenumbers at which each PSD's density enters the ide
 
 def _plain(value):
     """A JSON-able copy of a kernel object's value: dataclasses by field, arrays as lists,
-    numpy scalars as Python numbers; callables (e.g. a PSD's density) are left out."""
+    numpy scalars as Python numbers; callables (e.g. a PSD's density) are left out, and so are
+    fields declared ``metadata={"identity": "omit_none"}`` while None (a field added later, so
+    objects without it keep their identity)."""
     import dataclasses
 
     import numpy as np
@@ -33,6 +35,8 @@ def _plain(value):
         for f in dataclasses.fields(value):
             item = getattr(value, f.name)
             if callable(item) and not dataclasses.is_dataclass(item):
+                continue
+            if item is None and f.metadata.get("identity") == "omit_none":
                 continue
             out[f.name] = _plain(item)
         return out

@@ -88,6 +88,7 @@ def test_store_identity__holds_the_lateral_vehicle_and_spectra_of_lateral_studie
     car = lateral_vehicles.lateral_vehicle("benchmark_car", 0.15)
     np.testing.assert_array_equal(lateral["lateral_vehicle"]["stiffness"], car.stiffness)
     assert lateral["lateral_vehicle"]["geometry"]["conicity"] == pytest.approx(0.15, rel=1e-12)
+    assert "roll_moments" not in lateral["lateral_vehicle"]   # None: omitted, the identity as before
     assert lateral["alignment_psd"]["source"] == li.alignment_psd("fra6").source
     plain = resolved_model(parse_study(small(lateral=False)))
     assert not {"lateral_vehicle", "alignment_psd", "gauge_psd"} & set(plain)
@@ -955,6 +956,21 @@ def test_load_transfer__on_by_default_off_when_asked_and_refused_unless_a_boolea
         assert kwargs["lateral"].load_transfer is expected
     raw["model"]["lateral"]["load_transfer"] = "yes"
     with pytest.raises(StudyError, match=r"^model\.lateral\.load_transfer: expected true or false"):
+        parse_study(raw)
+
+
+def test_frame_heights__both_give_the_lateral_vehicle_its_frames_roll_moments_one_alone_refused():
+    from railsweep.pipeline.build import build
+    plain = parse_study(small(realisations=1))
+    assert build(plain, plain.point((0, 0))).kwargs["lateral"].vehicle.roll_moments is None
+    raw = small(realisations=1)
+    raw["model"]["lateral"].update(secondary_height=0.9, frame_height=0.6)
+    study = parse_study(raw)
+    assert study.hash != plain.hash
+    vehicle = build(study, study.point((0, 0))).kwargs["lateral"].vehicle
+    assert vehicle.roll_moments.shape == (3, 4, vehicle.n_dof)
+    raw["model"]["lateral"].pop("frame_height")
+    with pytest.raises(StudyError, match=r"lateral\.secondary_height, lateral\.frame_height: both"):
         parse_study(raw)
 
 

@@ -24,9 +24,10 @@ def _bogie_vehicle():
     kalker = creep.creep_coefficients(WHEEL_LOAD, 0.5 / R0, 0.5 / 0.3)
     wheelset = ws.Wheelset(1250.0, 700.0, 2 * WHEEL_LOAD, wg.conical_on_knife_edge(R0, 0.15, B), kalker,
                            lateral_stiffness=5e6, lateral_damping=2e4, yaw_stiffness=1.5e7, yaw_damping=1e3)
+    # the frame's roll moments (the heights) pass load between the wheels with the wheelsets' sum Y
     return lr.bogie_vehicle(bg.Bogie(wheelset, 2600.0, 2000.0, 1.25, secondary_lateral_stiffness=4e5,
                                      secondary_lateral_damping=3e4, secondary_yaw_stiffness=1e6,
-                                     secondary_yaw_damping=2e5))
+                                     secondary_yaw_damping=2e5), secondary_height=0.85, frame_height=0.6)
 
 
 def _track():
@@ -113,6 +114,27 @@ def test_hht_alpha_with_linear_creep__kernel_equals_the_reference():
     newmark = lr.run_lateral(_bogie_vehicle(), _track(), SPEED, DT, N_STEPS, START, WHEEL_LOAD, tolerance=1e-13,
                              rail_profiles=_alignment(3e-3, gauge=0.5))
     assert np.abs(newmark.contact_force - fast.contact_force).max() > 1e-6 * np.abs(newmark.contact_force).max()
+
+
+def test_car_with_the_frames_roll_moments__kernel_equals_the_reference():
+    # the benchmark car given the heights: its frames pass the secondary's lateral force, their
+    # inertia and the body's roll on the secondary springs to the wheel loads (LateralVehicle.
+    # roll_moments, read by each solver from its own last-step vehicle state)
+    from railsweep.kernels import lateral_vehicles as lv
+    car = lv.lateral_vehicle("benchmark_car", 0.15, secondary_height=0.9, frame_height=0.6)
+    track = LateralTrack(rail=presets.UIC60, rails=2, n_supports=55)
+    x = np.arange(0.0, 33.6, 0.05)
+    bump = np.where((x > 24) & (x < 29), 4e-3 * np.sin(np.pi * (x - 24) / 5) ** 2, 0.0)
+    profiles = (ir.RailProfile(0.0, 0.05, bump), ir.RailProfile(0.0, 0.05, bump))
+    fast, reference = [lr.run_lateral(car, track, SPEED, DT, 200, 24.5, lv.benchmark_axle_load() / 2,
+                                      rail_profiles=profiles, tolerance=1e-13, solver=solver)
+                       for solver in lr.SOLVERS]
+    assert fast.ok and reference.ok
+    wheelsets_only = lr.run_lateral(lv.lateral_vehicle("benchmark_car", 0.15), track, SPEED, DT, 200, 24.5,
+                                    lv.benchmark_axle_load() / 2, rail_profiles=profiles)
+    moved = np.abs(fast.vertical_force - wheelsets_only.vertical_force).max()
+    assert moved > 0.05 * np.abs(fast.vertical_force - lv.benchmark_axle_load() / 2).max()   # 13 % here
+    _assert_same(fast, reference)
 
 
 @pytest.mark.slow

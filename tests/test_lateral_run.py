@@ -229,6 +229,43 @@ def test_load_transfer__a_lateral_force_loads_the_wheel_it_pushes_towards_by_r0_
     assert np.all(unloaded.vertical_force == WHEEL_LOAD)
 
 
+def test_load_transfer__a_lateral_force_on_the_car_body_moves_its_overturning_moment_between_the_wheels():
+    # statics of the car under a steady lateral force F at the body's centre, h above the
+    # secondary (h_s above the rail): the body rolls by phi = -h F / (2 K_r - W_c h) on its two
+    # bogies' secondary vertical springs (K_r = 2 k_sz d_s^2 each; W_c h the weight's overturning
+    # moment), and all the wheels together carry the car's overturning moment about the rails,
+    # sum_w b (Q_L - Q_R) = F (h_s + h) + W_c h |phi| (F at its height, the body's weight at its
+    # rolled centre), the wheelsets' own r0 sum Y and the frames' roll moments together
+    from railsweep.kernels import lateral_vehicles as lv
+    p = lv.MANCHESTER_BENCHMARK
+    secondary_height, frame_height = 0.9, 0.6
+    car = lv.lateral_vehicle("benchmark_car", 0.15, secondary_height=secondary_height, frame_height=frame_height)
+    load = 10e3
+    force = np.zeros(car.n_dof)
+    force[car.dof_names.index("body")] = load
+    wheel_load = lv.benchmark_axle_load() / 2
+    track = LateralTrack(rail=presets.UIC60, rails=2, n_supports=110)
+    result = lr.run_lateral(car, track, 1.0, 4e-3, 6000, 30.0, wheel_load, vehicle_force=force)
+    assert result.ok
+    h = p["body_height_above_secondary"]
+    roll_stiffness = 2 * p["secondary_vertical_stiffness"] * p["secondary_semi_spacing"] ** 2
+    weight = p["body_mass"] * lv.GRAVITY
+    phi = -h * load / (2 * roll_stiffness - weight * h)
+    half_gauge = car.geometry.half_gauge
+    q = result.vertical_force[-1]
+    # settled: sum Y within 1e-4 of F (the slow rolling's residual creep)
+    assert result.lateral_force[-1].sum() == pytest.approx(load, rel=1e-4)
+    assert result.vehicle_state[-1, 0, car.dof_names.index("body_roll")] == pytest.approx(phi, rel=1e-4)
+    assert (half_gauge * (q[0::2] - q[1::2])).sum() == pytest.approx(
+        load * (secondary_height + h) + weight * h * abs(phi), rel=1e-4)
+    assert q.sum() == pytest.approx(8 * wheel_load, rel=1e-12)
+    # without the heights only the wheelsets' r0 sum Y: a fifth of it here
+    plain = lr.run_lateral(lv.lateral_vehicle("benchmark_car", 0.15), track, 1.0, 4e-3, 6000, 30.0, wheel_load,
+                           vehicle_force=force)
+    q = plain.vertical_force[-1]
+    assert (half_gauge * (q[0::2] - q[1::2])).sum() == pytest.approx(R0 * load, rel=1e-4)
+
+
 def _roll_moment_transfer(frequencies):
     """(Q_L - Q_R) b / M of the leading wheelset of the benchmark car on the two-rail ballasted
     track under a harmonic roll moment M on that wheelset, from the vertical model's own
