@@ -182,11 +182,12 @@ def step_split(result, options, floor: float) -> dict:
     lateral_setup = lateral_run.prepare_lateral(
         options.vehicle, lateral_run.lateral_track_like(setup.track), setup.speed, setup.dt, loads.shape[0] - 1,
         start, loads, rail_profiles=options.rail_profiles, friction_coefficient=options.friction_coefficient,
-        initial=options.initial, flange_contact=options.flange_contact, alpha=setup.alpha)
+        initial=options.initial, flange_contact=options.flange_contact, alpha=setup.alpha,
+        load_transfer=options.load_transfer)
     n_steps = lateral_setup.n_steps
     counts = np.zeros(len(lateral_run.COUNTS), np.int64)
     begin = time.process_time()
-    status, out_force, out_rail, out_vehicle, _ = lateral_run._run_kernel([lateral_setup], counts)
+    status, out_force, out_rail, out_vehicle, *_ = lateral_run._run_kernel([lateral_setup], counts)
     status = status[0]
     kernel = (time.process_time() - begin) / n_steps
     model = lateral_setup.model
