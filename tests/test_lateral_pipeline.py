@@ -670,6 +670,7 @@ def test_report__lateral_section_for_lateral_studies_only(lateral_store, tmp_pat
     shifting = rows[rows["quantity"] == "track-shifting force sum Y"]
     assert set(shifting["wheelset"].dropna().astype(int)) == {0, 1, 2, 3}
     assert "Nadal" in page and ("Prud&#39;homme" in page or "Prud'homme" in page)
+    assert "Q(t) from the vertical run, plus each wheelset" in page
     table = pd.read_csv(tmp_path / "lateral" / "lateral.csv")
     ds = xr.open_zarr(path)
     for statistic, quotient_name, shifting_name in (
@@ -1103,3 +1104,17 @@ def test_report__names_the_profile_pairs_centre_conicity(tmp_path):
     assert conicity == pytest.approx(0.15, rel=1e-4)
     assert (f"wheel-rail geometry the contact-point table of the study&#39;s wheel and rail profiles "
             f"(equivalent conicity {conicity:.3g} at the centre)") in page.replace("'", "&#39;")
+
+
+
+@pytest.mark.parametrize("lateral, words", [
+    ({}, "plus each wheelset's roll load transfer of its lateral forces"),
+    ({"load_transfer": False}, "no load transfer"),
+    ({"secondary_height": 0.9, "frame_height": 0.6}, "and of its bogie frame's roll moment"),
+])
+def test_report__says_which_load_transfer_the_lateral_run_had(lateral, words):
+    # the lateral section's words (test_report__lateral_section_for_lateral_studies_only: on its page)
+    from railsweep.pipeline.report.write import load_transfer_words
+    raw = small()
+    raw["model"]["lateral"].update(lateral)
+    assert load_transfer_words(parse_study(raw)).endswith(words)

@@ -879,6 +879,21 @@ LATERAL_QUANTITIES = {"Y/Q": ("derailment_quotient_p9985", "max_derailment_quoti
                       "sum Y": ("track_shifting_force_p9985", "max_track_shifting_force")}
 
 
+def load_transfer_words(study) -> str:
+    """What the lateral run of a ``[model.lateral]`` study adds to the vertical run's Q: none
+    (``load_transfer = false``), each wheelset's roll load transfer, or that and its bogie
+    frame's roll moment (both heights given as fields, axes or Sobol parameters)."""
+    lateral = study.model.lateral
+    named = set(lateral.fields) | {a.name.removeprefix("lateral.") for a in study.axes} | {
+        q.name.removeprefix("lateral.") for q in (study.sensitivity.parameters if study.sensitivity else ())}
+    if not lateral.load_transfer:
+        return "no load transfer"
+    if {"secondary_height", "frame_height"} <= named:
+        return ("plus the load transfer of each wheelset's lateral forces and of its bogie frame's "
+                "roll moment")
+    return "plus each wheelset's roll load transfer of its lateral forces"
+
+
 def _lateral(ctx: Context) -> None:
     """``[model.lateral]`` stores: the 2 m estimates of Y/Q and of the track-shifting force sum Y
     against speed, their 99.85 % values in the window (``derailment_quotient_p9985``,
@@ -918,10 +933,10 @@ def _lateral(ctx: Context) -> None:
                     f"the centre)")
     else:
         geometry = f"conical wheels of equivalent conicity {lateral.conicity:g}"
+    transfer = load_transfer_words(rd.study_of(ds))
     section.text(f"Lateral run of the {lateral.vehicle} (Manchester benchmark) under each "
-                 f"vertical run (one-way coupling: Q(t) from the vertical run plus each "
-                 f"wheelset's roll load transfer of its lateral forces), wheel-rail "
-                 f"geometry {geometry} unless an axis varies it. Y/Q of each "
+                 f"vertical run (one-way coupling: Q(t) from the vertical run, {transfer}), "
+                 f"wheel-rail geometry {geometry} unless an axis varies it. Y/Q of each "
                  f"wheel and the track-shifting force sum Y of each wheelset are low-passed at "
                  f"20 Hz and averaged over 2 m of track (EN 14363-style estimates); shown are "
                  f"{shown}, the largest over the wheels (wheelsets), the realisations and the "
