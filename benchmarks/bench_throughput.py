@@ -792,7 +792,7 @@ def main(argv=None) -> dict:
             print(f"{w} worker(s): first task per worker {', '.join(f'{x:+.2f}' for x in c['first_task_extra_s'])} s "
                   f"longer than the same batch in-process (worker imports + Numba cache load); "
                   f"later tasks in the worker / in-process = {c['later_tasks_ratio']:.3f}")
-    print(f"\nspeed-up 2 vs 1 worker per round (1- and 2-worker runs adjacent in time): "
+    print("\nspeed-up 2 vs 1 worker per round (1- and 2-worker runs adjacent in time): "
           + ", ".join(f"{x:.2f}x" for x in round_speedups)
           + (f"; the tables above are round {middle + 1}" if rounds > 1 else ""))
     print(f"speed-up 2 vs 1 worker: {speedup:.2f}x (wall{', median round' if rounds > 1 else ''}); "
