@@ -366,8 +366,10 @@ def add_frame_roll(roll, wheelsets, secondary, secondary_stiffness, secondary_da
         raise ValueError("lateral_run: the frame's roll moments need secondary_height and frame_height [m] "
                          "above the rail, both")
     for name, value in (("secondary_height", secondary_height), ("frame_height", frame_height)):
-        if not 0.0 < value <= 5.0:
-            raise ValueError(f"lateral_run.{name} must be in (0, 5] m above the rail, got {value!r}")
+        declared = LATERAL_FIELDS[name]
+        if not declared.low <= value <= declared.high:
+            raise ValueError(f"lateral_run.{name} ({declared.words}) must be in [{declared.low:g}, "
+                             f"{declared.high:g}] {declared.unit}, got {value!r}")
     for w in wheelsets:
         roll[0, w] += 0.5 * (secondary_height - rolling_radius) * secondary_stiffness * secondary
         roll[1, w] += 0.5 * (secondary_height - rolling_radius) * secondary_damping * secondary
@@ -889,7 +891,6 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
     system = np.empty((k, k))
     coefficients = np.empty((n_w, 4))
     tread = np.empty(n_w)
-    wheel_loads = np.empty(n_w)
     moments = np.zeros(n_w // 2)
     solution = np.empty((n_w, N_OBSERVATIONS))
     ones = np.ones(n_w)
@@ -929,9 +930,8 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 _linearise(table, relative[r], gravitational, local)
             if use_roll:
                 frame_roll_moments(roll_map, vehicle_u[r], vehicle_v[r], vehicle_a[r], moments)
-            transferred_loads(loads[0, r], p[r], transfer, use_roll, moments, geometry[2], wheel_loads)
-            out_load[0, r] = wheel_loads
-            code = _solve_wheel_rail(base, units, coefficients, unit, wheel_loads, tread, geometry, use_table, local,
+            transferred_loads(loads[0, r], p[r], transfer, use_roll, moments, geometry[2], out_load[0, r])
+            code = _solve_wheel_rail(base, units, coefficients, unit, out_load[0, r], tread, geometry, use_table, local,
                                      speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
                                      out_flange[0, r], relative[r], p[r], scale, work, creep, system, solution, ones,
                                      counts)
@@ -1043,9 +1043,8 @@ def run_lateral_kernel(mass_band, damping_band, stiffness_band, vehicle_mass, ve
                 _linearise(table, relative[r], gravitational, local)
             if use_roll:
                 frame_roll_moments(roll_map, vehicle_u[r], vehicle_v[r], vehicle_a[r], moments)
-            transferred_loads(loads[t, r], p[r], transfer, use_roll, moments, geometry[2], wheel_loads)
-            out_load[t, r] = wheel_loads
-            code = _solve_wheel_rail(base, units, coefficients, unit, wheel_loads, tread, geometry, use_table, local,
+            transferred_loads(loads[t, r], p[r], transfer, use_roll, moments, geometry[2], out_load[t, r])
+            code = _solve_wheel_rail(base, units, coefficients, unit, out_load[t, r], tread, geometry, use_table, local,
                                      speed, friction, saturate, tolerance, max_iter, use_flange, flange, active[r],
                                      out_flange[t, r], relative[r], p[r], scale, work, creep, system, solution, ones,
                                      counts)
@@ -1472,7 +1471,7 @@ def _call_kernel(setup: LateralSetup, inputs, bands, tables, span, state, cache,
         np.array([vehicle.flange_clearance, vehicle.flange_stiffness, 1.0 / np.tan(vehicle.flange_angle)]),
         setup.geometry_table is not None,
         np.zeros((2, 5)) if setup.geometry_table is None else setup.geometry_table, vehicle.gravitational,
-        setup.load_transfer, vehicle.roll_moments is not None,
+        setup.load_transfer, vehicle.roll_moments is not None and setup.load_transfer != 0.0,
         np.zeros((3, vehicle.n_wheelsets, vehicle.n_dof)) if vehicle.roll_moments is None else vehicle.roll_moments,
         *state, begin, *cache, *(out[span] for out in outputs), counts)
 

@@ -175,38 +175,37 @@ def benchmark_car(conicity: float | None, axle_load: float | None = None, geomet
         mass[lateral, lateral], mass[yaw, yaw] = p["wheelset_mass"], p["wheelset_yaw_inertia"]
 
     def connect(entries, spring, damper=0.0):
+        """K += k r r^T, C += c r r^T for the spring's relative displacement r (returned)."""
         r = np.zeros(n)
         for dof, weight in entries:
             r[dof] += weight
         stiffness[:] += spring * np.outer(r, r)
         damping[:] += damper * np.outer(r, r)
+        return r
 
     height, spacing = p["body_height_above_secondary"], p["secondary_semi_spacing"]
     half_spacing, half_base = p["half_bogie_spacing"], p["half_wheelbase"]
+    roll_stiffness = 2 * p["secondary_vertical_stiffness"] * spacing**2   # per bogie, in the body's roll
+    roll_damping = 2 * p["secondary_vertical_damping"] * spacing**2
+    with_roll = secondary_height is not None or frame_height is not None
+    roll = np.zeros((3, 4, n)) if with_roll else None
     for b, (frame, position) in enumerate(zip(frames, (half_spacing, -half_spacing))):
         lateral, yaw = frame
-        connect([(body_y, 1.0), (body_yaw, position), (body_roll, height), (lateral, -1.0)],
-                2 * p["secondary_lateral_stiffness"], 2 * p["secondary_lateral_damping"])
+        extension = connect([(body_y, 1.0), (body_yaw, position), (body_roll, height), (lateral, -1.0)],
+                            2 * p["secondary_lateral_stiffness"], 2 * p["secondary_lateral_damping"])
+        if with_roll:   # the frame's roll moment from that secondary spring
+            add_frame_roll(roll, (2 * b, 2 * b + 1), extension, 2 * p["secondary_lateral_stiffness"],
+                           2 * p["secondary_lateral_damping"], lateral, p["frame_mass"], secondary_height,
+                           frame_height, wheelset.geometry.rolling_radius, body_roll, roll_stiffness,
+                           roll_damping)
         connect([(body_yaw, 1.0), (yaw, -1.0)], 2 * p["secondary_longitudinal_stiffness"] * spacing**2)
-        connect([(body_roll, 1.0)], 2 * p["secondary_vertical_stiffness"] * spacing**2,
-                2 * p["secondary_vertical_damping"] * spacing**2)
+        connect([(body_roll, 1.0)], roll_stiffness, roll_damping)
         for a, ahead in enumerate((half_base, -half_base)):
             ws_lateral, ws_yaw = wheelsets[2 * b + a]
             connect([(ws_lateral, 1.0), (lateral, -1.0), (yaw, -ahead)], wheelset.lateral_stiffness,
                     wheelset.lateral_damping)
             connect([(ws_yaw, 1.0), (yaw, -1.0)], wheelset.yaw_stiffness, wheelset.yaw_damping)
     stiffness[body_roll, body_roll] -= p["body_mass"] * GRAVITY * height
-    roll = None
-    if secondary_height is not None or frame_height is not None:
-        roll = np.zeros((3, 4, n))
-        for b, (frame, position) in enumerate(zip(frames, (half_spacing, -half_spacing))):
-            secondary = np.zeros(n)
-            secondary[[body_y, body_yaw, body_roll, frame[0]]] = 1.0, position, height, -1.0
-            add_frame_roll(roll, (2 * b, 2 * b + 1), secondary, 2 * p["secondary_lateral_stiffness"],
-                           2 * p["secondary_lateral_damping"], frame[0], p["frame_mass"], secondary_height,
-                           frame_height, wheelset.geometry.rolling_radius, body_roll,
-                           2 * p["secondary_vertical_stiffness"] * spacing**2,
-                           2 * p["secondary_vertical_damping"] * spacing**2)
     offsets = [0.0, 2 * half_base, 2 * half_spacing, 2 * half_spacing + 2 * half_base]
     names = ("body", "body_roll", "body_yaw", "frame_1", "frame_1_yaw", "frame_2", "frame_2_yaw") + tuple(
         f"wheelset_{w + 1}{suffix}" for w in range(4) for suffix in ("", "_yaw"))

@@ -883,12 +883,13 @@ def load_transfer_words(study) -> str:
     """What the lateral run of a ``[model.lateral]`` study adds to the vertical run's Q: none
     (``load_transfer = false``), each wheelset's roll load transfer, or that and its bogie
     frame's roll moment (both heights given as fields, axes or Sobol parameters)."""
+    from railsweep.kernels.lateral_vehicles import FRAME_ROLL_FIELDS
     lateral = study.model.lateral
     named = set(lateral.fields) | {a.name.removeprefix("lateral.") for a in study.axes} | {
         q.name.removeprefix("lateral.") for q in (study.sensitivity.parameters if study.sensitivity else ())}
     if not lateral.load_transfer:
         return "no load transfer"
-    if {"secondary_height", "frame_height"} <= named:
+    if set(FRAME_ROLL_FIELDS) <= named:
         return ("plus the load transfer of each wheelset's lateral forces and of its bogie frame's "
                 "roll moment")
     return "plus each wheelset's roll load transfer of its lateral forces"
