@@ -16,15 +16,19 @@ of the coupled system, each run exact for the other's last history):
 2. the vertical run with the wheel loads +/- (r0 sum Y + M_w) / (2 b) of the last lateral run
    (:meth:`~railsweep.kernels.lateral_run.LateralResult.transfer_history`: its forces and frame
    moments at every step), then the lateral run on its Q, which now carries the transfer;
-3. step 2 again until the largest change of any wheel's Q at any step between two vertical runs
-   is at most :data:`TOLERANCE` of the largest static wheel load, at most :data:`MAX_PASSES`
-   vertical runs; a run that does not settle gets the lateral status
-   ``COUPLING_NOT_CONVERGED``.
+3. step 2 again while the last lateral run's transfer differs from the one the last vertical
+   run carried by more than :data:`TOLERANCE` of the largest static wheel load at some step and
+   wheel, at most :data:`MAX_PASSES` vertical runs; a run that does not settle gets the lateral
+   status ``COUPLING_NOT_CONVERGED``.
 
-The transfer is some 5 % of Q and depends on Q only through the creep coefficients and the
-saturation, so each pass shrinks the change by one to two orders: three to four passes. Each
-run settles on its own: a batch's runs that settled leave it, so a run gets the same passes,
-and bit for bit the same results, alone or in any batch.
+The test is on the transfer, the one thing the lateral run gives the vertical one: once it
+repeats, the last vertical run carried (within the tolerance) the transfer of the lateral run
+on its own Q, so the two are the coupled system's solution, and a further pass would change Q
+only by the response to that difference. A run whose transfer is within the tolerance of zero
+settles after step 1. The transfer is some 5 % of Q and depends on Q only through the creep
+coefficients and the saturation, so each pass shrinks its change by some four orders: two
+passes. Each run settles on its own: a batch's runs that settled leave it, so a run gets the
+same passes, and bit for bit the same results, alone or in any batch.
 """
 
 from __future__ import annotations
@@ -37,9 +41,9 @@ from .lateral_run import (COUPLING_NOT_CONVERGED, LateralOptions, run_batch_from
                           vertical_wheels)
 from .simulation import with_wheel_load
 
-TOLERANCE = 1e-3    # of the largest static wheel load: Q's largest change between two passes
+TOLERANCE = 1e-3    # of the largest static wheel load: the transfer's largest change between two passes
 MAX_PASSES = 8      # vertical runs of a two-way coupled run at most
-EXPECTED_PASSES = 3   # what a study's cost estimate takes (tests/test_coupling.py's runs: 3)
+EXPECTED_PASSES = 2   # what a study's cost estimate takes (tests/test_coupling.py's runs: 2)
 
 
 def couple(setups: list, results: list, options: list, solve) -> list:
@@ -93,37 +97,43 @@ def _two_way(setups, results, options, runs, solve) -> list:
                              "(a one-rail run has no wheelset roll to load)")
     wheels = {r: vertical_wheels(setups[r].vehicle, options[r].vehicle) for r in runs}
     one_pass = [None if option is None else _passes(option) for option in options]
+    carried = {r: 0.0 for r in runs}   # the transfer each run's last vertical run carried
     lateral = lateral_pass(results, one_pass)
     passes = dict.fromkeys(runs, 1)
-    pending = [r for r in runs if lateral[r].ok]
+    pending = _unsettled([r for r in runs if lateral[r].ok], lateral, carried, setups, passes)
     while pending:
         loaded = []
         for r in pending:
+            carried[r] = lateral[r].transfer_history()
             load = np.zeros((setups[r].n_steps + 1, setups[r].vehicle.n_wheels))
-            load[:, wheels[r]] = lateral[r].transfer_history()
+            load[:, wheels[r]] = carried[r]
             loaded.append(with_wheel_load(setups[r], load))
-        going = []   # the runs whose Q moved by more than the tolerance
         for r, result in zip(pending, solve(loaded)):
-            before = results[r].record.contact_force
             results[r] = result
             passes[r] += 1
             if not result.ok:
                 del lateral[r]
-                continue
-            limit = TOLERANCE * setups[r].vehicle.wheel_loads.max()
-            if np.abs(result.record.contact_force - before).max() > limit:
-                going.append(r)
-        lateral.update(lateral_pass(results, [one_pass[r] if r in pending else None
+        running = [r for r in pending if results[r].ok]
+        lateral.update(lateral_pass(results, [one_pass[r] if r in running else None
                                               for r in range(len(results))]))
-        pending = []
-        for r in going:
-            if not lateral[r].ok:
-                continue
-            if passes[r] < MAX_PASSES:
-                pending.append(r)
-            else:
-                lateral[r] = dataclasses.replace(lateral[r], status=COUPLING_NOT_CONVERGED)
+        pending = _unsettled([r for r in running if lateral[r].ok], lateral, carried, setups, passes)
     for r, lateral_result in lateral.items():
         results[r].lateral = dataclasses.replace(lateral_result, load_transfer=True, coupling="two_way",
                                                  passes=passes[r])
     return results
+
+
+def _unsettled(runs, lateral, carried, setups, passes) -> list:
+    """The runs whose last lateral run's transfer differs from the one their last vertical run
+    carried by more than TOLERANCE of the largest static wheel load at some step and wheel, and
+    that may pass again; those that may not get the status COUPLING_NOT_CONVERGED."""
+    going = []
+    for r in runs:
+        limit = TOLERANCE * setups[r].vehicle.wheel_loads.max()
+        if np.abs(lateral[r].transfer_history() - carried[r]).max() <= limit:
+            continue
+        if passes[r] < MAX_PASSES:
+            going.append(r)
+        else:
+            lateral[r] = dataclasses.replace(lateral[r], status=COUPLING_NOT_CONVERGED)
+    return going

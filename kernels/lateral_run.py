@@ -107,7 +107,7 @@ only r0 sum Y moves load, a fifth of that overturning moment in that test. By de
 coupling with the vertical run is otherwise **one way**: Q(t) comes from the vertical run of the
 same vehicle, whose track and vehicle do not see the transfer (it moves load between the rails,
 the sum over a wheelset unchanged); ``LateralOptions(coupling="two_way")`` gives the transfer to
-the vertical run's wheels instead, the two runs repeated until Q settles
+the vertical run's wheels instead, the two runs repeated until the transfer settles
 (:mod:`railsweep.kernels.coupling`). Nor is the transfer from the axle load's lateral offset
 against the contact points (a cone on knife-edge rails: 2 Q0 y / (2 b) onto the wheel the
 wheelset has moved towards: 0.3 kN at the 3-4 mm r.m.s. wheelset displacement of the shipped
@@ -206,7 +206,7 @@ COUPLING_NOTES = {"none": "one-way coupling: Q(t) from the vertical run, which d
                   "one_way": "one-way coupling: Q(t) from the vertical run plus each wheelset's roll load transfer "
                              "+/-(r0 / 2b) sum Y; the vertical run does not see the lateral motion",
                   "two_way": "two-way coupling: Q(t) from the vertical run under each wheelset's roll load "
-                             "transfer of the lateral forces as wheel loads, the two runs repeated until Q settles"}
+                             "transfer of the lateral forces as wheel loads, the two runs repeated until the transfer settles"}
 N_OBSERVATIONS = 10   # per wheel: y, psi, y', psi', N u, N u', theta_r, g P_y, r_y, r_y'
 # the kernel's work over a run, run_lateral_kernel's counts: condensed systems solved, steps solved
 # again because the flange contact set changed, influence columns computed, rows re-solved
@@ -1114,7 +1114,7 @@ class LateralResult:
     window: str | None = None    # how the lateral track was solved: the moving window's plan, or None (whole track)
     load_transfer: bool = False  # whether vertical_force has the wheelsets' roll load transfer
     coupling: str = "one_way"    # LateralOptions.coupling of the run (COUPLINGS)
-    passes: int = 1              # the vertical and lateral runs made (two-way coupling: until Q settled)
+    passes: int = 1              # the vertical and lateral runs made (two-way coupling: until the transfer settled)
 
     @property
     def ok(self) -> bool:
@@ -1627,7 +1627,7 @@ class LateralOptions:
     whether each wheelset's lateral forces move load between its wheels (module docstring);
     coupling: "one_way" (the transfer added to the vertical run's Q in the lateral run) or
     "two_way" (the transfer loads the wheels of the vertical run, repeated with the lateral run
-    until Q settles: :mod:`railsweep.kernels.coupling`; a two-rail vertical run, load_transfer on).
+    until the transfer settles: :mod:`railsweep.kernels.coupling`; a two-rail vertical run, load_transfer on).
     """
 
     vehicle: LateralVehicle

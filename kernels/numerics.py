@@ -49,4 +49,8 @@ source files themselves: :mod:`railsweep.kernels.cache`.) Importable without Num
 # default): moves every lateral result of a run with lateral forces (Q, Y/Q and Q's 99.85 % value
 # by the transfer itself, Y through the creep coefficients and saturation limits at the new loads);
 # the vertical numbers and the linear critical speeds do not move
-NUMERICS_VERSION = "2026.12.25.1"
+# 2026.12.25.2: two-way coupling stops once the lateral run's load transfer repeats the one its
+# vertical run carried (to coupling.TOLERANCE), not once the vertical run's Q repeats, a pass
+# earlier: moves the results of two-way coupled runs within that tolerance (their last pass is
+# the one before); one-way runs and the vertical numbers do not move
+NUMERICS_VERSION = "2026.12.25.2"

@@ -77,7 +77,7 @@ def simulate(track: Track, vehicle: Vehicle, speed: float, contact: str = "hertz
     motion does not feed back into the vertical run, whose results are those of a run without
     the option, and the lateral run's Q carries each wheelset's roll load transfer; with
     ``coupling="two_way"`` the transfer loads the vertical run's wheels, the two runs repeated
-    until Q settles (two rails). Its :class:`~railsweep.kernels.lateral_run.LateralResult` is
+    until the transfer settles (two rails). Its :class:`~railsweep.kernels.lateral_run.LateralResult` is
     ``result.lateral`` (None without the option or when the vertical run failed).
     """
     if solver not in SOLVERS:

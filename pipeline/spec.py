@@ -312,8 +312,9 @@ class LateralSpec:
         omitted=True, default=True)
     coupling: str = declared(
         "how the roll load transfer reaches Q: one_way (added to the vertical run's Q in the "
-        "lateral run) or two_way (loads the vertical run's wheels, the two runs repeated until Q "
-        "settles: the track takes it, about 3 passes; needs two rails and load_transfer)",
+        "lateral run; the track forces without it) or two_way (loads the vertical run's wheels, "
+        "the two runs repeated until the transfer settles: the track takes it, about 2 passes, "
+        "twice the cost; needs two rails and load_transfer)",
         omitted="one_way", default="one_way")
 
     @classmethod

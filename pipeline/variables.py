@@ -84,9 +84,9 @@ STABILITY_SUMMARIES = {
 
 
 # ``[model.lateral] coupling = "two_way"`` studies (railsweep.kernels.coupling): how many times
-# each run's vertical and lateral runs were made until Q settled
+# each run's vertical and lateral runs were made until the load transfer settled
 COUPLING_SUMMARIES = {
-    "coupling_passes": ("1", "vertical and lateral runs made until Q settled (two-way coupling, "
+    "coupling_passes": ("1", "vertical and lateral runs made until the load transfer settled (two-way coupling, "
                              "model.lateral.coupling; at most railsweep.kernels.coupling.MAX_PASSES)"),
 }
 

@@ -36,18 +36,18 @@ def _run(coupling_name, rails, travel=1.5, solver="smw", **extra):
 
 def test_two_way__settles_on_the_fixed_point_of_the_two_runs():
     # the last vertical run carries the transfer of the lateral run on its own Q: its wheel
-    # loads are the last lateral run's transfer history within the tolerance's propagation, and
-    # the lateral Q is its contact force bit for bit
+    # loads are the last lateral run's transfer history within the tolerance, and the lateral Q
+    # is its contact force bit for bit
     result = _run("two_way", _alignment(1.2))
     lateral = result.lateral
     assert lateral.coupling == "two_way" and lateral.load_transfer
-    assert 2 < lateral.passes <= coupling.MAX_PASSES
+    assert 2 <= lateral.passes <= coupling.MAX_PASSES
     wheels = lr.vertical_wheels(CAR, lateral.vehicle)
     np.testing.assert_array_equal(lateral.vertical_force, result.record.contact_force[:, wheels])
     transfer = lateral.transfer_history()
     assert np.abs(transfer).max() > 500.0
     applied = result.setup.wheel_load[:, wheels]
-    assert np.abs(applied - transfer).max() <= 10 * coupling.TOLERANCE * CAR.wheel_loads.max()
+    assert np.abs(applied - transfer).max() <= coupling.TOLERANCE * CAR.wheel_loads.max()
     assert "two-way coupling" in lateral.to_xarray().attrs["coupling"]
     assert "roll load transfer" in result.to_xarray().attrs["wheel_load"]
 
@@ -131,8 +131,21 @@ def test_two_way__a_batch_is_its_runs_alone_bit_for_bit():
         np.testing.assert_array_equal(alone.lateral.lateral_force, batch_result.lateral.lateral_force)
 
 
+def test_two_way__without_lateral_excitation_is_the_vertical_run_after_one_pass():
+    # no alignment, centred wheelsets: the lateral run has no force, its transfer is zero, so
+    # the first pass settles and the vertical run is the one without the option, bit for bit
+    flat = ir.RailProfile(0.0, 0.05, np.zeros(2))
+    two = _run("two_way", (flat, flat), travel=0.5)
+    plain = simulate(TRACK, CAR, SPEED, dt=1e-4, start=25.0, travel=0.5, window=(25.0, 30.0))
+    assert two.lateral.passes == 1 and two.setup.wheel_load is None
+    assert np.all(two.lateral.lateral_force == 0.0)
+    np.testing.assert_array_equal(two.record.contact_force, plain.record.contact_force)
+    np.testing.assert_array_equal(two.record.pad_force, plain.record.pad_force)
+
+
 def test_two_way__not_settled_in_max_passes_is_a_failed_lateral_run(monkeypatch):
     monkeypatch.setattr(coupling, "MAX_PASSES", 2)
+    monkeypatch.setattr(coupling, "TOLERANCE", 0.0)   # no transfer repeats to the last bit
     options = lr.LateralOptions(lr.bogie_vehicle(_bogie()), rail_profiles=_alignment(1.2),
                                 friction_coefficient=0.35, coupling="two_way")
     result = simulate(TRACK, CAR, SPEED, dt=1e-4, start=25.0, travel=1.0, window=(25.0, 30.0),

@@ -1036,14 +1036,14 @@ def test_two_way_store__keeps_each_runs_passes_and_the_report_says_them(tmp_path
     assert main(["run", str(tmp_path / "two.toml"), "--no-progress"]) == 0
     ds = xr.open_zarr(tmp_path / "two.zarr")
     passes = ds["coupling_passes"]
-    assert passes.attrs["units"] == "1" and "until Q settled" in passes.attrs["long_name"]
+    assert passes.attrs["units"] == "1" and "until the load transfer settled" in passes.attrs["long_name"]
     values = passes.values.astype(int).ravel()
     assert np.all((values >= 2) & (values <= coupling.MAX_PASSES))
     assert store.verify(tmp_path / "two.zarr") == []
     page = report.write_report(tmp_path / "two.zarr", tmp_path / "report", sections=["lateral"]).read_text()
     counts = ", ".join(f"{n} passes {k} run{'s' if k > 1 else ''}"
                        for n, k in zip(*np.unique(values, return_counts=True)))
-    assert f"between two passes ({counts})" in page
+    assert f"of the largest static wheel load ({counts})" in page
     assert "coupling_passes" not in set(re.findall(r"envelope_(\w+)\.png", page))
 
 
@@ -1195,12 +1195,14 @@ def test_report__names_the_profile_pairs_centre_conicity(tmp_path):
 
 
 @pytest.mark.parametrize("lateral, words", [
-    ({}, "plus each wheelset's roll load transfer of its lateral forces"),
+    ({}, "plus each wheelset's roll load transfer of its lateral forces (the vertical run's rail seat "
+         "and ballast forces without it)"),
     ({"load_transfer": False}, "no load transfer"),
-    ({"secondary_height": 0.9, "frame_height": 0.6}, "and of its bogie frame's roll moment"),
+    ({"secondary_height": 0.9, "frame_height": 0.6}, "and of its bogie frame's roll moment (the "
+                                                      "vertical run's rail seat and ballast forces without it)"),
     ({"coupling": "two_way"}, "with each wheelset's roll load transfer of its lateral forces on its "
-                              "wheels, the two runs repeated until Q settled (the rails and sleepers "
-                              "take the transfer)"),
+                              "wheels, the two runs repeated until the transfer settled (the rails and "
+                              "sleepers take it)"),
 ])
 def test_report__says_which_load_transfer_the_lateral_run_had(lateral, words):
     # the lateral section's words (test_report__lateral_section_for_lateral_studies_only: on its page)
@@ -1208,3 +1210,4 @@ def test_report__says_which_load_transfer_the_lateral_run_had(lateral, words):
     raw = small()
     raw["model"]["lateral"].update(lateral)
     assert load_transfer_words(parse_study(raw)).endswith(words)
+

@@ -895,8 +895,9 @@ def load_transfer_words(study) -> str:
             else "each wheelset's roll load transfer of its lateral forces")
     if lateral.coupling == "two_way":
         return (f"two-way coupling: Q(t) from the vertical run with {what} on its wheels, the two runs "
-                f"repeated until Q settled (the rails and sleepers take the transfer)")
-    return f"one-way coupling: Q(t) from the vertical run, plus {what}"
+                f"repeated until the transfer settled (the rails and sleepers take it)")
+    return (f"one-way coupling: Q(t) from the vertical run, plus {what} (the vertical run's "
+            f"rail seat and ballast forces without it)")
 
 
 def _lateral(ctx: Context) -> None:
@@ -959,9 +960,10 @@ def _lateral(ctx: Context) -> None:
         if passes.size:
             counts = ", ".join(f"{n} passes {k} run{'s' if k > 1 else ''}"
                                for n, k in zip(*np.unique(passes, return_counts=True)))
-            section.text(f"Two-way coupling: each run's vertical and lateral runs were made until no "
-                         f"wheel's Q moved by more than {COUPLING_TOLERANCE:g} of the largest static "
-                         f"wheel load between two passes ({counts}); a run that did not settle in "
+            section.text(f"Two-way coupling: each run's vertical and lateral runs were made until the "
+                         f"lateral run's load transfer differed from the one its vertical run carried "
+                         f"by no more than {COUPLING_TOLERANCE:g} of the largest static wheel load "
+                         f"({counts}); a run that did not settle in "
                          f"{COUPLING_MAX_PASSES} is a failed lateral run.")
     rows = []
     for against, hue in (("speed_kmh", CONICITY_DIM), (CONICITY_DIM, "speed_kmh")):
