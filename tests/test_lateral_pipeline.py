@@ -992,6 +992,21 @@ def test_coupling__one_way_by_default_two_way_when_asked_refused_unless_it_can_b
         parse_study(raw)
 
 
+def test_run_header__says_how_the_load_transfer_reaches_the_track():
+    # `railsweep run` names the coupling: a one-way study's track forces leave the transfer out
+    from railsweep.pipeline.execute.labels import header_lines
+    raw = small(realisations=1)
+    assert header_lines(parse_study(raw))[-1].startswith(
+        "lateral: one-way: each wheelset's roll load transfer in the lateral run's Q only, the "
+        "vertical run's track forces without it")
+    raw["model"]["lateral"]["coupling"] = "two_way"
+    assert header_lines(parse_study(raw))[-1].startswith(
+        "lateral: two-way coupled: the vertical run's wheels take each wheelset's roll load transfer")
+    raw["model"]["lateral"].update(coupling="one_way", load_transfer=False)
+    assert header_lines(parse_study(raw))[-1].endswith("no load transfer ([model.lateral] load_transfer)")
+    assert not any(line.startswith("lateral:") for line in header_lines(parse_study(small(lateral=False))))
+
+
 def test_cell__two_way_coupled_runs_stepped_together_are_each_runs_own():
     # the cell's runs go through coupling.couple together (vertical and lateral batches, each run
     # settling on its own) and each stored value is that of the run alone; the vertical run's own

@@ -63,8 +63,23 @@ def grid_lines(space: RunSpace) -> list:
 def header_lines(study: StudySpec) -> list:
     """The first lines of ``railsweep run``: the store path and the grid."""
     space = RunSpace(study)
-    return [f"store: {study.store}", f"grid of study {study.name} ({space.size} runs):",
-            *grid_lines(space), f"track: {window_note(space)}"]
+    lines = [f"store: {study.store}", f"grid of study {study.name} ({space.size} runs):",
+             *grid_lines(space), f"track: {window_note(space)}"]
+    if study.model.lateral is not None:
+        lines.append(f"lateral: {coupling_note(study.model.lateral)}")
+    return lines
+
+
+def coupling_note(lateral) -> str:
+    """How a ``[model.lateral]`` study's runs pass the roll load transfer (``LateralSpec``)."""
+    if not lateral.load_transfer:
+        return "the lateral run on the vertical run's Q, no load transfer ([model.lateral] load_transfer)"
+    if lateral.coupling == "two_way":
+        return ("two-way coupled: the vertical run's wheels take each wheelset's roll load transfer, "
+                "the two runs repeated until it settles (about 2 passes)")
+    return ("one-way: each wheelset's roll load transfer in the lateral run's Q only, the vertical "
+            "run's track forces without it ([model.lateral] coupling = \"two_way\" on two rails "
+            "gives it to them, at about twice the cost)")
 
 
 def window_note(space: RunSpace) -> str:
