@@ -11,9 +11,11 @@ track with flange contact, one-way coupled through each wheel's Q(t)).
     python benchmarks/bench_lateral.py [--quick] [--wait-quiet SECONDS]
 
 Measured: the process CPU time (``time.process_time``) of the whole ``simulate`` call, with the
-``lateral`` option and without it, in alternated rounds (the order flipped every round; 5
-rounds, 3 with ``--quick``) after a warm-up call of each; the median of the per-round ratios.
-Inside the lateral call, ``lateral_run.run_from_vertical`` (the lateral run: its inputs, the
+``lateral`` option (one-way, the study's), without it, and with it two-way coupled
+(``coupling="two_way"``: the vertical and lateral runs repeated until the load transfer settles,
+kernels/coupling.py), in rounds that run the three calls in rotated order (5 rounds, 3 with
+``--quick``) after a warm-up call of each; the median of the per-round ratios.
+Inside the lateral call, ``coupling.run_batch_from_vertical`` (the lateral run: its inputs, the
 kernel, the result) and ``lateral_run._call_kernel`` (the kernel, summed over the segments of a
 windowed run) are timed too. The lateral run takes the study's window choice as the pipeline
 does (``lateral_window``: where the lateral window is shorter than the track). For diagnosis,
@@ -53,6 +55,7 @@ Section ``lateral`` of benchmarks/results.json.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -64,7 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as common  # noqa: E402
 from bench_kernel import repeated_band_solves, repeated_copies  # noqa: E402
 
-from railsweep.kernels import lateral_run, simulate  # noqa: E402
+from railsweep.kernels import coupling, lateral_run, simulate  # noqa: E402
 from railsweep.kernels import banded  # noqa: E402
 from railsweep.kernels.banded import band_factor  # noqa: E402
 
@@ -94,11 +97,12 @@ def run_inputs(speed_kmh: float):
 
 @contextlib.contextmanager
 def lateral_timers():
-    """Wrap ``lateral_run.run_from_vertical`` and ``lateral_run._call_kernel`` so every call's
-    process CPU time [s] is appended to the yielded dict's lists."""
-    names = ("run_from_vertical", "_call_kernel")
-    originals = {name: getattr(lateral_run, name) for name in names}
-    times = {name: [] for name in names}
+    """Wrap ``coupling.run_batch_from_vertical`` (the lateral runs of a ``simulate`` call, which
+    ``coupling.lateral_pass`` makes) and ``lateral_run._call_kernel`` so every call's process
+    CPU time [s] is appended to the yielded dict's lists."""
+    places = {"lateral_runs": (coupling, "run_batch_from_vertical"), "_call_kernel": (lateral_run, "_call_kernel")}
+    originals = {name: getattr(module, attribute) for name, (module, attribute) in places.items()}
+    times = {name: [] for name in places}
 
     def timer(name, original):
         def timed(*args, **kwargs):
@@ -108,13 +112,13 @@ def lateral_timers():
             return value
         return timed
 
-    for name, original in originals.items():
-        setattr(lateral_run, name, timer(name, original))
+    for name, (module, attribute) in places.items():
+        setattr(module, attribute, timer(name, originals[name]))
     try:
         yield times
     finally:
-        for name, original in originals.items():
-            setattr(lateral_run, name, original)
+        for name, (module, attribute) in places.items():
+            setattr(module, attribute, originals[name])
 
 
 def timed_call(track, vehicle, kwargs):
@@ -225,16 +229,18 @@ def step_split(result, options, floor: float) -> dict:
 def measure(speed_kmh: float, rounds: int) -> dict:
     track, vehicle, kwargs = run_inputs(speed_kmh)
     vertical_kwargs = {key: value for key, value in kwargs.items() if key != "lateral"}
-    calls = {"lateral": kwargs, "vertical": vertical_kwargs}
+    two_way_kwargs = {**kwargs, "lateral": dataclasses.replace(kwargs["lateral"], coupling="two_way")}
+    calls = {"lateral": kwargs, "vertical": vertical_kwargs, "two_way": two_way_kwargs}
     for options in calls.values():               # compile / load every path once
         timed_call(track, vehicle, options)
-    seconds = {"lateral": [], "vertical": []}
-    parts = {"run_from_vertical": [], "_call_kernel": []}
-    result = None
+    seconds = {name: [] for name in calls}
+    parts = {"lateral_runs": [], "_call_kernel": []}
+    result = passes = None
+    names = list(calls)
     with common.LoadMonitor() as load:
         for round_ in range(rounds):
-            order = ("lateral", "vertical") if round_ % 2 == 0 else ("vertical", "lateral")
-            for name in order:
+            shift = round_ % len(names)           # each call first, second and last in turn
+            for name in names[shift:] + names[:shift]:
                 with lateral_timers() as times:
                     outcome, cpu = timed_call(track, vehicle, calls[name])
                 seconds[name].append(cpu)
@@ -242,7 +248,10 @@ def measure(speed_kmh: float, rounds: int) -> dict:
                     result = outcome
                     for part in parts:
                         parts[part].append(sum(times[part]))
+                elif name == "two_way":
+                    passes = outcome.lateral.passes
     ratios = np.array(seconds["lateral"]) / np.array(seconds["vertical"])
+    two_way_ratios = np.array(seconds["two_way"]) / np.array(seconds["vertical"])
     lateral = result.lateral
     n_steps = lateral.time.size - 1
     floor, n_dof, half_bandwidth = solve_floor(result, n_steps)
@@ -255,7 +264,9 @@ def measure(speed_kmh: float, rounds: int) -> dict:
         "with_lateral_s": float(np.median(seconds["lateral"])),
         "vertical_s": float(np.median(seconds["vertical"])),
         "ratio": float(np.median(ratios)), "ratios": ratios.tolist(),
-        "lateral_run_s": float(np.median(parts["run_from_vertical"])),
+        "two_way_s": float(np.median(seconds["two_way"])), "two_way_passes": passes,
+        "two_way_ratio": float(np.median(two_way_ratios)), "two_way_ratios": two_way_ratios.tolist(),
+        "lateral_run_s": float(np.median(parts["lateral_runs"])),
         "lateral_kernel_s": kernel,
         "lateral_kernel_us_per_step": kernel / n_steps * 1e6,
         "bare_solve_us_per_step": floor * 1e6,
@@ -267,10 +278,14 @@ def measure(speed_kmh: float, rounds: int) -> dict:
           f"(half bandwidth {half_bandwidth}), vertical run on the moving window: {entry['moving_window']}, "
           f"lateral run on {entry['lateral_window']}; "
           f"{entry['steps_in_flange_contact']} steps with a flange in contact")
-    common.table(["round", "with lateral s", "vertical alone s", "ratio"],
-                 [[r + 1, a, b, a / b] for r, (a, b) in enumerate(zip(seconds["lateral"], seconds["vertical"]))])
+    common.table(["round", "with lateral s", "vertical alone s", "ratio", "two-way s", "two-way ratio"],
+                 [[r + 1, a, b, a / b, c, c / b] for r, (a, b, c) in
+                  enumerate(zip(seconds["lateral"], seconds["vertical"], seconds["two_way"]))])
     print(f"median: with lateral {entry['with_lateral_s']:.2f} s, vertical alone {entry['vertical_s']:.2f} s, "
           f"ratio {entry['ratio']:.3f} (target <= {TARGET_RATIO}: {common.verdict(entry['ratio'] <= TARGET_RATIO)})")
+    print(f"two-way coupled ({passes} passes of both runs): {entry['two_way_s']:.2f} s, "
+          f"{entry['two_way_ratio']:.3f}x the vertical run alone (no target: each pass is a vertical and a "
+          f"lateral run)")
     print(f"the lateral run {entry['lateral_run_s']:.2f} s: kernel {kernel:.2f} s "
           f"({entry['lateral_kernel_us_per_step']:.1f} us/step = {entry['kernel_over_bare_solve']:.2f}x one bare "
           f"banded solve of the whole lateral track's step matrix, {entry['bare_solve_us_per_step']:.1f} us), its inputs and result "
@@ -413,7 +428,8 @@ def main(argv=None) -> int:
     first = section["points"][f"{speeds[0]:g} km/h"]
     section["ratio"] = first["ratio"]
     print(f"\nwith the lateral run / the vertical run alone at {speeds[0]:g} km/h: {first['ratio']:.3f} "
-          f"(target <= {TARGET_RATIO}: {common.verdict(first['ratio'] <= TARGET_RATIO)})")
+          f"(target <= {TARGET_RATIO}: {common.verdict(first['ratio'] <= TARGET_RATIO)}); two-way coupled "
+          f"{first['two_way_ratio']:.3f} ({first['two_way_passes']} passes)")
     section["window"] = window_costs(bool(args.quick), rounds)
     section["batch"] = batch_costs(bool(args.quick), rounds)
     section["environment"] = common.environment()
