@@ -104,7 +104,6 @@ def _two_way(setups, results, options, runs, solve) -> list:
     while pending:
         loaded = []
         for r in pending:
-            carried[r] = lateral[r].transfer_history()
             load = np.zeros((setups[r].n_steps + 1, setups[r].vehicle.n_wheels))
             load[:, wheels[r]] = carried[r]
             loaded.append(with_wheel_load(setups[r], load))
@@ -126,14 +125,17 @@ def _two_way(setups, results, options, runs, solve) -> list:
 def _unsettled(runs, lateral, carried, setups, passes) -> list:
     """The runs whose last lateral run's transfer differs from the one their last vertical run
     carried by more than TOLERANCE of the largest static wheel load at some step and wheel, and
-    that may pass again; those that may not get the status COUPLING_NOT_CONVERGED."""
+    that may pass again: their next vertical run carries the new transfer (``carried[r]``, set
+    here); those that may not get the status COUPLING_NOT_CONVERGED."""
     going = []
     for r in runs:
         limit = TOLERANCE * setups[r].vehicle.wheel_loads.max()
-        if np.abs(lateral[r].transfer_history() - carried[r]).max() <= limit:
+        transfer = lateral[r].transfer_history()
+        if np.abs(transfer - carried[r]).max() <= limit:
             continue
         if passes[r] < MAX_PASSES:
             going.append(r)
+            carried[r] = transfer
         else:
             lateral[r] = dataclasses.replace(lateral[r], status=COUPLING_NOT_CONVERGED)
     return going
