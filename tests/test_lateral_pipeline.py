@@ -1232,9 +1232,8 @@ def test_analysis_notebook__draws_the_lateral_views_of_a_lateral_store(tmp_path,
     # studies/analysis.ipynb on a lateral study's store (two speeds, two conicities, the rigid
     # track's critical speed): no error; its Prud'homme line is the limit the store's own ratio
     # implies (sum Y over its ratio), and its critical speeds are the store's in km/h
-    import nbclient
-    import nbformat
     import xarray as xr
+    from notebooks import run_analysis_notebook
 
     from railsweep.pipeline.cli import main
     raw = small(alignment=True, realisations=2, speeds=(160.0, 200.0), store=(tmp_path / "l.zarr").as_posix())
@@ -1242,17 +1241,11 @@ def test_analysis_notebook__draws_the_lateral_views_of_a_lateral_store(tmp_path,
     raw["model"]["lateral"]["stability"] = "rigid"
     (tmp_path / "l.toml").write_text(_toml(raw))
     assert main(["run", str(tmp_path / "l.toml"), "--no-progress", "--workers", "1"]) == 0
-    monkeypatch.setenv("RAILSWEEP_STORE", str(tmp_path / "l.zarr"))
-    notebook = nbformat.read(REPO / "studies" / "analysis.ipynb", as_version=4)
-    notebook.cells.append(nbformat.v4.new_code_cell(
-        "print('LIMITS', limits['track_shifting_force_p9985'][2], frame['critical speed [km/h]'].max())"))
-    client = nbclient.NotebookClient(notebook, kernel_name="python3", timeout=180,
-                                     resources={"metadata": {"path": str(REPO / "studies")}})
-    client.execute()
-    outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
+    outputs, printed, _ = run_analysis_notebook(
+        tmp_path / "l.zarr", monkeypatch,
+        "print('LIMITS', limits['track_shifting_force_p9985'][2], frame['critical speed [km/h]'].max())")
     assert not [o for o in outputs if o.get("output_type") == "error"]
     assert sum("image/png" in o.get("data", {}) for o in outputs) >= 4   # envelope, effects, lateral, stability
-    printed = "".join(o.get("text", "") for o in notebook.cells[-1].outputs)
     prudhomme_kn, critical_kmh = map(float, printed.split("LIMITS")[1].split())
     ds = xr.open_zarr(tmp_path / "l.zarr")
     implied = (ds["track_shifting_force_p9985"] / ds["track_shifting_force_ratio_p9985"]).values / 1e3

@@ -834,26 +834,17 @@ def test_report_of_tiny_study__resimulated_histories_and_header(tiny_store, tmp_
 
 @pytest.mark.slow
 def test_analysis_notebook__executes_against_tiny_store(tiny_store, monkeypatch):
-    import nbclient
-    import nbformat
-    monkeypatch.setenv("RAILSWEEP_STORE", str(tiny_store))
-    notebook = nbformat.read(REPO / "studies" / "analysis.ipynb", as_version=4)
+    from notebooks import run_analysis_notebook
     # the main-effects heatmap's tick labels leave the figure to the cells (#27: they filled
     # 70 % of its width): measured on the drawn figure, in a cell run after the notebook's
-    notebook.cells.append(nbformat.v4.new_code_cell(
+    outputs, printed, source = run_analysis_notebook(tiny_store, monkeypatch, (
         "fig.draw_without_rendering()\n"
         "labels = max(t.get_window_extent().width for t in ax.get_yticklabels())\n"
         "cells = ax.get_window_extent().width\n"
         "print('WIDTHS', labels / fig.bbox.width, cells / fig.bbox.width)"))
-    client = nbclient.NotebookClient(notebook, kernel_name="python3", timeout=180,
-                                     resources={"metadata": {"path": str(REPO / "studies")}})
-    client.execute()
-    outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
     assert not [o for o in outputs if o.get("output_type") == "error"]
-    printed = "".join(o.get("text", "") for o in notebook.cells[-1].outputs)
     labels, cells = map(float, printed.split("WIDTHS")[1].split())
     assert labels < 0.3 and cells > 0.4, printed
-    source = "\n".join(cell.source for cell in notebook.cells)
     assert "report" not in re.findall(r"from railsweep\.pipeline import (\w+)", source)
 
 
