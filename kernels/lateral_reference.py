@@ -35,7 +35,7 @@ table's segment at that wheel's relative displacement of the last step
 initial state), which is how the lateral run makes a table's step affine; the creepages and
 the gravitational force Q_i F_g/Q(d_i) are written here from the table's definitions. With
 saturation the factors are iterated to the fixed point the kernel solves (each iterate a full
-sparse solve), to ``REFERENCE_TOLERANCE``. The start is the kernel's: at rest, the forces of
+sparse solve, from the last solve's factors), to ``REFERENCE_TOLERANCE``. The start is the kernel's: at rest, the forces of
 the initial state solved with their clamped field, M a0 = F + B p0 - C v0 - K u0.
 
 Flange contact: the flange spring of each wheel in contact, -k_f (d - s c) on its P_y, is one
@@ -221,9 +221,11 @@ class _Step:
         return self.step_loads[i] * self.table_value(i, "gravitational_force", relative)
 
 
-def _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, active):
+def _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, active, factors):
     """(a, p, converged) of the coupled system at the flange contacts active, the saturation
-    factors iterated to their fixed point (one full sparse solve per iterate)."""
+    factors iterated to their fixed point (one full sparse solve per iterate) from ``factors``,
+    the last solve's (updated in place: the fixed point is the same to REFERENCE_TOLERANCE, and
+    a step's start so near it takes a few iterates where one at 1 takes many)."""
     b, _, _, o_p, _ = operators
     n_w = setup.vehicle.n_wheels
     k = 2 * n_w
@@ -235,7 +237,7 @@ def _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, activ
         solution = spla.spsolve(matrix, np.concatenate([rhs, law @ observed + p0]))
         return solution[:-k], solution[-k:]
 
-    scale = np.ones(n_w)
+    scale = factors.copy()
     for _ in range(REFERENCE_MAX_ITER):
         a, p = solve(scale)
         if setup.friction is None:
@@ -247,15 +249,17 @@ def _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, activ
         change = np.abs(factors - scale).max()
         scale = factors
         if change <= REFERENCE_TOLERANCE:
+            factors[:] = scale
             return (*solve(scale), True)
     return a, p, False
 
 
-def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, previous, loads):
+def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, factors, previous, loads):
     """The coupled system of step t: lhs a - B p = rhs and p = G (O_u (known_u + a_u a) + O_v
     (known_v + a_v a) + O_p p + o) + p0, iterated on the saturation factors and on the flange
     contacts (active, updated in place: from the last step's set until it repeats; a wheel is
-    in contact when s d > c). known = (known_u, known_v); previous: each wheel's relative
+    in contact when s d > c; factors, the saturation factors, likewise from the last solve's).
+    known = (known_u, known_v); previous: each wheel's relative
     displacement d [m] a table is linearised about (:class:`_Step`), or None for the start's,
     d of the known state without the clamped field; loads: each wheel's Q [N] at this step.
     Returns (a, p, flange force, d, converged)."""
@@ -271,7 +275,8 @@ def _solve_coupled(setup, t, lhs, rhs, a_u, a_v, known, active, previous, loads)
     coupling = a_u * o_u + a_v * o_v
     side = np.where(np.arange(n_w) % 2 == 0, 1.0, -1.0)
     for _ in range(REFERENCE_MAX_ITER):
-        a, p, converged = _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, active)
+        a, p, converged = _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, active,
+                                           factors)
         obs = (observed + coupling @ a + o_p @ p).reshape(n_w, OBSERVATIONS)
         relative = obs[:, 0] + obs[:, 4] + obs[:, 7] - obs[:, 8]
         if not converged or not setup.flange_contact:
@@ -325,6 +330,7 @@ def run_reference(setup):
     out_flange = np.zeros((n_records, n_w))
     out_load = np.zeros((n_records, n_w))
     active = np.zeros(n_w, bool)
+    factors = np.ones(n_w)   # the saturation factors of the last solve (_solve_saturated)
     failed = False, out_force, out_rail, out_vehicle, out_flange, out_load
 
     def record(t, p, u, v, a, flange, loads):
@@ -340,7 +346,7 @@ def run_reference(setup):
     # no contact forces before the start; the vehicle's initial state, its acceleration not yet known
     loads = _wheel_loads(setup, 0, np.zeros(2 * n_w), (u[n_t:], v[n_t:], np.zeros(n_v)))
     a, p, flange, relative, converged = _solve_coupled(setup, 0, mass, force - damping @ v - stiffness @ u,
-                                                       0.0, 0.0, (u, v), active, None, loads)
+                                                       0.0, 0.0, (u, v), active, factors, None, loads)
     if not converged:
         return failed
     record(0, p, u, v, a, flange, loads)
@@ -357,7 +363,8 @@ def run_reference(setup):
             rhs += alpha / (1.0 + alpha) * (damping @ v + stiffness @ u - _step_operators(setup, t - 1)[0] @ p)
         loads = _wheel_loads(setup, t, p, (u[n_t:], v[n_t:], a[n_t:]))
         a, p, flange, relative, converged = _solve_coupled(setup, t, lhs, rhs, beta * dt * dt, gamma * dt,
-                                                           (u_predicted, v_predicted), active, relative, loads)
+                                                           (u_predicted, v_predicted), active, factors, relative,
+                                                           loads)
         if not converged:
             return failed
         u = u_predicted + beta * dt * dt * a

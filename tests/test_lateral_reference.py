@@ -72,9 +72,10 @@ def test_linear_creep_on_the_discrete_track__kernel_equals_the_reference():
 
 def test_saturated_creep__kernel_equals_the_reference():
     fast, reference = _both(rail_profiles=_alignment(12e-3), friction_coefficient=0.15)
-    linear = lr.run_lateral(_bogie_vehicle(), _track(), SPEED, DT, N_STEPS, START, WHEEL_LOAD,
-                            rail_profiles=_alignment(12e-3), solver="reference")
     # saturation matters in this run: the linear law's forces differ by more than 5 % of the peak
+    # (the linear run from the kernel, which the tests above hold to the reference at 1e-9)
+    linear = lr.run_lateral(_bogie_vehicle(), _track(), SPEED, DT, N_STEPS, START, WHEEL_LOAD,
+                            rail_profiles=_alignment(12e-3))
     peak = np.abs(reference.lateral_force).max()
     assert np.abs(linear.lateral_force - reference.lateral_force).max() > 0.05 * peak
     _assert_same(fast, reference)
