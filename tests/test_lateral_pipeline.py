@@ -608,6 +608,23 @@ def test_verify__finds_the_lateral_store_whole_and_a_lost_lateral_value(lateral_
     assert any("max_derailment_quotient" in line for line in store.verify(damaged))
 
 
+def test_complete_store__not_damaged_where_a_summary_is_nan_by_definition(lateral_store):
+    # the instability criterion is NaN in every run of this short window, so its chunks hold
+    # nothing but the fill value; they are written all the same, or a resume would take the
+    # missing chunk for a lost one and run the whole study again
+    from railsweep.pipeline import store
+    from railsweep.pipeline.space import RunSpace
+    from railsweep.pipeline.variables import INSTABILITY_SUMMARIES
+    path, study = lateral_store
+    space = RunSpace(study)
+    done = store.read_batch_done(path, space.n_batches)
+    assert done.all()
+    import xarray as xr
+    ds = xr.open_zarr(path)
+    assert all(np.isnan(ds[name].values).all() for name in INSTABILITY_SUMMARIES)
+    assert store.damaged_batches(path, space, done) == {}
+
+
 def test_instability_criterion__expected_finite_in_a_window_of_100_m_or_more():
     from railsweep.pipeline import store
     from railsweep.pipeline.variables import INSTABILITY_SUMMARIES

@@ -334,7 +334,7 @@ def grow(path, study: StudySpec, ident: dict, grows: list) -> tuple[RunSpace, np
             for _, _, block in moves:
                 source = chunk_file_path(path, old_array, block + trailing)
                 if not source.exists():
-                    continue   # a chunk of fill values (e.g. all runs failed): not stored
+                    continue   # a batch whose runs all failed (or an older store's chunk of fill values)
                 target = chunk_file_path(partial, new_array, block + trailing)
                 target.parent.mkdir(parents=True, exist_ok=True)
                 try:
@@ -372,6 +372,7 @@ def _copy_batches(old_array, new_array, old_space: RunSpace, new_space: RunSpace
     if not moves:
         return
     values = np.full(new_array.shape, new_array.fill_value, dtype=new_array.dtype)
+    new_array = new_array.with_config({"write_empty_chunks": True})   # as write_batch writes them
     old_values = np.asarray(old_array[...])
     trailing = (slice(None),) * (old_array.ndim - len(old_space.names))
     for old_batch, new_batch, _ in moves:

@@ -179,7 +179,8 @@ def _rewrite_shard(path: Path, space: RunSpace, name: str, shard: tuple) -> list
     shorter than its chunk index keeps nothing. Returns the batches whose chunk is not kept
     (their values are lost: rerun them)."""
     import zarr
-    array = zarr.open_array(path / name, mode="r+")
+    # a kept chunk of fill values is written again, as write_batch writes it
+    array = zarr.open_array(path / name, mode="r+").with_config({"write_empty_chunks": True})
     kind = _grid_kind(space, tuple(array.metadata.dimension_names or ()))
     per_shard = tuple(s // c for s, c in zip(array.shards, array.chunks))
     chunk_grid = tuple(-(-n // c) for n, c in zip(array.shape, array.chunks))
@@ -331,7 +332,7 @@ def damaged_batches(path, space: RunSpace, done: np.ndarray) -> dict:
     with_ok = [b for b in batches if b not in damaged and (statuses[b] == OK).any()]
     _, ds = memory
     summaries = summaries_of(space.study)   # without the NaN-by-definition ones
-    if "run_warnings" in group:   # all zero (no chunk) is normal: only a decode can fail
+    if "run_warnings" in group:   # no chunk in stores written before every chunk was: only a decode can fail
         for b, values in read_blocks(group["run_warnings"], with_ok).items():
             if values is None:
                 damaged.setdefault(b, "run_warnings chunk unreadable")

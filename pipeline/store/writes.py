@@ -82,7 +82,9 @@ def write_batch(path, space: RunSpace, batch: int, values: dict, study_hash: str
         if token is not None:
             _check_owner(path, batch, study_hash, token)
         try:
-            xr.Dataset(data).to_zarr(path, region=region, consolidated=False)
+            # every chunk of the batch written, one of fill values too (a summary that is NaN by
+            # definition): damaged_batches takes a missing chunk for a lost one
+            xr.Dataset(data).to_zarr(path, region=region, consolidated=False, write_empty_chunks=True)
             zarr.open_array(path / BATCH_DONE, mode="r+")[batch] = 1
         except Exception as error:   # noqa: BLE001 - any failed write: undo, then say why
             cause = describe_error(error)
