@@ -275,7 +275,8 @@ def with_yaw_dampers(vehicle: LateralVehicle, frame_yaw_dofs, body_yaw_dof: int 
                    roll_moments=roll)
 
 
-def lateral_vehicle(name: str, conicity: float | None, geometry=None, **overrides) -> LateralVehicle:
+def lateral_vehicle(name: str, conicity: float | None, geometry=None, axle_load: float | None = None,
+                    **overrides) -> LateralVehicle:
     """The lateral vehicle a study names (``names.LATERAL_VEHICLES``) at the equivalent conicity
     lambda [-]: ``"wheelset"`` (:func:`benchmark_wheelset` on its primary suspension to a frame
     running straight, one wheelset at offset 0), ``"bogie"`` (:func:`benchmark_bogie`, wheelsets
@@ -288,7 +289,8 @@ def lateral_vehicle(name: str, conicity: float | None, geometry=None, **override
     a lone wheelset has no frame for them); secondary_height and frame_height [m] above the
     rail, both given: the frames' roll moments pass to the wheel loads (:func:`benchmark_car`;
     a lone wheelset has no frame). geometry: a wheel-rail geometry instead of the
-    conical one at ``conicity`` (then None), as :func:`benchmark_wheelset`."""
+    conical one at ``conicity`` (then None), as :func:`benchmark_wheelset`; axle_load [N]: the
+    static axle load the creep coefficients are taken at (default the benchmark's masses)."""
     from .lateral_run import FLANGE_FIELDS, bogie_vehicle, wheelset_vehicle
     from .names import LATERAL_VEHICLES
     flange = {key: overrides.pop(key) for key in FLANGE_FIELDS if key in overrides}
@@ -302,11 +304,11 @@ def lateral_vehicle(name: str, conicity: float | None, geometry=None, **override
         raise ValueError("lateral.secondary_height, lateral.frame_height: both, for a vehicle with a bogie "
                          f"frame (bogie or benchmark_car), got {sorted(heights)} for {name!r}")
     if name == "wheelset":
-        vehicle = wheelset_vehicle(benchmark_wheelset(conicity, geometry=geometry, **overrides))
+        vehicle = wheelset_vehicle(benchmark_wheelset(conicity, axle_load, geometry, **overrides))
     elif name == "bogie":
-        vehicle = bogie_vehicle(benchmark_bogie(conicity, geometry=geometry, **overrides), **heights)
+        vehicle = bogie_vehicle(benchmark_bogie(conicity, axle_load, geometry, **overrides), **heights)
     elif name == "benchmark_car":
-        vehicle = benchmark_car(conicity, geometry=geometry, **heights, **overrides)
+        vehicle = benchmark_car(conicity, axle_load, geometry, **heights, **overrides)
     else:
         raise ValueError(f"lateral.vehicle must be one of {LATERAL_VEHICLES}, got {name!r}")
     if dampers:

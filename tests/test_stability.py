@@ -51,6 +51,9 @@ def test_stability_wheelset__says_when_there_is_no_critical_speed_in_the_range(c
     (["--conicity", "0.2", "--min-kmh", "500", "--max-kmh", "100"], "--min-kmh and --max-kmh"),
     (["--conicity", "0.2", "--axle-load-kn", "-3"], "--axle-load-kn must be > 0 kN"),
     (["--conicity", "0.2", "--pad-lateral-stiffness-mn", "0"], "--pad-lateral-stiffness-mn must be > 0"),
+    (["--conicity", "0.2", "--yaw-damper-damping-kn", "-3"], "--yaw-damper-damping-kn must be > 0 kN s/m"),
+    (["--conicity", "0.2", "--vehicle", "wheelset", "--yaw-damper-stiffness-mn", "6"],
+     "the wheelset has no bogie frame for yaw dampers"),
 ])
 def test_stability_bad_input__one_line_error(args, expected, capsys):
     assert main(["stability", *args]) == 2
@@ -59,8 +62,23 @@ def test_stability_bad_input__one_line_error(args, expected, capsys):
 
 
 def test_stability_car__prints_the_15_dof_cars_rigid_critical_speed(capsys):
-    assert main(["stability", "--vehicle", "car", "--conicity", "0.3"]) == 0
+    assert main(["stability", "--vehicle", "benchmark_car", "--conicity", "0.3"]) == 0
     printed, _ = _printed(capsys)
     car = lv.benchmark_car(0.3)
     speed, frequency = st.rigid_critical_speed(car, lv.benchmark_axle_load(), 10 / 3.6, 1000 / 3.6)
     assert printed["rigid"] == (pytest.approx(speed * 3.6, abs=0.051), pytest.approx(frequency, abs=0.0051))
+
+
+def test_stability_car_with_yaw_dampers__is_the_stability_studys_cell(capsys):
+    # the lateral_stability study's vehicle and field names: benchmark_car, a pair of yaw
+    # dampers per bogie of the given damping and end stiffness, built here from the frames' and
+    # body's yaw DOFs as the study test builds them
+    assert main(["stability", "--vehicle", "benchmark_car", "--conicity", "0.1",
+                 "--yaw-damper-damping-kn", "250", "--yaw-damper-stiffness-mn", "20"]) == 0
+    printed, out = _printed(capsys)
+    car = lv.with_yaw_dampers(lv.benchmark_car(0.1), [4, 6], body_yaw_dof=2, damping=250e3, stiffness=20e6)
+    speed, frequency = st.rigid_critical_speed(car, lv.benchmark_axle_load(), 10 / 3.6, 1000 / 3.6)
+    assert printed["rigid"] == (pytest.approx(speed * 3.6, abs=0.051), pytest.approx(frequency, abs=0.0051))
+    assert "yaw dampers 250 kN s/m, end stiffness 20 MN/m" in out
+    plain, _ = st.rigid_critical_speed(lv.benchmark_car(0.1), lv.benchmark_axle_load(), 10 / 3.6, 1000 / 3.6)
+    assert printed["rigid"][0] > plain * 3.6   # the dampers delay hunting

@@ -1,14 +1,17 @@
 """``railsweep stability``: the linear critical speed and hunting frequency of a wheelset or bogie.
 
-    railsweep stability --vehicle wheelset|bogie|car --conicity 0.2 [--track rigid|flexible] \
-        [--axle-load-kn 109] [--min-kmh 10 --max-kmh 1000] \
+    railsweep stability --vehicle wheelset|bogie|benchmark_car --conicity 0.2 \
+        [--track rigid|flexible] [--axle-load-kn 109] [--min-kmh 10 --max-kmh 1000] \
+        [--yaw-damper-damping-kn 250 --yaw-damper-stiffness-mn 6] \
         [--pad-lateral-stiffness-mn 30 --ballast-lateral-stiffness-mn 50]
 
 The vehicle is the Manchester benchmark passenger vehicle's wheelset (on its primary suspension to
 a frame held straight), bogie (two wheelsets in the frame on the secondary suspension to a body
-held straight) or car (body lateral, roll and yaw on two bogies), with conical wheels of the given equivalent conicity
-(:mod:`railsweep.kernels.lateral_vehicles`, where the parameters and which of them are checked
-are listed). Prints the linear critical speed [km/h] and the hunting frequency [Hz] of the
+held straight) or benchmark_car (body lateral, roll and yaw on two bogies), named and built as a
+study's ``[model.lateral] vehicle`` is (:func:`railsweep.kernels.lateral_vehicles.lateral_vehicle`,
+where the parameters and which of them are checked are listed), with conical wheels of the given
+equivalent conicity and, with either yaw-damper option, a pair of yaw dampers per bogie (the
+study's ``yaw_damper_damping`` and ``yaw_damper_stiffness``; the other value the default). Prints the linear critical speed [km/h] and the hunting frequency [Hz] of the
 least-damped eigenvalue on rigid track (:mod:`railsweep.kernels.lateral_stability`), and with
 ``--track flexible`` also on the flexible lateral track: each rail a beam on the lateral pads,
 sleepers and ballast (:class:`railsweep.kernels.lateral_track.LateralTrack` defaults unless
@@ -21,9 +24,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from railsweep.kernels.names import STABILITY_SEARCH_KMH, STABILITY_TRACKS
+from railsweep.kernels.names import LATERAL_VEHICLES, STABILITY_SEARCH_KMH, STABILITY_TRACKS
 
-VEHICLES = ("wheelset", "bogie", "car")
+VEHICLES = LATERAL_VEHICLES
 TRACKS = STABILITY_TRACKS
 
 
@@ -33,7 +36,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "stability", help="linear critical speed and hunting frequency of a wheelset or bogie",
         description=__doc__.split("\n\n")[2])
     parser.add_argument("--vehicle", choices=VEHICLES, default="bogie",
-                        help="the benchmark's wheelset, bogie or whole car (15 DOFs; default bogie)")
+                        help="the benchmark's wheelset, bogie or whole car (15 DOFs), as a study names "
+                             "them (default bogie)")
     parser.add_argument("--conicity", type=float, required=True, help="equivalent conicity lambda (0, 1)")
     parser.add_argument("--track", choices=TRACKS, default="rigid",
                         help="rigid (default) or flexible: also on the flexible lateral track")
@@ -42,6 +46,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     low, high = STABILITY_SEARCH_KMH
     parser.add_argument("--min-kmh", type=float, default=low, help=f"lowest speed searched [km/h] ({low:g})")
     parser.add_argument("--max-kmh", type=float, default=high, help=f"highest speed searched [km/h] ({high:g})")
+    parser.add_argument("--yaw-damper-damping-kn", type=float, default=None,
+                        help="yaw dampers, a pair per bogie: each damper's damping [kN s/m] (with only "
+                             "the stiffness given: railsweep.kernels.lateral_vehicles.YAW_DAMPER's)")
+    parser.add_argument("--yaw-damper-stiffness-mn", type=float, default=None,
+                        help="yaw dampers: each damper's end (series) stiffness [MN/m] (with only the "
+                             "damping given: YAW_DAMPER's)")
     parser.add_argument("--pad-lateral-stiffness-mn", type=float, default=None,
                         help="flexible track: lateral pad stiffness per rail seat [MN/m] (default 30)")
     parser.add_argument("--ballast-lateral-stiffness-mn", type=float, default=None,
@@ -58,10 +68,21 @@ def _check(args) -> None:
                          f"{args.max_kmh!r}")
     if args.axle_load_kn is not None and not args.axle_load_kn > 0:
         raise ValueError(f"--axle-load-kn must be > 0 kN, got {args.axle_load_kn!r}")
-    for name in ("pad_lateral_stiffness_mn", "ballast_lateral_stiffness_mn"):
+    for name, unit in (("yaw_damper_damping_kn", "kN s/m"), ("yaw_damper_stiffness_mn", "MN/m"),
+                       ("pad_lateral_stiffness_mn", "MN/m"), ("ballast_lateral_stiffness_mn", "MN/m")):
         value = getattr(args, name)
         if value is not None and not value > 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0 MN/m, got {value!r}")
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0 {unit}, got {value!r}")
+    if args.vehicle == "wheelset" and _dampers(args):
+        raise ValueError("--yaw-damper-damping-kn, --yaw-damper-stiffness-mn: the wheelset has no bogie "
+                         "frame for yaw dampers (accepted with --vehicle bogie or benchmark_car)")
+
+
+def _dampers(args) -> dict:
+    """The yaw dampers' fields of lateral_vehicles.lateral_vehicle given on the command line [SI]."""
+    given = {"yaw_damper_damping": args.yaw_damper_damping_kn, "yaw_damper_stiffness": args.yaw_damper_stiffness_mn}
+    scale = {"yaw_damper_damping": 1e3, "yaw_damper_stiffness": 1e6}
+    return {key: value * scale[key] for key, value in given.items() if value is not None}
 
 
 def _critical_line(label: str, result) -> str:
@@ -74,20 +95,12 @@ def _critical_line(label: str, result) -> str:
 def run(args) -> int:
     """Print the critical speeds; 0, or 2 with a one-line message on stderr for a bad input."""
     from railsweep.kernels import lateral_stability, lateral_vehicles, presets
-    from railsweep.kernels.lateral_run import bogie_vehicle, wheelset_vehicle
     from railsweep.kernels.lateral_track import LateralTrack
     try:
         _check(args)
-        load = None if args.axle_load_kn is None else args.axle_load_kn * 1e3
-        if args.vehicle == "wheelset":
-            model = lateral_vehicles.benchmark_wheelset(args.conicity, load)
-            vehicle = wheelset_vehicle(model)
-        elif args.vehicle == "bogie":
-            model = lateral_vehicles.benchmark_bogie(args.conicity, load)
-            vehicle = bogie_vehicle(model)
-        else:
-            model = lateral_vehicles.benchmark_wheelset(args.conicity, load)   # its axle load
-            vehicle = lateral_vehicles.benchmark_car(args.conicity, load)
+        axle_load = lateral_vehicles.benchmark_axle_load() if args.axle_load_kn is None else args.axle_load_kn * 1e3
+        vehicle = lateral_vehicles.lateral_vehicle(args.vehicle, args.conicity, axle_load=axle_load,
+                                                   **_dampers(args))
         layers = {}
         if args.pad_lateral_stiffness_mn is not None:
             layers["pad_lateral_stiffness"] = args.pad_lateral_stiffness_mn * 1e6
@@ -97,10 +110,12 @@ def run(args) -> int:
     except ValueError as error:
         print(f"railsweep stability: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    axle_load = model.wheelset.axle_load if args.vehicle == "bogie" else model.axle_load
     low, high = args.min_kmh / 3.6, args.max_kmh / 3.6
+    dampers = {**lateral_vehicles.YAW_DAMPER, **_dampers(args)} if _dampers(args) else None
     print(f"vehicle: Manchester benchmark {args.vehicle}, equivalent conicity {args.conicity:g}, "
-          f"axle load {axle_load / 1e3:.1f} kN (railsweep.kernels.lateral_vehicles)")
+          f"axle load {axle_load / 1e3:.1f} kN (railsweep.kernels.lateral_vehicles)"
+          + ("" if dampers is None else f"; yaw dampers {dampers['yaw_damper_damping'] / 1e3:g} kN s/m, "
+             f"end stiffness {dampers['yaw_damper_stiffness'] / 1e6:g} MN/m, a pair per bogie"))
     rigid, flexible = lateral_stability.search_critical_speeds(
         vehicle, axle_load, track if args.track == "flexible" else None, low, high)
     print(_critical_line("rigid track", rigid))
