@@ -946,6 +946,12 @@ def test_shipped_stability_study__stores_each_cells_critical_speed(tmp_path):
     from railsweep.pipeline.report import write as report
     index = report.write_report(tmp_path / "stability.zarr", tmp_path / "report")
     assert (index.parent / "critical_speed.png").exists()
+    # one speed: the values are drawn against the other swept axis, one line per conicity
+    import json
+    records = {r["file"]: r for r in json.loads((index.parent / "figures.json").read_text())}
+    values = records["values_critical_speed.png"]
+    assert values["title"].endswith("vs lateral yaw damper stiffness")
+    assert "lateral yaw damper stiffness [N/m]" in values["texts"]
     table = pd.read_csv(index.parent / "critical_speed.csv")
     np.testing.assert_allclose(np.sort(table["critical speed [km/h]"].values),
                                np.sort(speeds.ravel() * 3.6), rtol=1e-12)

@@ -158,11 +158,11 @@ class Figures:
             c in self.ds.dims and c not in self.design.sweep and c not in rd.REPLICATION_DIMS)]
         return [d for d in dims + extra if d not in exclude and frame[d].nunique() > 1]
 
-    def with_labels(self, frame):
-        """A copy with 'hue' (level text) and 'facet' (words) columns."""
+    def with_labels(self, frame, exclude=()):
+        """A copy with 'hue' (level text) and 'facet' (words; not the dims ``exclude``) columns."""
         frame = frame.copy()
         frame["hue"] = frame[self.hue].map(rd.level_text) if self.hue else "all"
-        facets = self.facet_columns(frame)
+        facets = self.facet_columns(frame, exclude)
         if facets:
             frame["facet"] = frame.apply(lambda r: ", ".join(
                 f"{self._dim_words(d)} {rd.level_text(r[d])}" for d in facets), axis=1)
@@ -234,23 +234,37 @@ class Figures:
                    + (f"; one colour per {self.hue_label}" if self.hue else "") + ".")
         return self.save(grid.laid_out(), filename, title, caption)
 
+    def values_axis(self) -> str:
+        """The x axis of the deterministic values: the speed, or where the study has one speed
+        the numeric sweep axis of the most levels (not the hue's while another has levels),
+        so that a one-speed grid is drawn against what it varies."""
+        if self.design.sizes.get(SPEED, 1) > 1:
+            return SPEED
+        numeric = [d for d in self.design.sweep if d != SPEED and self.design.sizes[d] > 1
+                   and np.issubdtype(np.asarray(self.design.levels[d]).dtype, np.number)]
+        others = [d for d in numeric if d != self.hue] or numeric
+        return max(others, key=lambda d: self.design.sizes[d]) if others else SPEED
+
     def values(self, table, output: rd.Output, filename: str) -> dict:
         import seaborn as sns
-        frame = self.with_labels(table)
-        xs = SPEED in frame and frame[SPEED].nunique() > 1
+        x = self.values_axis()
+        frame = self.with_labels(table, exclude=(x,))
+        xs = x in frame and frame[x].nunique() > 1
         grid = facet_grid(frame, col="facet" if frame["facet"].nunique() > 1 else None,
                              col_wrap=3 if frame["facet"].nunique() > 3 else None, hue="hue",
                              palette=self._palette(frame), height=3.2, aspect=1.35,
                              sharey=False)
         if xs:
-            grid.map_dataframe(sns.lineplot, x=SPEED, y="value", marker="o",
+            grid.map_dataframe(sns.lineplot, x=x, y="value", marker="o",
                                estimator=None)
         else:
-            grid.map_dataframe(sns.scatterplot, x=SPEED, y="value")
+            grid.map_dataframe(sns.scatterplot, x=x, y="value")
         self._legend(grid)
         grid.set_titles(col_template="{col_name}")
-        grid.set_axis_labels("speed [km/h]", wrap(output.label, 38))
-        return self.save(grid.laid_out(), filename, f"{output.title} [{output.shown}] vs speed",
+        label = rd.axis_label(self.ds, x)
+        grid.set_axis_labels(label, wrap(output.label, 38))
+        return self.save(grid.laid_out(), filename,
+                         f"{output.title} [{output.shown}] vs {label.split(' [')[0]}",
                          "One run per grid point"
                          + (f", one colour per {self.hue_label}" if self.hue else "") + ".")
 

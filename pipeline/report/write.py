@@ -338,7 +338,8 @@ def _values(ctx: Context) -> None:
     import pandas as pd
     section = ctx.section("values")
     section.text("One run per grid point: the outputs themselves (no quantiles) against "
-                 "speed, one line per level of " + (ctx.figures.hue_label or "the study") + ".")
+                 + rd.axis_label(ctx.ds, ctx.figures.values_axis()).split(" [")[0]
+                 + ", one line per level of " + (ctx.figures.hue_label or "the study") + ".")
     tables, summary = [], []
     for output in ctx.outputs:
         table = rd.value_table(ctx.ds, output)
