@@ -66,37 +66,39 @@ OBSERVATIONS = 10             # per wheel: y, psi, y', psi', N u, N u', theta_r,
 
 
 def _wheel_rail_forces(setup, obs, scale, active):
-    """(p (2 n_wheels,), linear creep (Fx, Fy) (n_wheels, 2)) of the observations obs
-    (n_wheels, 10) at the saturation factors scale and the flange contacts active:
+    """(p (..., 2 n_wheels), linear creep (Fx, Fy) (..., n_wheels, 2)) of the observations obs
+    (..., n_wheels, 10), each set of the leading dims on its own, at the saturation factors scale
+    and the flange contacts active:
     P_y = e Fy + F_g - [active] k_f (d - s c), P_psi = e (-s b Fx + Mz) (lateral_run module
     docstring), with the step's coefficients and geometry (:class:`_Step`): F_g = -K_g(Q) d of
     a LinearGeometry, Q F_g/Q(d) of a table."""
     vehicle = setup.vehicle
     b = vehicle.geometry.half_gauge
-    p = np.zeros(2 * vehicle.n_wheels)
-    linear = np.zeros((vehicle.n_wheels, 2))
+    lead = obs.shape[:-2]
+    p = np.zeros(lead + (2 * vehicle.n_wheels,))
+    linear = np.zeros(lead + (vehicle.n_wheels, 2))
     for w in range(vehicle.n_wheelsets):
-        left, right = obs[2 * w], obs[2 * w + 1]
+        left, right = obs[..., 2 * w, :], obs[..., 2 * w + 1, :]
         # the rails as wheelrail_geometry sees them: lateral position (left positive), material
         # velocity and slope at each contact; the lateral track's u is positive to the right
-        rail = [o[8] - o[4] - o[7] for o in (left, right)]
-        velocity = [-o[5] for o in (left, right)]
-        slope = [o[9] - o[6] for o in (left, right)]
+        rail = [o[..., 8] - o[..., 4] - o[..., 7] for o in (left, right)]
+        velocity = [-o[..., 5] for o in (left, right)]
+        slope = [o[..., 9] - o[..., 6] for o in (left, right)]
+        motion = (left[..., 0], left[..., 1], left[..., 2], left[..., 3])
         if setup.table is None:
-            creepages = wheelset_creepages(setup.geometry, setup.speed, left[0], left[1], left[2], left[3],
-                                           rail, velocity, slope)
+            creepages = wheelset_creepages(setup.geometry, setup.speed, *motion, rail, velocity, slope)
         else:
-            creepages = _table_creepages(setup, w, left[0], left[1], left[2], left[3], rail, velocity, slope)
+            creepages = _table_creepages(setup, w, *motion, rail, velocity, slope)
         for side_index in range(2):
             i = 2 * w + side_index
             side = 1.0 - 2.0 * side_index
-            fx, fy, mz = (float(f) for f in linear_creep_forces(setup.coefficients[i], *creepages[side_index]))
-            linear[i] = fx, fy
-            relative = obs[i, 0] - rail[side_index]
-            p[2 * i] = scale[i] * fy + setup.gravitational_force(i, relative)
+            fx, fy, mz = linear_creep_forces(setup.coefficients[i], *creepages[side_index])
+            linear[..., i, 0], linear[..., i, 1] = fx, fy
+            relative = obs[..., i, 0] - rail[side_index]
+            p[..., 2 * i] = scale[i] * fy + setup.gravitational_force(i, relative)
             if active[i]:
-                p[2 * i] -= vehicle.flange_stiffness * (relative - side * vehicle.flange_clearance)
-            p[2 * i + 1] = scale[i] * (-side * b * fx + mz)
+                p[..., 2 * i] -= vehicle.flange_stiffness * (relative - side * vehicle.flange_clearance)
+            p[..., 2 * i + 1] = scale[i] * (-side * b * fx + mz)
     return p, linear
 
 
@@ -127,16 +129,12 @@ def _table_creepages(step, w, lateral, yaw, lateral_rate, yaw_rate, rail, veloci
 
 def _law_matrix(setup, scale, active):
     """(G (2 n_wheels, 10 n_wheels), p0): the wheel-rail forces p = G obs + p0 at fixed factors,
-    column by column from unit observations (the law is affine in them)."""
+    column by column from unit observations (the law is affine in them), all evaluated at once."""
     n_w = setup.vehicle.n_wheels
-    zero = np.zeros((n_w, OBSERVATIONS))
-    p0, _ = _wheel_rail_forces(setup, zero, scale, active)
-    law = np.empty((2 * n_w, n_w * OBSERVATIONS))
-    for j in range(n_w * OBSERVATIONS):
-        unit = zero.copy()
-        unit.flat[j] = 1.0
-        law[:, j] = _wheel_rail_forces(setup, unit, scale, active)[0] - p0
-    return law, p0
+    size = n_w * OBSERVATIONS
+    units = np.vstack([np.zeros(size), np.identity(size)]).reshape(1 + size, n_w, OBSERVATIONS)
+    p, _ = _wheel_rail_forces(setup, units, scale, active)
+    return (p[1:] - p[0]).T.copy(), p[0]
 
 
 def _full_matrices(setup):
