@@ -707,9 +707,11 @@ def test_report__lateral_section_for_lateral_studies_only(lateral_store, tmp_pat
     assert "their 0.15 % and 99.85 % values, sampled every 0.5 m of track" in page
     axle = float(ds["static_wheel_load"].values.reshape(-1, 2).sum(axis=1).max())
     assert f"{prudhomme_limit(axle) / 1e3:.1f} kN" in page
+    # a store without [model.lateral] has no lateral section to ask for
     plain, _ = _write_synthetic(tmp_path / "plain.zarr", "plain", "speed_kmh = [100, 200]", 4)
-    page = report.write_report(plain, tmp_path / "plain").read_text()
-    assert "lateral" not in set(re.findall(r'<section id="([^"]+)"', page))
+    with pytest.raises(ValueError, match="lateral"):
+        report.write_report(plain, tmp_path / "plain", sections=["lateral"])
+    assert not (tmp_path / "plain").exists()
 
 
 def _synthetic_store(raw, path, seed):
@@ -912,7 +914,7 @@ def test_shipped_stability_study__stores_each_cells_critical_speed(tmp_path):
     raw["axes"]["lateral.yaw_damper_stiffness"] = [2e6, 20e6]
     raw["model"].update(evaluation_length=2.0, run_in=2.0, boundary=3.0)
     raw["outputs"]["store"] = (tmp_path / "stability.zarr").as_posix()
-    raw["execution"]["batch_size"] = 4
+    raw["execution"].update(batch_size=4, workers=1)   # one batch: run in this process
     path = tmp_path / "stability.toml"
     path.write_text(_toml(raw))
     assert main(["run", str(path), "--no-progress"]) == 0
@@ -944,12 +946,16 @@ def test_shipped_stability_study__stores_each_cells_critical_speed(tmp_path):
     import pandas as pd
 
     from railsweep.pipeline.report import write as report
-    index = report.write_report(tmp_path / "stability.zarr", tmp_path / "report")
+    index = report.write_report(tmp_path / "stability.zarr", tmp_path / "report", sections=["lateral"])
     assert (index.parent / "critical_speed.png").exists()
-    # one speed: the values are drawn against the other swept axis, one line per conicity
-    import json
-    records = {r["file"]: r for r in json.loads((index.parent / "figures.json").read_text())}
-    values = records["values_critical_speed.png"]
+    # one speed: the values section draws against the other swept axis, one line per conicity
+    from railsweep.pipeline.report import data as rd
+    from railsweep.pipeline.report.figures import Figures
+    figures = Figures(tmp_path, ds, rd.design(ds))
+    assert figures.values_axis() == "lateral_yaw_damper_stiffness"
+    assert figures.hue == "lateral_conicity"
+    output = next(o for o in rd.outputs(ds) if o.name == "critical_speed")
+    values = figures.values(rd.value_table(ds, output), output, "values.png")
     assert values["title"].endswith("vs lateral yaw damper stiffness")
     assert "lateral yaw damper stiffness [N/m]" in values["texts"]
     table = pd.read_csv(index.parent / "critical_speed.csv")
