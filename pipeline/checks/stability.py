@@ -11,8 +11,9 @@ held straight) or benchmark_car (body lateral, roll and yaw on two bogies), name
 study's ``[model.lateral] vehicle`` is (:func:`railsweep.kernels.lateral_vehicles.lateral_vehicle`,
 where the parameters and which of them are checked are listed), with conical wheels of the given
 equivalent conicity and, with either yaw-damper option, a pair of yaw dampers per bogie (the
-study's ``yaw_damper_damping`` and ``yaw_damper_stiffness``; the other value the default). Prints the linear critical speed [km/h] and the hunting frequency [Hz] of the
-least-damped eigenvalue on rigid track (:mod:`railsweep.kernels.lateral_stability`), and with
+study's ``yaw_damper_damping`` and ``yaw_damper_stiffness``; the other value the default).
+Prints the linear critical speed [km/h] and the hunting frequency [Hz] of the least-damped
+eigenvalue on rigid track (:mod:`railsweep.kernels.lateral_stability`), and with
 ``--track flexible`` also on the flexible lateral track: each rail a beam on the lateral pads,
 sleepers and ballast (:class:`railsweep.kernels.lateral_track.LateralTrack` defaults unless
 given) smeared along the track, coupled to the wheels through its moving-load receptances at the
