@@ -63,7 +63,9 @@ chunk is small (the summaries, ``status``, ``run_warnings``, ``batch_done``: byt
 chunks of many batches in one Zarr v3 shard (:func:`shard_shape`: whole batches up to
 ``SHARD_BYTES`` uncompressed, so a study of up to ~100 000 runs has one file per such
 variable); histories, whose batch chunk is already large, are not sharded. A batch still
-writes exactly its own chunks, but writing a chunk rewrites its shard, so writes take turns
+writes exactly its own chunks, every one of them, one that holds only fill values too (a summary
+NaN by definition: zarr would leave it out, and :func:`damaged_batches` takes a missing chunk for
+a lost one), but writing a chunk rewrites its shard, so writes take turns
 under :func:`write_lock` (studies/quick.toml, 300 runs in 30 batches: 636 files, 135 kB of
 data, 4.9 MB on disk in 4 kB blocks with one file per chunk; 56 files, 170 kB, 0.7 MB with
 shards, the shards' chunk indexes being the extra bytes). A damaged shard file damages every batch with data in it: all of them are rerun. The
