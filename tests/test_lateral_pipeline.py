@@ -766,6 +766,31 @@ def test_report__draws_the_lateral_estimates_against_conicity_when_it_is_an_axis
                            & np.isclose(rows["lateral_conicity"].astype(float), conicity)]
                 assert len(row) == 1
                 assert float(row["value"].iloc[0]) == pytest.approx(largest[s, c], rel=1e-12)
+    assert "conical wheels of each run&#39;s equivalent conicity (an axis)" in index.read_text()
+
+
+def test_report__says_the_conicity_is_sampled_in_a_sensitivity_study(tmp_path):
+    # the lateral section's words: the conicity of each run, drawn by the samples, not the
+    # study's nominal value; the axle load and the Prud'homme limit it gives, both named
+    import re
+
+    from railsweep.kernels.running_safety import prudhomme_limit
+    from railsweep.pipeline import store
+    from railsweep.pipeline.report import write as report
+    raw = small(realisations=1, store=(tmp_path / "sobol.zarr").as_posix())
+    raw["sensitivity"] = {"n": 4, "parameters": {"lateral.conicity": {
+        "distribution": "uniform", "lower": 0.1, "upper": 0.3}}}
+    space, path, values, _ = _synthetic_store(raw, tmp_path / "sobol.zarr", seed=5)
+    values["status"] = np.zeros(space.shape, dtype="int8")
+    store.write_batch(path, space, 0, values)
+    page = report.write_report(path, tmp_path / "report", sections=["lateral"]).read_text()
+    lateral = page[page.index('<section id="lateral"'):]
+    text = re.sub(r"\s+", " ", lateral)
+    assert ("conical wheels of each run&#39;s equivalent conicity, a parameter the Sobol sensitivity "
+            "study&#39;s samples draw from its uniform distribution") in text
+    assert f"conicity {raw['model']['lateral']['conicity']:g}" not in text
+    axle = 2 * 54e3   # _synthetic_store's static wheel loads
+    assert f"P0 the static axle load ({axle / 1e3:.1f} kN here: a limit of {prudhomme_limit(axle) / 1e3:.1f} kN)" in text
 
 
 # --- deterministic lateral defects ------------------------------------------------------------

@@ -870,6 +870,7 @@ def _rails(ctx: Context) -> None:
 
 
 NADAL_LIMIT = 0.8   # EN 14363's (Y/Q)_lim (running_safety: Nadal's limit, flange ~70 deg)
+CONICITY_FIELD = "lateral.conicity"
 CONICITY_DIM = "lateral_conicity"   # the store dim of a "lateral.conicity" axis
 
 
@@ -939,11 +940,20 @@ def _lateral(ctx: Context) -> None:
                     f"(equivalent conicity {profile_geometry(lateral.profiles).conicity:.3g} at "
                     f"the centre)")
     else:
-        geometry = f"conical wheels of equivalent conicity {lateral.conicity:g}"
+        study = rd.study_of(ds)
+        sampled = {p.name: p for p in (study.sensitivity.parameters if study.sensitivity else ())}
+        if CONICITY_FIELD in {axis.name for axis in study.axes}:
+            geometry = "conical wheels of each run's equivalent conicity (an axis)"
+        elif CONICITY_FIELD in sampled:
+            geometry = (f"conical wheels of each run's equivalent conicity, a parameter the "
+                        f"{ctx.design.kind}'s samples draw from its "
+                        f"{sampled[CONICITY_FIELD].distribution} distribution")
+        else:
+            geometry = f"conical wheels of equivalent conicity {lateral.conicity:g}"
     transfer = load_transfer_words(rd.study_of(ds))
     section.text(f"Lateral run of the {lateral.vehicle} (Manchester benchmark) under each "
                  f"vertical run ({transfer}), "
-                 f"wheel-rail geometry {geometry} unless an axis varies it. Y/Q of each "
+                 f"wheel-rail geometry {geometry}. Y/Q of each "
                  f"wheel and the track-shifting force sum Y of each wheelset are low-passed at "
                  f"20 Hz and averaged over 2 m of track (EN 14363-style estimates); shown are "
                  f"{shown}, the largest over the wheels (wheelsets), the realisations and the "
@@ -952,7 +962,8 @@ def _lateral(ctx: Context) -> None:
                  f"section). "
                  f"Limits: Nadal's derailment limit Y/Q = {NADAL_LIMIT:g} and Prud'homme's "
                  f"track-shifting limit alpha (10 kN + P0/3) with alpha = 1 (passenger) and "
-                 f"P0 the static axle load ({limit_kn:.1f} kN here).")
+                 f"P0 the static axle load ({axle_load / 1e3:.1f} kN here: a limit of "
+                 f"{limit_kn:.1f} kN).")
     if "coupling_passes" in ds:   # two-way coupling: how the runs settled
         from railsweep.kernels.coupling import MAX_PASSES as COUPLING_MAX_PASSES
         from railsweep.kernels.coupling import TOLERANCE as COUPLING_TOLERANCE
