@@ -791,6 +791,21 @@ def test_report__says_the_conicity_is_sampled_in_a_sensitivity_study(tmp_path):
     assert f"conicity {raw['model']['lateral']['conicity']:g}" not in text
     axle = 2 * 54e3   # _synthetic_store's static wheel loads
     assert f"P0 the static axle load ({axle / 1e3:.1f} kN here: a limit of {prudhomme_limit(axle) / 1e3:.1f} kN)" in text
+    # and the estimates are drawn against each sample's conicity
+    import pandas as pd
+    import xarray as xr
+    assert (tmp_path / "report" / "lateral_vs_sampled_conicity.png").exists()
+    table = pd.read_csv(tmp_path / "report" / "lateral.csv")
+    sampled = table[(table["against"] == "lateral.conicity") & table["quantity"].str.startswith("Y/Q")
+                    & (table["statistic"] == "99.85 %")]
+    ds = xr.open_zarr(path)
+    conicity = ds["lateral.conicity"].values
+    assert len(sampled) == ds.sizes["sample"]
+    for _, row in sampled.iterrows():
+        sample = int(row["sample"])
+        assert float(row["lateral.conicity"]) == conicity[sample]
+        largest = values["derailment_quotient_p9985"][0, sample].max()   # speed 0, over realisations
+        assert float(row["value"]) == pytest.approx(largest, rel=1e-12)
 
 
 # --- deterministic lateral defects ------------------------------------------------------------

@@ -870,7 +870,8 @@ def _rails(ctx: Context) -> None:
 
 
 NADAL_LIMIT = 0.8   # EN 14363's (Y/Q)_lim (running_safety: Nadal's limit, flange ~70 deg)
-CONICITY_FIELD = "lateral.conicity"
+CONICITY_FIELD = "lateral.conicity"   # its coordinate on the sample dim where a study samples it
+SAMPLE_DIM = "sample"
 CONICITY_DIM = "lateral_conicity"   # the store dim of a "lateral.conicity" axis
 
 
@@ -1018,6 +1019,8 @@ def _lateral(ctx: Context) -> None:
             f" of the 2 m estimate in the window, the largest over the wheels (wheelsets) and "
             f"over {', '.join(rd.axis_label(ds, d) for d in reduce) or 'the grid'}; dashed: "
             f"the limit named in the legend."))
+    if SAMPLE_DIM in grid and CONICITY_FIELD in ds.coords:   # a sensitivity parameter
+        rows += _lateral_vs_sampled_conicity(ctx, section, quantities, statistics, percentiles, ok)
     table = pd.DataFrame(rows)
     if len(table):
         section.table(table, ctx.page.csv(table, "lateral.csv"),
@@ -1026,6 +1029,52 @@ def _lateral(ctx: Context) -> None:
                               "(wheelsets) and the other axes.")
     if "critical_speed" in ds:
         _critical_speeds(ctx, section, lateral.stability)
+
+
+def _lateral_vs_sampled_conicity(ctx: Context, section, quantities, statistics, percentiles,
+                                 ok) -> list:
+    """A sensitivity study that samples the conicity: the Y/Q and sum Y estimates of every
+    sample against its conicity, one colour per speed (the largest over the wheels, wheelsets
+    and realisations); returns their rows for the section's table."""
+    plt = rf.pyplot()
+    ds = ctx.ds
+    grid = list(ds["status"].dims)
+    reduce = [d for d in grid if d not in (SAMPLE_DIM, "speed_kmh")]
+    conicity = np.asarray(ds[CONICITY_FIELD].values, float)
+    speeds = ds["speed_kmh"].values if "speed_kmh" in grid else [None]
+    rows = []
+    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2), squeeze=False)
+    for ax, (quantity, factor, title, unit, limit, limit_words) in zip(axes[0], quantities):
+        for k, statistic, _, marker in statistics:
+            values = ds[LATERAL_QUANTITIES[quantity][k]].where(ok) * factor
+            values = values.max(reduce) if reduce else values
+            for j, speed in enumerate(speeds):
+                part = np.asarray((values.sel(speed_kmh=speed) if speed is not None else values).values)
+                label = (f"{rd.level_text(speed)} km/h, " if speed is not None else "") + statistic
+                ax.scatter(conicity, part, s=14, marker=marker, color=f"C{j}", label=label)
+                for at, value, sample in zip(conicity, part, ds[SAMPLE_DIM].values):
+                    rows.append({"against": CONICITY_FIELD, CONICITY_FIELD: float(at),
+                                 SAMPLE_DIM: int(sample),
+                                 **({"speed_kmh": float(speed)} if speed is not None else {}),
+                                 "quantity": title, "statistic": statistic,
+                                 "value": float(value), "units": unit})
+        if np.isfinite(limit):
+            ax.axhline(limit, color="0.2", ls="--", lw=1.2, label=limit_words)
+        ax.set_ylim(bottom=0.0)
+        ax.set_xlabel("equivalent conicity (sampled) [-]")
+        ax.set_ylabel(f"{title} [{unit}]")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, title="speed" if speeds[0] is not None else None)
+    section.figure(ctx.figures.save(
+        fig, "lateral_vs_sampled_conicity.png",
+        "Derailment quotient Y/Q and track-shifting force sum Y vs the sampled equivalent "
+        "conicity, with Nadal's and Prud'homme's limits",
+        f"One point per sample and speed: the {'99.85 % value (o) and the maximum (x)' if percentiles else 'maximum'}"
+        f" of the 2 m estimate in the window, the largest over the wheels (wheelsets)"
+        + (f" and over {', '.join(rd.axis_label(ds, d) for d in reduce)}" if reduce else "")
+        + "; dashed: the limit named in the legend."))
+    return rows
 
 
 def _critical_speeds(ctx: Context, section, track: str) -> None:
