@@ -909,12 +909,12 @@ def _lateral(ctx: Context) -> None:
     ``track_shifting_force_p9985``: solid) beside their maxima (``max_derailment_quotient``,
     ``max_track_shifting_force``: dotted), with Nadal's 0.8 and Prud'homme's limit
     alpha (10 kN + P0/3) (alpha = 1, P0 the static axle load) drawn and named; against the
-    conicity too when ``lateral.conicity`` is an axis. Each value the largest over the wheels
-    (wheelsets), the realisations and the other axes (as the rails section)."""
+    conicity too when ``lateral.conicity`` is an axis, or each sample's conicity where a
+    sensitivity study samples it (:func:`_lateral_figure`). Each value the largest over the
+    wheels (wheelsets), the realisations and the other axes (as the rails section)."""
     import pandas as pd
 
     from railsweep.kernels.running_safety import PASSENGER_FACTOR, prudhomme_limit
-    plt = rf.pyplot()
     ds = ctx.ds
     section = ctx.section("lateral")
     grid = list(ds["status"].dims)
@@ -982,45 +982,19 @@ def _lateral(ctx: Context) -> None:
     for against, hue in (("speed_kmh", CONICITY_DIM), (CONICITY_DIM, "speed_kmh")):
         if against not in grid or (against == CONICITY_DIM and ds.sizes[against] < 2):
             continue
-        hue = hue if hue in grid else None
-        keep = [d for d in (against, hue) if d is not None]
-        reduce = [d for d in grid if d not in keep]
-        levels = list(ds[hue].values) if hue is not None else [None]
-        x = ds[against].values
-        fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2), squeeze=False)
-        for ax, (quantity, factor, title, unit, limit, limit_words) in zip(axes[0], quantities):
-            for k, statistic, line, marker in statistics:
-                values = ds[LATERAL_QUANTITIES[quantity][k]].where(ok) * factor
-                values = values.max(reduce) if reduce else values
-                for j, level in enumerate(levels):
-                    part = values.sel({hue: level}) if level is not None else values
-                    label = (rd.level_text(level) + ", " if level is not None else "") + statistic
-                    ax.plot(x, part.values, marker=marker, ms=3, ls=line, color=f"C{j}",
-                            label=label)
-                    for at, value in zip(x, part.values):
-                        rows.append({"against": against, against: float(at),
-                                     **({hue: rd.level_text(level)} if level is not None else {}),
-                                     "quantity": title, "statistic": statistic,
-                                     "value": float(value), "units": unit})
-            if np.isfinite(limit):
-                ax.axhline(limit, color="0.2", ls="--", lw=1.2, label=limit_words)
-            ax.set_ylim(bottom=0.0)
-            ax.set_xlabel(rd.axis_label(ds, against))
-            ax.set_ylabel(f"{title} [{unit}]")
-            ax.set_title(title, fontsize=9)
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, title=rd.axis_label(ds, hue) if hue is not None else None)
         words = "speed" if against == "speed_kmh" else "equivalent conicity"
-        section.figure(ctx.figures.save(
-            fig, f"lateral_vs_{'speed' if against == 'speed_kmh' else 'conicity'}.png",
-            f"Derailment quotient Y/Q and track-shifting force sum Y vs {words}, with Nadal's "
-            f"and Prud'homme's limits",
-            f"The {'99.85 % value (solid) and the maximum (dotted)' if percentiles else 'maximum'}"
-            f" of the 2 m estimate in the window, the largest over the wheels (wheelsets) and "
-            f"over {', '.join(rd.axis_label(ds, d) for d in reduce) or 'the grid'}; dashed: "
-            f"the limit named in the legend."))
+        rows += _lateral_figure(ctx, section, quantities, statistics, ok, against, against,
+                                hue if hue in grid else None,
+                                f"lateral_vs_{'speed' if against == 'speed_kmh' else 'conicity'}.png",
+                                f"vs {words}", rd.axis_label(ds, against),
+                                f"The {'99.85 % value (solid) and the maximum (dotted)' if percentiles else 'maximum'}")
     if SAMPLE_DIM in grid and CONICITY_FIELD in ds.coords:   # a sensitivity parameter
-        rows += _lateral_vs_sampled_conicity(ctx, section, quantities, statistics, percentiles, ok)
+        rows += _lateral_figure(ctx, section, quantities, statistics, ok, SAMPLE_DIM, CONICITY_FIELD,
+                                "speed_kmh" if "speed_kmh" in grid else None,
+                                "lateral_vs_sampled_conicity.png", "vs the sampled equivalent conicity",
+                                "equivalent conicity (sampled) [-]",
+                                "One point per sample and speed: the "
+                                + ("99.85 % value (o) and the maximum (x)" if percentiles else "maximum"))
     table = pd.DataFrame(rows)
     if len(table):
         section.table(table, ctx.page.csv(table, "lateral.csv"),
@@ -1031,49 +1005,54 @@ def _lateral(ctx: Context) -> None:
         _critical_speeds(ctx, section, lateral.stability)
 
 
-def _lateral_vs_sampled_conicity(ctx: Context, section, quantities, statistics, percentiles,
-                                 ok) -> list:
-    """A sensitivity study that samples the conicity: the Y/Q and sum Y estimates of every
-    sample against its conicity, one colour per speed (the largest over the wheels, wheelsets
-    and realisations); returns their rows for the section's table."""
+def _lateral_figure(ctx: Context, section, quantities, statistics, ok, against: str, x_name: str,
+                    hue, filename: str, versus: str, xlabel: str, shown: str) -> list:
+    """One figure of the lateral section: the Y/Q and sum Y estimates (``statistics``, the
+    largest over the wheels, wheelsets and the grid dims other than ``against`` and ``hue``)
+    against the dim ``against`` at the x values of its coordinate ``x_name`` (the dim itself,
+    or the conicity each sample drew: then points, not lines), one colour per ``hue`` level,
+    with the limits; returns its rows for the section's table."""
     plt = rf.pyplot()
     ds = ctx.ds
     grid = list(ds["status"].dims)
-    reduce = [d for d in grid if d not in (SAMPLE_DIM, "speed_kmh")]
-    conicity = np.asarray(ds[CONICITY_FIELD].values, float)
-    speeds = ds["speed_kmh"].values if "speed_kmh" in grid else [None]
+    reduce = [d for d in grid if d not in (against, hue)]
+    levels = list(ds[hue].values) if hue is not None else [None]
+    x = np.asarray(ds[x_name].values, float)
+    points = x_name != against
     rows = []
     fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2), squeeze=False)
     for ax, (quantity, factor, title, unit, limit, limit_words) in zip(axes[0], quantities):
-        for k, statistic, _, marker in statistics:
+        for k, statistic, line, marker in statistics:
             values = ds[LATERAL_QUANTITIES[quantity][k]].where(ok) * factor
             values = values.max(reduce) if reduce else values
-            for j, speed in enumerate(speeds):
-                part = np.asarray((values.sel(speed_kmh=speed) if speed is not None else values).values)
-                label = (f"{rd.level_text(speed)} km/h, " if speed is not None else "") + statistic
-                ax.scatter(conicity, part, s=14, marker=marker, color=f"C{j}", label=label)
-                for at, value, sample in zip(conicity, part, ds[SAMPLE_DIM].values):
-                    rows.append({"against": CONICITY_FIELD, CONICITY_FIELD: float(at),
-                                 SAMPLE_DIM: int(sample),
-                                 **({"speed_kmh": float(speed)} if speed is not None else {}),
+            for j, level in enumerate(levels):
+                part = np.asarray((values.sel({hue: level}) if level is not None else values).values)
+                label = (rd.level_text(level) + ", " if level is not None else "") + statistic
+                if points:
+                    ax.scatter(x, part, s=14, marker=marker, color=f"C{j}", label=label)
+                else:
+                    ax.plot(x, part, marker=marker, ms=3, ls=line, color=f"C{j}", label=label)
+                for at, value, index in zip(x, part, ds[against].values):
+                    rows.append({"against": x_name, x_name: float(at),
+                                 **({against: index.item()} if points else {}),
+                                 **({hue: rd.level_text(level)} if level is not None else {}),
                                  "quantity": title, "statistic": statistic,
                                  "value": float(value), "units": unit})
         if np.isfinite(limit):
             ax.axhline(limit, color="0.2", ls="--", lw=1.2, label=limit_words)
         ax.set_ylim(bottom=0.0)
-        ax.set_xlabel("equivalent conicity (sampled) [-]")
+        ax.set_xlabel(xlabel)
         ax.set_ylabel(f"{title} [{unit}]")
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, title="speed" if speeds[0] is not None else None)
+        ax.legend(fontsize=7, title=rd.axis_label(ds, hue) if hue is not None else None)
     section.figure(ctx.figures.save(
-        fig, "lateral_vs_sampled_conicity.png",
-        "Derailment quotient Y/Q and track-shifting force sum Y vs the sampled equivalent "
-        "conicity, with Nadal's and Prud'homme's limits",
-        f"One point per sample and speed: the {'99.85 % value (o) and the maximum (x)' if percentiles else 'maximum'}"
-        f" of the 2 m estimate in the window, the largest over the wheels (wheelsets)"
-        + (f" and over {', '.join(rd.axis_label(ds, d) for d in reduce)}" if reduce else "")
-        + "; dashed: the limit named in the legend."))
+        fig, filename,
+        f"Derailment quotient Y/Q and track-shifting force sum Y {versus}, with Nadal's and "
+        f"Prud'homme's limits",
+        f"{shown} of the 2 m estimate in the window, the largest over the wheels (wheelsets) and "
+        f"over {', '.join(rd.axis_label(ds, d) for d in reduce) or 'the grid'}; dashed: the limit "
+        f"named in the legend."))
     return rows
 
 
