@@ -227,29 +227,28 @@ def _solve_saturated(setup, step, operators, lhs, rhs, coupling, observed, activ
     b, _, _, o_p, _ = operators
     n_w = setup.vehicle.n_wheels
     k = 2 * n_w
-    if setup.friction is None:
-        fixed, fixed_p0 = _law_matrix(step, factors, active)
-        creep, creep_p0 = np.zeros_like(fixed), np.zeros_like(fixed_p0)
-    else:
-        # the law is affine in each wheel's factor, which scales that wheel's creep terms (both
-        # of its rows): built at the factors 0 and 1, it is the law at any factors
-        fixed, fixed_p0 = _law_matrix(step, np.zeros(n_w), active)
-        creep, creep_p0 = _law_matrix(step, np.ones(n_w), active)
-        creep, creep_p0 = creep - fixed, creep_p0 - fixed_p0
 
-    def solve(scale):
-        rows = np.repeat(scale, 2)
-        law = sp.csr_matrix(fixed + rows[:, None] * creep)
-        p0 = fixed_p0 + rows * creep_p0
+    def solve_at(law, p0):
+        law = sp.csr_matrix(law)
         matrix = sp.bmat([[lhs, -b], [-(law @ coupling), sp.identity(k) - law @ o_p]]).tocsc()
         solution = spla.spsolve(matrix, np.concatenate([rhs, law @ observed + p0]))
         return solution[:-k], solution[-k:]
 
+    if setup.friction is None:
+        return (*solve_at(*_law_matrix(step, factors, active)), True)
+    # the law is affine in each wheel's factor, which scales that wheel's creep terms (both of its
+    # rows): built at the factors 0 and 1, it is the law at any factors
+    fixed, fixed_p0 = _law_matrix(step, np.zeros(n_w), active)
+    creep, creep_p0 = _law_matrix(step, np.ones(n_w), active)
+    creep, creep_p0 = creep - fixed, creep_p0 - fixed_p0
+
+    def solve(scale):
+        rows = np.repeat(scale, 2)
+        return solve_at(fixed + rows[:, None] * creep, fixed_p0 + rows * creep_p0)
+
     scale = factors.copy()
     for _ in range(REFERENCE_MAX_ITER):
         a, p = solve(scale)
-        if setup.friction is None:
-            return a, p, True
         obs = (observed + coupling @ a + o_p @ p).reshape(n_w, OBSERVATIONS)
         _, linear = _wheel_rail_forces(step, obs, np.ones(n_w), active)
         iterate = shen_hedrick_elkins_factor(np.hypot(linear[:, 0], linear[:, 1]),

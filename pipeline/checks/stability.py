@@ -100,8 +100,8 @@ def run(args) -> int:
     try:
         _check(args)
         axle_load = lateral_vehicles.benchmark_axle_load() if args.axle_load_kn is None else args.axle_load_kn * 1e3
-        vehicle = lateral_vehicles.lateral_vehicle(args.vehicle, args.conicity, axle_load=axle_load,
-                                                   **_dampers(args))
+        dampers = _dampers(args)
+        vehicle = lateral_vehicles.lateral_vehicle(args.vehicle, args.conicity, axle_load=axle_load, **dampers)
         layers = {}
         if args.pad_lateral_stiffness_mn is not None:
             layers["pad_lateral_stiffness"] = args.pad_lateral_stiffness_mn * 1e6
@@ -112,7 +112,7 @@ def run(args) -> int:
         print(f"railsweep stability: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
     low, high = args.min_kmh / 3.6, args.max_kmh / 3.6
-    dampers = {**lateral_vehicles.YAW_DAMPER, **_dampers(args)} if _dampers(args) else None
+    dampers = {**lateral_vehicles.YAW_DAMPER, **dampers} if dampers else None
     print(f"vehicle: Manchester benchmark {args.vehicle}, equivalent conicity {args.conicity:g}, "
           f"axle load {axle_load / 1e3:.1f} kN (railsweep.kernels.lateral_vehicles)"
           + ("" if dampers is None else f"; yaw dampers {dampers['yaw_damper_damping'] / 1e3:g} kN s/m, "

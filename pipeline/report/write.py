@@ -919,7 +919,9 @@ def _lateral(ctx: Context) -> None:
     section = ctx.section("lateral")
     grid = list(ds["status"].dims)
     ok = ds["status"] == 0
-    lateral = rd.study_of(ds).model.lateral
+    study = rd.study_of(ds)
+    lateral = study.model.lateral
+    sampled = {p.name: p for p in (study.sensitivity.parameters if study.sensitivity else ())}
     axle_loads = ds["static_wheel_load"].where(ok).values.reshape(-1, ds.sizes["wheel"] // 2, 2)
     axle_load = float(np.nanmax(axle_loads.sum(axis=-1))) if np.isfinite(axle_loads).any() else np.nan
     limit_kn = float(prudhomme_limit(axle_load, PASSENGER_FACTOR)) / 1e3 if np.isfinite(axle_load) \
@@ -940,18 +942,15 @@ def _lateral(ctx: Context) -> None:
         geometry = (f"the contact-point table of the study's wheel and rail profiles "
                     f"(equivalent conicity {profile_geometry(lateral.profiles).conicity:.3g} at "
                     f"the centre)")
+    elif CONICITY_FIELD in {axis.name for axis in study.axes}:
+        geometry = "conical wheels of each run's equivalent conicity (an axis)"
+    elif CONICITY_FIELD in sampled:
+        geometry = (f"conical wheels of each run's equivalent conicity, a parameter the "
+                    f"{ctx.design.kind}'s samples draw from its "
+                    f"{sampled[CONICITY_FIELD].distribution} distribution")
     else:
-        study = rd.study_of(ds)
-        sampled = {p.name: p for p in (study.sensitivity.parameters if study.sensitivity else ())}
-        if CONICITY_FIELD in {axis.name for axis in study.axes}:
-            geometry = "conical wheels of each run's equivalent conicity (an axis)"
-        elif CONICITY_FIELD in sampled:
-            geometry = (f"conical wheels of each run's equivalent conicity, a parameter the "
-                        f"{ctx.design.kind}'s samples draw from its "
-                        f"{sampled[CONICITY_FIELD].distribution} distribution")
-        else:
-            geometry = f"conical wheels of equivalent conicity {lateral.conicity:g}"
-    transfer = load_transfer_words(rd.study_of(ds))
+        geometry = f"conical wheels of equivalent conicity {lateral.conicity:g}"
+    transfer = load_transfer_words(study)
     section.text(f"Lateral run of the {lateral.vehicle} (Manchester benchmark) under each "
                  f"vertical run ({transfer}), "
                  f"wheel-rail geometry {geometry}. Y/Q of each "
@@ -988,7 +987,7 @@ def _lateral(ctx: Context) -> None:
                                 f"lateral_vs_{'speed' if against == 'speed_kmh' else 'conicity'}.png",
                                 f"vs {words}", rd.axis_label(ds, against),
                                 f"The {'99.85 % value (solid) and the maximum (dotted)' if percentiles else 'maximum'}")
-    if SAMPLE_DIM in grid and CONICITY_FIELD in ds.coords:   # a sensitivity parameter
+    if CONICITY_FIELD in sampled:   # a sensitivity parameter: a coordinate on the sample dim
         rows += _lateral_figure(ctx, section, quantities, statistics, ok, SAMPLE_DIM, CONICITY_FIELD,
                                 "speed_kmh" if "speed_kmh" in grid else None,
                                 "lateral_vs_sampled_conicity.png", "vs the sampled equivalent conicity",
