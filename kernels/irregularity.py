@@ -545,8 +545,8 @@ def welch_check(profiles, dx: float, psd: PSD, band=BAND_D1, nperseg: int | None
     """(Omega [rad/m], estimated S, target S [m^2/(rad/m)]) over the band, for a PSD check.
 
     profiles: a RailProfile, a sequence of them, or an array (one record per row) sampled every
-    dx [m]; records are cut to the shortest. Welch's method (scipy.signal.welch, Hann window,
-    50 % overlap, mean removed) gives the one-sided density S_f [m^2/(1/m)] of f [1/m]; it is
+    dx [m]; records are cut to the shortest. Welch's method (:func:`railsweep.kernels.filters.welch`:
+    Hann window, 50 % overlap, mean removed) gives the one-sided density S_f [m^2/(1/m)] of f [1/m]; it is
     converted to S(Omega) = S_f / (2 pi) at Omega = 2 pi f and averaged over the records.
     nperseg defaults to the power of 2 >= 8 lambda_max / dx (capped by the record), so the
     longest wavelength of the band spans several frequency bins.
@@ -574,14 +574,12 @@ def welch_check(profiles, dx: float, psd: PSD, band=BAND_D1, nperseg: int | None
     n = min(record.size for record in records)
     if n < 8:
         raise ValueError(f"welch_check needs records of at least 8 samples, got {n}")
-    import scipy.signal   # here, not at the top: ~0.5 s to import, and only this check uses it
+    from .filters import welch
 
     stacked = np.stack([record[:n] for record in records])
     if nperseg is None:
         nperseg = min(n, 2 ** int(math.ceil(math.log2(8 * band[1] / dx))))
-    frequency, density_f = scipy.signal.welch(stacked, fs=1.0 / dx, window="hann",
-                                              nperseg=int(nperseg), detrend="constant",
-                                              scaling="density", axis=-1)
+    frequency, density_f = welch(stacked, 1.0 / dx, int(nperseg))
     omega = TWO_PI * frequency
     estimate = density_f.mean(axis=0) / TWO_PI
     inside = (omega >= TWO_PI / band[1]) & (omega <= TWO_PI / band[0])

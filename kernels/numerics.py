@@ -53,4 +53,11 @@ source files themselves: :mod:`railsweep.kernels.cache`.) Importable without Num
 # vertical run carried (to coupling.TOLERANCE), not once the vertical run's Q repeats, a pass
 # earlier: moves the results of two-way coupled runs within that tolerance (their last pass is
 # the one before); one-way runs and the vertical numbers do not move
-NUMERICS_VERSION = "2026.12.25.2"
+# 2026.12.25.3: the zero-phase Butterworth filters and Welch's estimate are kernels.filters' own
+# (scipy.signal's design, recursion and estimate, written out; the import of scipy.signal cost a
+# third of a user's one run): moves what is filtered or estimated (the low-passed contact force
+# and its maximum, the contact-force spectrum, the lateral 20 Hz / band-passed summaries) within
+# rounding of the filter's sections, about eps / (1 - |p|)^2 of their size (1e-13 for the 100 Hz
+# low pass at 20 kHz, up to 1e-8 for the 0.1-0.4 Hz band edges at 20 kHz); the kernels' own
+# histories do not move
+NUMERICS_VERSION = "2026.12.25.3"

@@ -44,7 +44,7 @@ if TYPE_CHECKING:   # annotations only: SciPy and xarray are imported where they
 from . import contact as _contact
 from . import integrate as _integrate
 from .banded import band_factor
-from .filters import butterworth_lowpass
+from .filters import butterworth_lowpass, welch
 from .geometry import DEFAULT_GEOMETRY, RunGeometry
 from .irregularity import RailProfile, WheelDefect
 from .track import (GRAVITY, Track, TrackModel, assemble, dof_positions, half_bandwidth,
@@ -852,7 +852,6 @@ class SimulationResult:
         wheel's contact force over its stretch in the window, from every step."""
         if getattr(self, "_derived_cache", None) is not None:
             return self._derived_cache
-        from scipy import signal
         setup = self.setup
         inside = self.wheel_in_window()
         reductions = {name: RUN_VARIABLES[name].reduce for name in SUMMARY_VARIABLES
@@ -874,8 +873,7 @@ class SimulationResult:
                 if rows.size < n_seg:
                     columns.append(None)
                     continue
-                frequency, values = signal.welch(force[rows, w], fs=fs, nperseg=nperseg,
-                                                 detrend="constant")
+                frequency, values = welch(force[rows, w], fs, nperseg)
                 columns.append(values)
             spectrum = np.array([v if v is not None else np.full(frequency.size, np.nan)
                                  for v in columns]).T

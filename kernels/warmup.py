@@ -7,7 +7,8 @@ compilation in the first run that calls each kernel. This module pays it up fron
 that run in their own processes so that a machine with two cores compiles two groups at once:
 
 - ``single``: the single-run integrator (:func:`railsweep.kernels.integrate.run_smw` and its
-  helpers), through a short :func:`railsweep.kernels.simulate` on discrete supports;
+  helpers), through a short :func:`railsweep.kernels.simulate` on discrete supports, and the
+  summaries' zero-phase filter (:mod:`railsweep.kernels.filters`);
 - ``batched``: the batched kernel (:func:`railsweep.kernels.batched.run_smw_batch`), through a
   short batch of two realisations;
 - ``reference``: the helpers of the reference solver and of the moving window (element
@@ -43,7 +44,11 @@ def warm(group: str) -> None:
     from .solve import simulate
     track, vehicle = _model()
     if group == "single":
+        import numpy as np
+
+        from .filters import MIN_FILTERED_ROWS, butterworth_lowpass
         simulate(track, vehicle, 50.0, **SHORT)
+        butterworth_lowpass(np.zeros((2 * MIN_FILTERED_ROWS, 1)), 1e-3, 20.0)
     elif group == "batched":
         simulate_batch(track, vehicle, 50.0, irregularities=[None, None], **SHORT)
     elif group == "reference":

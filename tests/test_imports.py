@@ -290,7 +290,9 @@ def test_no_module_uses_another_modules_underscore_names():
 # import and the presets NumPy and Numba (Numba itself imports SciPy's top package, which is
 # light); the run SciPy's sparse matrices and solver for the static equilibrium (and, with
 # Hertz, scipy.optimize / scipy.special for the Hertz constant and the start of the Newton
-# solve); xarray (with pandas) only to_xarray; the lateral kernel's and the reference solver's
+# solve); xarray (with pandas, and dask when it is installed) only to_xarray, which adds no
+# part of SciPy beyond xarray's own (its low pass and spectrum are railsweep.kernels.filters', not scipy.signal's,
+# which took about 0.5 s to import: issue 29); the lateral kernel's and the reference solver's
 # SciPy parts only their runs.
 ONE_RUN = """
 import sys
@@ -310,6 +312,12 @@ dispatchers = sorted({f"{function.py_func.__module__.rsplit('.', 1)[-1]}.{functi
                       for function in vars(value).values()
                       if type(function).__name__ == "CPUDispatcher" and function.signatures})
 print("dispatchers", dispatchers)
+import xarray   # xarray's own first use (dask.array imports scipy.fftpack)
+xarray.Variable(("x",), [0.0])
+before = set(sys.modules)
+result.to_xarray()
+print("to_xarray", sorted(name for name in set(sys.modules) - before
+                          if name.startswith("scipy") and name.count(".") == 1))
 """
 
 
@@ -332,6 +340,10 @@ def test_kernels_and_presets__import_neither_scipy_parts_nor_xarray(one_run):
 def test_simulate__loads_only_the_sparse_static_solve_and_hertz_parts_of_scipy(one_run):
     assert one_run["simulate"] == ("['scipy.linalg', 'scipy.optimize', 'scipy.sparse', "
                                    "'scipy.special'] True")
+
+
+def test_to_xarray__loads_no_part_of_scipy(one_run):
+    assert one_run["to_xarray"] == "[]"
 
 
 # the Numba functions a plain Hertz run calls from Python, each loaded from the cache at its

@@ -485,10 +485,13 @@ def test_stored_max_derailment_quotient__is_the_one_of_simulates_own_lateral_res
                             output="sos")
         band = signal.sosfiltfilt(sos, lateral.vehicle_state[:, 2, bodies], axis=0, padlen=27)
         band = band[inside.any(axis=1)]
+        # scipy's filter and the kernels' differ by rounding of the sections, which their poles
+        # 1 - |p| = d from the unit circle amplify to ~ eps / d^2 (tests/test_filters.py)
+        within = np.finfo(float).eps / (1.0 - np.sqrt(sos[:, 5].max())) ** 2
         assert float(ds["body_lateral_acceleration_rms"].isel(run)) == pytest.approx(
-            np.sqrt(np.mean(band**2, axis=0)).max(), rel=1e-10)
+            np.sqrt(np.mean(band**2, axis=0)).max(), rel=within)
         tails = np.abs(np.percentile(band, [0.15, 99.85], axis=0)).max(axis=0)
-        assert float(ds["body_lateral_acceleration_p9985"].isel(run)) == pytest.approx(tails.max(), rel=1e-10)
+        assert float(ds["body_lateral_acceleration_p9985"].isel(run)) == pytest.approx(tails.max(), rel=within)
         np.testing.assert_array_equal(
             ds["max_contact_force_per_wheel"].isel(speed_kmh=0, realisation=realisation).values,
             result.summaries()["max_contact_force"])

@@ -238,8 +238,10 @@ def test_one_low_pass__serves_the_vertical_and_the_lateral_summaries():
     from railsweep.kernels import filters, simulation
     values = np.random.default_rng(5).normal(size=(500, 3))
     sos = signal.butter(4, 20.0, fs=1e3, output="sos")
-    np.testing.assert_array_equal(ls.lowpass(values, 1e-3),
-                                  signal.sosfiltfilt(sos, values, axis=0, padlen=27))
+    # scipy.signal's filter within rounding (tests/test_filters.py derives the bound)
+    np.testing.assert_allclose(ls.lowpass(values, 1e-3),
+                               signal.sosfiltfilt(sos, values, axis=0, padlen=27),
+                               rtol=0, atol=1e-12 * np.abs(values).max())
     np.testing.assert_array_equal(ls.lowpass(values, 1e-3),
                                   filters.butterworth_lowpass(values, 1e-3, 20.0))
     setup = SimpleNamespace(dt=1e-3, lowpass_cutoff=20.0)
@@ -247,8 +249,8 @@ def test_one_low_pass__serves_the_vertical_and_the_lateral_summaries():
                                   ls.lowpass(values, 1e-3))
     assert np.array_equal(ls.lowpass(values, 1e-3, cutoff=600.0), values)   # above Nyquist
     kernels = Path(filters.__file__).parent
-    assert [p.name for p in sorted(kernels.glob("*.py")) if "sosfiltfilt(" in p.read_text()] \
-        == ["filters.py"]
+    assert [p.name for p in sorted(kernels.glob("*.py"))
+            if "zero_phase(" in p.read_text() or "sosfiltfilt(" in p.read_text()] == ["filters.py"]
 
 
 def test_wheelset_yaw_and_rail_lateral_displacement__are_the_peaks_inside_the_window():

@@ -507,11 +507,11 @@ def test_welch_ratio_dof__independent_periodograms_give_two_per_value():
 
 
 def test_welch_ratio_interval__covers_95_percent_of_gaussian_band_means():
-    """Gaussian white noise through scipy.signal.welch (Hann, half-overlapping segments, as the
-    check): the band mean / true density falls inside the interval in 95 % of 800 trials
-    (within 3 binomial standard deviations), though overlap and the window make nu well below
-    2 K M."""
-    from scipy import signal
+    """Gaussian white noise through the check's Welch estimate (filters.welch: Hann,
+    half-overlapping segments): the band mean / true density falls inside the interval in 95 %
+    of 800 trials (within 3 binomial standard deviations), though overlap and the window make nu
+    well below 2 K M."""
+    from railsweep.kernels.filters import welch
     rng = np.random.default_rng(8)
     nperseg, n, records, trials = 128, 640, 3, 800
     f = np.fft.rfftfreq(nperseg)
@@ -520,8 +520,7 @@ def test_welch_ratio_interval__covers_95_percent_of_gaussian_band_means():
     segments = (n - nperseg) // (nperseg // 2) + 1
     assert dof < 0.8 * 2 * segments * band.sum() * records
     low, high = report_psd.welch_ratio_interval(dof)
-    _, density = signal.welch(rng.normal(size=(trials, records, n)), window="hann",
-                              nperseg=nperseg, detrend="constant", axis=-1)
+    _, density = welch(rng.normal(size=(trials, records, n)), 1.0, nperseg)
     ratio = density.mean(axis=1)[:, band].mean(axis=1) / 2.0   # one-sided white density 2
     covered = float(((ratio >= low) & (ratio <= high)).mean())
     assert abs(covered - 0.95) <= 3 * math.sqrt(0.95 * 0.05 / trials), covered

@@ -61,11 +61,6 @@ from pathlib import Path
 
 import numpy as np
 
-# the runs' summaries low-pass filter the contact force with scipy.signal (imported on first use
-# by railsweep.kernels.simulation, about 0.8 s): imported with this module, it loads in a Dask
-# worker's preload (railsweep.pipeline.execute.workerinit imports this module) instead of in its first
-# batch; `railsweep run` warms the kernels with a run that needs it anyway
-import scipy.signal  # noqa: F401
 from railsweep.kernels import warmup  # standard library only at import
 
 from .. import faults

@@ -31,8 +31,9 @@ def welch_segment(n_samples: int, band, dx: float) -> int:
 def welch_ratio_dof(target, nperseg: int, n_samples: int, records: int = 1,
                     window: str = "hann", noverlap: int | None = None) -> float:
     """Equivalent degrees of freedom nu of R = sum_k S^_k / sum_k S_k, the band mean of a Welch
-    estimate (``scipy.signal.welch``: ``window``, segments of ``nperseg`` samples overlapping
-    by ``noverlap``, by default half of them, of records of ``n_samples``) averaged over
+    estimate (``window``, by default the Hann window of the check's estimate,
+    :func:`railsweep.kernels.filters.welch`; segments of ``nperseg`` samples overlapping by
+    ``noverlap``, by default half of them, of records of ``n_samples``) averaged over
     ``records`` independent records, over its target S_k at the contiguous bins k of the
     band [1, 2].
 
