@@ -22,7 +22,9 @@ over the whole history, in transposed direct form II (y = b0 x + z0, z0 = b1 x -
 z1 = b2 x - a2 y), with odd-extension padding of min(n - 1, 27) samples at each end and each
 pass started from the sections' steady state under its first sample (z0 = (G - b0) u,
 z1 = (b2 - a2 G) u, G = sum b / sum a, u the section's input: the sample times the gains of
-the sections before it): what ``scipy.signal.sosfiltfilt`` does. A history is returned
+the sections before it): what ``scipy.signal.sosfiltfilt`` does. The recursion is
+:func:`railsweep.kernels.cascade.cascade` (Numba), imported when a history is filtered, so
+that importing this module loads NumPy only. A history is returned
 unfiltered (a float copy) when the cut-off is at or above Nyquist or it has 12 rows or fewer.
 
 The spectrum (:func:`welch`): Welch's estimate [3] of the one-sided power spectral density
@@ -49,7 +51,6 @@ arithmetic, its FFT from its own pocketfft build).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 FILTER_ORDER = 4           # Butterworth order (before the forward-backward pass doubles it)
 MIN_FILTERED_ROWS = 12     # a history of at most this many rows is returned unfiltered
@@ -104,23 +105,6 @@ def butterworth_sections(kind: str, edges, fs: float, order: int = FILTER_ORDER)
     return sections
 
 
-@njit(cache=True)
-def _cascade(sections, values, states):
-    """Filter ``values`` (rows, columns) in place along the rows through the ``sections``
-    (transposed direct form II), from and updating ``states`` (section, 2, columns)."""
-    n_rows, n_columns = values.shape
-    for i in range(n_rows):
-        for s in range(sections.shape[0]):
-            b0, b1, b2 = sections[s, 0], sections[s, 1], sections[s, 2]
-            a1, a2 = sections[s, 4], sections[s, 5]
-            for j in range(n_columns):
-                x = values[i, j]
-                y = b0 * x + states[s, 0, j]
-                states[s, 0, j] = b1 * x - a1 * y + states[s, 1, j]
-                states[s, 1, j] = b2 * x - a2 * y
-                values[i, j] = y
-
-
 def steady_states(sections: np.ndarray) -> np.ndarray:
     """(section, 2) the sections' states under a unit constant input of the cascade (the
     module docstring's z0, z1 per section, times the gains of the sections before it)."""
@@ -137,6 +121,7 @@ def zero_phase(sections: np.ndarray, values, padlen: int) -> np.ndarray:
     """``values`` (time, ...) through ``sections`` forward and backward along axis 0, each end
     padded by the odd extension of ``padlen`` (< n) samples, each pass started from the steady
     state (:func:`steady_states`) under its first sample."""
+    from .cascade import cascade
     values = np.asarray(values, float)
     shape = values.shape
     rows = values.reshape(shape[0], -1)
@@ -144,9 +129,9 @@ def zero_phase(sections: np.ndarray, values, padlen: int) -> np.ndarray:
     tail = 2.0 * rows[-1] - rows[-2:-padlen - 2:-1] if padlen else rows[:0]
     extended = np.ascontiguousarray(np.concatenate([head, rows, tail]))
     unit = steady_states(sections)[:, :, None]
-    _cascade(sections, extended, unit * extended[0])
+    cascade(sections, extended, unit * extended[0])
     backward = np.ascontiguousarray(extended[::-1])
-    _cascade(sections, backward, unit * backward[0])
+    cascade(sections, backward, unit * backward[0])
     return backward[::-1][padlen:padlen + shape[0]].reshape(shape).copy()
 
 

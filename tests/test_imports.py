@@ -346,6 +346,19 @@ def test_to_xarray__loads_no_part_of_scipy(one_run):
     assert one_run["to_xarray"] == "[]"
 
 
+def test_store_and_cli__import_neither_numba_nor_scipy_nor_xarray():
+    # `railsweep status` / `--help` start in well under a second (issue 16) because the store
+    # and the command line load none of them; the store's layout reads constants of the lateral
+    # summaries, whose filters keep their Numba recursion in kernels/cascade.py for this reason
+    code = ("import sys, railsweep.pipeline.store, railsweep.pipeline.cli, railsweep.kernels.filters; "
+            "print(sorted(m for m in ('numba', 'scipy', 'xarray', 'dask', 'pandas') "
+            "if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr.strip().splitlines()[-3:]
+    assert done.stdout.strip() == "[]"
+
+
 # the Numba functions a plain Hertz run calls from Python, each loaded from the cache at its
 # first call: the integrator (~60 ms: its library is large) and the set-up kernels it needs
 # (3-8 ms each; the first load of a process also pays Numba's one-time target set-up, ~0.2 s).
