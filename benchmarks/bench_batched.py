@@ -23,7 +23,11 @@ machine state; the order of the batch sizes flips every round):
   window (``drive.march`` of the batch, the pipeline's path for a study with
   ``[model] moving_window``), its segments' ``run_smw_batch`` calls summed ("kernel"), and the
   whole march ("whole": window set-up, static equilibria on the window and the segments'
-  bookkeeping included; with ``--quick`` these are spread over 1 500 steps instead of 24 000).
+  bookkeeping included; with ``--quick`` these are spread over 1 500 steps instead of 24 000);
+* the single-run and the R = 16 batched kernels with Newmark's average acceleration instead of
+  the default HHT-alpha (``integrator = "newmark"``; same realisations): what HHT's extra terms
+  (alpha K u, the damping product apart from the forward substitution, the moving field's HHT
+  terms) cost per step.
 
 Kernel time only for the full-track rows (static equilibria, factorisation and result wrapping
 excluded). Every ratio is against the bare solve of the FULL track (the floor row), so the
@@ -61,6 +65,7 @@ BATCH_SIZES = (1, 4, 8, 16, 32)
 MULTI_RHS = (16, 32)             # the right-hand sides of the honest floors
 TARGET_MULTI_RHS_RATIO = 1.3     # batched kernel / R-right-hand-side floor, per right-hand side
 WINDOW_RUNS = 16                 # realisations of the windowed rows
+NEWMARK_RUNS = 16                # realisations of the average-acceleration batch row
 TARGET_WINDOW_OVERHEAD = 0.15    # issue 29: the window's bookkeeping <= 15 % of its kernel
 
 
@@ -113,10 +118,12 @@ def batch_timer():
         batched.run_smw_batch = original
 
 
-def realisation_setups(n_runs: int, quick: bool, moving_window=None):
-    """Prepared runs of realisations 0 .. n_runs - 1 of the standard case (``moving_window``:
-    as for :func:`railsweep.kernels.prepare`)."""
+def realisation_setups(n_runs: int, quick: bool, moving_window=None, integrator=None):
+    """Prepared runs of realisations 0 .. n_runs - 1 of the standard case (``moving_window``,
+    ``integrator``: as for :func:`railsweep.kernels.prepare`; None: its default)."""
     track, vehicle, options, _ = common.standard_case()
+    if integrator is not None:
+        options = {**options, "integrator": integrator}
     length = run_length(vehicle, common.EVALUATION_LENGTH, 20.0)
     track = prepare(track, vehicle, common.SPEED, **options).track      # the standard 140 m
     if quick:
@@ -182,8 +189,13 @@ def main(argv=None) -> dict:
     print(f"windowed batch vs single windowed runs (4 realisations): max |contact force "
           f"difference| {window_deviation:.3g} N; {plan.describe()}")
 
+    newmark_setups = realisation_setups(NEWMARK_RUNS, quick, integrator="newmark")
+    with batch_timer():
+        march(newmark_setups[:2], batched=True)      # compile / load the Newmark kernels
+    march(newmark_setups[:1])
     rounds = 4 if quick else 3
     floor, single, per_batch = [], [], {r: [] for r in BATCH_SIZES}
+    newmark_single, newmark_batch = [], []
     multi_floor = {r: [] for r in MULTI_RHS}
     window_kernel, window_whole, full_whole = [], [], []
     load = common.LoadMonitor().start()
@@ -207,6 +219,10 @@ def main(argv=None) -> dict:
             kernel_s, whole_s = time_batch(window_setups, times)
             window_kernel.append(kernel_s / (len(window_setups) * n_steps))
             window_whole.append(whole_s / (len(window_setups) * n_steps))
+            _, kernel_seconds, _ = common.time_fast(newmark_setups[0], repeats=1)
+            newmark_single.append(kernel_seconds / n_steps)
+            kernel_s, _ = time_batch(newmark_setups, times)
+            newmark_batch.append(kernel_s / (NEWMARK_RUNS * n_steps))
     load.stop()
     floor_a, single_a = np.array(floor), np.array(single)
     rows, results = [], {}
@@ -242,6 +258,21 @@ def main(argv=None) -> dict:
                                       "over_floor_per_round": values / floor_a,
                                       "over_floor": over_floor, "over_single": over_single}
     results["window_plan"] = plan.describe()
+    newmark_single_a, newmark_batch_a = np.array(newmark_single), np.array(newmark_batch)
+    rows.append(["single-run kernel, average acceleration (Newmark)", 1,
+                 np.median(newmark_single_a) * 1e6, float(np.median(newmark_single_a / floor_a)),
+                 float(np.median(newmark_single_a / single_a)), ""])
+    rows.append([f"batched kernel, R = {NEWMARK_RUNS}, average acceleration (Newmark)",
+                 NEWMARK_RUNS, np.median(newmark_batch_a) * 1e6,
+                 float(np.median(newmark_batch_a / floor_a)),
+                 float(np.median(newmark_batch_a / single_a)),
+                 float(np.median(newmark_batch_a / multi_a[NEWMARK_RUNS]))
+                 if NEWMARK_RUNS in multi_a else ""])
+    hht_premium = {"single": float(np.median(single_a / newmark_single_a)),
+                   "batched": float(np.median(np.array(per_batch[NEWMARK_RUNS]) / newmark_batch_a))}
+    results["newmark"] = {"single_us_per_step": newmark_single_a * 1e6,
+                          "batched_us_per_realisation_step": newmark_batch_a * 1e6,
+                          "hht_over_newmark": hht_premium}
     print(f"\nper realisation-step, median of {rounds} alternated rounds "
           f"({base.model.n_dof} x {bandwidth + 1} band)")
     common.table(["kernel", "R", "us / realisation-step", "x floor", "x single run",
@@ -268,6 +299,8 @@ def main(argv=None) -> dict:
           f"{window_verdict}); the window's whole march beyond its kernel (the runs' start on "
           f"the window, segment bookkeeping, results) {100 * overhead:.0f} % of its kernel "
           f"time (target <= {100 * TARGET_WINDOW_OVERHEAD:.0f} %: {overhead_verdict})")
+    print(f"  HHT-alpha (the default) / average acceleration per step: single run "
+          f"{hht_premium['single']:.2f}x, batched R = {NEWMARK_RUNS} {hht_premium['batched']:.2f}x")
     print(load.line())
     out["floor_us_per_step"] = floor_a * 1e6
     out["single_us_per_step"] = single_a * 1e6
