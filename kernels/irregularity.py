@@ -545,9 +545,10 @@ def welch_check(profiles, dx: float, psd: PSD, band=BAND_D1, nperseg: int | None
     """(Omega [rad/m], estimated S, target S [m^2/(rad/m)]) over the band, for a PSD check.
 
     profiles: a RailProfile, a sequence of them, or an array (one record per row) sampled every
-    dx [m]; records are cut to the shortest. Welch's method (:func:`railsweep.kernels.filters.welch`:
-    Hann window, 50 % overlap, mean removed) gives the one-sided density S_f [m^2/(1/m)] of f [1/m]; it is
-    converted to S(Omega) = S_f / (2 pi) at Omega = 2 pi f and averaged over the records.
+    dx [m]; records are cut to the shortest. Welch's method
+    (:func:`railsweep.kernels.filters.welch`: Hann window, 50 % overlap, mean removed) gives the
+    one-sided density S_f [m^2/(1/m)] of f [1/m]; it is converted to S(Omega) = S_f / (2 pi) at
+    Omega = 2 pi f and averaged over the records.
     nperseg defaults to the power of 2 >= 8 lambda_max / dx (capped by the record), so the
     longest wavelength of the band spans several frequency bins.
     """
