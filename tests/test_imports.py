@@ -371,3 +371,47 @@ def test_plain_run__calls_few_compiled_functions_from_python(one_run):
     names = ast.literal_eval(one_run["dispatchers"])
     assert "integrate.run_smw" in names
     assert len(names) <= PLAIN_RUN_DISPATCHERS, names
+
+
+# A vertical study's `railsweep run` (a cell of 2 realisations run in the command: the batched
+# path, the cost probes of its time estimate) loads none of the lateral kernels: they import
+# SciPy's interpolate, optimize and integrate (about 0.5 s in each process's first batch)
+VERTICAL_STUDY = """
+[study]
+name = "vertical"
+[model]
+contact = "hertz"
+evaluation_length = 2.0
+run_in = 1.0
+boundary = 2.0
+[model.track]
+preset = "ballasted_uic60"
+[model.vehicle]
+preset = "quarter_bogie"
+[axes]
+speed_kmh = [100.0]
+[monte_carlo]
+realisations = 2
+seed = 1
+psd = "german_low"
+band_m = [3.0, 25.0]
+dx_m = 0.05
+[outputs]
+store = "{store}"
+[execution]
+workers = 1
+"""
+LATERAL_MODULES = ("railsweep.kernels.coupling", "railsweep.kernels.lateral_run",
+                   "railsweep.kernels.creep", "railsweep.kernels.wheelset")
+
+
+def test_vertical_study_run__loads_no_lateral_kernel(tmp_path):
+    study = tmp_path / "vertical.toml"
+    study.write_text(VERTICAL_STUDY.format(store=(tmp_path / "v.zarr").as_posix()))
+    code = ("import sys\nfrom railsweep.pipeline.cli import main\n"
+            f"assert main(['run', {str(study)!r}, '--no-progress']) == 0\n"
+            f"print(sorted(m for m in {LATERAL_MODULES!r} if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr.strip().splitlines()[-3:]
+    assert done.stdout.strip().splitlines()[-1] == "[]"

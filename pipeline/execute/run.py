@@ -323,7 +323,6 @@ def _run_realisations(study: StudySpec, points: list, profiles, time_grid):
     the batched kernel itself raised. The caller runs the last two one by one. Per-run input
     errors give the outcome :func:`run_point` gives."""
     from railsweep.kernels import drive
-    from railsweep.kernels.coupling import couple
     from railsweep.kernels.simulation import prepare, warn_rigid_reimpacts
     outcomes = [None] * len(points)
     members, setups, vehicles, laterals = [], [], [], []
@@ -366,6 +365,7 @@ def _run_realisations(study: StudySpec, points: list, profiles, time_grid):
     results = _lateral_runs(setups, results, laterals, solve)
     for i, setup, result, vehicle, lateral in zip(members, setups, results, vehicles, laterals):
         if lateral is not None and result.ok and result.lateral is None:
+            from railsweep.kernels.coupling import couple
             try:   # the batch could not take it: alone, so its own error is reported
                 result, = couple([setup], [result], [lateral], solve)
             except Exception as error:   # noqa: BLE001 - one bad run must not stop the study
@@ -380,7 +380,10 @@ def _lateral_runs(setups: list, results: list, laterals: list, solve) -> list:
     """The vertical results of a cell's runs with the lateral runs of those that ran
     (``result.lateral``), stepped together (``coupling.couple``: a two-way coupled run's last
     vertical result in its place, ``solve(setups)`` its vertical solver); the results as they
-    were, without lateral runs, where that raised, for the caller to run them one by one."""
+    were, without lateral runs, where that raised, for the caller to run them one by one. A
+    cell without lateral runs does not import the lateral kernels (their SciPy parts)."""
+    if all(lateral is None for lateral in laterals):
+        return results
     from railsweep.kernels.coupling import couple
     try:
         return couple(setups, results, laterals, solve)
@@ -629,8 +632,6 @@ def measure_run_seconds(study: StudySpec, space: RunSpace | None = None) -> list
     run is left out (its batch reports it). Call after :func:`warm_numba_cache`."""
     import dataclasses
 
-    from railsweep.kernels.coupling import EXPECTED_PASSES
-    from railsweep.kernels.lateral_run import run_from_vertical
     from railsweep.kernels.solve import run_prepared
     space = RunSpace(study) if space is None else space
     seconds = []
@@ -650,6 +651,7 @@ def measure_run_seconds(study: StudySpec, space: RunSpace | None = None) -> list
             stepping = time.perf_counter() - start
             sideways = 0.0
             if lateral is not None and result.ok:   # its steps timed alike, scaled to n
+                from railsweep.kernels.lateral_run import run_from_vertical
                 run_from_vertical(first, lateral)
                 start = time.perf_counter()
                 run_from_vertical(result, lateral)
@@ -658,7 +660,10 @@ def measure_run_seconds(study: StudySpec, space: RunSpace | None = None) -> list
             continue
         if steps < setup.n_steps:
             stepping = fixed + max(stepping - fixed, 0.0) * (setup.n_steps - 1) / (steps - 1)
-        passes = EXPECTED_PASSES if lateral is not None and lateral.coupling == "two_way" else 1
+        passes = 1
+        if lateral is not None and lateral.coupling == "two_way":
+            from railsweep.kernels.coupling import EXPECTED_PASSES
+            passes = EXPECTED_PASSES
         seconds.append(built + passes * (stepping + sideways))
     return seconds
 
@@ -674,8 +679,6 @@ def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | No
     import dataclasses
 
     from railsweep.kernels import drive
-    from railsweep.kernels.coupling import lateral_pass
-    from railsweep.kernels.lateral_run import run_from_vertical
     from railsweep.kernels.solve import run_prepared
     space = RunSpace(study) if space is None else space
     if realisations < 2 or space.shape[-1] < 2:
@@ -688,6 +691,10 @@ def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | No
             laterals.append(lateral)
             setups.append(dataclasses.replace(setup, n_steps=min(setup.n_steps, COST_PROBE_STEPS)))
         drive.check_shared_step_matrix(setups)
+        lateral_runs = any(lateral is not None for lateral in laterals)
+        if lateral_runs:   # the lateral kernels (and their SciPy parts) for a lateral study only
+            from railsweep.kernels.coupling import lateral_pass
+            from railsweep.kernels.lateral_run import run_from_vertical
 
         def alone(steps=None):
             setup = setups[0] if steps is None else dataclasses.replace(setups[0], n_steps=steps)
@@ -697,7 +704,9 @@ def measure_cell_ratio(study: StudySpec, realisations: int, space: RunSpace | No
 
         def together(steps=None):   # one pass of each way, as alone (two-way runs: each pass alike)
             batch = setups if steps is None else [dataclasses.replace(s, n_steps=steps) for s in setups]
-            lateral_pass(drive.march(batch, batched=True, support_histories=False), laterals)
+            results = drive.march(batch, batched=True, support_histories=False)
+            if lateral_runs:
+                lateral_pass(results, laterals)
 
         alone(1)
         together(1)
