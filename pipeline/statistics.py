@@ -21,7 +21,11 @@ grid and Sobol indices. Pure functions, arrays in, arrays out.
 * Sobol: S1 / ST with bootstrap confidence half-widths from ``SALib.analyze.sobol`` [3].
 * The PSD check's band-mean Welch ratio: :mod:`railsweep.pipeline.report.psd`.
 
-References: [1] Hahn, Meeker, Escobar, Statistical Intervals, 2nd ed., Wiley 2017.
+scipy.stats is imported by the functions that call it, not with the module: the run command
+reads its quantile labels and would pay about 0.5 s (scipy.stats' import) for them.
+
+References:
+[1] Hahn, Meeker, Escobar, Statistical Intervals, 2nd ed., Wiley 2017.
 [2] Montgomery, Design and Analysis of Experiments, 9th ed., Wiley 2017.
 [3] Saltelli et al., Variance based sensitivity analysis of model output, CPC 181 (2010) 259.
 """
@@ -32,7 +36,6 @@ import functools
 import math
 
 import numpy as np
-from scipy import stats
 
 CONFIDENCE = 0.95
 SEED = 20240501              # bootstrap seed of SALib's Sobol analysis (any non-zero value)
@@ -63,6 +66,7 @@ def realisations_to_bound(q: float, confidence: float = CONFIDENCE) -> int:
 def interval_ranks(n: int, q: float, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """0-based ranks (lower, upper) of the order statistics bounding the q-quantile of n values
     (``scipy.stats.quantile_test`` on 0 .. n-1); NaN where n cannot give the bound."""
+    from scipy import stats
     if n < 1:
         return math.nan, math.nan
     ci = stats.quantile_test(np.arange(n, dtype=float), q=0.0, p=q).confidence_interval(
@@ -128,6 +132,7 @@ def realisations_for_half_width(n, estimate, lower, upper, q: float, target: flo
 def proportion_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple:
     """(fraction, lower, upper) of k events in n trials: Clopper-Pearson interval of
     ``scipy.stats.binomtest``; NaN for n = 0."""
+    from scipy import stats
     if n <= 0:
         return math.nan, math.nan, math.nan
     ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence, method="exact")
@@ -136,6 +141,7 @@ def proportion_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple
 
 def proportion_upper_bound(k: int, n: int, confidence: float = CONFIDENCE) -> float:
     """One-sided upper confidence bound of a proportion (k events in n trials)."""
+    from scipy import stats
     if n <= 0:
         return math.nan
     ci = stats.binomtest(int(k), int(n), alternative="less").proportion_ci(confidence)
@@ -166,6 +172,7 @@ def main_effects_anova(codes, y, factor_names: list):
     Returns a list of dicts: one per factor (sum_sq, df, F, p, share = sum_sq / total) and one
     "interactions and scatter" row (the residual of the main-effects model).
     """
+    from scipy import stats
     codes = np.asarray(codes, int)
     y = np.asarray(y, float)
     keep = np.isfinite(y)
@@ -254,5 +261,6 @@ def asymptotic_half_width(sample, q: float, confidence: float = CONFIDENCE) -> f
     density = kernel_density(sample, float(np.quantile(sample, q)))
     if not density > 0:
         return math.nan
+    from scipy import stats
     z = stats.norm.ppf(0.5 + confidence / 2.0)
     return float(z * math.sqrt(q * (1.0 - q) / n) / density)

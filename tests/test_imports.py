@@ -375,7 +375,8 @@ def test_plain_run__calls_few_compiled_functions_from_python(one_run):
 
 # A vertical study's `railsweep run` (a cell of 2 realisations run in the command: the batched
 # path, the cost probes of its time estimate) loads none of the lateral kernels: they import
-# SciPy's interpolate, optimize and integrate (about 0.5 s in each process's first batch)
+# SciPy's interpolate, optimize and integrate (about 0.5 s in each process's first batch); nor
+# scipy.stats (about 0.5 s), which only the statistics of reports and adaptive studies use
 VERTICAL_STUDY = """
 [study]
 name = "vertical"
@@ -402,7 +403,7 @@ store = "{store}"
 workers = 1
 """
 LATERAL_MODULES = ("railsweep.kernels.coupling", "railsweep.kernels.lateral_run",
-                   "railsweep.kernels.creep", "railsweep.kernels.wheelset")
+                   "railsweep.kernels.creep", "railsweep.kernels.wheelset", "scipy.stats")
 
 
 def test_vertical_study_run__loads_no_lateral_kernel(tmp_path):
